@@ -1,0 +1,96 @@
+"""Inference in the two networks: compiled numpy tables, and pgmpy's exact inference.
+
+Every hot path (GOAL, the environment, the exact MDP model) reads the compiled tables, built
+once per model; pgmpy's variable elimination is the reference they are tested against, and is
+what the original code called at every simulated step.
+
+For the patient network of Eq. 1 the query of Sect. 5.1 has a closed form::
+
+    P(PA | TAB, ES, ATT) = P(PA | TAB) P(ATT | PA) P(ES | PA) / Z(TAB, ES, ATT)
+
+with ``Z`` the sum of the numerator over PA. The therapist network's query
+``P(TAB | ES, ATT)`` is its CPD (Sect. 5.1: "directly accessible from the CPD table").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from caresser_gym.bn.models import ATT, ES, PA, TAB, PatientModel, TherapistModel
+
+
+class ImpossibleEvidenceError(ValueError):
+    """Some evidence combination has probability zero, so a conditional is undefined."""
+
+
+def patient_outcome_table(model: PatientModel) -> np.ndarray:
+    """Compile ``P(PA | TAB, ES, ATT)``.
+
+    Returns:
+      (L, 3, K, 7) array ``table[tab, es, att, pa]``; each ``table[tab, es, att]`` sums to 1.
+
+    Raises:
+      ValueError: when the network gives some evidence combination probability zero, so
+        that the conditional is undefined; the message lists the combinations.
+    """
+    joint = (
+        model.pa_given_tab.T[:, None, None, :]
+        * model.es_given_pa[None, :, None, :]
+        * model.att_given_pa[None, None, :, :]
+    )
+    evidence = joint.sum(axis=-1, keepdims=True)
+    impossible = np.argwhere(evidence[..., 0] <= 0)
+    if len(impossible):
+        names = model.states
+        combos = [
+            f"({TAB}={names[TAB][t]}, {ES}={names[ES][e]}, {ATT}={names[ATT][a]})"
+            for t, e, a in impossible[:5]
+        ]
+        more = f" and {len(impossible) - 5} more" if len(impossible) > 5 else ""
+        raise ImpossibleEvidenceError(
+            "the patient network gives probability 0 to the evidence "
+            f"{', '.join(combos)}{more}, so P(PA | TAB, ES, ATT) is undefined there: every "
+            "patient action is ruled out by P(PA | TAB), P(ATT | PA) or P(ES | PA). Make the "
+            "CPDs positive (e.g. smooth them with a floor) or add the missing data."
+        )
+    table = joint / evidence
+    table.flags.writeable = False
+    return table
+
+
+def therapist_level_table(model: TherapistModel) -> np.ndarray:
+    """Compile ``P(TAB | ES, ATT)``.
+
+    Returns:
+      (3, K, L) array ``table[es, att, tab]``; each ``table[es, att]`` sums to 1.
+    """
+    table = np.ascontiguousarray(np.moveaxis(model.tab_given_es_att, 0, -1))
+    table.flags.writeable = False
+    return table
+
+
+def query_patient(network, tab: str, es: str, att: str) -> np.ndarray:
+    """``P(PA | TAB=tab, ES=es, ATT=att)`` by pgmpy variable elimination.
+
+    Args:
+      network: the pgmpy ``DiscreteBayesianNetwork`` of a patient
+        (:func:`caresser_gym.bn.network.patient_network`).
+
+    Returns:
+      (7,) probabilities in ``PA_NAMES`` order.
+    """
+    return _query(network, PA, {TAB: tab, ES: es, ATT: att})
+
+
+def query_therapist(network, es: str, att: str) -> np.ndarray:
+    """``P(TAB | ES=es, ATT=att)`` by pgmpy variable elimination, in level order."""
+    return _query(network, TAB, {ES: es, ATT: att})
+
+
+def _query(network, variable: str, evidence: dict[str, str]) -> np.ndarray:
+    from pgmpy.inference import VariableElimination
+
+    factor = VariableElimination(network).query([variable], evidence=evidence, show_progress=False)
+    order = network.get_cpds(variable).state_names[variable]
+    got = factor.state_names[variable]
+    return np.array([factor.values[got.index(name)] for name in order])

@@ -1,0 +1,192 @@
+"""Learning the networks from session logs (Sect. 5.1.1) and updating them (Alg. 1).
+
+Counting (Sect. 5.1.1): each logged move is one joint observation of (TAB, PA, ES, ATT) (the
+assistance given, the patient's action, and the exercise state and attempt in which the move
+was made), so every CPD is a table of occurrence counts normalised per parent configuration.
+A parent configuration that the log never visits (say, no timeout ever happened, so
+``P(ATT | timeout)`` has no data) has no empirical distribution; :func:`from_counts` then takes
+that column from a fallback model (default: uniform) and says so in its docstring, never
+silently.
+
+Two ways to fold new sessions into a model:
+
+* :func:`update_bn_model` is Alg. 1: ``new = (1 - alpha) * old + alpha * from_log`` CPD-wise,
+  with ``alpha = 0.6``. Columns the log never visits keep their old values (the log model
+  takes them from ``old``), so a short session only moves what it observed. The blend forgets
+  geometrically: a session's weight decays by ``1 - alpha`` per later session. It fits a
+  patient whose abilities drift over the sessions (learning, fatigue) and it is the paper's
+  method.
+* :class:`DirichletBelief` is the Bayesian alternative: each CPD column is a Dirichlet whose
+  prior pseudo-counts are ``confidence`` times the questionnaire's column, and observed counts
+  are added; the model is the posterior mean. Evidence accumulates and never decays, so it fits
+  a stable patient and makes "how much to trust the questionnaire" an explicit number (the
+  prior's equivalent sample size per parent configuration).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import TypeVar
+
+import numpy as np
+import pandas as pd
+
+from caresser_gym.bn.cpd import normalise
+from caresser_gym.bn.models import PatientModel, TherapistModel, _Network
+from caresser_gym.exercise import ES_NAMES, N_PATIENT_ACTIONS
+from caresser_gym.logs import LogArrays, log_arrays
+
+M = TypeVar("M", bound=_Network)
+
+DEFAULT_ALPHA = 0.6
+"""The learning rate of Alg. 1 used in the paper."""
+
+
+def patient_counts(moves: LogArrays, n_levels: int, max_attempts: int) -> dict[str, np.ndarray]:
+    """Occurrence counts for each CPD of the patient network, keyed like ``PatientModel``."""
+    k, n_es, n_pa = max_attempts, len(ES_NAMES), N_PATIENT_ACTIONS
+    return {
+        "tab": np.bincount(moves.tab, minlength=n_levels).astype(np.float64),
+        "pa_given_tab": _count2(moves.pa, moves.tab, (n_pa, n_levels)),
+        "att_given_pa": _count2(moves.att, moves.pa, (k, n_pa)),
+        "es_given_pa": _count2(moves.es, moves.pa, (n_es, n_pa)),
+    }
+
+
+def therapist_counts(moves: LogArrays, n_levels: int, max_attempts: int) -> dict[str, np.ndarray]:
+    """Occurrence counts for each CPD of the therapist network, keyed like ``TherapistModel``."""
+    n_es = len(ES_NAMES)
+    tab = np.zeros((n_levels, n_es, max_attempts))
+    np.add.at(tab, (moves.tab, moves.es, moves.att), 1.0)
+    return {
+        "es": np.bincount(moves.es, minlength=n_es).astype(np.float64),
+        "att": np.bincount(moves.att, minlength=max_attempts).astype(np.float64),
+        "tab_given_es_att": tab,
+    }
+
+
+def counts_from_log(
+    log: pd.DataFrame, kind: type[M], *, n_levels: int, max_attempts: int
+) -> dict[str, np.ndarray]:
+    """Validate a session log and count its moves for the CPDs of ``kind``."""
+    moves = log_arrays(log, n_levels=n_levels, max_attempts=max_attempts)
+    counter = patient_counts if kind is PatientModel else therapist_counts
+    return counter(moves, n_levels, max_attempts)
+
+
+def from_counts(
+    counts: dict[str, np.ndarray],
+    kind: type[M],
+    *,
+    unvisited: M | None = None,
+    pseudo_count: float = 0.0,
+) -> M:
+    """A model by normalising counts per parent configuration (Sect. 5.1.1).
+
+    Args:
+      counts: per-CPD counts, as returned by :func:`patient_counts` / :func:`therapist_counts`.
+      kind: ``PatientModel`` or ``TherapistModel``.
+      unvisited: where a parent configuration has no counts at all, its column is copied from
+        this model; None means uniform.
+      pseudo_count: added to every count first (Laplace smoothing; 0 = pure frequencies).
+    """
+    if pseudo_count < 0:
+        raise ValueError(f"pseudo_count must be >= 0, got {pseudo_count!r}")
+    n_levels, max_attempts = _dims(counts)
+    fallback = unvisited if unvisited is not None else kind.uniform(n_levels, max_attempts)
+    return kind(
+        **{
+            field: normalise(np.asarray(counts[field], dtype=np.float64) + pseudo_count, cpd)
+            for field, cpd in fallback.cpds()
+        }
+    )
+
+
+def blend(old: M, new: M, alpha: float = DEFAULT_ALPHA) -> M:
+    """Alg. 1, lines 6-9: ``(1 - alpha) * old + alpha * new`` for every CPD column."""
+    if not 0.0 <= alpha <= 1.0:
+        raise ValueError(f"alpha must be in [0, 1], got {alpha!r}")
+    return old.map(lambda a, b: (1.0 - alpha) * a + alpha * b, new)
+
+
+def update_bn_model(old: M, log: pd.DataFrame, alpha: float = DEFAULT_ALPHA) -> M:
+    """Alg. 1: fold one session log into a model.
+
+    The log's own model (line 5) is built by counting, with unvisited parent configurations
+    taken from ``old``, then blended with ``old`` (lines 6-9). A log that fails validation
+    raises before anything is computed, so ``old`` is never half-updated.
+    """
+    counts = counts_from_log(log, type(old), n_levels=old.n_levels, max_attempts=old.max_attempts)
+    return blend(old, from_counts(counts, type(old), unvisited=old), alpha)
+
+
+class DirichletBelief:
+    """A Dirichlet posterior over every CPD column: prior pseudo-counts plus observed counts.
+
+    ``model`` is the posterior mean, ``(confidence * prior + counts) / (confidence + n)``
+    column by column, where ``n`` is the column's number of observations.
+    """
+
+    def __init__(self, prior: M, confidence: float = 10.0, counts: dict | None = None) -> None:
+        if not confidence > 0:
+            raise ValueError(f"confidence must be > 0 pseudo-observations, got {confidence!r}")
+        self.prior = prior
+        self.confidence = float(confidence)
+        zeros = {f: np.zeros_like(cpd) for f, cpd in prior.cpds()}
+        self.counts = {f: np.array(c if counts is None else counts[f], dtype=np.float64) for f, c in zeros.items()}
+
+    @property
+    def model(self) -> M:
+        """The posterior-mean model."""
+        return type(self.prior)(
+            **{f: normalise(self.confidence * cpd + self.counts[f], cpd) for f, cpd in self.prior.cpds()}
+        )
+
+    def update(self, log: pd.DataFrame) -> DirichletBelief:
+        """A new belief with the log's counts added (this one is unchanged)."""
+        kind, p = type(self.prior), self.prior
+        counts = counts_from_log(log, kind, n_levels=p.n_levels, max_attempts=p.max_attempts)
+        total = {f: self.counts[f] + counts[f] for f in self.counts}
+        return DirichletBelief(self.prior, self.confidence, total)
+
+
+def fit_networks(
+    patient: PatientModel,
+    therapist: TherapistModel,
+    logs: Iterable[pd.DataFrame],
+    *,
+    method: str = "blend",
+    alpha: float = DEFAULT_ALPHA,
+    confidence: float = 10.0,
+) -> tuple[PatientModel, TherapistModel]:
+    """Fold the therapist-session logs into the questionnaire's networks (offline Step 3).
+
+    Args:
+      patient, therapist: the questionnaire's models (the prior).
+      logs: session logs in play order; with ``"blend"`` each one is one Alg. 1 update.
+      method: ``"blend"`` (Alg. 1 per log) or ``"dirichlet"`` (all counts on a prior of
+        ``confidence`` pseudo-observations per column).
+    """
+    logs = list(logs)
+    if method == "blend":
+        for log in logs:
+            patient, therapist = update_bn_model(patient, log, alpha), update_bn_model(therapist, log, alpha)
+        return patient, therapist
+    if method == "dirichlet":
+        beliefs = DirichletBelief(patient, confidence), DirichletBelief(therapist, confidence)
+        for log in logs:
+            beliefs = tuple(b.update(log) for b in beliefs)
+        return beliefs[0].model, beliefs[1].model
+    raise ValueError(f"method must be 'blend' or 'dirichlet', got {method!r}")
+
+
+def _count2(child: np.ndarray, parent: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    table = np.zeros(shape)
+    np.add.at(table, (child, parent), 1.0)
+    return table
+
+
+def _dims(counts: dict[str, np.ndarray]) -> tuple[int, int]:
+    if "tab" in counts:
+        return len(counts["tab"]), len(counts["att_given_pa"])
+    return counts["tab_given_es_att"].shape[0], len(counts["att"])

@@ -1,0 +1,336 @@
+"""The therapist questionnaire (Sect. 5.1.2, Fig. 6, Table 3) and its mapping to CPDs.
+
+Before the first session the therapist scores, from 0 ("that event is highly unlikely") to 5
+("very likely"), four groups of events for one patient:
+
+* ``correct_at_attempt``: a correct move at attempt 1 .. K;
+* ``correct_at_state``: a correct move at the beginning / middle / end of the exercise;
+* ``correct_after_level``: a correct move right after assistance level lev_0 .. lev_{L-1};
+* ``offer_level``: "would you offer level l at attempt k", for every (k, l).
+
+File format (JSON, ``format = "caresser-questionnaire/1"``; see
+``caresser_gym/data/questionnaire.schema.json`` and the bundled default patient)::
+
+    {
+      "format": "caresser-questionnaire/1",
+      "patient": "default",
+      "exercise": {"rule": "sort_descending_odd", "digits": 3},
+      "correct_at_attempt": {"att_1": 1, "att_2": 3, "att_3": 3, "att_4": 4},
+      "correct_at_state": {"beginning": 1, "middle": 2, "end": 4},
+      "correct_after_level": {"lev_0": 1, ..., "lev_6": 5},
+      "offer_level": {"att_1": {"lev_0": 5, ..., "lev_6": 0}, ..., "att_4": {...}}
+    }
+
+The keys fix L (levels) and K (attempts); every question must be answered with a number in
+0..5. Scores are probabilities scaled by 5 (Sect. 5.1.2: 0 -> 0.0, 5 -> 1.0).
+
+Mapping to CPDs (what :func:`questionnaire_cpds` computes). Table 3 reads each answer as
+``q(correct | x) = s_x / 5`` and spreads the rest equally over wrong and timeout,
+``q(wrong | x) = q(timeout | x) = (1 - s_x / 5) / 2``. The networks need the CPDs the other way
+round (PA is the parent of ATT and ES), so they follow by Bayes' rule with a uniform prior over
+the attempt and the exercise state::
+
+    P(att_k | correct_*)          = s_k / sum_j s_j
+    P(att_k | wrong_*), (timeout) = (5 - s_k) / sum_j (5 - s_j)
+
+and the same for ES with ``correct_at_state``. The reaction-time variants (fast / medium /
+slow) of an outcome get identical columns, since the therapist is not asked about reaction
+times (Table 3). For the assistance::
+
+    P(correct_<rt> | lev_l) = s_l / 15      (the correct mass s_l / 5, split over three bins)
+    P(wrong_<rt>  | lev_l) = (5 - s_l) / 30
+    P(timeout     | lev_l) = (5 - s_l) / 10
+    P(TAB = l | ES, ATT = k) = o_kl / sum_m o_km   (no question depends on ES: same for all ES)
+
+P(TAB) in the patient network and P(ES), P(ATT) in the therapist network are uniform: the
+questionnaire says nothing about them, and session logs fill them in. When every score of a
+normalised group is equal, including all 0 or all 5, the result is uniform (the limit of the
+formulas), never a division by zero. Answers that rule out every patient action for some
+evidence (e.g. "correct after lev_6" = 5 with "correct at attempt 1" = 0) are contradictory
+and raise a ValueError that names them; ``floor`` > 0 mixes every column with the uniform
+distribution, for callers who prefer to soften such answers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from caresser_gym._io import read_json, write_json_atomic
+from caresser_gym.bn.cpd import smooth
+from caresser_gym.bn.inference import ImpossibleEvidenceError, patient_outcome_table
+from caresser_gym.bn.models import PatientModel, TherapistModel
+from caresser_gym.exercise import (
+    ES_NAMES,
+    PA_TO_OUTCOME,
+    Outcome,
+    attempt_names,
+    get_rule,
+    level_names,
+    validate_digits,
+)
+
+FORMAT = "caresser-questionnaire/1"
+MAX_SCORE = 5.0
+QUESTIONS = ("correct_at_attempt", "correct_at_state", "correct_after_level", "offer_level")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Questionnaire:
+    """One therapist's answers about one patient (scores 0..5).
+
+    Attributes:
+      correct_at_attempt: (K,) score of a correct move at attempt k.
+      correct_at_state: (3,) score of a correct move at the beginning, middle, end.
+      correct_after_level: (L,) score of a correct move after assistance level l.
+      offer_level: (K, L) score of offering level l at attempt k.
+      rule: the patient's exercise (a sorting rule name).
+      digits: the digit variant of the tokens (2, 3 or 4).
+      patient: an identifier, free text.
+    """
+
+    correct_at_attempt: np.ndarray
+    correct_at_state: np.ndarray
+    correct_after_level: np.ndarray
+    offer_level: np.ndarray
+    rule: str = "sort_descending_odd"
+    digits: int = 3
+    patient: str = "anonymous"
+
+    def __post_init__(self) -> None:
+        get_rule(self.rule)
+        validate_digits(self.digits)
+        k = len(np.atleast_1d(self.correct_at_attempt))
+        n = len(np.atleast_1d(self.correct_after_level))
+        if n < 2:
+            raise ValueError(f"correct_after_level must score at least 2 levels, got {n}")
+        shapes = {
+            "correct_at_attempt": (k,),
+            "correct_at_state": (len(ES_NAMES),),
+            "correct_after_level": (n,),
+            "offer_level": (k, n),
+        }
+        for name, shape in shapes.items():
+            scores = _scores(getattr(self, name), name, shape)
+            object.__setattr__(self, name, scores)
+
+    @property
+    def n_levels(self) -> int:
+        return len(self.correct_after_level)
+
+    @property
+    def max_attempts(self) -> int:
+        return len(self.correct_at_attempt)
+
+    # --- file format --------------------------------------------------------------------
+
+    def to_dict(self) -> dict[str, Any]:
+        levels, attempts = level_names(self.n_levels), attempt_names(self.max_attempts)
+        return {
+            "format": FORMAT,
+            "patient": self.patient,
+            "exercise": {"rule": self.rule, "digits": self.digits},
+            "correct_at_attempt": _named(attempts, self.correct_at_attempt),
+            "correct_at_state": _named(ES_NAMES, self.correct_at_state),
+            "correct_after_level": _named(levels, self.correct_after_level),
+            "offer_level": {
+                att: _named(levels, row)
+                for att, row in zip(attempts, self.offer_level, strict=True)
+            },
+        }
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "questionnaire") -> Questionnaire:
+        """Parse the JSON structure described in the module docstring."""
+        if not isinstance(data, dict):
+            raise ValueError(f"{source} must be a JSON object, got {type(data).__name__}")
+        if data.get("format") != FORMAT:
+            raise ValueError(f"{source}: format must be {FORMAT!r}, got {data.get('format')!r}")
+        missing = [q for q in QUESTIONS if q not in data]
+        if missing:
+            raise ValueError(f"{source} lacks the question group(s) {missing}")
+        exercise = data.get("exercise", {})
+        if not isinstance(exercise, dict):
+            raise ValueError(f"{source}: exercise must be an object with rule and digits")
+        attempts = _keys(data["correct_at_attempt"], "att", 1, f"{source}: correct_at_attempt")
+        levels = _keys(data["correct_after_level"], "lev", 0, f"{source}: correct_after_level")
+        offer = data["offer_level"]
+        if not isinstance(offer, dict) or set(offer) != set(attempts):
+            got = sorted(offer) if isinstance(offer, dict) else type(offer).__name__
+            raise ValueError(f"{source}: offer_level must have one entry per attempt {attempts}, got {got}")
+        try:
+            return cls(
+                correct_at_attempt=_values(data["correct_at_attempt"], attempts, f"{source}: correct_at_attempt"),
+                correct_at_state=_values(data["correct_at_state"], ES_NAMES, f"{source}: correct_at_state"),
+                correct_after_level=_values(data["correct_after_level"], levels, f"{source}: correct_after_level"),
+                offer_level=np.array(
+                    [_values(offer[a], levels, f"{source}: offer_level.{a}") for a in attempts]
+                ),
+                rule=exercise.get("rule", cls.rule),
+                digits=exercise.get("digits", cls.digits),
+                patient=str(data.get("patient", cls.patient)),
+            )
+        except ValueError as err:
+            message = str(err)
+            raise ValueError(message if message.startswith(source) else f"{source}: {message}") from None
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> Questionnaire:
+        """Read and validate a questionnaire JSON file."""
+        source = f"questionnaire {str(path)!r}"
+        questionnaire = cls.from_dict(read_json(path, "questionnaire"), source)
+        try:
+            questionnaire_cpds(questionnaire)
+        except ValueError as err:
+            raise ValueError(f"{source}: {err}") from None
+        return questionnaire
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the questionnaire as JSON, atomically."""
+        return write_json_atomic(path, self.to_dict())
+
+    @classmethod
+    def random(
+        cls,
+        rng: np.random.Generator,
+        *,
+        n_levels: int = 7,
+        max_attempts: int = 4,
+        rule: str = "sort_descending_odd",
+        digits: int = 3,
+        ability: float | None = None,
+    ) -> Questionnaire:
+        """Plausible random answers for a patient of the given ``ability`` (0..1, drawn if None).
+
+        More assistance makes a correct move likelier, abler patients score higher, and the
+        level the therapist would offer rises with the attempt and falls with ability. The
+        patient-event scores stay in 1..5, so the answers are never contradictory.
+        """
+        levels = np.linspace(0.0, 1.0, n_levels)
+        if ability is None:
+            ability = float(rng.uniform(0.15, 0.85))
+        if not 0.0 <= ability <= 1.0:
+            raise ValueError(f"ability must be in [0, 1], got {ability!r}")
+        boost = levels ** rng.uniform(0.5, 2.0)
+        after = np.sort(np.round(5 * (ability + (1 - ability) * boost) + rng.normal(0, 0.5, n_levels)))
+        at_attempt = np.round(5 * ability + np.linspace(0, 1, max_attempts) + rng.normal(0, 0.7, max_attempts))
+        at_state = np.round(5 * ability + rng.normal(0, 0.7, len(ES_NAMES)))
+        peak = (1 - ability) * (n_levels - 1) * np.arange(1, max_attempts + 1) / max_attempts
+        peak = peak + rng.normal(0, 0.5, max_attempts)
+        offer = np.round(5 - 1.5 * np.abs(np.arange(n_levels)[None, :] - peak[:, None]))
+        return cls(
+            correct_at_attempt=np.clip(at_attempt, 1, 5),
+            correct_at_state=np.clip(at_state, 1, 5),
+            correct_after_level=np.clip(after, 1, 5),
+            offer_level=np.clip(offer, 0, 5),
+            rule=rule,
+            digits=digits,
+            patient=f"random-{ability:.2f}",
+        )
+
+
+def questionnaire_cpds(
+    questionnaire: Questionnaire, *, floor: float = 0.0
+) -> tuple[PatientModel, TherapistModel]:
+    """The patient and therapist CPDs that a questionnaire encodes (module docstring).
+
+    Args:
+      questionnaire: the answers.
+      floor: weight of the uniform distribution mixed into every CPD column (0 = none).
+
+    Raises:
+      ValueError: when the answers are contradictory (some evidence gets probability 0).
+    """
+    q = questionnaire
+    n_levels, max_attempts = q.n_levels, q.max_attempts
+    is_correct = PA_TO_OUTCOME == Outcome.CORRECT  # (7,)
+
+    def by_outcome(scores: np.ndarray) -> np.ndarray:
+        """(len(scores), 7): P(x | PA) from the scores of a correct move at each x."""
+        return np.where(is_correct[None, :], _normalise(scores)[:, None], _normalise(MAX_SCORE - scores)[:, None])
+
+    p_correct = q.correct_after_level / MAX_SCORE  # (L,)
+    per_pa = np.where(
+        is_correct[:, None],
+        p_correct[None, :] / 3,
+        np.where(PA_TO_OUTCOME[:, None] == Outcome.WRONG, (1 - p_correct)[None, :] / 6, (1 - p_correct)[None, :] / 2),
+    )  # (7, L)
+    offer = np.stack([_normalise(row) for row in q.offer_level])  # (K, L)
+    tab_given_es_att = np.broadcast_to(offer.T[:, None, :], (n_levels, len(ES_NAMES), max_attempts))
+    patient = PatientModel(
+        tab=smooth(np.full(n_levels, 1.0 / n_levels), floor),
+        pa_given_tab=smooth(per_pa, floor),
+        att_given_pa=smooth(by_outcome(q.correct_at_attempt), floor),
+        es_given_pa=smooth(by_outcome(q.correct_at_state), floor),
+    )
+    therapist = TherapistModel(
+        es=smooth(np.full(len(ES_NAMES), 1.0 / len(ES_NAMES)), floor),
+        att=smooth(np.full(max_attempts, 1.0 / max_attempts), floor),
+        tab_given_es_att=smooth(tab_given_es_att, floor),
+    )
+    try:
+        patient_outcome_table(patient)
+    except ImpossibleEvidenceError as err:
+        raise ValueError(f"the answers are contradictory: {err}") from None
+    return patient, therapist
+
+
+# --- helpers ---------------------------------------------------------------------------------
+
+
+def _normalise(weights: np.ndarray) -> np.ndarray:
+    """Weights to a distribution; all-zero weights (every score equal at the extreme) -> uniform."""
+    total = weights.sum()
+    return weights / total if total > 0 else np.full(len(weights), 1.0 / len(weights))
+
+
+def _scores(values: Any, name: str, shape: tuple[int, ...]) -> np.ndarray:
+    try:
+        array = np.array(values, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must hold numbers (scores 0..5), got {values!r}") from None
+    if array.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {array.shape}")
+    bad = np.argwhere(~np.isfinite(array) | (array < 0) | (array > MAX_SCORE))
+    if len(bad):
+        index = tuple(int(i) for i in bad[0])
+        raise ValueError(f"{name}{list(index)} must be a score in 0..5, got {array[index]!r}")
+    array.flags.writeable = False
+    return array
+
+
+def _named(names: tuple[str, ...], values: np.ndarray) -> dict[str, float | int]:
+    return {n: (int(v) if float(v).is_integer() else float(v)) for n, v in zip(names, values, strict=True)}
+
+
+def _keys(group: Any, prefix: str, start: int, where: str) -> tuple[str, ...]:
+    if not isinstance(group, dict) or not group:
+        raise ValueError(f"{where} must be a non-empty object of {prefix}_<k>: score pairs")
+    expected = tuple(f"{prefix}_{k}" for k in range(start, start + len(group)))
+    if set(group) != set(expected):
+        raise ValueError(f"{where} must have the keys {list(expected)}, got {sorted(group)}")
+    return expected
+
+
+def _values(group: Any, names: tuple[str, ...], where: str) -> list[float]:
+    if not isinstance(group, dict):
+        raise ValueError(f"{where} must be an object with the keys {list(names)}")
+    missing = [n for n in names if n not in group]
+    if missing:
+        raise ValueError(f"{where} lacks the answer(s) {missing}")
+    extra = sorted(set(group) - set(names))
+    if extra:
+        raise ValueError(f"{where} has unknown key(s) {extra}; expected {list(names)}")
+    out = []
+    for name in names:
+        value = group[name]
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"{where}.{name} must be a score in 0..5, got {value!r}")
+        if not (np.isfinite(value) and 0 <= value <= MAX_SCORE):
+            raise ValueError(f"{where}.{name} must be a score in 0..5, got {value!r}")
+        out.append(float(value))
+    return out
