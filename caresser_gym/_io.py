@@ -27,6 +27,10 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
+    # mkstemp creates the file private (0600); give it the mode a plain open() would.
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
     tmp_path = Path(tmp)
     try:
         yield tmp_path
@@ -51,8 +55,12 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
 
 
 def write_json_atomic(path: str | os.PathLike, obj: Any) -> Path:
-    """Write ``obj`` as indented, key-sorted JSON to ``path`` atomically (byte-stable)."""
-    return write_text_atomic(path, json.dumps(obj, indent=2, sort_keys=True) + "\n")
+    """Write ``obj`` as indented JSON to ``path`` atomically.
+
+    Keys keep their insertion order, which is deterministic, so the same object always gives
+    the same bytes.
+    """
+    return write_text_atomic(path, json.dumps(obj, indent=2) + "\n")
 
 
 def read_json(path: str | os.PathLike, what: str) -> Any:
@@ -62,6 +70,8 @@ def read_json(path: str | os.PathLike, what: str) -> Any:
         text = path.read_text(encoding="utf-8")
     except OSError as err:
         raise ValueError(f"cannot read {what} file {str(path)!r}: {err.strerror}") from None
+    except UnicodeDecodeError as err:
+        raise ValueError(f"{what} file {str(path)!r} is not UTF-8 text: {err.reason}") from None
     try:
         return json.loads(text)
     except json.JSONDecodeError as err:

@@ -15,6 +15,7 @@ vectorised dynamics :func:`advance`; and :class:`Exercise`, a stateful game on a
 from __future__ import annotations
 
 import enum
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -162,7 +163,13 @@ def patient_action(outcome: Outcome | int, reaction_time: float, timeout: float)
     outcome = Outcome(outcome)
     if outcome is Outcome.TIMEOUT or reaction_time >= timeout:
         return PatientAction.TIMEOUT
-    rt_bin = min(int(3 * reaction_time // timeout), 2)
+    # Compare with the documented thresholds themselves; 3 * t // timeout can land one ulp off.
+    if reaction_time < timeout / 3:
+        rt_bin = 0
+    elif reaction_time < 2 * timeout / 3:
+        rt_bin = 1
+    else:
+        rt_bin = 2
     return PatientAction(3 * int(outcome) + rt_bin)
 
 
@@ -205,30 +212,38 @@ def exercise_state(tokens_placed: int | np.ndarray) -> np.ndarray:
 # --- Sorting rules (Sect. 3) ---------------------------------------------------------------
 
 
-def digit_sum(number: int) -> int:
-    """Sum of the decimal digits of a non-negative integer."""
-    return sum(int(d) for d in str(int(number)))
+def digit_sum(numbers: int | np.ndarray) -> int | np.ndarray:
+    """Sum of the decimal digits of non-negative integers (vectorised)."""
+    n = np.asarray(numbers, dtype=np.int64)
+    if n.size and n.min() < 0:
+        raise ValueError(f"digit_sum needs non-negative integers, got {numbers!r}")
+    width = len(str(int(n.max()))) if n.size else 1
+    powers = 10 ** np.arange(width, dtype=np.int64).reshape((width,) + (1,) * n.ndim)
+    total = (n // powers % 10).sum(axis=0)
+    return int(total) if total.ndim == 0 else total
 
 
 @dataclass(frozen=True)
 class SortRule:
     """A sorting criterion: which tokens qualify, the sort key, and the direction.
 
-    Ties in the key (only possible for the digit-sum rules) are broken by the number itself in
-    the same direction, so every board has exactly one ordering. Generated boards never rely on
-    this: they have no tie among the first six qualifying tokens (see :func:`generate_board`).
+    ``qualifies`` and ``key`` act on int arrays. Ties in the key (only possible for the
+    digit-sum rules) are broken by the number itself in the same direction, so every board has
+    exactly one ordering. Generated boards never rely on this: they have no tie among the first
+    six qualifying tokens (see :func:`generate_board`).
     """
 
     name: str
-    qualifies: Callable[[int], bool]
-    key: Callable[[int], int]
+    qualifies: Callable[[np.ndarray], np.ndarray]
+    key: Callable[[np.ndarray], np.ndarray]
     descending: bool
 
     def order(self, numbers: np.ndarray) -> np.ndarray:
         """The qualifying numbers in solution order (ties broken by the number)."""
-        keep = [int(n) for n in numbers if self.qualifies(int(n))]
+        numbers = np.asarray(numbers, dtype=np.int64).ravel()
+        keep = numbers[self.qualifies(numbers)]
         sign = -1 if self.descending else 1
-        return np.array(sorted(keep, key=lambda n: (sign * self.key(n), sign * n)), dtype=np.int64)
+        return keep[np.lexsort((sign * keep, sign * self.key(keep)))]
 
     def solve(self, numbers: np.ndarray) -> np.ndarray:
         """The (5,) solution: the first ``TASK_LENGTH`` numbers under the rule."""
@@ -241,19 +256,19 @@ class SortRule:
         return ordered[:TASK_LENGTH]
 
 
-def _identity(n: int) -> int:
+def _identity(n: np.ndarray) -> np.ndarray:
     return n
 
 
-def _always(n: int) -> bool:
-    return True
+def _always(n: np.ndarray) -> np.ndarray:
+    return np.ones(n.shape, dtype=bool)
 
 
-def _odd(n: int) -> bool:
+def _odd(n: np.ndarray) -> np.ndarray:
     return n % 2 == 1
 
 
-def _even(n: int) -> bool:
+def _even(n: np.ndarray) -> np.ndarray:
     return n % 2 == 0
 
 
@@ -285,7 +300,11 @@ def get_rule(name: str) -> SortRule:
 
 def validate_digits(digits: int) -> int:
     """Return ``digits`` if it names a token pool (2, 3 or 4)."""
-    if digits not in DIGIT_POOLS:
+    if (
+        isinstance(digits, bool)
+        or not isinstance(digits, int | np.integer)
+        or digits not in DIGIT_POOLS
+    ):
         raise ValueError(f"digits must be one of {sorted(DIGIT_POOLS)}, got {digits!r}")
     return int(digits)
 
@@ -318,15 +337,17 @@ class Board:
         low, high = DIGIT_POOLS[self.digits]
         if tokens.min() < low or tokens.max() > high:
             raise ValueError(f"tokens must lie in {low}..{high} for {self.digits} digits")
-        if len(np.unique(tokens)) != N_TOKENS:
+        if len(set(tokens.ravel().tolist())) != N_TOKENS:
             raise ValueError("the 15 tokens of a board must be distinct numbers")
         tokens.flags.writeable = False
         object.__setattr__(self, "tokens", tokens)
 
-    @property
+    @functools.cached_property
     def solution(self) -> np.ndarray:
         """(5,) the numbers to place, in order."""
-        return get_rule(self.rule).solve(self.tokens.ravel())
+        solution = get_rule(self.rule).solve(self.tokens.ravel())
+        solution.flags.writeable = False
+        return solution
 
     def cell_of(self, number: int) -> tuple[int, int]:
         """(row, col) of a token in the full 4 x 5 grid (rows 1-3 hold the tokens)."""
@@ -338,12 +359,22 @@ class Board:
 
     def grid(self, tokens_placed: int = 0) -> np.ndarray:
         """(4, 5) grid after ``tokens_placed`` tokens: row 0 is the solution row, 0 = empty."""
-        grid = np.zeros((BOARD_ROWS, BOARD_COLS), dtype=np.int64)
-        grid[1:] = self.tokens
-        for k, number in enumerate(self.solution[:tokens_placed]):
-            grid[0, k] = number
-            grid[self.cell_of(int(number))] = 0
-        return grid
+        if not 0 <= tokens_placed <= TASK_LENGTH:
+            raise ValueError(f"tokens_placed must be in 0..{TASK_LENGTH}, got {tokens_placed!r}")
+        return self.grids[tokens_placed].copy()
+
+    @functools.cached_property
+    def grids(self) -> np.ndarray:
+        """(6, 4, 5) read-only grids after 0..5 placed tokens (see :meth:`grid`)."""
+        grids = np.zeros((TASK_LENGTH + 1, BOARD_ROWS, BOARD_COLS), dtype=np.int64)
+        grids[:, 1:] = self.tokens
+        placed = np.arange(TASK_LENGTH)[None, :] < np.arange(TASK_LENGTH + 1)[:, None]  # (6, 5)
+        grids[:, 0, :] = np.where(placed, self.solution[None, :], 0)
+        rows, cols = np.nonzero(self.tokens[None, :, :] == self.solution[:, None, None])[1:]
+        after, token = np.nonzero(placed)
+        grids[after, rows[token] + 1, cols[token]] = 0
+        grids.flags.writeable = False
+        return grids
 
 
 def is_unambiguous(numbers: np.ndarray, rule: SortRule) -> bool:
@@ -355,8 +386,8 @@ def is_unambiguous(numbers: np.ndarray, rule: SortRule) -> bool:
     ordered = rule.order(numbers)
     if len(ordered) < TASK_LENGTH:
         return False
-    keys = [rule.key(int(n)) for n in ordered[: TASK_LENGTH + 1]]
-    return len(set(keys)) == len(keys)
+    keys = rule.key(ordered[: TASK_LENGTH + 1])
+    return len(set(keys.tolist())) == len(keys)
 
 
 def generate_board(

@@ -123,7 +123,9 @@ def validate_log(
                 out[column] = _as_names(values, _allowed(column, levels))
         except _RowError as err:
             row, message = err.args
-            raise ValueError(f"{source} row {row} (CSV line {row + 2}), {column}: {message}") from None
+            raise ValueError(
+                f"{source} row {row} (CSV line {row + 2}), {column}: {message}"
+            ) from None
     typed = pd.DataFrame(out)
     _check_ranges(typed, max_attempts, source)
     _check_sequences(typed, max_attempts, source)
@@ -176,9 +178,9 @@ def write_log(
     n_levels: int = DEFAULT_N_LEVELS,
     max_attempts: int = DEFAULT_MAX_ATTEMPTS,
 ) -> Path:
-    """Validate ``log`` and write it as CSV atomically (floats at full precision)."""
+    """Validate ``log`` and write it as CSV atomically (floats round-trip exactly)."""
     log = validate_log(log, n_levels=n_levels, max_attempts=max_attempts)
-    return write_atomic(path, lambda tmp: log.to_csv(tmp, index=False, float_format="%.17g"))
+    return write_atomic(path, lambda tmp: log.to_csv(tmp, index=False))
 
 
 # --- checks ---------------------------------------------------------------------------------
@@ -195,7 +197,7 @@ def _as_int(values: pd.Series) -> np.ndarray:
             number = float(value)
         except (TypeError, ValueError):
             raise _RowError(row, f"expected an integer, got {value!r}") from None
-        if not np.isfinite(number) or number != int(number):
+        if not np.isfinite(number) or number != int(number) or abs(number) >= 2**63:
             raise _RowError(row, f"expected an integer, got {value!r}")
         out[row] = int(number)
     return out
@@ -243,7 +245,7 @@ def _check_ranges(log: pd.DataFrame, max_attempts: int, source: str) -> None:
         row = int(bad[0])
         raise ValueError(
             f"{source} row {row} (CSV line {row + 2}), exercise_state: token "
-            f"{log['token'].iloc[row]} is in the {expected_es[row]!r} state, got "
+            f"{log['token'].iloc[row]} is in the {str(expected_es[row])!r} state, got "
             f"{log['exercise_state'].iloc[row]!r}"
         )
 
@@ -258,14 +260,20 @@ def _check_sequences(log: pd.DataFrame, max_attempts: int, source: str) -> None:
         first = row == 0 or session[row] != session[row - 1]
         if first:
             if int(session[row]) in seen:
-                raise _sequence_error(source, row, f"session {session[row]} appears twice, rows must be grouped by session")
+                raise _sequence_error(
+                    source,
+                    row,
+                    f"session {session[row]} appears twice, rows must be grouped by session",
+                )
             seen.add(int(session[row]))
             expected = (0, 0, 1)
             what = "a session starts at step 0, token 0, attempt 1"
         else:
             prev = advance(token[row - 1], attempt[row - 1], outcome[row - 1], max_attempts)
             if bool(prev.done):
-                raise _sequence_error(source, row, "the exercise was already over (five tokens placed)")
+                raise _sequence_error(
+                    source, row, "the exercise was already over (five tokens placed)"
+                )
             expected = (step[row - 1] + 1, int(prev.tokens_placed), int(prev.attempt))
             what = "after the previous move the rules give"
         got = (step[row], token[row], attempt[row])

@@ -45,20 +45,24 @@ def check_cpd(
         raise ValueError(f"CPD {label} must have shape {expected}, got {array.shape}")
     if not np.all(np.isfinite(array)):
         index = tuple(int(i) for i in np.argwhere(~np.isfinite(array))[0])
-        raise ValueError(f"CPD {label} has a non-finite entry at {_where(index, variable, states, parents)}")
+        raise ValueError(
+            f"CPD {label} has a non-finite entry at {_where(index, variable, states, parents)}"
+        )
     if np.any(array < 0):
         index = tuple(int(i) for i in np.argwhere(array < 0)[0])
         raise ValueError(
-            f"CPD {label} has a negative probability {array[index]!r} at "
+            f"CPD {label} has a negative probability {float(array[index])!r} at "
             f"{_where(index, variable, states, parents)}"
         )
     sums = array.sum(axis=0)
     error = np.abs(sums - 1.0)
     if error.size and error.max() > SUM_TOLERANCE:
         worst = np.unravel_index(int(np.argmax(error)), error.shape)
-        column = ", ".join(f"{name}={names[i]}" for (name, names), i in zip(parents, worst, strict=True))
+        column = ", ".join(
+            f"{name}={names[i]}" for (name, names), i in zip(parents, worst, strict=True)
+        )
         where = f" in column {column}" if column else ""
-        raise ValueError(f"CPD {label} does not sum to 1{where}: the sum is {sums[worst]!r}")
+        raise ValueError(f"CPD {label} does not sum to 1{where}: the sum is {float(sums[worst])!r}")
     array.flags.writeable = False
     return array
 

@@ -109,15 +109,27 @@ def blend(old: M, new: M, alpha: float = DEFAULT_ALPHA) -> M:
     return old.map(lambda a, b: (1.0 - alpha) * a + alpha * b, new)
 
 
-def update_bn_model(old: M, log: pd.DataFrame, alpha: float = DEFAULT_ALPHA) -> M:
+def update_bn_model(
+    old: M, log: pd.DataFrame, alpha: float = DEFAULT_ALPHA, prior_weight: float = 0.0
+) -> M:
     """Alg. 1: fold one session log into a model.
 
-    The log's own model (line 5) is built by counting, with unvisited parent configurations
-    taken from ``old``, then blended with ``old`` (lines 6-9). A log that fails validation
-    raises before anything is computed, so ``old`` is never half-updated.
+    Line 5 builds the log's own model by counting. With ``prior_weight = w > 0`` each of its
+    columns is the Bayesian estimate ``(counts + w * old) / (n + w)`` (a Dirichlet prior of
+    ``w`` pseudo-observations centred on the current model, the kind of estimate bnlearn, the
+    paper's library, fits), so a column seen once in a short session moves a little rather
+    than jumping to a 0/1 frequency; ``w = 0`` gives pure frequencies. Either way, parameter
+    configurations the log never visits keep ``old``'s column. Lines 6-9 then blend it with
+    ``old``. A log that fails validation raises before anything is computed, so ``old`` is
+    never half-updated.
     """
+    if not prior_weight >= 0:
+        raise ValueError(f"prior_weight must be >= 0, got {prior_weight!r}")
     counts = counts_from_log(log, type(old), n_levels=old.n_levels, max_attempts=old.max_attempts)
-    return blend(old, from_counts(counts, type(old), unvisited=old), alpha)
+    from_log = type(old)(
+        **{f: normalise(counts[f] + prior_weight * cpd, cpd) for f, cpd in old.cpds()}
+    )
+    return blend(old, from_log, alpha)
 
 
 class DirichletBelief:
@@ -133,13 +145,19 @@ class DirichletBelief:
         self.prior = prior
         self.confidence = float(confidence)
         zeros = {f: np.zeros_like(cpd) for f, cpd in prior.cpds()}
-        self.counts = {f: np.array(c if counts is None else counts[f], dtype=np.float64) for f, c in zeros.items()}
+        self.counts = {
+            f: np.array(c if counts is None else counts[f], dtype=np.float64)
+            for f, c in zeros.items()
+        }
 
     @property
     def model(self) -> M:
         """The posterior-mean model."""
         return type(self.prior)(
-            **{f: normalise(self.confidence * cpd + self.counts[f], cpd) for f, cpd in self.prior.cpds()}
+            **{
+                f: normalise(self.confidence * cpd + self.counts[f], cpd)
+                for f, cpd in self.prior.cpds()
+            }
         )
 
     def update(self, log: pd.DataFrame) -> DirichletBelief:
@@ -158,19 +176,22 @@ def fit_networks(
     method: str = "blend",
     alpha: float = DEFAULT_ALPHA,
     confidence: float = 10.0,
+    prior_weight: float = 0.0,
 ) -> tuple[PatientModel, TherapistModel]:
     """Fold the therapist-session logs into the questionnaire's networks (offline Step 3).
 
     Args:
       patient, therapist: the questionnaire's models (the prior).
       logs: session logs in play order; with ``"blend"`` each one is one Alg. 1 update.
-      method: ``"blend"`` (Alg. 1 per log) or ``"dirichlet"`` (all counts on a prior of
-        ``confidence`` pseudo-observations per column).
+      method: ``"blend"`` (Alg. 1 per log, see :func:`update_bn_model` for ``alpha`` and
+        ``prior_weight``) or ``"dirichlet"`` (all counts on a prior of ``confidence``
+        pseudo-observations per column).
     """
     logs = list(logs)
     if method == "blend":
         for log in logs:
-            patient, therapist = update_bn_model(patient, log, alpha), update_bn_model(therapist, log, alpha)
+            patient = update_bn_model(patient, log, alpha, prior_weight)
+            therapist = update_bn_model(therapist, log, alpha, prior_weight)
         return patient, therapist
     if method == "dirichlet":
         beliefs = DirichletBelief(patient, confidence), DirichletBelief(therapist, confidence)

@@ -90,7 +90,10 @@ def from_network(network, kind: type[M], source: str = "network") -> M:
         if cpd is None:
             raise ValueError(f"{source} has no CPD for {variable}")
         arrays[field] = _cpd_array(cpd, variable, parents, wanted)
-    return kind(**arrays)
+    try:
+        return kind(**arrays)
+    except ValueError as err:
+        raise ValueError(f"{source}: {err}") from None
 
 
 def save_bif(model: _Network, path: str | os.PathLike) -> Path:
@@ -144,11 +147,15 @@ def _dimensions(states: dict[str, list[str]], source: str) -> tuple[int, int]:
     if TAB in states:
         n_levels = len(states[TAB])
         if sorted(states[TAB]) != sorted(f"lev_{k}" for k in range(n_levels)):
-            raise ValueError(f"{source}: TAB states must be lev_0..lev_{n_levels - 1}, got {states[TAB]}")
+            raise ValueError(
+                f"{source}: TAB states must be lev_0..lev_{n_levels - 1}, got {states[TAB]}"
+            )
     if ATT in states:
         max_attempts = len(states[ATT])
         if sorted(states[ATT]) != sorted(f"att_{k}" for k in range(1, max_attempts + 1)):
-            raise ValueError(f"{source}: ATT states must be att_1..att_{max_attempts}, got {states[ATT]}")
+            raise ValueError(
+                f"{source}: ATT states must be att_1..att_{max_attempts}, got {states[ATT]}"
+            )
     return n_levels, max_attempts
 
 

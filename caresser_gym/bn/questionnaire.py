@@ -108,6 +108,8 @@ class Questionnaire:
         n = len(np.atleast_1d(self.correct_after_level))
         if n < 2:
             raise ValueError(f"correct_after_level must score at least 2 levels, got {n}")
+        if k < 1:
+            raise ValueError(f"correct_at_attempt must score at least 1 attempt, got {k}")
         shapes = {
             "correct_at_attempt": (k,),
             "correct_at_state": (len(ES_NAMES),),
@@ -153,20 +155,33 @@ class Questionnaire:
         missing = [q for q in QUESTIONS if q not in data]
         if missing:
             raise ValueError(f"{source} lacks the question group(s) {missing}")
+        unknown = sorted(set(data) - {"format", "patient", "exercise", *QUESTIONS})
+        if unknown:
+            raise ValueError(f"{source} has unknown field(s) {unknown}")
         exercise = data.get("exercise", {})
-        if not isinstance(exercise, dict):
-            raise ValueError(f"{source}: exercise must be an object with rule and digits")
+        if not isinstance(exercise, dict) or set(exercise) - {"rule", "digits"}:
+            raise ValueError(
+                f"{source}: exercise must be an object with only rule and digits, got {exercise!r}"
+            )
         attempts = _keys(data["correct_at_attempt"], "att", 1, f"{source}: correct_at_attempt")
         levels = _keys(data["correct_after_level"], "lev", 0, f"{source}: correct_after_level")
         offer = data["offer_level"]
         if not isinstance(offer, dict) or set(offer) != set(attempts):
             got = sorted(offer) if isinstance(offer, dict) else type(offer).__name__
-            raise ValueError(f"{source}: offer_level must have one entry per attempt {attempts}, got {got}")
+            raise ValueError(
+                f"{source}: offer_level must have one entry per attempt {attempts}, got {got}"
+            )
         try:
             return cls(
-                correct_at_attempt=_values(data["correct_at_attempt"], attempts, f"{source}: correct_at_attempt"),
-                correct_at_state=_values(data["correct_at_state"], ES_NAMES, f"{source}: correct_at_state"),
-                correct_after_level=_values(data["correct_after_level"], levels, f"{source}: correct_after_level"),
+                correct_at_attempt=_values(
+                    data["correct_at_attempt"], attempts, f"{source}: correct_at_attempt"
+                ),
+                correct_at_state=_values(
+                    data["correct_at_state"], ES_NAMES, f"{source}: correct_at_state"
+                ),
+                correct_after_level=_values(
+                    data["correct_after_level"], levels, f"{source}: correct_after_level"
+                ),
                 offer_level=np.array(
                     [_values(offer[a], levels, f"{source}: offer_level.{a}") for a in attempts]
                 ),
@@ -176,7 +191,9 @@ class Questionnaire:
             )
         except ValueError as err:
             message = str(err)
-            raise ValueError(message if message.startswith(source) else f"{source}: {message}") from None
+            raise ValueError(
+                message if message.startswith(source) else f"{source}: {message}"
+            ) from None
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Questionnaire:
@@ -216,8 +233,12 @@ class Questionnaire:
         if not 0.0 <= ability <= 1.0:
             raise ValueError(f"ability must be in [0, 1], got {ability!r}")
         boost = levels ** rng.uniform(0.5, 2.0)
-        after = np.sort(np.round(5 * (ability + (1 - ability) * boost) + rng.normal(0, 0.5, n_levels)))
-        at_attempt = np.round(5 * ability + np.linspace(0, 1, max_attempts) + rng.normal(0, 0.7, max_attempts))
+        after = np.sort(
+            np.round(5 * (ability + (1 - ability) * boost) + rng.normal(0, 0.5, n_levels))
+        )
+        at_attempt = np.round(
+            5 * ability + np.linspace(0, 1, max_attempts) + rng.normal(0, 0.7, max_attempts)
+        )
         at_state = np.round(5 * ability + rng.normal(0, 0.7, len(ES_NAMES)))
         peak = (1 - ability) * (n_levels - 1) * np.arange(1, max_attempts + 1) / max_attempts
         peak = peak + rng.normal(0, 0.5, max_attempts)
@@ -251,13 +272,21 @@ def questionnaire_cpds(
 
     def by_outcome(scores: np.ndarray) -> np.ndarray:
         """(len(scores), 7): P(x | PA) from the scores of a correct move at each x."""
-        return np.where(is_correct[None, :], _normalise(scores)[:, None], _normalise(MAX_SCORE - scores)[:, None])
+        return np.where(
+            is_correct[None, :],
+            _normalise(scores)[:, None],
+            _normalise(MAX_SCORE - scores)[:, None],
+        )
 
     p_correct = q.correct_after_level / MAX_SCORE  # (L,)
     per_pa = np.where(
         is_correct[:, None],
         p_correct[None, :] / 3,
-        np.where(PA_TO_OUTCOME[:, None] == Outcome.WRONG, (1 - p_correct)[None, :] / 6, (1 - p_correct)[None, :] / 2),
+        np.where(
+            PA_TO_OUTCOME[:, None] == Outcome.WRONG,
+            (1 - p_correct)[None, :] / 6,
+            (1 - p_correct)[None, :] / 2,
+        ),
     )  # (7, L)
     offer = np.stack([_normalise(row) for row in q.offer_level])  # (K, L)
     tab_given_es_att = np.broadcast_to(offer.T[:, None, :], (n_levels, len(ES_NAMES), max_attempts))
@@ -298,13 +327,18 @@ def _scores(values: Any, name: str, shape: tuple[int, ...]) -> np.ndarray:
     bad = np.argwhere(~np.isfinite(array) | (array < 0) | (array > MAX_SCORE))
     if len(bad):
         index = tuple(int(i) for i in bad[0])
-        raise ValueError(f"{name}{list(index)} must be a score in 0..5, got {array[index]!r}")
+        raise ValueError(
+            f"{name}{list(index)} must be a score in 0..5, got {float(array[index])!r}"
+        )
     array.flags.writeable = False
     return array
 
 
 def _named(names: tuple[str, ...], values: np.ndarray) -> dict[str, float | int]:
-    return {n: (int(v) if float(v).is_integer() else float(v)) for n, v in zip(names, values, strict=True)}
+    return {
+        n: (int(v) if float(v).is_integer() else float(v))
+        for n, v in zip(names, values, strict=True)
+    }
 
 
 def _keys(group: Any, prefix: str, start: int, where: str) -> tuple[str, ...]:
