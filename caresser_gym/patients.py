@@ -1,0 +1,192 @@
+"""Where a patient comes from: the bundled default, a questionnaire, BIF networks, or a seed.
+
+A :class:`PatientProfile` bundles what the simulator and the environment need about one
+patient: the patient network (their abilities), the therapist network (the assistance the
+therapist would give them), and their exercise (rule and digit variant).
+
+The bundled default patient (``caresser_gym/data/default_patient``) is a fictitious patient of
+the study's mild-dementia group (Sect. 4.2: ``sort_descending_odd`` with 3-digit tokens): a
+questionnaire and six therapist-session logs, from which the networks are built as in the
+offline phase (questionnaire CPDs, then one Alg. 1 update per session).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import os
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from caresser_gym._io import read_json, write_json_atomic
+from caresser_gym.bn.learning import fit_networks
+from caresser_gym.bn.models import PatientModel, TherapistModel
+from caresser_gym.bn.network import load_patient_bif, load_therapist_bif, save_bif
+from caresser_gym.bn.questionnaire import Questionnaire, questionnaire_cpds
+from caresser_gym.exercise import get_rule, validate_digits
+from caresser_gym.logs import read_log
+
+DEFAULT_RULE = "sort_descending_odd"
+DEFAULT_DIGITS = 3
+
+
+@dataclasses.dataclass(frozen=True)
+class PatientProfile:
+    """One patient as the simulator sees them.
+
+    Attributes:
+      patient: the patient network's CPDs.
+      therapist: the therapist network's CPDs for this patient.
+      rule: the patient's exercise.
+      digits: the digit variant of the tokens.
+      name: an identifier.
+    """
+
+    patient: PatientModel
+    therapist: TherapistModel
+    rule: str = DEFAULT_RULE
+    digits: int = DEFAULT_DIGITS
+    name: str = "patient"
+
+    def __post_init__(self) -> None:
+        get_rule(self.rule)
+        validate_digits(self.digits)
+        if self.patient.shape_key != self.therapist.shape_key:
+            raise ValueError(
+                f"patient network (L={self.patient.n_levels}, K={self.patient.max_attempts}) "
+                f"and therapist network (L={self.therapist.n_levels}, "
+                f"K={self.therapist.max_attempts}) disagree"
+            )
+
+    @property
+    def n_levels(self) -> int:
+        return self.patient.n_levels
+
+    @property
+    def max_attempts(self) -> int:
+        return self.patient.max_attempts
+
+
+def default_patient_dir() -> Path:
+    """The folder of the bundled default patient (questionnaire.json, session_*.csv)."""
+    return Path(str(resources.files("caresser_gym") / "data" / "default_patient"))
+
+
+def therapist_session_logs(folder: str | os.PathLike) -> list[Path]:
+    """The therapist-session logs of a patient folder, in session order (numerically: session
+    10 comes after session 9; names without a number come last)."""
+
+    def session_number(path: Path) -> tuple[int, int, str]:
+        suffix = path.stem.removeprefix("therapist_session_")
+        return (0, int(suffix), "") if suffix.isdigit() else (1, 0, suffix)
+
+    return sorted(Path(folder).glob("therapist_session_*.csv"), key=session_number)
+
+
+@functools.cache
+def default_patient() -> PatientProfile:
+    """The bundled default patient, networks built from its questionnaire and six sessions."""
+    folder = default_patient_dir()
+    return profile_from_questionnaire(folder / "questionnaire.json", therapist_session_logs(folder))
+
+
+def profile_from_questionnaire(
+    questionnaire: str | os.PathLike | Questionnaire,
+    logs: list[str | os.PathLike] = (),
+    *,
+    floor: float = 0.0,
+    method: str = "blend",
+    alpha: float = 0.6,
+) -> PatientProfile:
+    """Build a profile as in the offline phase: questionnaire CPDs, then the session logs."""
+    if not isinstance(questionnaire, Questionnaire):
+        questionnaire = Questionnaire.load(questionnaire)
+    patient, therapist = questionnaire_cpds(questionnaire, floor=floor)
+    n_levels, max_attempts = questionnaire.n_levels, questionnaire.max_attempts
+    frames = [read_log(p, n_levels=n_levels, max_attempts=max_attempts) for p in logs]
+    patient, therapist = fit_networks(patient, therapist, frames, method=method, alpha=alpha)
+    return PatientProfile(
+        patient, therapist, questionnaire.rule, questionnaire.digits, questionnaire.patient
+    )
+
+
+def random_profile(seed: int | np.random.Generator, **questionnaire_kwargs) -> PatientProfile:
+    """A seeded random patient: random plausible questionnaire answers, no logs."""
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    questionnaire = Questionnaire.random(rng, **questionnaire_kwargs)
+    return profile_from_questionnaire(questionnaire)
+
+
+def load_profile(
+    spec: str | os.PathLike | PatientProfile | None = None, *, seed: int | None = None
+) -> PatientProfile:
+    """Resolve a patient specification.
+
+    Args:
+      spec: ``None`` or ``"default"`` (the bundled patient); ``"random"`` (a random profile
+        from ``seed``); a questionnaire ``.json`` file; a folder holding ``patient.bif`` and
+        ``therapist.bif`` (as a CARESSER run writes them) or a ``questionnaire.json`` with
+        ``therapist_session_*.csv`` logs; or a ready :class:`PatientProfile`.
+      seed: the seed of a random profile.
+    """
+    if isinstance(spec, PatientProfile):
+        return spec
+    if spec is None or spec == "default":
+        return default_patient()
+    if spec == "random":
+        if seed is None:
+            raise ValueError(
+                "patient='random' needs a patient_seed (an int) so that it is reproducible"
+            )
+        return random_profile(seed)
+    path = Path(spec)
+    if path.is_dir():
+        if (path / "patient.bif").is_file():
+            return load_profile_folder(path)
+        if (path / "questionnaire.json").is_file():
+            return profile_from_questionnaire(
+                path / "questionnaire.json", therapist_session_logs(path)
+            )
+        raise ValueError(
+            f"patient folder {str(path)!r} has neither patient.bif nor questionnaire.json"
+        )
+    if path.suffix == ".json":
+        return profile_from_questionnaire(path)
+    raise ValueError(
+        f"patient must be 'default', 'random', a questionnaire .json file, a patient folder or a "
+        f"PatientProfile, got {spec!r}"
+    )
+
+
+def save_profile(profile: PatientProfile, folder: str | os.PathLike) -> Path:
+    """Write ``patient.bif``, ``therapist.bif`` and ``profile.json`` (exercise, name), atomically."""
+    folder = Path(folder)
+    save_bif(profile.patient, folder / "patient.bif")
+    save_bif(profile.therapist, folder / "therapist.bif")
+    write_json_atomic(
+        folder / "profile.json",
+        {"rule": profile.rule, "digits": profile.digits, "name": profile.name},
+    )
+    return folder
+
+
+def load_profile_folder(folder: str | os.PathLike) -> PatientProfile:
+    """Read a folder written by :func:`save_profile` (``profile.json`` is optional)."""
+    folder = Path(folder)
+    meta = {"rule": DEFAULT_RULE, "digits": DEFAULT_DIGITS, "name": folder.name}
+    if (folder / "profile.json").is_file():
+        data = read_json(folder / "profile.json", "patient profile")
+        if not isinstance(data, dict):
+            raise ValueError(
+                f"patient profile {str(folder / 'profile.json')!r} must be a JSON object"
+            )
+        meta |= {k: data[k] for k in meta if k in data}
+    return PatientProfile(
+        load_patient_bif(folder / "patient.bif"),
+        load_therapist_bif(folder / "therapist.bif"),
+        rule=meta["rule"],
+        digits=meta["digits"],
+        name=str(meta["name"]),
+    )
