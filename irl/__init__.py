@@ -1,0 +1,69 @@
+"""irl: exact, jit-compiled, batched tabular Maximum Causal Entropy IRL in JAX.
+
+The pieces, one concept per module:
+
+* :mod:`irl.mdp`: ``TabularMDP`` (dense or sparse transitions, finite horizon or discounted,
+  absorbing states) and its constructors; ``stack_mdps`` for batches.
+* :mod:`irl.planning`: ``soft_value_iteration`` (Eqs. 8-10), ``value_iteration`` (hard max,
+  greedy or Boltzmann policy) and ``log_partition``.
+* :mod:`irl.occupancy`: ``occupancy_measures`` and ``expected_return``.
+* :mod:`irl.features`: reward and feature normalisation, ``linear_reward`` (Eq. 11),
+  ``one_hot_features``.
+* :mod:`irl.demonstrations`: ``Demonstrations`` and their feature expectation (Eq. 5),
+  ``sample_demonstrations``.
+* :mod:`irl.mce`: ``mce_irl`` and ``mce_irl_batch`` (Eq. 12), ``mce_gradient``.
+
+float64 needs ``jax.config.update("jax_enable_x64", True)`` before arrays are created; every
+function follows the dtype of its inputs and also works in float32.
+"""
+
+from irl.demonstrations import (
+    Demonstrations,
+    check_demonstrations,
+    demonstration_feature_expectation,
+    demonstration_occupancy,
+    sample_demonstrations,
+)
+from irl.features import (
+    linear_reward,
+    one_hot_features,
+    state_action_features,
+    state_action_reward,
+)
+from irl.mce import DualEvaluation, MCEIRLResult, mce_gradient, mce_irl, mce_irl_batch
+from irl.mdp import TabularMDP, stack_mdps
+from irl.occupancy import Occupancy, expected_return, occupancy_measures
+from irl.planning import (
+    Plan,
+    SolverInfo,
+    log_partition,
+    soft_value_iteration,
+    value_iteration,
+)
+
+__all__ = [
+    "Demonstrations",
+    "DualEvaluation",
+    "MCEIRLResult",
+    "Occupancy",
+    "Plan",
+    "SolverInfo",
+    "TabularMDP",
+    "check_demonstrations",
+    "demonstration_feature_expectation",
+    "demonstration_occupancy",
+    "expected_return",
+    "linear_reward",
+    "log_partition",
+    "mce_gradient",
+    "mce_irl",
+    "mce_irl_batch",
+    "occupancy_measures",
+    "one_hot_features",
+    "sample_demonstrations",
+    "soft_value_iteration",
+    "stack_mdps",
+    "state_action_features",
+    "state_action_reward",
+    "value_iteration",
+]

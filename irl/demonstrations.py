@@ -1,0 +1,265 @@
+"""Demonstrations: padded trajectories, their empirical occupancy and feature expectation.
+
+A set of N demonstrations of at most T steps is stored as padded arrays (the
+:class:`Demonstrations` NamedTuple): ``states[n, t]`` and ``actions[n, t]``, shape (N, T), with
+an optional ``mask[n, t]`` (N, T) or ``lengths[n]`` (N,) marking the real steps. Masked steps are
+ignored (their indices may be anything, e.g. -1). Steps in absorbing states count for nothing
+either way, because features are zero there.
+
+The empirical feature expectation is the right-hand side of the paper's Eq. 5, with the
+planner's time indexing (t = 0 is the first step, discounted by ``gamma ** t``):
+
+.. math::
+
+    f_D = \\frac{1}{N} \\sum_{n=1}^{N} \\sum_{t} \\text{mask}_{n,t}\\, \\gamma^t
+          \\phi(s^n_t, a^n_t).
+
+A demonstration must either last the whole horizon or end in an absorbing state (the padded
+steps are then the model's zero-feature absorbing steps); a demonstration cut short in a live
+state biases the estimate.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from irl import _checks
+from irl.features import state_action_features
+from irl.mdp import TabularMDP
+
+
+class Demonstrations(NamedTuple):
+    """Padded demonstration trajectories.
+
+    Attributes:
+        states: (N, T) integer states ``s_t``.
+        actions: (N, T) integer actions ``a_t``.
+        mask: optional (N, T) bool, True on real steps.
+        lengths: optional (N,) integer lengths; steps ``t < lengths[n]`` are real. Give at most
+            one of ``mask`` and ``lengths``; with neither, every step is real.
+    """
+
+    states: Any
+    actions: Any
+    mask: Any = None
+    lengths: Any = None
+
+
+def as_demonstrations(value: Any) -> Demonstrations:
+    """Coerces ``Demonstrations``, ``(states, actions)`` or ``(states, actions, mask)``.
+
+    Raises:
+        TypeError: ``value`` is none of these.
+    """
+    if isinstance(value, Demonstrations):
+        return value
+    if isinstance(value, tuple | list) and len(value) in (2, 3):
+        return Demonstrations(*value)
+    raise TypeError(
+        "demonstrations must be a Demonstrations, a (states, actions[, mask]) tuple, an (S, A) "
+        f"occupancy or an (F,) feature expectation; got {type(value).__name__}"
+    )
+
+
+def check_demonstrations(
+    mdp: TabularMDP, demonstrations: Any, *, batch_ndim: int = 0
+) -> Demonstrations:
+    """Validates demonstrations on the host and returns them with an explicit mask.
+
+    Args:
+        mdp: the MDP (for S, A and the horizon).
+        demonstrations: ``Demonstrations`` or a tuple (see ``as_demonstrations``).
+        batch_ndim: number of leading batch axes before (N, T) (0, or 1 for batched solves).
+
+    Returns:
+        ``Demonstrations(states, actions, mask)`` as int32 / int32 / bool JAX arrays of shape
+        (..., N, T), with ``lengths=None``.
+
+    Raises:
+        ValueError: mismatched shapes, lengths out of [0, T], states or actions out of range
+            on real steps (the first bad index is reported), or real steps at t >= H.
+        TypeError: non-integer states or actions.
+    """
+    demos = as_demonstrations(demonstrations)
+    states = np.asarray(demos.states)
+    actions = np.asarray(demos.actions)
+    expected_ndim = batch_ndim + 2
+    if states.ndim != expected_ndim:
+        axes = "(N, T)" if batch_ndim == 0 else "(batch, N, T)"
+        raise ValueError(
+            f"demonstrations.states must have shape {axes}, got {_checks.shape_str(states.shape)}"
+        )
+    if actions.shape != states.shape:
+        raise ValueError(
+            f"demonstrations.actions must have the shape of states "
+            f"{_checks.shape_str(states.shape)}, got {_checks.shape_str(actions.shape)}"
+        )
+    for name, array in (("states", states), ("actions", actions)):
+        if not np.issubdtype(array.dtype, np.integer):
+            raise TypeError(f"demonstrations.{name} must hold integers, got dtype {array.dtype}")
+    n_steps = states.shape[-1]
+    if demos.mask is not None and demos.lengths is not None:
+        raise ValueError("demonstrations must give at most one of mask and lengths, got both")
+    if demos.mask is not None:
+        mask = np.asarray(demos.mask)
+        if mask.shape != states.shape:
+            raise ValueError(
+                f"demonstrations.mask must have the shape of states "
+                f"{_checks.shape_str(states.shape)}, got {_checks.shape_str(mask.shape)}"
+            )
+        if mask.dtype != np.bool_:
+            if not np.isin(mask, (0, 1)).all():
+                raise ValueError("demonstrations.mask must be boolean (or 0/1)")
+            mask = mask.astype(bool)
+    elif demos.lengths is not None:
+        lengths = np.asarray(demos.lengths)
+        if lengths.shape != states.shape[:-1]:
+            raise ValueError(
+                f"demonstrations.lengths must have shape {_checks.shape_str(states.shape[:-1])}, "
+                f"got {_checks.shape_str(lengths.shape)}"
+            )
+        bad = (lengths < 0) | (lengths > n_steps)
+        if bad.any():
+            index = tuple(int(i) for i in np.argwhere(bad)[0])
+            raise ValueError(
+                f"demonstrations.lengths{list(index)} = {int(lengths[index])} is out of range "
+                f"[0, {n_steps}]"
+            )
+        mask = np.arange(n_steps) < lengths[..., None]
+    else:
+        mask = np.ones(states.shape, bool)
+    limits = (("states", states, mdp.n_states), ("actions", actions, mdp.n_actions))
+    for name, array, limit in limits:
+        bad = mask & ((array < 0) | (array >= limit))
+        if bad.any():
+            index = tuple(int(i) for i in np.argwhere(bad)[0])
+            raise ValueError(
+                f"demonstrations.{name}{list(index)} = {int(array[index])} is out of range "
+                f"[0, {limit})"
+            )
+    if mdp.horizon is not None and n_steps > mdp.horizon and mask[..., mdp.horizon :].any():
+        index = tuple(int(i) for i in np.argwhere(mask[..., mdp.horizon :])[0])
+        index = (*index[:-1], index[-1] + mdp.horizon)
+        raise ValueError(
+            f"demonstrations have a real step at t = {index[-1]} (index {list(index)}) beyond "
+            f"the horizon H = {mdp.horizon}"
+        )
+    return Demonstrations(
+        jnp.asarray(np.where(mask, states, 0), jnp.int32),
+        jnp.asarray(np.where(mask, actions, 0), jnp.int32),
+        jnp.asarray(mask),
+    )
+
+
+def demonstration_occupancy(mdp: TabularMDP, demonstrations: Demonstrations) -> jax.Array:
+    """Empirical discounted state-action occupancy ``(1/N) sum_n sum_t mask gamma^t [s, a]``.
+
+    Args:
+        mdp: the MDP (for S, A and the discount).
+        demonstrations: validated ``Demonstrations`` (see ``check_demonstrations``) with
+            (N, T) arrays and a mask.
+
+    Returns:
+        (S, A) occupancy, on the scale of ``occupancy_measures`` (sums to at most
+        ``sum_{t<T} gamma^t``).
+    """
+    states, actions, mask = demonstrations.states, demonstrations.actions, demonstrations.mask
+    n_trajectories, n_steps = states.shape
+    dtype = mdp.dtype
+    weights = mask.astype(dtype) * mdp.discount ** jnp.arange(n_steps, dtype=dtype)
+    occupancy = jnp.zeros((mdp.n_states, mdp.n_actions), dtype)
+    occupancy = occupancy.at[states, actions].add(weights)
+    return occupancy / n_trajectories
+
+
+def demonstration_feature_expectation(
+    mdp: TabularMDP, features: Any, demonstrations: Demonstrations
+) -> jax.Array:
+    """Empirical feature expectation f_D of the paper's Eq. 5 (right-hand side).
+
+    Args:
+        mdp: the MDP.
+        features: phi(s) (S, F), phi(s, a) (S, A, F) or phi(s, a, s') (S, A, S, F).
+        demonstrations: validated ``Demonstrations`` with a mask.
+
+    Returns:
+        (F,) ``(1/N) sum_n sum_t mask gamma^t phi(s_t, a_t)`` (zero features in absorbing
+        states).
+    """
+    phi = state_action_features(mdp, features)
+    occupancy = demonstration_occupancy(mdp, demonstrations)
+    return jnp.einsum("sa,saf->f", occupancy.astype(phi.dtype), phi)
+
+
+def sample_demonstrations(
+    mdp: TabularMDP,
+    policy: Any,
+    n_trajectories: int,
+    rng: np.random.Generator,
+    *,
+    length: int | None = None,
+) -> Demonstrations:
+    """Samples trajectories of a policy (host-side NumPy, vectorised over trajectories).
+
+    Steps taken in absorbing states are masked out, so a trajectory that reaches a terminal
+    state looks like an episode that ended there.
+
+    Args:
+        mdp: the MDP (dense or sparse).
+        policy: (H, S, A) time-indexed or (S, A) stationary policy.
+        n_trajectories: N >= 1.
+        rng: the NumPy random generator (seed it for reproducible draws).
+        length: number of steps T; default the horizon (required for a discounted MDP).
+
+    Returns:
+        ``Demonstrations(states, actions, mask)``, NumPy arrays of shape (N, T).
+
+    Raises:
+        ValueError: bad policy shape or rows, or a missing ``length`` for a discounted MDP.
+        TypeError: ``rng`` is not a ``numpy.random.Generator``.
+    """
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+    n_trajectories = _checks.check_positive_int("n_trajectories", n_trajectories)
+    if length is None:
+        if mdp.horizon is None:
+            raise ValueError("length must be given for a discounted MDP (horizon=None)")
+        length = mdp.horizon
+    length = _checks.check_positive_int("length", length)
+    policy = np.asarray(policy, dtype=np.float64)
+    n_states, n_actions = mdp.n_states, mdp.n_actions
+    if policy.shape == (n_states, n_actions):
+        policy = np.broadcast_to(policy, (length, n_states, n_actions))
+    elif policy.ndim != 3 or policy.shape[1:] != (n_states, n_actions) or policy.shape[0] < length:
+        raise ValueError(
+            f"policy must have shape (S, A) = {(n_states, n_actions)} or (H, S, A) with "
+            f"H >= length = {length}, got {policy.shape}"
+        )
+    if (policy < 0).any() or (np.abs(policy.sum(-1) - 1) > _checks.PROBABILITY_ATOL).any():
+        raise ValueError("policy rows must be non-negative and sum to 1")
+    transition = np.asarray(mdp.transition, dtype=np.float64)
+    successors = None if mdp.successors is None else np.asarray(mdp.successors)
+    absorbing = np.asarray(mdp.absorbing)
+    states = np.zeros((n_trajectories, length), np.int64)
+    actions = np.zeros((n_trajectories, length), np.int64)
+    mask = np.zeros((n_trajectories, length), bool)
+    initial = np.broadcast_to(np.asarray(mdp.initial, np.float64), (n_trajectories, n_states))
+    state = _sample_categorical(initial, rng)
+    for t in range(length):
+        action = _sample_categorical(policy[t, state], rng)
+        states[:, t], actions[:, t], mask[:, t] = state, action, ~absorbing[state]
+        slot = _sample_categorical(transition[state, action], rng)
+        state = slot if successors is None else successors[state, action, slot]
+    return Demonstrations(states, actions, mask)
+
+
+def _sample_categorical(probabilities: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """One draw per row of (N, K) probabilities by inverse CDF; never a zero-mass category."""
+    cdf = np.cumsum(probabilities, axis=-1)
+    cdf /= cdf[:, -1:]
+    uniform = rng.random(probabilities.shape[0])[:, None]
+    return (cdf <= uniform).sum(axis=-1)

@@ -1,0 +1,79 @@
+"""Shared fixtures for the irl tests: float64, random MDPs and hand-built MDPs.
+
+x64 is enabled here, before any test module creates arrays, so numpy float64 references can be
+matched to 1e-10.
+"""
+
+from __future__ import annotations
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import irl  # noqa: E402
+
+
+def random_transition(
+    rng: np.random.Generator, n_states: int, n_actions: int, n_successors: int | None = None
+) -> np.ndarray:
+    """A random (S, A, S) transition; with ``n_successors``, each row has that many successors."""
+    if n_successors is None:
+        return rng.dirichlet(np.full(n_states, 0.5), size=(n_states, n_actions))
+    transition = np.zeros((n_states, n_actions, n_states))
+    for s in range(n_states):
+        for a in range(n_actions):
+            targets = rng.choice(n_states, size=n_successors, replace=False)
+            transition[s, a, targets] = rng.dirichlet(np.ones(n_successors))
+    return transition
+
+
+def random_mdp(
+    seed: int,
+    n_states: int = 6,
+    n_actions: int = 3,
+    *,
+    horizon: int | None = 5,
+    discount: float = 1.0,
+    n_successors: int | None = None,
+    absorbing=None,
+) -> irl.TabularMDP:
+    """A seeded random MDP (dense layout)."""
+    rng = np.random.default_rng(seed)
+    transition = random_transition(rng, n_states, n_actions, n_successors)
+    initial = rng.dirichlet(np.ones(n_states))
+    return irl.TabularMDP(
+        transition, initial, horizon=horizon, discount=discount, absorbing=absorbing
+    )
+
+
+@pytest.fixture
+def make_random_mdp():
+    """The ``random_mdp`` factory (fixtures keep the tests independent of import modes)."""
+    return random_mdp
+
+
+@pytest.fixture
+def make_random_transition():
+    """The ``random_transition`` factory."""
+    return random_transition
+
+
+@pytest.fixture
+def two_state_mdp() -> irl.TabularMDP:
+    """A hand-built chain: state 0 --a0--> 0 (stay), --a1--> 1 (absorbing); start in 0.
+
+    Rows (s, a) -> next-state distribution:
+        (0, 0): [1, 0]   stay in 0
+        (0, 1): [0, 1]   move to the absorbing state 1
+        (1, *): [0, 1]   absorbing self-loop
+    """
+    transition = np.array(
+        [
+            [[1.0, 0.0], [0.0, 1.0]],
+            [[0.0, 1.0], [0.0, 1.0]],
+        ]
+    )
+    return irl.TabularMDP(transition, [1.0, 0.0], horizon=2, absorbing=[1])

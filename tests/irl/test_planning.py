@@ -1,0 +1,247 @@
+"""Tests for irl.planning: soft and hard value iteration against slow obvious loops."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import irl
+
+# ------------------------------------------------------------------------ slow references
+
+
+def _logsumexp(values):
+    peak = max(values)
+    return peak + math.log(sum(math.exp(v - peak) for v in values))
+
+
+def _backup(transition, reward, values, discount, aggregate):
+    """One Bellman backup written as plain loops over s, a, s'."""
+    n_states, n_actions = reward.shape
+    q = np.zeros((n_states, n_actions))
+    v = np.zeros(n_states)
+    for s in range(n_states):
+        for a in range(n_actions):
+            future = sum(transition[s, a, s2] * values[s2] for s2 in range(n_states))
+            q[s, a] = reward[s, a] + discount * future
+        v[s] = aggregate(list(q[s]))
+    return q, v
+
+
+def reference_finite(transition, reward, horizon, discount, aggregate=_logsumexp):
+    """Backward induction: Q (H, S, A), V (H + 1, S) with V[H] = 0."""
+    n_states, n_actions = reward.shape
+    q = np.zeros((horizon, n_states, n_actions))
+    v = np.zeros((horizon + 1, n_states))
+    for t in reversed(range(horizon)):
+        q[t], v[t] = _backup(transition, reward, v[t + 1], discount, aggregate)
+    return q, v
+
+
+def reference_discounted(transition, reward, discount, aggregate=_logsumexp, sweeps=None):
+    """Plain value iteration from zero, run long enough for float64 convergence."""
+    sweeps = sweeps or int(math.log(1e-17) / math.log(discount)) + 50
+    v = np.zeros(reward.shape[0])
+    for _ in range(sweeps):
+        q, v = _backup(transition, reward, v, discount, aggregate)
+    return q, v
+
+
+def _masked(mdp, reward):
+    """The documented semantics: zero reward in absorbing states."""
+    return np.asarray(reward) * (1 - np.asarray(mdp.absorbing))[:, None]
+
+
+# ---------------------------------------------------------------------------------- soft VI
+
+
+@pytest.mark.parametrize("discount", [1.0, 0.85])
+@pytest.mark.parametrize("sparse", [False, True])
+def test_finite_horizon_soft_value_iteration_matches_a_loop(make_random_mdp, discount, sparse):
+    mdp = make_random_mdp(10, horizon=5, discount=discount, n_successors=3, absorbing=[4])
+    reward = np.random.default_rng(10).normal(size=(6, 3)) * 3
+    layout = mdp.to_sparse() if sparse else mdp
+    plan = irl.soft_value_iteration(layout, reward)
+    q, v = reference_finite(np.asarray(mdp.transition), _masked(mdp, reward), 5, discount)
+    assert plan.q.shape == (5, 6, 3) and plan.v.shape == (6, 6) and plan.policy.shape == (5, 6, 3)
+    np.testing.assert_allclose(plan.q, q, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(plan.v, v, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(plan.policy, np.exp(q - v[:5, :, None]), rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("sparse", [False, True])
+def test_discounted_soft_value_iteration_matches_a_loop(make_random_mdp, sparse):
+    mdp = make_random_mdp(11, horizon=None, discount=0.9, n_successors=3, absorbing=[2])
+    reward = np.random.default_rng(11).normal(size=(6, 3))
+    layout = mdp.to_sparse() if sparse else mdp
+    plan, info = irl.soft_value_iteration(layout, reward, with_info=True)
+    q, v = reference_discounted(np.asarray(mdp.transition), _masked(mdp, reward), 0.9)
+    assert plan.q.shape == (6, 3) and plan.v.shape == (6,) and plan.policy.shape == (6, 3)
+    assert bool(info.converged) and float(info.error_bound) < 1e-10
+    np.testing.assert_allclose(plan.q, q, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(plan.v, v, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(plan.policy, np.exp(q - v[:, None]), rtol=0, atol=1e-10)
+
+
+def test_policy_rows_sum_to_one_and_the_last_value_is_zero(make_random_mdp):
+    mdp = make_random_mdp(12, horizon=7)
+    plan = irl.soft_value_iteration(mdp, np.random.default_rng(12).normal(size=(6, 3)))
+    np.testing.assert_allclose(plan.policy.sum(-1), 1.0, atol=1e-12)
+    np.testing.assert_array_equal(plan.v[-1], 0.0)
+    assert bool(jnp.all(plan.policy >= 0))
+
+
+def test_hand_built_two_state_mdp_has_the_hand_computed_soft_values(two_state_mdp):
+    # r(0, stay) = 1, r(0, leave) = 0; state 1 is absorbing (reward forced to 0).
+    reward = np.array([[1.0, 0.0], [5.0, 5.0]])
+    plan = irl.soft_value_iteration(two_state_mdp, reward)
+    e = math.e
+    # t = 1: Q(0) = [1, 0] -> V = log(e + 1); the absorbing state has Q = [0, 0] -> V = log 2.
+    np.testing.assert_allclose(plan.v[1], [math.log(e + 1), math.log(2)], atol=1e-14)
+    # t = 0: Q(0) = [1 + log(e + 1), log 2] -> V = log(e (e + 1) + 2).
+    np.testing.assert_allclose(plan.q[0, 0], [1 + math.log(e + 1), math.log(2)], atol=1e-14)
+    assert float(plan.v[0, 0]) == pytest.approx(math.log(e * (e + 1) + 2), abs=1e-14)
+    assert float(plan.policy[1, 0, 0]) == pytest.approx(e / (e + 1), abs=1e-14)
+    np.testing.assert_allclose(plan.policy[:, 1], 0.5, atol=1e-14)
+
+
+@pytest.mark.parametrize(
+    ("reward", "n_rewards"),
+    [("state", 6), ("transition", 6 * 3 * 6)],
+)
+def test_state_and_transition_rewards_reduce_to_their_state_action_form(
+    make_random_mdp, reward, n_rewards
+):
+    mdp = make_random_mdp(13, horizon=4)
+    rng = np.random.default_rng(13)
+    transition = np.asarray(mdp.transition)
+    if reward == "state":
+        raw = rng.normal(size=6)
+        state_action = np.repeat(raw[:, None], 3, axis=1)
+    else:
+        raw = rng.normal(size=(6, 3, 6))
+        state_action = np.einsum("sax,sax->sa", transition, raw)
+    assert raw.size == n_rewards
+    for layout in (mdp, mdp.to_sparse()):
+        np.testing.assert_allclose(
+            irl.soft_value_iteration(layout, raw).q,
+            irl.soft_value_iteration(mdp, state_action).q,
+            atol=1e-12,
+        )
+
+
+def test_a_reward_of_the_wrong_shape_raises(make_random_mdp):
+    mdp = make_random_mdp(14, horizon=3)
+    with pytest.raises(
+        ValueError,
+        match=r"reward must have shape \(S,\), \(S, A\) or \(S, A, S\) "
+        r"with S=6, A=3; got \(3, 6\)",
+    ):
+        irl.soft_value_iteration(mdp, np.zeros((3, 6)))
+
+
+def test_discounted_non_convergence_is_reported_not_hidden(make_random_mdp):
+    mdp = make_random_mdp(15, horizon=None, discount=0.99)
+    reward = np.random.default_rng(15).normal(size=(6, 3))
+    _, info = irl.soft_value_iteration(mdp, reward, max_iterations=3, with_info=True)
+    assert not bool(info.converged) and int(info.iterations) == 3
+    assert float(info.error_bound) > 1e-6
+    _, info = irl.soft_value_iteration(mdp, reward, with_info=True)
+    assert bool(info.converged) and 3 < int(info.iterations) < 100_000
+
+
+def test_warm_start_needs_fewer_sweeps(make_random_mdp):
+    mdp = make_random_mdp(16, horizon=None, discount=0.95)
+    reward = np.random.default_rng(16).normal(size=(6, 3))
+    plan, cold = irl.soft_value_iteration(mdp, reward, with_info=True)
+    warm_plan, warm = irl.soft_value_iteration(mdp, reward, v0=plan.v, with_info=True)
+    assert int(warm.iterations) < int(cold.iterations)
+    np.testing.assert_allclose(warm_plan.v, plan.v, atol=1e-10)
+
+
+def test_jit_and_no_jit_give_the_same_plans(make_random_mdp):
+    reward = np.random.default_rng(17).normal(size=(6, 3))
+    for mdp in (make_random_mdp(17, horizon=4), make_random_mdp(17, horizon=None, discount=0.8)):
+        jitted = irl.soft_value_iteration(mdp, reward)
+        with jax.disable_jit():
+            eager = irl.soft_value_iteration(mdp, reward)
+        for got, want in zip(eager, jitted, strict=True):
+            np.testing.assert_allclose(got, want, atol=1e-12)
+
+
+def test_float32_planning_stays_float32_and_close_to_float64(make_random_mdp):
+    mdp64 = make_random_mdp(18, horizon=6)
+    mdp32 = irl.TabularMDP(
+        np.asarray(mdp64.transition, np.float32), np.asarray(mdp64.initial, np.float32), horizon=6
+    )
+    reward = np.random.default_rng(18).normal(size=(6, 3))
+    plan64 = irl.soft_value_iteration(mdp64, reward)
+    plan32 = irl.soft_value_iteration(mdp32, reward.astype(np.float32))
+    assert plan32.q.dtype == jnp.float32 and plan32.policy.dtype == jnp.float32
+    np.testing.assert_allclose(plan32.v, plan64.v, atol=1e-4)
+    discounted = mdp32.replace(horizon=None, discount=np.float32(0.9))
+    plan, info = irl.soft_value_iteration(discounted, reward.astype(np.float32), with_info=True)
+    assert bool(info.converged) and plan.v.dtype == jnp.float32
+
+
+def test_large_rewards_and_long_horizons_stay_finite_and_accurate(make_random_mdp):
+    horizon = 10_000
+    mdp64 = make_random_mdp(19, 5, 3, horizon=horizon)
+    # Rewards of magnitude 1e3 whose differences are O(1), so the policy is far from greedy.
+    reward = 1e3 + np.random.default_rng(19).normal(size=(5, 3))
+    plan64 = irl.soft_value_iteration(mdp64, reward)
+    assert bool(jnp.all(jnp.isfinite(plan64.v))) and bool(jnp.all(jnp.isfinite(plan64.policy)))
+    np.testing.assert_allclose(plan64.policy.sum(-1), 1.0, atol=1e-12)
+    # The largest value is about horizon * max reward: nothing overflowed.
+    assert 0.99e7 < float(jnp.max(jnp.abs(plan64.v))) < 1.01e7
+    # Re-centring keeps the float32 policy accurate although V reaches ~1e7.
+    mdp32 = irl.TabularMDP(
+        np.asarray(mdp64.transition, np.float32),
+        np.asarray(mdp64.initial, np.float32),
+        horizon=horizon,
+    )
+    plan32 = irl.soft_value_iteration(mdp32, reward.astype(np.float32))
+    np.testing.assert_allclose(plan32.policy, plan64.policy, atol=1e-3)
+    # Discounted with gamma close to 1.
+    discounted = mdp64.replace(horizon=None, discount=0.999)
+    plan, info = irl.soft_value_iteration(discounted, reward, with_info=True)
+    assert bool(info.converged) and bool(jnp.all(jnp.isfinite(plan.policy)))
+
+
+# ---------------------------------------------------------------------------------- hard VI
+
+
+@pytest.mark.parametrize("horizon", [5, None])
+def test_hard_value_iteration_matches_a_loop(make_random_mdp, horizon):
+    mdp = make_random_mdp(
+        20, horizon=horizon, discount=0.9 if horizon is None else 1.0, absorbing=[1]
+    )
+    reward = np.random.default_rng(20).normal(size=(6, 3))
+    transition = np.asarray(mdp.transition)
+    if horizon is None:
+        q, v = reference_discounted(transition, _masked(mdp, reward), 0.9, aggregate=max)
+    else:
+        q, v = reference_finite(transition, _masked(mdp, reward), horizon, 1.0, aggregate=max)
+    for layout in (mdp, mdp.to_sparse()):
+        plan = irl.value_iteration(layout, reward)
+        np.testing.assert_allclose(plan.q, q, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(plan.v, v, rtol=0, atol=1e-10)
+        greedy = np.eye(3)[np.argmax(q, axis=-1)]
+        np.testing.assert_array_equal(plan.policy, greedy)
+        boltzmann = irl.value_iteration(layout, reward, temperature=0.5).policy
+        expected = np.exp(q / 0.5 - (q / 0.5).max(-1, keepdims=True))
+        np.testing.assert_allclose(
+            boltzmann, expected / expected.sum(-1, keepdims=True), atol=1e-10
+        )
+
+
+def test_hand_built_two_state_mdp_has_the_hand_computed_hard_values(two_state_mdp):
+    plan = irl.value_iteration(two_state_mdp, np.array([[1.0, 0.0], [0.0, 0.0]]))
+    np.testing.assert_allclose(plan.v[:, 0], [2.0, 1.0, 0.0])
+    np.testing.assert_array_equal(plan.policy[:, 0], [[1, 0], [1, 0]])
+    # Ties go to the lowest action index (the absorbing state's actions are all worth 0).
+    np.testing.assert_array_equal(plan.policy[:, 1], [[1, 0], [1, 0]])
