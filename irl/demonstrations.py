@@ -155,6 +155,7 @@ def check_demonstrations(
     )
 
 
+@jax.jit
 def demonstration_occupancy(mdp: TabularMDP, demonstrations: Demonstrations) -> jax.Array:
     """Empirical discounted state-action occupancy ``(1/N) sum_n sum_t mask gamma^t [s, a]``.
 
@@ -176,6 +177,7 @@ def demonstration_occupancy(mdp: TabularMDP, demonstrations: Demonstrations) -> 
     return occupancy / n_trajectories
 
 
+@jax.jit
 def demonstration_feature_expectation(
     mdp: TabularMDP, features: Any, demonstrations: Demonstrations
 ) -> jax.Array:

@@ -34,6 +34,7 @@ def _live(mdp: TabularMDP, dtype: Any) -> jax.Array:
     return 1 - mdp.absorbing.astype(dtype)
 
 
+@jax.jit
 def state_action_reward(mdp: TabularMDP, reward: Any) -> jax.Array:
     """Normalises a reward to the state-action form r(s, a), zero in absorbing states.
 
@@ -66,6 +67,7 @@ def state_action_reward(mdp: TabularMDP, reward: Any) -> jax.Array:
     return reward * _live(mdp, dtype)[:, None]
 
 
+@jax.jit
 def state_action_features(mdp: TabularMDP, features: Any) -> jax.Array:
     """Normalises features to the state-action form phi(s, a), zero in absorbing states.
 
@@ -100,6 +102,7 @@ def state_action_features(mdp: TabularMDP, features: Any) -> jax.Array:
     return features * _live(mdp, dtype)[:, None, None]
 
 
+@jax.jit
 def linear_reward(features: jax.Array, theta: jax.Array) -> jax.Array:
     """The linear reward of Eq. 11, ``R(s, a) = theta . phi(s, a)``.
 

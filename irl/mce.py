@@ -99,14 +99,16 @@ class DualEvaluation(NamedTuple):
         loss: () ``log Z - theta . f_D + l2 / 2 ||theta||^2``.
         grad: (F,) ``f_theta - f_D + l2 theta``.
         feature_gap: (F,) ``f_theta - f_D``.
-        values: (S,) discounted: the soft value V (warm start); finite: V_0.
-        state: (S,) discounted: the state occupancy (warm start); finite: its sum over t.
-        planner_converged: () bool.
+        policy: (H, S, A) or (S, A) soft policy of ``theta . phi``.
+        values: (S,) discounted: the soft value V (the next warm start); finite: V_0.
+        state: (S,) state occupancy (discounted: the next warm start).
+        planner_converged: () bool (always True for a finite horizon).
     """
 
     loss: jax.Array
     grad: jax.Array
     feature_gap: jax.Array
+    policy: jax.Array
     values: jax.Array
     state: jax.Array
     planner_converged: jax.Array
@@ -116,16 +118,17 @@ class _Settings(NamedTuple):
     """Static solver settings (hashable; jit specialises on them)."""
 
     optimizer: Any
-    max_iterations: int
-    planner_max_iterations: int
+    history_size: int
 
 
-class _Tolerances(NamedTuple):
-    """Traced solver tolerances (shape () each)."""
+class _Controls(NamedTuple):
+    """Traced solver controls (shape () each), so changing them never recompiles."""
 
-    grad: jax.Array
-    gap: jax.Array
-    planner: jax.Array
+    grad_tol: jax.Array
+    gap_tol: jax.Array
+    planner_tol: jax.Array
+    max_iterations: jax.Array
+    planner_max_iterations: jax.Array
 
 
 # --------------------------------------------------------------------------------- evaluation
@@ -138,7 +141,7 @@ def _evaluate(
     values0: jax.Array,
     state0: jax.Array,
     planner_tol: jax.Array,
-    planner_max_iterations: int,
+    planner_max_iterations: jax.Array,
 ) -> DualEvaluation:
     """Dual loss and gradient (Eq. 12) at ``theta``; pure and unbatched."""
     reward = linear_reward(phi, theta)
@@ -164,28 +167,28 @@ def _evaluate(
     model_features = jnp.einsum("sa,saf->f", state_action, phi)
     gap = model_features - demo_features
     loss = log_z - theta @ demo_features + 0.5 * l2 * theta @ theta
-    return DualEvaluation(loss, gap + l2 * theta, gap, values, state_action.sum(-1), converged)
+    return DualEvaluation(
+        loss, gap + l2 * theta, gap, policy, values, state_action.sum(-1), converged
+    )
 
 
-@functools.partial(jax.custom_vjp, nondiff_argnums=(8,))
-def _dual_loss(mdp, phi, demo_features, theta, l2, values0, state0, planner_tol, max_iterations):
+@jax.custom_vjp
+def _dual_loss(mdp, phi, demo_features, theta, l2, values0, state0, planner_tol, planner_max):
     """The dual loss with the occupancy-gap gradient (for line searches)."""
     return _evaluate(
-        mdp, phi, demo_features, theta, l2, values0, state0, planner_tol, max_iterations
+        mdp, phi, demo_features, theta, l2, values0, state0, planner_tol, planner_max
     ).loss
 
 
-def _dual_loss_fwd(
-    mdp, phi, demo_features, theta, l2, values0, state0, planner_tol, max_iterations
-):
+def _dual_loss_fwd(mdp, phi, demo_features, theta, l2, values0, state0, planner_tol, planner_max):
     evaluation = _evaluate(
-        mdp, phi, demo_features, theta, l2, values0, state0, planner_tol, max_iterations
+        mdp, phi, demo_features, theta, l2, values0, state0, planner_tol, planner_max
     )
     return evaluation.loss, evaluation.grad
 
 
-def _dual_loss_bwd(max_iterations, grad, cotangent):
-    return None, None, None, cotangent * grad, None, None, None, None
+def _dual_loss_bwd(grad, cotangent):
+    return None, None, None, cotangent * grad, None, None, None, None, None
 
 
 _dual_loss.defvjp(_dual_loss_fwd, _dual_loss_bwd)
@@ -193,18 +196,19 @@ _dual_loss.defvjp(_dual_loss_fwd, _dual_loss_bwd)
 
 # ------------------------------------------------------------------------------ training loop
 class _LoopState(NamedTuple):
-    iteration: jax.Array
-    theta: jax.Array
+    iteration: jax.Array  # () int32, updates applied so far
+    theta: jax.Array  # (F,) the point evaluated by the next body
     opt_state: Any
-    evaluation: DualEvaluation
-    planner_converged: jax.Array
-    gap_history: jax.Array
-    grad_norm_history: jax.Array
+    evaluation: DualEvaluation  # at the last evaluated theta
+    done: jax.Array  # () bool
+    planner_converged: jax.Array  # () bool, over all evaluations
+    gap_history: jax.Array  # (history_size,)
+    grad_norm_history: jax.Array  # (history_size,)
 
 
-def _stopped(evaluation: DualEvaluation, tolerances: _Tolerances) -> jax.Array:
-    grad_small = jnp.linalg.norm(evaluation.grad) <= tolerances.grad
-    gap_small = jnp.max(jnp.abs(evaluation.feature_gap)) <= tolerances.gap
+def _met_tolerance(evaluation: DualEvaluation, controls: _Controls) -> jax.Array:
+    grad_small = jnp.linalg.norm(evaluation.grad) <= controls.grad_tol
+    gap_small = jnp.max(jnp.abs(evaluation.feature_gap)) <= controls.gap_tol
     return grad_small | gap_small
 
 
@@ -214,42 +218,60 @@ def _train(
     demo_features: jax.Array,
     theta0: jax.Array,
     l2: jax.Array,
-    tolerances: _Tolerances,
+    controls: _Controls,
     settings: _Settings,
 ) -> MCEIRLResult:
-    """The jit-compilable MCE-IRL loop for one MDP (vmapped for batches)."""
+    """The jit-compilable MCE-IRL loop for one MDP (vmapped for batches).
+
+    Each loop body evaluates the dual at ``theta_k`` (records its gap), decides whether to stop
+    (tolerance met, non-finite loss, or ``k == max_iterations``) and otherwise applies one
+    optimiser update, so the graph holds a single planner/occupancy evaluation.
+    """
     optimizer = optax.with_extra_args_support(settings.optimizer)
     dtype = phi.dtype
     n_states = mdp.n_states
-    planner_max = settings.planner_max_iterations
 
     def evaluate(theta, values0, state0):
         return _evaluate(
-            mdp, phi, demo_features, theta, l2, values0, state0, tolerances.planner, planner_max
+            mdp,
+            phi,
+            demo_features,
+            theta,
+            l2,
+            values0,
+            state0,
+            controls.planner_tol,
+            controls.planner_max_iterations,
         )
 
-    zeros = jnp.zeros((n_states,), dtype)
-    first = evaluate(theta0, zeros, mdp.initial.astype(dtype))
-    history = jnp.full((settings.max_iterations + 1,), jnp.nan, dtype)
+    placeholder = jax.eval_shape(
+        evaluate, theta0, jnp.zeros((n_states,), dtype), jnp.zeros((n_states,), dtype)
+    )
+    placeholder = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), placeholder)
+    placeholder = placeholder._replace(
+        state=mdp.initial.astype(dtype), planner_converged=jnp.asarray(True)
+    )
+    history = jnp.full((settings.history_size,), jnp.nan, dtype)
     state = _LoopState(
         iteration=jnp.asarray(0, jnp.int32),
         theta=theta0,
         opt_state=optimizer.init(theta0),
-        evaluation=first,
-        planner_converged=first.planner_converged,
-        gap_history=history.at[0].set(jnp.max(jnp.abs(first.feature_gap))),
-        grad_norm_history=history.at[0].set(jnp.linalg.norm(first.grad)),
+        evaluation=placeholder,
+        done=jnp.asarray(False),
+        planner_converged=jnp.asarray(True),
+        gap_history=history,
+        grad_norm_history=history,
     )
 
-    def cond(state: _LoopState) -> jax.Array:
-        evaluation = state.evaluation
-        running = jnp.logical_not(_stopped(evaluation, tolerances))
-        running &= jnp.isfinite(evaluation.loss) & jnp.all(jnp.isfinite(evaluation.grad))
-        return running & (state.iteration < settings.max_iterations)
-
     def body(state: _LoopState) -> _LoopState:
-        evaluation = state.evaluation
-        warm_values, warm_state = evaluation.values, evaluation.state
+        previous = state.evaluation
+        evaluation = evaluate(state.theta, previous.values, previous.state)
+        finite = jnp.isfinite(evaluation.loss) & jnp.all(jnp.isfinite(evaluation.grad))
+        done = (
+            _met_tolerance(evaluation, controls)
+            | jnp.logical_not(finite)
+            | (state.iteration >= controls.max_iterations)
+        )
 
         def value_fn(theta):
             return _dual_loss(
@@ -258,84 +280,88 @@ def _train(
                 demo_features,
                 theta,
                 l2,
-                warm_values,
-                warm_state,
-                tolerances.planner,
-                planner_max,
+                evaluation.values,
+                evaluation.state,
+                controls.planner_tol,
+                controls.planner_max_iterations,
             )
 
-        updates, opt_state = optimizer.update(
-            evaluation.grad,
-            state.opt_state,
-            state.theta,
-            value=evaluation.loss,
-            grad=evaluation.grad,
-            value_fn=value_fn,
+        def update(_):
+            updates, opt_state = optimizer.update(
+                evaluation.grad,
+                state.opt_state,
+                state.theta,
+                value=evaluation.loss,
+                grad=evaluation.grad,
+                value_fn=value_fn,
+            )
+            return optax.apply_updates(state.theta, updates), opt_state
+
+        theta, opt_state = jax.lax.cond(
+            done, lambda _: (state.theta, state.opt_state), update, None
         )
-        theta = optax.apply_updates(state.theta, updates)
-        evaluation = evaluate(theta, warm_values, warm_state)
-        iteration = state.iteration + 1
+        k = state.iteration
         return _LoopState(
-            iteration=iteration,
+            iteration=k + jnp.logical_not(done).astype(k.dtype),
             theta=theta,
             opt_state=opt_state,
             evaluation=evaluation,
+            done=done,
             planner_converged=state.planner_converged & evaluation.planner_converged,
-            gap_history=state.gap_history.at[iteration].set(
-                jnp.max(jnp.abs(evaluation.feature_gap))
-            ),
-            grad_norm_history=state.grad_norm_history.at[iteration].set(
-                jnp.linalg.norm(evaluation.grad)
-            ),
+            gap_history=state.gap_history.at[k].set(jnp.max(jnp.abs(evaluation.feature_gap))),
+            grad_norm_history=state.grad_norm_history.at[k].set(jnp.linalg.norm(evaluation.grad)),
         )
 
-    final = jax.lax.while_loop(cond, body, state)
-    reward = linear_reward(phi, final.theta)
-    if mdp.horizon is not None:
-        policy = _finite_backward(mdp, reward, _soft_aggregate, emit_q=False)[2]
-    else:
-        policy = _finish(mdp, reward, final.evaluation.values, _soft_aggregate).policy
+    final = jax.lax.while_loop(lambda state: jnp.logical_not(state.done), body, state)
+    evaluation = final.evaluation
     return MCEIRLResult(
         theta=final.theta,
-        reward=reward,
-        policy=policy,
-        converged=_stopped(final.evaluation, tolerances),
+        reward=linear_reward(phi, final.theta),
+        policy=evaluation.policy,
+        converged=_met_tolerance(evaluation, controls),
         iterations=final.iteration,
         gap_history=final.gap_history,
         grad_norm_history=final.grad_norm_history,
-        feature_gap=final.evaluation.feature_gap,
+        feature_gap=evaluation.feature_gap,
         demo_features=demo_features,
-        loss=final.evaluation.loss,
+        loss=evaluation.loss,
         planner_converged=final.planner_converged,
     )
 
 
-def _prepare(mdp, features, target, kind):
-    """Normalised features (S, A, F) and the demonstrations' feature expectation (F,)."""
-    phi = state_action_features(mdp, features)
+def _demo_features(mdp, phi, target, kind):
+    """The demonstrations' feature expectation f_D (F,) from trajectories or an occupancy."""
     if kind == "trajectories":
         occupancy = demonstration_occupancy(mdp, target)
-        demo_features = jnp.einsum("sa,saf->f", occupancy.astype(phi.dtype), phi)
     elif kind == "occupancy":
-        demo_features = jnp.einsum("sa,saf->f", jnp.asarray(target, phi.dtype), phi)
+        occupancy = target
     else:
-        demo_features = jnp.asarray(target, phi.dtype)
-    return phi, demo_features
+        return jnp.asarray(target, phi.dtype)
+    return jnp.einsum("sa,saf->f", jnp.asarray(occupancy, phi.dtype), phi)
 
 
-@functools.partial(jax.jit, static_argnames=("kind", "settings"))
-def _solve(mdp, features, target, theta0, l2, tolerances, *, kind, settings):
-    phi, demo_features = _prepare(mdp, features, target, kind)
-    return _train(mdp, phi, demo_features, theta0.astype(phi.dtype), l2, tolerances, settings)
+@functools.partial(jax.jit, static_argnames=("kind",))
+def _prepare(mdp, features, target, *, kind):
+    phi = state_action_features(mdp, features)
+    return phi, _demo_features(mdp, phi, target, kind)
 
 
-@functools.partial(jax.jit, static_argnames=("kind", "settings"))
-def _solve_batch(mdps, features, target, theta0, l2, tolerances, *, kind, settings):
-    def one(mdp, features, target, theta0):
-        phi, demo_features = _prepare(mdp, features, target, kind)
-        return _train(mdp, phi, demo_features, theta0.astype(phi.dtype), l2, tolerances, settings)
+@functools.partial(jax.jit, static_argnames=("kind",))
+def _prepare_batch(mdps, features, target, *, kind):
+    return jax.vmap(lambda m, f, t: _prepare(m, f, t, kind=kind))(mdps, features, target)
 
-    return jax.vmap(one)(mdps, features, target, theta0)
+
+@functools.partial(jax.jit, static_argnames=("settings",))
+def _solve(mdp, phi, demo_features, theta0, l2, controls, *, settings):
+    return _train(mdp, phi, demo_features, theta0, l2, controls, settings)
+
+
+@functools.partial(jax.jit, static_argnames=("settings",))
+def _solve_batch(mdps, phi, demo_features, theta0, l2, controls, *, settings):
+    def one(mdp, phi, demo_features, theta0):
+        return _train(mdp, phi, demo_features, theta0, l2, controls, settings)
+
+    return jax.vmap(one)(mdps, phi, demo_features, theta0)
 
 
 # ------------------------------------------------------------------------------------ public API
@@ -393,6 +419,14 @@ def _target(mdp: TabularMDP, demonstrations: Any, n_features: int | None, batch_
     )
 
 
+def _history_size(max_iterations: int) -> int:
+    """Capacity of the history arrays: the next power of two >= max_iterations + 1 (min 16).
+
+    Buckets keep jit from recompiling for every new ``max_iterations``.
+    """
+    return max(16, 1 << int(max_iterations).bit_length())
+
+
 def _common_arguments(
     optimizer,
     learning_rate,
@@ -404,12 +438,13 @@ def _common_arguments(
     planner_max_iterations,
     dtype,
 ):
+    max_iterations = _checks.check_positive_int("max_iterations", max_iterations)
+    planner_max_iterations = _checks.check_positive_int(
+        "planner_max_iterations", planner_max_iterations
+    )
     settings = _Settings(
         optimizer=_resolve_optimizer(optimizer, learning_rate),
-        max_iterations=_checks.check_positive_int("max_iterations", max_iterations),
-        planner_max_iterations=_checks.check_positive_int(
-            "planner_max_iterations", planner_max_iterations
-        ),
+        history_size=_history_size(max_iterations),
     )
     grad_tol = -1.0 if grad_tol is None else _checks.check_non_negative("grad_tol", grad_tol)
     gap_tol = -1.0 if gap_tol is None else _checks.check_non_negative("gap_tol", gap_tol)
@@ -418,11 +453,15 @@ def _common_arguments(
         if planner_tol is None
         else _checks.check_non_negative("planner_tol", planner_tol)
     )
-    tolerances = _Tolerances(
-        jnp.asarray(grad_tol, dtype), jnp.asarray(gap_tol, dtype), jnp.asarray(planner_tol, dtype)
+    controls = _Controls(
+        grad_tol=jnp.asarray(grad_tol, dtype),
+        gap_tol=jnp.asarray(gap_tol, dtype),
+        planner_tol=jnp.asarray(planner_tol, dtype),
+        max_iterations=jnp.asarray(max_iterations, jnp.int32),
+        planner_max_iterations=jnp.asarray(planner_max_iterations, jnp.int32),
     )
     l2 = jnp.asarray(_checks.check_non_negative("l2", l2), dtype)
-    return settings, tolerances, l2
+    return settings, controls, l2, max_iterations
 
 
 def _check_features(features: Any, name: str = "features") -> jax.Array:
@@ -506,7 +545,7 @@ def mce_irl(
     phi = state_action_features(mdp, features)  # shape check with a clear message
     n_features = phi.shape[-1]
     kind, target = _target(mdp, demonstrations, n_features, batch_ndim=0)
-    settings, tolerances, l2 = _common_arguments(
+    settings, controls, l2, max_iterations = _common_arguments(
         optimizer,
         learning_rate,
         max_iterations,
@@ -518,7 +557,8 @@ def mce_irl(
         phi.dtype,
     )
     theta0 = _theta0(theta0, (), n_features, phi.dtype)
-    result = _solve(mdp, features, target, theta0, l2, tolerances, kind=kind, settings=settings)
+    phi, demo_features = _prepare(mdp, features, target, kind=kind)
+    result = _solve(mdp, phi, demo_features, theta0, l2, controls, settings=settings)
     count = int(result.iterations) + 1
     return result._replace(
         gap_history=result.gap_history[:count],
@@ -587,7 +627,7 @@ def mce_irl_batch(
             f"demonstrations must have a leading batch axis of size N = {n_batch}, got shapes "
             f"{[leaf.shape for leaf in leaves]}"
         )
-    settings, tolerances, l2 = _common_arguments(
+    settings, controls, l2, max_iterations = _common_arguments(
         optimizer,
         learning_rate,
         max_iterations,
@@ -599,8 +639,11 @@ def mce_irl_batch(
         phi.dtype,
     )
     theta0 = _theta0(theta0, (n_batch,), n_features, phi.dtype)
-    return _solve_batch(
-        mdps, features, target, theta0, l2, tolerances, kind=kind, settings=settings
+    phi, demo_features = _prepare_batch(mdps, features, target, kind=kind)
+    result = _solve_batch(mdps, phi, demo_features, theta0, l2, controls, settings=settings)
+    return result._replace(
+        gap_history=result.gap_history[:, : max_iterations + 1],
+        grad_norm_history=result.grad_norm_history[:, : max_iterations + 1],
     )
 
 
@@ -622,7 +665,7 @@ def mce_gradient(
         l2: L2 regularisation strength.
 
     Returns:
-        ``DualEvaluation(loss, grad, feature_gap, values, state, planner_converged)``; the
+        ``DualEvaluation(loss, grad, feature_gap, policy, values, state, planner_converged)``; the
         discounted planner uses its default tolerance and cap.
     """
     phi = state_action_features(mdp, features)
@@ -637,5 +680,5 @@ def mce_gradient(
         zeros,
         mdp.initial.astype(phi.dtype),
         jnp.asarray(default_tolerance(phi.dtype), phi.dtype),
-        DEFAULT_MAX_ITERATIONS,
+        jnp.asarray(DEFAULT_MAX_ITERATIONS, jnp.int32),
     )

@@ -106,7 +106,7 @@ def _discounted_iterate(
     mdp: TabularMDP,
     policy: jax.Array,
     tol: jax.Array,
-    max_iterations: int,
+    max_iterations: Any,
     d0: jax.Array | None = None,
 ) -> tuple[jax.Array, SolverInfo]:
     """Iterates d <- mu_0 + gamma M_pi^T d from ``d0`` (default mu_0) to the L1 tolerance."""

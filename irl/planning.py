@@ -156,7 +156,7 @@ def _iterate(
     reward: jax.Array,
     v0: jax.Array,
     tol: jax.Array,
-    max_iterations: int,
+    max_iterations: Any,
     aggregate: Callable,
 ) -> tuple[jax.Array, SolverInfo]:
     """Value iteration with MacQueen bounds; returns the midpoint estimate and its info."""
@@ -182,7 +182,7 @@ def _iterate(
     return v, SolverInfo(done, iterations, bound)
 
 
-@functools.partial(jax.custom_vjp, nondiff_argnums=(4,))
+@jax.custom_vjp
 def _soft_fixed_point(mdp, reward, v0, tol, max_iterations):
     """The soft Bellman fixed point V* (S,) and its SolverInfo, implicitly differentiable."""
     return _iterate(mdp, reward, v0, tol, max_iterations, _soft_aggregate)
@@ -190,11 +190,11 @@ def _soft_fixed_point(mdp, reward, v0, tol, max_iterations):
 
 def _soft_fixed_point_fwd(mdp, reward, v0, tol, max_iterations):
     v, info = _iterate(mdp, reward, v0, tol, max_iterations, _soft_aggregate)
-    return (v, info), (mdp, reward, v, tol)
+    return (v, info), (mdp, reward, v, tol, max_iterations)
 
 
-def _soft_fixed_point_bwd(max_iterations, residuals, cotangents):
-    mdp, reward, v, tol = residuals
+def _soft_fixed_point_bwd(residuals, cotangents):
+    mdp, reward, v, tol, max_iterations = residuals
     g = cotangents[0]
     # Implicit function theorem at v = T(v, params): solve u = g + (dT/dv)^T u, then pull u back
     # through dT/dparams. (dT/dv)^T contracts the L1 norm by gamma, so the iteration converges.
@@ -214,7 +214,7 @@ def _soft_fixed_point_bwd(max_iterations, residuals, cotangents):
     _, u, _ = jax.lax.while_loop(cond, body, (jnp.asarray(0, jnp.int32), g, jnp.asarray(False)))
     _, pull_params = jax.vjp(lambda m, r: _bellman(m, r, v, _soft_aggregate), mdp, reward)
     mdp_cotangent, reward_cotangent = pull_params(u)
-    return mdp_cotangent, reward_cotangent, None, None
+    return mdp_cotangent, reward_cotangent, None, None, None
 
 
 _soft_fixed_point.defvjp(_soft_fixed_point_fwd, _soft_fixed_point_bwd)
@@ -241,7 +241,7 @@ def _finite_info(mdp: TabularMDP, dtype: Any) -> SolverInfo:
 
 
 # ------------------------------------------------------------------------------------ public API
-@functools.partial(jax.jit, static_argnames=("max_iterations", "with_info"))
+@functools.partial(jax.jit, static_argnames=("with_info",))
 def soft_value_iteration(
     mdp: TabularMDP,
     reward: Any,
@@ -293,7 +293,7 @@ def soft_value_iteration(
     return (plan, info) if with_info else plan
 
 
-@functools.partial(jax.jit, static_argnames=("max_iterations", "with_info"))
+@functools.partial(jax.jit, static_argnames=("with_info",))
 def value_iteration(
     mdp: TabularMDP,
     reward: Any,
@@ -347,7 +347,7 @@ def value_iteration(
     return (plan, info) if with_info else plan
 
 
-@functools.partial(jax.jit, static_argnames=("max_iterations",))
+@jax.jit
 def log_partition(
     mdp: TabularMDP,
     reward: Any,

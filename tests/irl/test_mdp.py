@@ -190,14 +190,18 @@ def test_layout_operators_match_a_loop_for_dense_and_sparse(make_random_mdp):
                 expected[s, a] += transition[s, a, s2] * values[s2]
                 pushed[s2] += measure[s, a] * transition[s, a, s2]
                 matrix[s, s2] += policy[s, a] * transition[s, a, s2]
+
+    @jax.jit
+    def operators(layout):
+        return (
+            expected_next(layout, jnp.asarray(values)),
+            next_state_distribution(layout, jnp.asarray(measure)),
+            policy_transition_matrix(layout, jnp.asarray(policy)),
+        )
+
     for layout in (mdp, mdp.to_sparse(), mdp.to_sparse(n_successors=7)):
-        np.testing.assert_allclose(expected_next(layout, jnp.asarray(values)), expected, atol=1e-14)
-        np.testing.assert_allclose(
-            next_state_distribution(layout, jnp.asarray(measure)), pushed, atol=1e-14
-        )
-        np.testing.assert_allclose(
-            policy_transition_matrix(layout, jnp.asarray(policy)), matrix, atol=1e-14
-        )
+        for got, want in zip(operators(layout), (expected, pushed, matrix), strict=True):
+            np.testing.assert_allclose(got, want, atol=1e-14)
 
 
 def test_wide_sparse_rows_use_the_reduction_path(make_random_mdp):

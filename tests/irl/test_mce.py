@@ -1,0 +1,232 @@
+"""Tests for irl.mce: reward recovery, batching, optimisers, stopping rules and bad input."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import pytest
+
+import irl
+
+N_DEMOS = 20_000
+
+
+def _recovery_problem(make_random_mdp, *, horizon, discount, seed):
+    """A random MDP with a known linear state-action reward and sampled expert trajectories."""
+    mdp = make_random_mdp(seed, 8, 3, horizon=horizon, discount=discount)
+    rng = np.random.default_rng(seed)
+    features = rng.normal(size=(8, 3, 4))
+    theta_true = np.array([1.0, -0.5, 0.8, 0.3])
+    reward = features @ theta_true
+    expert = irl.soft_value_iteration(mdp, reward).policy
+    length = horizon if horizon is not None else 150  # 0.9 ** 150 < 1e-6
+    demos = irl.sample_demonstrations(mdp, expert, N_DEMOS, rng, length=length)
+    return mdp, features, reward, expert, demos
+
+
+@pytest.mark.parametrize(("horizon", "discount"), [(10, 1.0), (None, 0.9)])
+def test_learned_reward_recovers_99_percent_of_the_expert_return(
+    make_random_mdp, horizon, discount
+):
+    mdp, features, reward, expert, demos = _recovery_problem(
+        make_random_mdp, horizon=horizon, discount=discount, seed=60
+    )
+    result = irl.mce_irl(mdp, features, demos)
+    assert bool(result.converged) and bool(result.planner_converged)
+    assert result.theta.shape == (4,) and result.reward.shape == (8, 3)
+    assert result.gap_history.shape == (int(result.iterations) + 1,)
+    assert float(result.gap_history[-1]) <= 1e-3
+    learned = irl.soft_value_iteration(mdp, result.reward).policy
+    uniform = jnp.full(expert.shape, 1 / 3)
+    expert_return = float(irl.expected_return(mdp, expert, reward))
+    learned_return = float(irl.expected_return(mdp, learned, reward))
+    uniform_return = float(irl.expected_return(mdp, uniform, reward))
+    assert expert_return > 0 and expert_return - uniform_return > 1.0
+    assert learned_return >= 0.99 * expert_return
+    assert learned_return - uniform_return >= 0.99 * (expert_return - uniform_return)
+
+
+def test_lbfgs_reaches_the_same_optimum_in_fewer_iterations(make_random_mdp):
+    mdp, features, _, _, demos = _recovery_problem(
+        make_random_mdp, horizon=10, discount=1.0, seed=61
+    )
+    adam = irl.mce_irl(mdp, features, demos, grad_tol=1e-7, gap_tol=None, max_iterations=3000)
+    lbfgs = irl.mce_irl(mdp, features, demos, optimizer="lbfgs", grad_tol=1e-7, gap_tol=None)
+    assert bool(adam.converged) and bool(lbfgs.converged)
+    assert int(lbfgs.iterations) < int(adam.iterations)
+    np.testing.assert_allclose(lbfgs.theta, adam.theta, atol=1e-5)
+    custom = irl.mce_irl(mdp, features, demos, optimizer=optax.sgd(0.05), max_iterations=5)
+    assert int(custom.iterations) == 5 and not bool(custom.converged)
+
+
+def test_batched_solves_equal_one_by_one_solves(make_random_mdp):
+    problems = [
+        _recovery_problem(make_random_mdp, horizon=6, discount=0.95, seed=seed)
+        for seed in (62, 63, 64)
+    ]
+    small = [
+        (
+            mdp,
+            features,
+            irl.Demonstrations(d.states[:300, :6], d.actions[:300, :6], d.mask[:300, :6]),
+        )
+        for mdp, features, _, _, d in problems
+    ]
+    batch = irl.mce_irl_batch(
+        [mdp for mdp, _, _ in small],
+        np.stack([features for _, features, _ in small]),
+        irl.Demonstrations(*(np.stack([demo[i] for _, _, demo in small]) for i in range(3))),
+        max_iterations=400,
+    )
+    assert batch.theta.shape == (3, 4) and batch.policy.shape == (3, 6, 8, 3)
+    assert batch.gap_history.shape == (3, 401)
+    for index, (mdp, features, demos) in enumerate(small):
+        single = irl.mce_irl(mdp, features, demos, max_iterations=400)
+        assert int(batch.iterations[index]) == int(single.iterations)
+        assert bool(batch.converged[index]) == bool(single.converged)
+        np.testing.assert_allclose(batch.theta[index], single.theta, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(batch.policy[index], single.policy, rtol=0, atol=1e-9)
+        count = int(single.iterations) + 1
+        np.testing.assert_allclose(batch.gap_history[index, :count], single.gap_history, atol=1e-9)
+        assert bool(jnp.all(jnp.isnan(batch.gap_history[index, count:])))
+
+
+def test_precomputed_occupancy_and_feature_expectations_give_the_same_result(make_random_mdp):
+    mdp = make_random_mdp(65, horizon=5, absorbing=[7], n_states=8)
+    rng = np.random.default_rng(65)
+    features = rng.normal(size=(8, 3, 4))
+    expert = irl.soft_value_iteration(mdp, features @ np.array([0.5, 0.5, -1.0, 0.2])).policy
+    demos = irl.sample_demonstrations(mdp, expert, 500, rng)
+    # Padding after the absorbing state holds garbage indices: they must be ignored.
+    garbage = irl.Demonstrations(
+        np.where(demos.mask, demos.states, -1), np.where(demos.mask, demos.actions, 99), demos.mask
+    )
+    checked = irl.check_demonstrations(mdp, demos)
+    occupancy = irl.demonstration_occupancy(mdp, checked)
+    expectation = irl.demonstration_feature_expectation(mdp, features, checked)
+    kwargs = {"max_iterations": 60, "grad_tol": None, "gap_tol": None}
+    results = [
+        irl.mce_irl(mdp, features, target, **kwargs)
+        for target in (demos, garbage, occupancy, expectation)
+    ]
+    for other in results[1:]:
+        np.testing.assert_allclose(other.theta, results[0].theta, atol=1e-12)
+    np.testing.assert_allclose(results[0].demo_features, expectation, atol=1e-12)
+
+
+def test_the_iteration_cap_and_l2_are_respected(make_random_mdp):
+    mdp, features, _, _, demos = _recovery_problem(
+        make_random_mdp, horizon=10, discount=1.0, seed=66
+    )
+    capped = irl.mce_irl(mdp, features, demos, max_iterations=3)
+    assert int(capped.iterations) == 3 and not bool(capped.converged)
+    assert capped.gap_history.shape == (4,) and capped.grad_norm_history.shape == (4,)
+    regularised = irl.mce_irl(
+        mdp, features, demos, l2=1.0, optimizer="lbfgs", grad_tol=1e-8, gap_tol=None
+    )
+    assert bool(regularised.converged)
+    # At the optimum the feature gap balances the penalty: f_theta - f_D = -l2 theta.
+    np.testing.assert_allclose(regularised.feature_gap, -regularised.theta, atol=1e-7)
+    plain = irl.mce_irl(mdp, features, demos, optimizer="lbfgs", grad_tol=1e-8, gap_tol=None)
+    assert float(jnp.linalg.norm(regularised.theta)) < float(jnp.linalg.norm(plain.theta))
+
+
+def test_mce_gradient_is_the_occupancy_gap_of_eq_12(make_random_mdp):
+    mdp = make_random_mdp(67, horizon=4)
+    rng = np.random.default_rng(67)
+    features = rng.normal(size=(6, 3, 2))
+    theta = rng.normal(size=2)
+    demo_features = rng.normal(size=2)
+    evaluation = irl.mce_gradient(mdp, features, demo_features, theta, 0.1)
+    policy = irl.soft_value_iteration(mdp, features @ theta).policy
+    model = np.einsum("sa,saf->f", irl.occupancy_measures(mdp, policy).state_action, features)
+    np.testing.assert_allclose(evaluation.feature_gap, model - demo_features, atol=1e-12)
+    np.testing.assert_allclose(evaluation.grad, model - demo_features + 0.1 * theta, atol=1e-12)
+    log_z = irl.log_partition(mdp, features @ theta)
+    want = log_z - theta @ demo_features + 0.05 * theta @ theta
+    assert float(evaluation.loss) == pytest.approx(float(want), abs=1e-12)
+    autodiff = jax.grad(
+        lambda th: irl.log_partition(mdp, features @ th) - th @ demo_features + 0.05 * th @ th
+    )(jnp.asarray(theta))
+    np.testing.assert_allclose(evaluation.grad, autodiff, atol=1e-10)
+
+
+def test_jit_and_no_jit_training_agree(make_random_mdp):
+    mdp = make_random_mdp(68, 3, 2, horizon=3)
+    features = irl.one_hot_features(3, 2)
+    demos = irl.Demonstrations(np.array([[0, 1, 2]]), np.array([[1, 0, 1]]))
+    jitted = irl.mce_irl(mdp, features, demos, max_iterations=3)
+    with jax.disable_jit():
+        eager = irl.mce_irl(mdp, features, demos, max_iterations=3)
+    np.testing.assert_allclose(eager.theta, jitted.theta, atol=1e-12)
+
+
+# ------------------------------------------------------------------------------- bad input
+
+
+@pytest.fixture
+def small_problem(make_random_mdp):
+    mdp = make_random_mdp(69, horizon=4)
+    features = np.random.default_rng(69).normal(size=(6, 3, 2))
+    demos = irl.Demonstrations(np.zeros((2, 4), int), np.zeros((2, 4), int))
+    return mdp, features, demos
+
+
+def test_non_finite_features_raise(small_problem):
+    mdp, features, demos = small_problem
+    features = features.copy()
+    features[2, 1, 0] = np.nan
+    with pytest.raises(ValueError, match=r"features must be finite; got nan at index \(2, 1, 0\)"):
+        irl.mce_irl(mdp, features, demos)
+    features[2, 1, 0] = np.inf
+    with pytest.raises(ValueError, match=r"features must be finite; got inf"):
+        irl.mce_irl(mdp, features, demos)
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        (
+            {"demonstrations": irl.Demonstrations(np.array([[0, 1, 6, 2]]), np.zeros((1, 4), int))},
+            r"demonstrations\.states\[0, 2\] = 6 is out of range \[0, 6\)",
+        ),
+        (
+            {"demonstrations": np.zeros((5, 3))},
+            r"occupancy must have shape \(S, A\) = \(6, 3\), got \(5, 3\)",
+        ),
+        (
+            {"demonstrations": np.zeros(3)},
+            r"feature expectation must have shape \(F,\) = \(2,\), got \(3,\)",
+        ),
+        ({"demonstrations": np.full((6, 3), -1.0)}, r"occupancy must be non-negative"),
+        ({"features": np.zeros((6, 4, 2))}, r"features must have shape .* got \(6, 4, 2\)"),
+        ({"theta0": np.zeros(3)}, r"theta0 must have shape \(2,\), got \(3,\)"),
+        ({"l2": -1.0}, r"l2 must be a finite number >= 0, got -1\.0"),
+        ({"grad_tol": -1.0}, r"grad_tol must be a finite number >= 0"),
+        ({"max_iterations": 0}, r"max_iterations must be >= 1, got 0"),
+        ({"optimizer": "newton"}, r"optimizer must be 'adam', 'lbfgs'"),
+    ],
+)
+def test_bad_arguments_raise_value_errors(small_problem, change, match):
+    mdp, features, demos = small_problem
+    arguments = {"features": features, "demonstrations": demos, **change}
+    features, demos = arguments.pop("features"), arguments.pop("demonstrations")
+    with pytest.raises(ValueError, match=match):
+        irl.mce_irl(mdp, features, demos, **arguments)
+
+
+def test_wrong_kinds_of_arguments_raise_type_errors(small_problem, make_random_mdp):
+    mdp, features, demos = small_problem
+    with pytest.raises(TypeError, match=r"optimizer must be None, 'adam', 'lbfgs' or an optax"):
+        irl.mce_irl(mdp, features, demos, optimizer=42)
+    with pytest.raises(TypeError, match=r"mdp must be a TabularMDP"):
+        irl.mce_irl(np.zeros((6, 3, 6)), features, demos)
+    stacked = irl.stack_mdps([mdp, make_random_mdp(70, horizon=4)])
+    with pytest.raises(ValueError, match=r"use mce_irl_batch"):
+        irl.mce_irl(stacked, features, demos)
+    with pytest.raises(ValueError, match=r"features must have a leading batch axis of size N = 2"):
+        irl.mce_irl_batch(stacked, features, demos)
+    with pytest.raises(ValueError, match=r"mdps must be stacked"):
+        irl.mce_irl_batch(mdp, features, demos)
