@@ -147,8 +147,10 @@ def _evaluate(
     reward = linear_reward(phi, theta)
     initial = mdp.initial.astype(reward.dtype)
     if mdp.horizon is not None:
-        _, v, policy = _finite_backward(mdp, reward, _soft_aggregate, emit_q=False)
-        log_z, values, converged = initial @ v[0], v[0], jnp.asarray(True)
+        _, values, policy = _finite_backward(
+            mdp, reward, _soft_aggregate, emit_q=False, emit_v=False
+        )
+        log_z, converged = initial @ values, jnp.asarray(True)
         state_action = _finite(mdp, policy, per_step=False).state_action
     else:
         values, info = _iterate(

@@ -114,7 +114,12 @@ def _boltzmann_aggregate(temperature: jax.Array) -> Callable:
 
 # -------------------------------------------------------------------------------- finite horizon
 def _finite_backward(
-    mdp: TabularMDP, reward: jax.Array, aggregate: Callable, *, emit_q: bool = True
+    mdp: TabularMDP,
+    reward: jax.Array,
+    aggregate: Callable,
+    *,
+    emit_q: bool = True,
+    emit_v: bool = True,
 ) -> tuple[jax.Array | None, jax.Array, jax.Array]:
     """Backward induction over t = H-1..0 with re-centred values.
 
@@ -123,9 +128,10 @@ def _finite_backward(
         reward: (S, A) state-action reward (already masked in absorbing states).
         aggregate: Q (S, A) -> (V (S,), policy (S, A)).
         emit_q: whether to return Q (it is not needed for occupancies).
+        emit_v: whether to return V for every t; if False only V_0 is returned, as (S,).
 
     Returns:
-        ``(q, v, policy)``: Q (H, S, A) or None, V (H + 1, S), policy (H, S, A).
+        ``(q, v, policy)``: Q (H, S, A) or None, V (H + 1, S) (or V_0 (S,)), policy (H, S, A).
     """
     discount = mdp.discount
 
@@ -136,11 +142,15 @@ def _finite_backward(
         v_t, pi_t = aggregate(q_t)  # V_t - discount * offset_tp1
         shift = jax.lax.stop_gradient(jnp.max(v_t))
         base = discount * offset_tp1
-        outputs = (q_t + base if emit_q else None, v_t + base, pi_t)
+        outputs = (q_t + base if emit_q else None, v_t + base if emit_v else None, pi_t)
         return (v_t - shift, base + shift), outputs
 
     init = (jnp.zeros((mdp.n_states,), reward.dtype), jnp.zeros((), reward.dtype))
-    _, (q, v, policy) = jax.lax.scan(step, init, None, length=mdp.horizon, reverse=True)
+    (v_0, offset_0), (q, v, policy) = jax.lax.scan(
+        step, init, None, length=mdp.horizon, reverse=True
+    )
+    if not emit_v:
+        return q, v_0 + offset_0, policy
     v = jnp.concatenate([v, jnp.zeros((1, mdp.n_states), v.dtype)])  # V[H] = 0
     return q, v, policy
 
@@ -372,8 +382,7 @@ def log_partition(
     """
     reward = state_action_reward(mdp, reward)
     if mdp.horizon is not None:
-        _, v, _ = _finite_backward(mdp, reward, _soft_aggregate, emit_q=False)
-        v0 = v[0]
+        _, v0, _ = _finite_backward(mdp, reward, _soft_aggregate, emit_q=False, emit_v=False)
     else:
         tol = default_tolerance(reward.dtype) if tol is None else tol
         v0, _ = _soft_fixed_point(
