@@ -46,7 +46,7 @@ from irl.demonstrations import (
 )
 from irl.features import linear_reward, state_action_features
 from irl.mdp import TabularMDP, stack_mdps
-from irl.occupancy import _discounted_iterate, _discounted_solve, _finite
+from irl.occupancy import _discounted_iterate, _discounted_solve, _finite, auto_method
 from irl.planning import (
     DEFAULT_MAX_ITERATIONS,
     _finish,
@@ -158,7 +158,7 @@ def _evaluate(
         )
         policy = _finish(mdp, reward, values, _soft_aggregate).policy
         log_z, converged = initial @ values, info.converged
-        if mdp.is_sparse:
+        if auto_method(mdp) == "iterate":
             state, occupancy_info = _discounted_iterate(
                 mdp, policy, planner_tol, planner_max_iterations, state0
             )

@@ -32,8 +32,8 @@ Example:
     >>> mdp = irl.TabularMDP(transition, initial=[1.0, 0.0], horizon=3, absorbing=[1])
     >>> mdp
     TabularMDP(n_states=2, n_actions=1, horizon=3, discount=1.0, layout='dense', n_absorbing=1)
-    >>> np.asarray(mdp.transition[1, 0])
-    array([0., 1.])
+    >>> mdp.transition[1, 0].tolist()
+    [0.0, 1.0]
 
 References:
     Ziebart, B. D. (2010). Modeling Purposeful Adaptive Behavior with the Principle of Maximum
@@ -479,6 +479,8 @@ class TabularMDP:
             "next_states": np.asarray(next_states),
         }
         shape = arrays["states"].shape
+        if len(shape) != 2:
+            raise ValueError(f"states must have shape (N, T), got {_checks.shape_str(shape)}")
         for name, array in arrays.items():
             if array.shape != shape:
                 raise ValueError(
@@ -529,7 +531,7 @@ class TabularMDP:
                 f"row (s={s}, a={a}) has no data and no prior mass; give prior > 0 there"
             )
         if initial is None:
-            first = arrays["states"][:, 0][mask[:, 0]] if len(shape) == 2 else np.array([])
+            first = arrays["states"][:, 0][mask[:, 0]]
             if first.size == 0:
                 raise ValueError(
                     "initial is None but no episode has an unmasked first step; pass initial"

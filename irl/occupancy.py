@@ -25,8 +25,8 @@ Absorbing states keep their probability mass (the occupancy sums to ``sum_{t<H} 
 or feature expectations.
 
 The discounted occupancy solves ``(I - gamma M_pi^T) d = mu_0`` exactly with a dense linear solve
-(``method="solve"``, the default for dense MDPs) or iterates
-``d <- mu_0 + gamma M_pi^T d`` to a tolerance (``method="iterate"``, the default for sparse MDPs).
+(``method="solve"``, the default for dense MDPs of at most 1024 states) or iterates
+``d <- mu_0 + gamma M_pi^T d`` to a tolerance (``method="iterate"``, the default otherwise).
 """
 
 from __future__ import annotations
@@ -37,11 +37,21 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from irl import _checks
 from irl.features import state_action_reward
 from irl.mdp import TabularMDP, next_state_distribution, policy_transition_matrix
 from irl.planning import DEFAULT_MAX_ITERATIONS, SolverInfo, default_tolerance
 
 _METHODS = ("auto", "solve", "iterate")
+
+#: Dense MDPs up to this many states solve the discounted occupancy exactly by default.
+SOLVE_MAX_STATES = 1024
+
+
+def auto_method(mdp: TabularMDP) -> str:
+    """The default discounted-occupancy method: "solve" for dense MDPs with S <= 1024 states
+    (an exact O(S^3) linear solve), "iterate" otherwise (O(S A B) per sweep)."""
+    return "iterate" if mdp.is_sparse or mdp.n_states > SOLVE_MAX_STATES else "solve"
 
 
 class Occupancy(NamedTuple):
@@ -158,7 +168,8 @@ def occupancy_measures(
         per_step: finite horizon only: return the per-step marginals d_t (H, S) and D_t
             (H, S, A) instead of their discounted sums.
         method: discounted only: "solve" (exact dense linear solve, O(S^3)), "iterate" (to
-            ``tol``), or "auto" ("solve" for dense MDPs, "iterate" for sparse ones).
+            ``tol``), or "auto" ("solve" for dense MDPs with at most 1024 states, "iterate"
+            otherwise).
         tol: "iterate" only: relative tolerance on the L1 error; default 1e-12 in float64,
             1e-5 in float32.
         max_iterations: "iterate" only: cap on sweeps (non-convergence is in the info).
@@ -171,13 +182,18 @@ def occupancy_measures(
     Raises:
         ValueError: bad ``policy`` shape, an unknown ``method``, or ``per_step`` with a
             discounted MDP.
+
+    Example:
+        >>> import numpy as np, irl
+        >>> mdp = irl.TabularMDP(np.ones((1, 2, 1)), [1.0], horizon=3)
+        >>> irl.occupancy_measures(mdp, np.full((1, 2), 0.5)).state_action.tolist()
+        [[1.5, 1.5]]
     """
     if method not in _METHODS:
         raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
     policy = jnp.asarray(policy)
     _check_policy(mdp, policy)
-    if not jnp.issubdtype(policy.dtype, jnp.floating):
-        policy = policy.astype(mdp.dtype)
+    policy = policy.astype(_checks.float_dtype(policy, mdp.transition))
     zero = jnp.zeros((), policy.dtype)
     if mdp.horizon is not None:
         occupancy = _finite(mdp, policy, per_step)
@@ -186,7 +202,7 @@ def occupancy_measures(
     if per_step:
         raise ValueError("per_step=True needs a finite horizon; this MDP has horizon=None")
     if method == "auto":
-        method = "iterate" if mdp.is_sparse else "solve"
+        method = auto_method(mdp)
     if method == "solve":
         state = _discounted_solve(mdp, policy)
         info = SolverInfo(jnp.asarray(True), jnp.asarray(1, jnp.int32), zero)

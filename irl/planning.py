@@ -334,6 +334,13 @@ def value_iteration(
         ``Plan(q, v, policy)`` with the shapes of ``soft_value_iteration``; ``v`` is the optimal
         value (it is not the value of the Boltzmann policy). With ``with_info``,
         ``(plan, info)``.
+
+    Example:
+        >>> import numpy as np, irl
+        >>> mdp = irl.TabularMDP(np.ones((1, 2, 1)), [1.0], horizon=3)
+        >>> plan = irl.value_iteration(mdp, np.array([[1.0, 0.0]]))
+        >>> plan.v[:, 0].tolist(), plan.policy[0, 0].tolist()
+        ([3.0, 2.0, 1.0, 0.0], [1.0, 0.0])
     """
     reward = state_action_reward(mdp, reward)
     if temperature is None:

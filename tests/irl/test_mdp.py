@@ -423,6 +423,10 @@ def test_from_episodes_rejects_bad_indices_and_empty_rows():
         irl.TabularMDP.from_episodes(
             states, states, states, n_states=2, n_actions=2, prior=-1.0, horizon=2
         )
+    with pytest.raises(ValueError, match=r"states must have shape \(N, T\), got \(2,\)"):
+        irl.TabularMDP.from_episodes(
+            states[0], states[0], states[0], n_states=2, n_actions=2, horizon=2
+        )
     with pytest.raises(ValueError, match=r"actions must have the shape of states \(1, 2\)"):
         irl.TabularMDP.from_episodes(
             states, np.zeros((1, 3), int), states, n_states=2, n_actions=2, horizon=2

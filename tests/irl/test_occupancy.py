@@ -87,6 +87,16 @@ def test_hand_built_two_state_occupancy(two_state_mdp):
     np.testing.assert_allclose(occupancy.state_action[0], [(1 - p) * (2 - p), p * (2 - p)])
 
 
+def test_a_float32_policy_on_a_float64_mdp_is_promoted(make_random_mdp):
+    mdp = make_random_mdp(40, horizon=3)
+    policy = _random_policy(40, (3, 6, 3))
+    low = irl.occupancy_measures(mdp, policy.astype(np.float32))
+    assert low.state_action.dtype == jnp.float64
+    np.testing.assert_allclose(
+        low.state_action, irl.occupancy_measures(mdp, policy).state_action, atol=1e-6
+    )
+
+
 def test_stationary_policy_is_repeated_over_a_finite_horizon(make_random_mdp):
     mdp = make_random_mdp(33, horizon=4)
     policy = _random_policy(33, (6, 3))
