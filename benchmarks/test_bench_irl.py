@@ -56,6 +56,8 @@ BATCH_SIZE = 1000
 BATCH_ITERATIONS = 100
 
 _MEDIANS: dict[str, dict[str, float]] = {}
+_ITERATIONS: dict[str, dict[str, int]] = {}
+_MINIMA: dict[str, dict[str, float]] = {}
 
 
 # ----------------------------------------------------------------------------------- problems
@@ -121,27 +123,42 @@ def _record(benchmark, group: str, impl: str, **extra) -> None:
     """Stores the median and, next to a reference, the speed-up in extra_info."""
     median = benchmark.stats.stats.median
     _MEDIANS.setdefault(group, {})[impl] = median
+    _MINIMA.setdefault(group, {})[impl] = benchmark.stats.stats.min
     benchmark.extra_info.update(extra)
     benchmark.extra_info["median_s"] = median
+    if "iterations" in extra and not group.startswith("batch"):
+        _ITERATIONS.setdefault(group, {})[impl] = extra["iterations"]
     reference = _MEDIANS[group].get("numpy")
     if reference is not None and impl != "numpy":
         benchmark.extra_info["speedup"] = reference / median
+        benchmark.extra_info["speedup_of_minima"] = _MINIMA[group]["numpy"] / _MINIMA[group][impl]
 
 
 @pytest.fixture(scope="module", autouse=True)
 def _ratio_table(request):
     yield
     reporter = request.config.pluginmanager.get_plugin("terminalreporter")
-    if reporter is None or not _MEDIANS:
+    capture = request.config.pluginmanager.get_plugin("capturemanager")
+    if reporter is None or capture is None or not _MEDIANS:
         return
+    with capture.global_and_fixture_disabled():
+        _write_table(reporter)
+
+
+def _write_table(reporter) -> None:
     reporter.write_line("")
     reporter.write_line("irl benchmark ratios (median times, same run):")
     for group, times in _MEDIANS.items():
         cells = ", ".join(f"{impl} {seconds * 1e3:.3f} ms" for impl, seconds in times.items())
+        iterations = _ITERATIONS.get(group)
+        if iterations:
+            cells += " (iterations: " + ", ".join(f"{k} {v}" for k, v in iterations.items()) + ")"
         line = f"  {group}: {cells}"
         if "numpy" in times:
+            minima = _MINIMA[group]
             ratios = [
-                f"{impl} {times['numpy'] / seconds:.1f}x"
+                f"{impl} {times['numpy'] / seconds:.1f}x (of minima "
+                f"{minima['numpy'] / minima[impl]:.1f}x)"
                 for impl, seconds in times.items()
                 if impl != "numpy"
             ]
@@ -237,7 +254,13 @@ def test_full_solve(benchmark, name, impl):
 
         run()  # compile
         theta, iterations = benchmark.pedantic(run, **rounds)
-    _record(benchmark, group, impl, iterations=int(iterations))
+    _record(
+        benchmark,
+        group,
+        impl,
+        iterations=int(iterations),
+        per_iteration_s=benchmark.stats.stats.median / max(int(iterations), 1),
+    )
     assert np.all(np.isfinite(np.asarray(theta)))
 
 

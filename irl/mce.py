@@ -18,8 +18,9 @@ time indexing and one discount, so this gradient is exact.
 The whole training loop is one jit-compiled ``lax.while_loop`` carrying the optax state. It
 stops when ``||grad||_2 <= grad_tol`` or ``||f_theta - f_D||_inf <= gap_tol`` (converged), when
 the loss stops being finite, or after ``max_iterations`` updates (not converged). Discounted
-problems warm-start each soft value iteration (and sparse occupancy iteration) from the previous
-one. :func:`mce_irl_batch` runs the same loop under ``jax.vmap`` on stacks of MDPs, features and
+problems warm-start each soft value iteration from the previous one; their occupancy is an exact
+linear solve for dense MDPs of at most 1024 states, and otherwise an iteration warm-started from
+the previous occupancy. :func:`mce_irl_batch` runs the same loop under ``jax.vmap`` on stacks of MDPs, features and
 demonstrations; each member stops on its own criterion, so batched and one-by-one results agree.
 
 Optimisers: Adam by default; any optax ``GradientTransformation`` works, including
