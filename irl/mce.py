@@ -100,7 +100,9 @@ class DualEvaluation(NamedTuple):
         loss: () ``log Z - theta . f_D + l2 / 2 ||theta||^2``.
         grad: (F,) ``f_theta - f_D + l2 theta``.
         feature_gap: (F,) ``f_theta - f_D``.
-        policy: (H, S, A) or (S, A) soft policy of ``theta . phi``.
+        policy: soft policy of ``theta . phi``: (S, A) discounted; for a finite horizon the
+            internal action-major (H, A, S) inside the training loop, (H, S, A) from
+            ``mce_gradient``.
         values: (S,) discounted: the soft value V (the next warm start); finite: V_0.
         state: (S,) state occupancy (discounted: the next warm start).
         planner_converged: () bool (always True for a finite horizon).
@@ -149,10 +151,10 @@ def _evaluate(
     initial = mdp.initial.astype(reward.dtype)
     if mdp.horizon is not None:
         _, values, policy = _finite_backward(
-            mdp, reward, _soft_aggregate, emit_q=False, emit_v=False
+            mdp, reward, _soft_aggregate, emit_q=False, emit_v=False, action_major_policy=True
         )
         log_z, converged = initial @ values, jnp.asarray(True)
-        state_action = _finite(mdp, policy, per_step=False).state_action
+        state_action = _finite(mdp, policy, False, action_major_policy=True).state_action
     else:
         values, info = _iterate(
             mdp, reward, values0, planner_tol, planner_max_iterations, _soft_aggregate
@@ -207,6 +209,11 @@ class _LoopState(NamedTuple):
     planner_converged: jax.Array  # () bool, over all evaluations
     gap_history: jax.Array  # (history_size,)
     grad_norm_history: jax.Array  # (history_size,)
+
+
+def _public_policy(mdp: TabularMDP, policy: jax.Array) -> jax.Array:
+    """(H, A, S) internal finite-horizon policy -> (H, S, A); discounted policies pass."""
+    return policy if mdp.horizon is None else jnp.swapaxes(policy, 1, 2)
 
 
 def _met_tolerance(evaluation: DualEvaluation, controls: _Controls) -> jax.Array:
@@ -320,7 +327,7 @@ def _train(
     return MCEIRLResult(
         theta=final.theta,
         reward=linear_reward(phi, final.theta),
-        policy=evaluation.policy,
+        policy=_public_policy(mdp, evaluation.policy),
         converged=_met_tolerance(evaluation, controls),
         iterations=final.iteration,
         gap_history=final.gap_history,
@@ -674,7 +681,7 @@ def mce_gradient(
     phi = state_action_features(mdp, features)
     theta = jnp.asarray(theta, phi.dtype)
     zeros = jnp.zeros((mdp.n_states,), phi.dtype)
-    return _evaluate(
+    evaluation = _evaluate(
         mdp,
         phi,
         jnp.asarray(demo_features, phi.dtype),
@@ -685,3 +692,4 @@ def mce_gradient(
         jnp.asarray(default_tolerance(phi.dtype), phi.dtype),
         jnp.asarray(DEFAULT_MAX_ITERATIONS, jnp.int32),
     )
+    return evaluation._replace(policy=_public_policy(mdp, evaluation.policy))

@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -693,6 +693,68 @@ def policy_transition_matrix(mdp: TabularMDP, policy: jax.Array) -> jax.Array:
     weights = policy[..., None] * mdp.transition
     rows = jnp.broadcast_to(jnp.arange(n_states)[:, None, None], mdp.successors.shape)
     return jnp.zeros((n_states, n_states), weights.dtype).at[rows, mdp.successors].add(weights)
+
+
+class ActionMajor(NamedTuple):
+    """The transition in action-major layout, for the planners' inner loops.
+
+    XLA:CPU reduces over a short *major* axis much faster than over a short minor one, so the
+    scans work with Q (A, S) and policies (A, S) and convert at their boundaries.
+
+    Attributes:
+        flat: dense layout: (A * S, S), row ``a * S + s`` is P(. | s, a); else None.
+        successors: sparse layout: (A, S, B) successor indices; else None.
+        probabilities: sparse layout: (A, S, B) probabilities; else None.
+    """
+
+    flat: jax.Array | None
+    successors: jax.Array | None
+    probabilities: jax.Array | None
+
+
+def action_major(mdp: TabularMDP) -> ActionMajor:
+    """The action-major view of ``mdp``'s transition (one transpose; hoist it out of loops)."""
+    if mdp.successors is None:
+        n_states, n_actions, _ = mdp.transition.shape
+        flat = jnp.swapaxes(mdp.transition, 0, 1).reshape(n_actions * n_states, n_states)
+        return ActionMajor(flat, None, None)
+    return ActionMajor(None, jnp.swapaxes(mdp.successors, 0, 1), jnp.swapaxes(mdp.transition, 0, 1))
+
+
+def expect_action_major(op: ActionMajor, values: jax.Array) -> jax.Array:
+    """``sum_s' P(s' | s, a) values[s']`` as an (A, S) array (see ``expected_next``)."""
+    if op.flat is not None:
+        n_states = values.shape[0]
+        return (op.flat @ values).reshape(-1, n_states)
+    n_slots = op.successors.shape[-1]
+    if n_slots <= _UNROLL_MAX_SUCCESSORS:
+        total = None
+        for b in range(n_slots):
+            term = op.probabilities[..., b] * values.at[op.successors[..., b]].get(
+                mode="promise_in_bounds"
+            )
+            total = term if total is None else total + term
+        return total
+    gathered = values.at[op.successors].get(mode="promise_in_bounds")
+    return jnp.sum(op.probabilities * gathered, axis=-1)
+
+
+def push_action_major(op: ActionMajor, measure: jax.Array) -> jax.Array:
+    """``sum_{s,a} d(a, s) P(s' | s, a)`` for an (A, S) measure (see ``next_state_distribution``)."""
+    n_states = measure.shape[-1]
+    if op.flat is not None:
+        return measure.reshape(-1) @ op.flat
+    out = jnp.zeros((n_states,), measure.dtype)
+    n_slots = op.successors.shape[-1]
+    if n_slots <= _UNROLL_MAX_SUCCESSORS:
+        for b in range(n_slots):
+            out = out.at[op.successors[..., b]].add(
+                measure * op.probabilities[..., b], mode="promise_in_bounds"
+            )
+        return out
+    return out.at[op.successors].add(
+        measure[..., None] * op.probabilities, mode="promise_in_bounds"
+    )
 
 
 # --------------------------------------------------------------------------------- validation

@@ -39,7 +39,13 @@ import jax.numpy as jnp
 
 from irl import _checks
 from irl.features import state_action_reward
-from irl.mdp import TabularMDP, next_state_distribution, policy_transition_matrix
+from irl.mdp import (
+    TabularMDP,
+    action_major,
+    next_state_distribution,
+    policy_transition_matrix,
+    push_action_major,
+)
 from irl.planning import DEFAULT_MAX_ITERATIONS, SolverInfo, default_tolerance
 
 _METHODS = ("auto", "solve", "iterate")
@@ -83,33 +89,40 @@ def _check_policy(mdp: TabularMDP, policy: jax.Array) -> None:
         )
 
 
-def _finite(mdp: TabularMDP, policy: jax.Array, per_step: bool) -> Occupancy:
+def _finite(
+    mdp: TabularMDP, policy: jax.Array, per_step: bool, *, action_major_policy: bool = False
+) -> Occupancy:
+    """Forward pass over t = 0..H-1; ``policy`` is (H, S, A), (S, A), or (H, A, S) when
+    ``action_major_policy`` (the planners' internal layout)."""
     horizon = mdp.horizon
+    if not action_major_policy:
+        policy = jnp.swapaxes(policy, -1, -2)  # (..., A, S)
     if policy.ndim == 2:
         policy = jnp.broadcast_to(policy, (horizon, *policy.shape))
+    op = action_major(mdp)
     discount = mdp.discount.astype(policy.dtype)
     d0 = mdp.initial.astype(policy.dtype)
-    sa_0 = d0[:, None] * policy[0]
+    sa_0 = d0[None, :] * policy[0]  # (A, S)
 
     if per_step:
 
         def step(sa_t, pi_tp1):
-            sa_tp1 = next_state_distribution(mdp, sa_t)[:, None] * pi_tp1
+            sa_tp1 = push_action_major(op, sa_t)[None, :] * pi_tp1
             return sa_tp1, sa_tp1
 
         _, rest = jax.lax.scan(step, sa_0, policy[1:])
-        state_action = jnp.concatenate([sa_0[None], rest])
+        state_action = jnp.swapaxes(jnp.concatenate([sa_0[None], rest]), 1, 2)
         return Occupancy(state_action.sum(-1), state_action)
 
     def accumulate(carry, pi_tp1):
         sa_t, weight_t, total = carry
-        sa_tp1 = next_state_distribution(mdp, sa_t)[:, None] * pi_tp1
+        sa_tp1 = push_action_major(op, sa_t)[None, :] * pi_tp1
         weight_tp1 = weight_t * discount
         return (sa_tp1, weight_tp1, total + weight_tp1 * sa_tp1), None
 
     one = jnp.ones((), policy.dtype)
     (_, _, state_action), _ = jax.lax.scan(accumulate, (sa_0, one, sa_0), policy[1:])
-    return Occupancy(state_action.sum(-1), state_action)
+    return Occupancy(state_action.sum(0), state_action.T)
 
 
 def _discounted_iterate(

@@ -48,7 +48,7 @@ import jax
 import jax.numpy as jnp
 
 from irl.features import state_action_reward
-from irl.mdp import TabularMDP, expected_next
+from irl.mdp import ActionMajor, TabularMDP, action_major, expect_action_major
 
 #: Default cap on discounted value-iteration sweeps.
 DEFAULT_MAX_ITERATIONS = 100_000
@@ -88,26 +88,41 @@ def default_tolerance(dtype: Any) -> float:
 
 
 # --------------------------------------------------------------------------------- aggregators
-# An aggregator maps Q (S, A) to (V (S,), policy (S, A)).
+# Inner loops work in action-major layout (see irl.mdp.ActionMajor): an aggregator maps
+# Q (A, S) to (V (S,), policy (A, S)).
+_UNROLL_MAX_ACTIONS = 16
+
+
+def _over_actions(combine: Callable, reduce: Callable, x: jax.Array) -> jax.Array:
+    """Reduces (A, S) over actions, unrolled for few actions (faster on XLA:CPU)."""
+    if x.shape[0] > _UNROLL_MAX_ACTIONS:
+        return reduce(x, axis=0)
+    total = x[0]
+    for a in range(1, x.shape[0]):
+        total = combine(total, x[a])
+    return total
+
+
 def _soft_aggregate(q: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Eqs. 8-9: V = logsumexp_a Q, pi = exp(Q - V), stable (maximum subtracted)."""
-    peak = jnp.max(q, axis=-1)
-    weights = jnp.exp(q - peak[:, None])
-    total = jnp.sum(weights, axis=-1)
-    return peak + jnp.log(total), weights / total[:, None]
+    peak = _over_actions(jnp.maximum, jnp.max, q)
+    weights = jnp.exp(q - peak)
+    total = _over_actions(jnp.add, jnp.sum, weights)
+    return peak + jnp.log(total), weights / total
 
 
 def _greedy_aggregate(q: jax.Array) -> tuple[jax.Array, jax.Array]:
     """V = max_a Q; the greedy policy (one-hot, ties to the lowest action index)."""
-    policy = jax.nn.one_hot(jnp.argmax(q, axis=-1), q.shape[-1], dtype=q.dtype)
-    return jnp.max(q, axis=-1), policy
+    best = jnp.argmax(q, axis=0)
+    policy = (jnp.arange(q.shape[0])[:, None] == best[None, :]).astype(q.dtype)
+    return _over_actions(jnp.maximum, jnp.max, q), policy
 
 
 def _boltzmann_aggregate(temperature: jax.Array) -> Callable:
     """V = max_a Q; the Boltzmann policy softmax(Q / temperature)."""
 
     def aggregate(q: jax.Array) -> tuple[jax.Array, jax.Array]:
-        return jnp.max(q, axis=-1), jax.nn.softmax(q / temperature, axis=-1)
+        return _over_actions(jnp.maximum, jnp.max, q), jax.nn.softmax(q / temperature, axis=0)
 
     return aggregate
 
@@ -120,25 +135,30 @@ def _finite_backward(
     *,
     emit_q: bool = True,
     emit_v: bool = True,
+    action_major_policy: bool = False,
 ) -> tuple[jax.Array | None, jax.Array, jax.Array]:
     """Backward induction over t = H-1..0 with re-centred values.
 
     Args:
         mdp: finite-horizon MDP.
         reward: (S, A) state-action reward (already masked in absorbing states).
-        aggregate: Q (S, A) -> (V (S,), policy (S, A)).
+        aggregate: Q (A, S) -> (V (S,), policy (A, S)).
         emit_q: whether to return Q (it is not needed for occupancies).
         emit_v: whether to return V for every t; if False only V_0 is returned, as (S,).
+        action_major_policy: return the policy as (H, A, S) (for ``occupancy._finite``)
+            instead of (H, S, A).
 
     Returns:
         ``(q, v, policy)``: Q (H, S, A) or None, V (H + 1, S) (or V_0 (S,)), policy (H, S, A).
     """
     discount = mdp.discount
+    op = action_major(mdp)
+    reward_as = reward.T  # (A, S)
 
     def step(carry, _):
         # V_{t+1} = v_tp1 + offset_tp1, with max_s v_tp1 = 0 (re-centred).
         v_tp1, offset_tp1 = carry
-        q_t = reward + discount * expected_next(mdp, v_tp1)  # Q_t - discount * offset_tp1
+        q_t = reward_as + discount * expect_action_major(op, v_tp1)  # Q_t - discount * offset
         v_t, pi_t = aggregate(q_t)  # V_t - discount * offset_tp1
         shift = jax.lax.stop_gradient(jnp.max(v_t))
         base = discount * offset_tp1
@@ -149,6 +169,10 @@ def _finite_backward(
     (v_0, offset_0), (q, v, policy) = jax.lax.scan(
         step, init, None, length=mdp.horizon, reverse=True
     )
+    if not action_major_policy:
+        policy = jnp.swapaxes(policy, 1, 2)
+    if emit_q:
+        q = jnp.swapaxes(q, 1, 2)
     if not emit_v:
         return q, v_0 + offset_0, policy
     v = jnp.concatenate([v, jnp.zeros((1, mdp.n_states), v.dtype)])  # V[H] = 0
@@ -156,9 +180,16 @@ def _finite_backward(
 
 
 # ---------------------------------------------------------------------------- infinite horizon
+def _bellman_action_major(
+    op: ActionMajor, discount: jax.Array, reward_as: jax.Array, v: jax.Array, aggregate: Callable
+) -> jax.Array:
+    """One backup T(v) = aggregate(r + gamma P v), all in action-major layout."""
+    return aggregate(reward_as + discount * expect_action_major(op, v))[0]
+
+
 def _bellman(mdp: TabularMDP, reward: jax.Array, v: jax.Array, aggregate: Callable) -> jax.Array:
-    """One backup: T(v) = aggregate(r + gamma P v)."""
-    return aggregate(reward + mdp.discount * expected_next(mdp, v))[0]
+    """One backup T(v) = aggregate(r + gamma P v) for an (S, A) reward."""
+    return _bellman_action_major(action_major(mdp), mdp.discount, reward.T, v, aggregate)
 
 
 def _iterate(
@@ -171,6 +202,7 @@ def _iterate(
 ) -> tuple[jax.Array, SolverInfo]:
     """Value iteration with MacQueen bounds; returns the midpoint estimate and its info."""
     factor = mdp.discount / (1 - mdp.discount)
+    op, reward_as = action_major(mdp), reward.T
 
     def cond(state):
         iteration, _, _, done = state
@@ -178,7 +210,7 @@ def _iterate(
 
     def body(state):
         iteration, v, _, _ = state
-        v_new = _bellman(mdp, reward, v, aggregate)
+        v_new = _bellman_action_major(op, mdp.discount, reward_as, v, aggregate)
         delta = v_new - v
         low, high = jnp.min(delta), jnp.max(delta)
         v_mid = v_new + factor * (low + high) / 2
@@ -231,10 +263,10 @@ _soft_fixed_point.defvjp(_soft_fixed_point_fwd, _soft_fixed_point_bwd)
 
 
 def _finish(mdp: TabularMDP, reward: jax.Array, v: jax.Array, aggregate: Callable) -> Plan:
-    """Q, V and policy from a converged stationary value (one more backup)."""
-    q = reward + mdp.discount * expected_next(mdp, v)
+    """Q (S, A), V (S,) and policy (S, A) from a converged stationary value (one more backup)."""
+    q = reward.T + mdp.discount * expect_action_major(action_major(mdp), v)
     v_out, policy = aggregate(q)
-    return Plan(q, v_out, policy)
+    return Plan(q.T, v_out, policy.T)
 
 
 def _initial_values(mdp: TabularMDP, v0: Any, dtype: Any) -> jax.Array:
