@@ -93,6 +93,31 @@ def test_batched_solves_equal_one_by_one_solves(make_random_mdp):
         assert bool(jnp.all(jnp.isnan(batch.gap_history[index, count:])))
 
 
+def test_batched_discounted_sparse_solves_equal_one_by_one_solves(make_random_mdp):
+    mdps = [
+        make_random_mdp(
+            seed, 8, 3, horizon=None, discount=0.9, n_successors=3, absorbing=[7]
+        ).to_sparse()
+        for seed in (71, 72)
+    ]
+    rng = np.random.default_rng(71)
+    features = rng.normal(size=(2, 8, 3, 4))
+    occupancies = np.stack(
+        [
+            irl.occupancy_measures(
+                mdp, irl.soft_value_iteration(mdp, f @ np.ones(4)).policy
+            ).state_action
+            for mdp, f in zip(mdps, features, strict=True)
+        ]
+    )
+    batch = irl.mce_irl_batch(irl.stack_mdps(mdps), features, occupancies, max_iterations=500)
+    assert bool(jnp.all(batch.converged)) and batch.policy.shape == (2, 8, 3)
+    for index, mdp in enumerate(mdps):
+        single = irl.mce_irl(mdp, features[index], occupancies[index], max_iterations=500)
+        assert int(batch.iterations[index]) == int(single.iterations)
+        np.testing.assert_allclose(batch.theta[index], single.theta, rtol=0, atol=1e-9)
+
+
 def test_precomputed_occupancy_and_feature_expectations_give_the_same_result(make_random_mdp):
     mdp = make_random_mdp(65, horizon=5, absorbing=[7], n_states=8)
     rng = np.random.default_rng(65)
