@@ -636,17 +636,7 @@ def expected_next(mdp: TabularMDP, values: jax.Array) -> jax.Array:
         n_states, n_actions, _ = mdp.transition.shape
         flat = mdp.transition.reshape(n_states * n_actions, n_states)
         return (flat @ values).reshape(n_states, n_actions)
-    n_slots = mdp.successors.shape[-1]
-    if n_slots <= _UNROLL_MAX_SUCCESSORS:
-        total = None
-        for b in range(n_slots):
-            term = mdp.transition[..., b] * values.at[mdp.successors[..., b]].get(
-                mode="promise_in_bounds"
-            )
-            total = term if total is None else total + term
-        return total
-    gathered = values.at[mdp.successors].get(mode="promise_in_bounds")
-    return jnp.sum(mdp.transition * gathered, axis=-1)
+    return _gather_sum(mdp.successors, mdp.transition, values)
 
 
 def next_state_distribution(mdp: TabularMDP, state_action: jax.Array) -> jax.Array:
@@ -663,18 +653,38 @@ def next_state_distribution(mdp: TabularMDP, state_action: jax.Array) -> jax.Arr
         n_states, n_actions, _ = mdp.transition.shape
         flat = mdp.transition.reshape(n_states * n_actions, n_states)
         return state_action.reshape(n_states * n_actions) @ flat
-    n_states = mdp.transition.shape[0]
-    out = jnp.zeros((n_states,), state_action.dtype)
-    n_slots = mdp.successors.shape[-1]
-    if n_slots <= _UNROLL_MAX_SUCCESSORS:
-        for b in range(n_slots):
-            out = out.at[mdp.successors[..., b]].add(
-                state_action * mdp.transition[..., b], mode="promise_in_bounds"
-            )
-        return out
-    return out.at[mdp.successors].add(
-        state_action[..., None] * mdp.transition, mode="promise_in_bounds"
-    )
+    return _scatter_sum(mdp.successors, mdp.transition, state_action, mdp.transition.shape[0])
+
+
+def _gather_sum(successors: jax.Array, probabilities: jax.Array, values: jax.Array) -> jax.Array:
+    """``sum_b probabilities[..., b] * values[successors[..., b]]`` over (X, Y, B) slot arrays.
+
+    Few slots are unrolled (faster on XLA:CPU than reducing a short minor axis).
+    """
+    n_slots = successors.shape[-1]
+    if n_slots > _UNROLL_MAX_SUCCESSORS:
+        gathered = values.at[successors].get(mode="promise_in_bounds")
+        return jnp.sum(probabilities * gathered, axis=-1)
+    total = None
+    for b in range(n_slots):
+        term = probabilities[..., b] * values.at[successors[..., b]].get(mode="promise_in_bounds")
+        total = term if total is None else total + term
+    return total
+
+
+def _scatter_sum(
+    successors: jax.Array, probabilities: jax.Array, measure: jax.Array, n_states: int
+) -> jax.Array:
+    """``out[s'] = sum of measure * probabilities over the slots whose successor is s'``, (S,)."""
+    out = jnp.zeros((n_states,), measure.dtype)
+    n_slots = successors.shape[-1]
+    if n_slots > _UNROLL_MAX_SUCCESSORS:
+        return out.at[successors].add(measure[..., None] * probabilities, mode="promise_in_bounds")
+    for b in range(n_slots):
+        out = out.at[successors[..., b]].add(
+            measure * probabilities[..., b], mode="promise_in_bounds"
+        )
+    return out
 
 
 def policy_transition_matrix(mdp: TabularMDP, policy: jax.Array) -> jax.Array:
@@ -724,37 +734,15 @@ def action_major(mdp: TabularMDP) -> ActionMajor:
 def expect_action_major(op: ActionMajor, values: jax.Array) -> jax.Array:
     """``sum_s' P(s' | s, a) values[s']`` as an (A, S) array (see ``expected_next``)."""
     if op.flat is not None:
-        n_states = values.shape[0]
-        return (op.flat @ values).reshape(-1, n_states)
-    n_slots = op.successors.shape[-1]
-    if n_slots <= _UNROLL_MAX_SUCCESSORS:
-        total = None
-        for b in range(n_slots):
-            term = op.probabilities[..., b] * values.at[op.successors[..., b]].get(
-                mode="promise_in_bounds"
-            )
-            total = term if total is None else total + term
-        return total
-    gathered = values.at[op.successors].get(mode="promise_in_bounds")
-    return jnp.sum(op.probabilities * gathered, axis=-1)
+        return (op.flat @ values).reshape(-1, values.shape[0])
+    return _gather_sum(op.successors, op.probabilities, values)
 
 
 def push_action_major(op: ActionMajor, measure: jax.Array) -> jax.Array:
     """``sum_{s,a} d(a, s) P(s' | s, a)`` for an (A, S) measure (see ``next_state_distribution``)."""
-    n_states = measure.shape[-1]
     if op.flat is not None:
         return measure.reshape(-1) @ op.flat
-    out = jnp.zeros((n_states,), measure.dtype)
-    n_slots = op.successors.shape[-1]
-    if n_slots <= _UNROLL_MAX_SUCCESSORS:
-        for b in range(n_slots):
-            out = out.at[op.successors[..., b]].add(
-                measure * op.probabilities[..., b], mode="promise_in_bounds"
-            )
-        return out
-    return out.at[op.successors].add(
-        measure[..., None] * op.probabilities, mode="promise_in_bounds"
-    )
+    return _scatter_sum(op.successors, op.probabilities, measure, measure.shape[-1])
 
 
 # --------------------------------------------------------------------------------- validation
