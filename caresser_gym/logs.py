@@ -190,30 +190,26 @@ def _allowed(column: str, levels: tuple[str, ...]) -> tuple[str, ...]:
     return {"exercise_state": ES_NAMES, "assistance": levels, "outcome": PA_NAMES}[column]
 
 
-def _as_int(values: pd.Series) -> np.ndarray:
-    out = np.empty(len(values), dtype=np.int64)
+def _as_numbers(values: pd.Series, dtype, valid, expected: str) -> np.ndarray:
+    """Parse a column cell by cell, raising a row-numbered error for the first bad cell."""
+    out = np.empty(len(values), dtype=dtype)
     for row, value in enumerate(values):
         try:
             number = float(value)
         except (TypeError, ValueError):
-            raise _RowError(row, f"expected an integer, got {value!r}") from None
-        if not np.isfinite(number) or number != int(number) or abs(number) >= 2**63:
-            raise _RowError(row, f"expected an integer, got {value!r}")
-        out[row] = int(number)
+            number = float("nan")
+        if not (np.isfinite(number) and valid(number)):
+            raise _RowError(row, f"expected {expected}, got {value!r}")
+        out[row] = number
     return out
+
+
+def _as_int(values: pd.Series) -> np.ndarray:
+    return _as_numbers(values, np.int64, lambda x: x == int(x) and abs(x) < 2**63, "an integer")
 
 
 def _as_float(values: pd.Series) -> np.ndarray:
-    out = np.empty(len(values), dtype=np.float64)
-    for row, value in enumerate(values):
-        try:
-            number = float(value)
-        except (TypeError, ValueError):
-            raise _RowError(row, f"expected a number of seconds, got {value!r}") from None
-        if not np.isfinite(number) or number < 0:
-            raise _RowError(row, f"expected a finite number of seconds >= 0, got {value!r}")
-        out[row] = number
-    return out
+    return _as_numbers(values, np.float64, lambda x: x >= 0, "a finite number of seconds >= 0")
 
 
 def _as_names(values: pd.Series, allowed: tuple[str, ...]) -> np.ndarray:

@@ -15,10 +15,12 @@ from __future__ import annotations
 import dataclasses
 import functools
 import os
+from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from caresser_gym._io import read_json, write_json_atomic
 from caresser_gym.bn.learning import fit_networks
@@ -94,19 +96,39 @@ def default_patient() -> PatientProfile:
 
 def profile_from_questionnaire(
     questionnaire: str | os.PathLike | Questionnaire,
-    logs: list[str | os.PathLike] = (),
+    logs: Sequence[str | os.PathLike | pd.DataFrame] = (),
     *,
     floor: float = 0.0,
-    method: str = "blend",
+    method: str = "dirichlet",
     alpha: float = 0.6,
+    confidence: float = 10.0,
+    prior_weight: float = 10.0,
 ) -> PatientProfile:
-    """Build a profile as in the offline phase: questionnaire CPDs, then the session logs."""
+    """Build a profile as in the offline phase (Step 3): questionnaire CPDs, then the logs.
+
+    Args:
+      questionnaire: a :class:`Questionnaire` or its JSON file.
+      logs: the therapist-session logs (files or DataFrames), in session order.
+      floor, method, alpha, confidence, prior_weight: see
+        :func:`caresser_gym.bn.questionnaire.questionnaire_cpds` and
+        :func:`caresser_gym.bn.learning.fit_networks`; the defaults are those of the CARESSER
+        pipeline (all logs counted on the questionnaire prior, 10 pseudo-observations per
+        column).
+    """
     if not isinstance(questionnaire, Questionnaire):
         questionnaire = Questionnaire.load(questionnaire)
     patient, therapist = questionnaire_cpds(questionnaire, floor=floor)
-    n_levels, max_attempts = questionnaire.n_levels, questionnaire.max_attempts
-    frames = [read_log(p, n_levels=n_levels, max_attempts=max_attempts) for p in logs]
-    patient, therapist = fit_networks(patient, therapist, frames, method=method, alpha=alpha)
+    kw = {"n_levels": questionnaire.n_levels, "max_attempts": questionnaire.max_attempts}
+    frames = [log if isinstance(log, pd.DataFrame) else read_log(log, **kw) for log in logs]
+    patient, therapist = fit_networks(
+        patient,
+        therapist,
+        frames,
+        method=method,
+        alpha=alpha,
+        confidence=confidence,
+        prior_weight=prior_weight,
+    )
     return PatientProfile(
         patient, therapist, questionnaire.rule, questionnaire.digits, questionnaire.patient
     )

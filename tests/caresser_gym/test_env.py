@@ -372,7 +372,7 @@ def test_transitions_along_whole_episodes_match_the_transition_matrix(env):
             env.reset()
     assert max(lengths) <= env.horizon == 20
     statistic = dof = 0
-    for s, a in zip(*np.nonzero(counts.sum(axis=-1) >= 200), strict=True):
+    for s, a in zip(*np.nonzero(counts.sum(axis=-1) >= 100), strict=True):
         row, probs = counts[s, a], env.transition_matrix[s, a]
         assert row[probs == 0].sum() == 0
         expected = probs * row.sum()

@@ -147,10 +147,15 @@ def test_session_logs_are_folded_in_numeric_session_order(tmp_path, questionnair
     assert same_networks(
         profile, profile_from_questionnaire(tmp_path / "questionnaire.json", ordered)
     )
+    # With Alg. 1 (blend) the order matters; the default Dirichlet counts do not depend on it.
+    path = tmp_path / "questionnaire.json"
     lexicographic = sorted(ordered)
     assert not same_networks(
-        profile, profile_from_questionnaire(tmp_path / "questionnaire.json", lexicographic), 1e-6
+        profile_from_questionnaire(path, ordered, method="blend"),
+        profile_from_questionnaire(path, lexicographic, method="blend"),
+        1e-6,
     )
+    assert same_networks(profile, profile_from_questionnaire(path, lexicographic), 1e-12)
 
 
 # --- BIF folders ----------------------------------------------------------------------------

@@ -1,0 +1,415 @@
+"""The ``caresser`` command: argument parsing only; the work is in :mod:`caresser_gym.pipeline`.
+
+Commands:
+  run       the main job: offline phase + robot sessions for one patient (default: bundled)
+  cohort    the 22-patient study in simulation, with the paper's measures next to ours
+  simulate  GOAL episodes for a patient, to a CSV file (session-log schema)
+  learn     MCE-IRL + value iteration from an episodes or session-log CSV, to reward and policy
+  bench     render the benchmark table and plots from pytest-benchmark JSON
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+SUMMARY_COLUMNS = [
+    "phase",
+    "session",
+    "attempts",
+    "mistakes",
+    "timeouts",
+    "tokens_by_therapist",
+    "mean_level",
+    "rating",
+    "goal_mean_attempts",
+    "policy_match_therapist",
+    "model_distance_to_truth",
+    "tracker_mode",
+]
+
+
+def _config(args: argparse.Namespace):
+    from caresser_gym.goal import GoalConfig
+    from caresser_gym.pipeline import CaresserConfig
+
+    return CaresserConfig(
+        goal=GoalConfig(epochs=args.epochs, runs=args.runs, epsilon=args.epsilon),
+        learning=_learning_config(args),
+        update=args.update,
+        alpha=args.alpha,
+        threshold=args.threshold,
+        sessions=args.sessions,
+    )
+
+
+def _add_loop_options(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_argument_group("CARESSER loop")
+    group.add_argument("--sessions", type=int, default=6, help="robot sessions to play (default 6)")
+    group.add_argument("--epochs", type=int, default=5, help="GOAL epochs N (default 5)")
+    group.add_argument("--runs", type=int, default=50, help="GOAL runs per epoch M (default 50)")
+    group.add_argument(
+        "--epsilon",
+        type=float,
+        default=0.3,
+        help="GOAL's starting reshaping probability (default 0.3)",
+    )
+    group.add_argument(
+        "--threshold",
+        type=float,
+        default=1.0,
+        help="tracker threshold thr, in attempts (default 1)",
+    )
+    group.add_argument(
+        "--update",
+        choices=["blend", "dirichlet"],
+        default="blend",
+        help="network update: Alg. 1 blend or Dirichlet (default blend)",
+    )
+    group.add_argument(
+        "--alpha", type=float, default=0.6, help="Alg. 1 learning rate (default 0.6)"
+    )
+    _add_learning_options(group)
+
+
+def _add_learning_options(group) -> None:
+    group.add_argument(
+        "--discount",
+        type=float,
+        default=1.0,
+        help="gamma; < 1 plans over an infinite horizon (default 1: the finite horizon 5K)",
+    )
+    group.add_argument(
+        "--stochastic", action="store_true", help="Boltzmann policy instead of greedy"
+    )
+    group.add_argument(
+        "--temperature",
+        type=float,
+        default=1.0,
+        help="temperature of the Boltzmann policy (default 1)",
+    )
+    group.add_argument(
+        "--irl-iterations", type=int, default=500, help="cap on MCE-IRL iterations (default 500)"
+    )
+
+
+def _learning_config(args: argparse.Namespace):
+    from caresser_gym.policy import LearningConfig
+
+    return LearningConfig(
+        infinite=args.discount < 1.0,
+        discount=args.discount,
+        deterministic=not args.stochastic,
+        temperature=args.temperature,
+        max_iterations=args.irl_iterations,
+    )
+
+
+def _print_table(frame, columns: list[str]) -> None:
+    import pandas as pd
+
+    shown = frame[[c for c in columns if c in frame]]
+    with pd.option_context(
+        "display.width", 200, "display.max_columns", 30, "display.float_format", "{:.2f}".format
+    ):
+        print(shown.to_string(index=False))
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from caresser_gym.patients import default_patient_dir
+    from caresser_gym.pipeline import run_study
+    from caresser_gym.plots import plot_run
+
+    patient = Path(args.patient) if args.patient else default_patient_dir()
+    out = Path(args.out)
+    config = _config(args)
+    start = time.perf_counter()
+    with tqdm(
+        total=config.sessions + 1,
+        desc="CARESSER sessions",
+        unit="session",
+        disable=args.quiet,
+        file=sys.stderr,
+    ) as bar:
+        summary = run_study(
+            patient,
+            out,
+            seed=args.seed,
+            config=config,
+            resume=not args.fresh,
+            overwrite=args.fresh,
+            progress=lambda metrics: bar.update(1),
+        )
+    if not args.no_plots:
+        plot_run(summary, out / "plots" / "run.png")
+    print(f"CARESSER run for {patient} (seed {args.seed}) -> {out}")
+    _print_table(summary, SUMMARY_COLUMNS)
+    print(
+        f"done in {time.perf_counter() - start:.1f} s; artefacts in {out}/session_*/, summary.csv"
+        + ("" if args.no_plots else ", plots/run.png")
+    )
+    return 0
+
+
+def cmd_cohort(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from caresser_gym.pipeline import cohort_table, run_cohort
+    from caresser_gym.plots import plot_cohort
+
+    out = Path(args.out)
+    size = {"mci": args.mci, "mild_dementia": args.mild_dementia}
+    config = _config(args)
+    start = time.perf_counter()
+    total = (args.mci + args.mild_dementia) * (config.sessions + 1)
+    with tqdm(
+        total=total, desc="cohort sessions", unit="session", disable=args.quiet, file=sys.stderr
+    ) as bar:
+        results = run_cohort(
+            out,
+            seed=args.seed,
+            config=config,
+            size=size,
+            progress=lambda name, metrics: bar.update(1),
+        )
+    table = cohort_table(results)
+    from caresser_gym._io import write_text_atomic
+
+    write_text_atomic(out / "cohort_table.md", markdown_table(table))
+    if not args.no_plots:
+        plot_cohort(results, out / "plots")
+    print(f"CARESSER cohort study, {len(results['patients'])} patients (seed {args.seed}) -> {out}")
+    _print_table(table, ["measure", "paper", "this run"])
+    print(f"done in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+def markdown_table(frame, float_format: str = "{:.2f}") -> str:
+    """A DataFrame as a GitHub Markdown table (no extra dependency)."""
+
+    def cell(value) -> str:
+        return float_format.format(value) if isinstance(value, float) else str(value)
+
+    lines = ["| " + " | ".join(map(str, frame.columns)) + " |", "|" + "---|" * len(frame.columns)]
+    lines += [
+        "| " + " | ".join(cell(v) for v in row) + " |" for row in frame.itertuples(index=False)
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from caresser_gym.goal import GoalConfig, Tracker, run_goal
+    from caresser_gym.logs import write_log
+    from caresser_gym.patients import load_profile
+
+    profile = load_profile(args.patient, seed=args.seed if args.patient == "random" else None)
+    if args.episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    config = GoalConfig(
+        epochs=1,
+        runs=args.episodes,
+        epsilon=args.epsilon,
+        mode=Tracker(args.mode),
+        patient_argmax=args.argmax,
+    )
+    rng = np.random.default_rng(args.seed)
+    episodes = run_goal(profile.patient, profile.therapist, config, rng)
+    write_log(
+        episodes.to_log(rng), args.out, n_levels=profile.n_levels, max_attempts=profile.max_attempts
+    )
+    print(
+        f"{episodes.n_episodes} GOAL episodes ({args.mode}) for {profile.name} -> {args.out}: "
+        f"mean attempts {episodes.attempts.mean():.2f}, mistakes {episodes.mistakes.mean():.2f}, "
+        f"timeouts {episodes.timeouts.mean():.2f}"
+    )
+    return 0
+
+
+def cmd_learn(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from caresser_gym._io import write_atomic
+    from caresser_gym.env import build_mdp
+    from caresser_gym.goal import Episodes
+    from caresser_gym.logs import read_log
+    from caresser_gym.patients import load_profile
+    from caresser_gym.policy import learn
+
+    profile = load_profile(args.patient, seed=args.seed if args.patient == "random" else None)
+    log = read_log(args.episodes, n_levels=profile.n_levels, max_attempts=profile.max_attempts)
+    episodes = Episodes.from_log(log, n_levels=profile.n_levels, max_attempts=profile.max_attempts)
+    config = _learning_config(args)
+    learned = learn(build_mdp(profile), episodes, config)
+    out = Path(args.out)
+    reward = pd.DataFrame(learned.reward, columns=[f"lev_{a}" for a in range(profile.n_levels)])
+    reward.index.name = "state"
+    write_atomic(out / "reward.csv", lambda tmp: reward.to_csv(tmp))
+    learned.policy.save(out / "policy.json")
+    status = "converged" if learned.converged else "did not converge"
+    print(
+        f"MCE-IRL on {episodes.n_episodes} episodes ({status} after {learned.iterations} iterations, "
+        f"feature gap {learned.feature_gap:.2e}) -> {out}/reward.csv, {out}/policy.json"
+    )
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from caresser_gym.benchreport import render_report
+
+    paths = render_report(args.json, args.out)
+    for path in paths:
+        print(path)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="caresser",
+        description="CARESSER: learn robot assistance for cognitive exercises from a therapist's "
+        "knowledge and demonstrations (Andriella et al.).",
+    )
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    run = commands.add_parser(
+        "run",
+        help="offline phase + robot sessions for one patient (the main job)",
+        description="Run the CARESSER loop (Alg. 3) for one patient in simulation: the offline phase "
+        "from the questionnaire and therapist sessions, then robot sessions played by the patient's "
+        "hidden true model, relearning after each. Prints one row per session and writes every "
+        "session's networks, episodes, reward, policy, log and metrics to --out.",
+    )
+    run.add_argument(
+        "--patient",
+        default=None,
+        help="patient folder (questionnaire.json, therapist_session_*.csv, truth/); default: the bundled patient",
+    )
+    run.add_argument("--out", default="runs/default", help="run directory (default runs/default)")
+    run.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="seed; the same seed gives identical policies and logs (default 0)",
+    )
+    run.add_argument(
+        "--fresh",
+        action="store_true",
+        help="delete an existing run directory instead of resuming it",
+    )
+    run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_loop_options(run)
+    run.set_defaults(func=cmd_run)
+
+    cohort = commands.add_parser(
+        "cohort",
+        help="the 22-patient study in simulation",
+        description="Simulate the paper's study: virtual patients (10 MCI, 12 mild dementia) and "
+        "their therapist; six therapist sessions then six robot sessions each. Prints the paper's "
+        "measures next to this run's and writes results.json, cohort_table.md and plots.",
+    )
+    cohort.add_argument(
+        "--out", default="runs/cohort", help="output directory (default runs/cohort)"
+    )
+    cohort.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    cohort.add_argument(
+        "--mci", type=int, default=10, help="patients with mild cognitive impairment (default 10)"
+    )
+    cohort.add_argument(
+        "--mild-dementia", type=int, default=12, help="patients with mild dementia (default 12)"
+    )
+    cohort.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    cohort.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_loop_options(cohort)
+    cohort.set_defaults(func=cmd_cohort)
+
+    simulate = commands.add_parser(
+        "simulate",
+        help="GOAL episodes to a CSV file",
+        description="Generate therapist-patient episodes with GOAL (Alg. 2) and write them in the session-log schema.",
+    )
+    simulate.add_argument(
+        "--patient",
+        default="default",
+        help="'default', 'random' (uses --seed), a questionnaire .json or a patient folder",
+    )
+    simulate.add_argument(
+        "--episodes", type=int, default=250, help="number of exercises (default 250)"
+    )
+    simulate.add_argument(
+        "--mode",
+        choices=["neutral", "help", "challenge"],
+        default="neutral",
+        help="performance tracker mode (default neutral)",
+    )
+    simulate.add_argument(
+        "--epsilon",
+        type=float,
+        default=0.3,
+        help="reshaping probability in help/challenge mode (default 0.3)",
+    )
+    simulate.add_argument(
+        "--argmax",
+        action="store_true",
+        help="most likely patient action instead of sampling (Alg. 2 as printed)",
+    )
+    simulate.add_argument("--out", default="episodes.csv", help="output CSV (default episodes.csv)")
+    simulate.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    simulate.set_defaults(func=cmd_simulate)
+
+    learn = commands.add_parser(
+        "learn",
+        help="MCE-IRL + value iteration from episodes to a reward and policy",
+        description="Learn a reward R(s, a) by MCE-IRL from an episodes or session-log CSV on the patient's "
+        "exact MDP, and the policy by value iteration; writes reward.csv and policy.json.",
+    )
+    learn.add_argument(
+        "--episodes",
+        required=True,
+        help="episodes or session-log CSV (e.g. from 'caresser simulate')",
+    )
+    learn.add_argument(
+        "--patient", default="default", help="the patient whose MDP to use (as for simulate)"
+    )
+    learn.add_argument("--out", default="learned", help="output folder (default learned)")
+    learn.add_argument("--seed", type=int, default=0, help="seed of a 'random' patient (default 0)")
+    _add_learning_options(learn.add_argument_group("learning"))
+    learn.set_defaults(func=cmd_learn)
+
+    bench = commands.add_parser(
+        "bench",
+        help="benchmark table and plots from pytest-benchmark JSON",
+        description="Render the results table (Markdown) and plots from the JSON that "
+        "'pytest benchmarks --benchmark-only --benchmark-json=FILE' writes.",
+    )
+    bench.add_argument(
+        "--json",
+        default="bench-results/benchmarks.json",
+        help="pytest-benchmark JSON (default bench-results/benchmarks.json)",
+    )
+    bench.add_argument(
+        "--out", default="bench-results", help="output folder (default bench-results)"
+    )
+    bench.add_argument("--seed", type=int, default=0, help="unused; accepted for uniformity")
+    bench.set_defaults(func=cmd_bench)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except ValueError as err:
+        print(f"caresser {args.command}: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,90 @@
+"""Tests of the `caresser` command line."""
+
+import json
+
+import pytest
+
+from caresser_gym.cli import build_parser, main, markdown_table
+from caresser_gym.logs import read_log
+from caresser_gym.policy import Policy
+
+FAST = ["--epochs", "1", "--runs", "20", "--irl-iterations", "200"]
+
+
+@pytest.mark.parametrize("command", ["run", "cohort", "simulate", "learn", "bench"])
+def test_every_command_has_help_that_mentions_seed(command, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main([command, "--help"])
+    assert exit_info.value.code == 0
+    assert "--seed" in capsys.readouterr().out
+
+
+def test_run_prints_the_session_table_and_writes_artefacts_and_plots(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "--out", str(out), "--sessions", "2", "--quiet", *FAST]) == 0
+    printed = capsys.readouterr().out
+    assert "therapist" in printed and "robot" in printed and "rating" in printed
+    assert (out / "plots" / "run.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (out / "session_02" / "policy.json").is_file()
+    assert (out / "summary.csv").is_file()
+
+
+def test_simulate_then_learn_round_trip(tmp_path, capsys):
+    episodes = tmp_path / "episodes.csv"
+    assert (
+        main(
+            [
+                "simulate",
+                "--episodes",
+                "40",
+                "--mode",
+                "help",
+                "--out",
+                str(episodes),
+                "--seed",
+                "3",
+            ]
+        )
+        == 0
+    )
+    log = read_log(episodes)
+    assert log["session"].nunique() == 40
+    out = tmp_path / "learned"
+    assert (
+        main(["learn", "--episodes", str(episodes), "--out", str(out), "--irl-iterations", "200"])
+        == 0
+    )
+    policy = Policy.load(out / "policy.json")
+    assert policy.probabilities.shape == (61, 7)
+    assert (out / "reward.csv").read_text().startswith("state,lev_0")
+    assert "MCE-IRL on 40 episodes" in capsys.readouterr().out
+
+
+def test_simulate_is_reproducible_under_a_seed(tmp_path):
+    first, second = tmp_path / "a.csv", tmp_path / "b.csv"
+    for path in (first, second):
+        main(["simulate", "--episodes", "10", "--out", str(path), "--seed", "5"])
+    assert first.read_bytes() == second.read_bytes()
+
+
+def test_bad_input_gives_an_error_message_and_exit_code_2(tmp_path, capsys):
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"format": "caresser-questionnaire/1"}))
+    assert main(["simulate", "--patient", str(bad), "--out", str(tmp_path / "x.csv")]) == 2
+    err = capsys.readouterr().err
+    assert "caresser simulate: error:" in err and "lacks the question group" in err
+    assert main(["learn", "--episodes", str(tmp_path / "missing.csv")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+
+
+def test_unknown_options_are_rejected_by_argparse():
+    with pytest.raises(SystemExit) as exit_info:
+        build_parser().parse_args(["run", "--update", "average"])
+    assert exit_info.value.code == 2
+
+
+def test_markdown_table_formats_floats():
+    import pandas as pd
+
+    text = markdown_table(pd.DataFrame({"a": ["x"], "b": [1.234]}))
+    assert text == "| a | b |\n|---|---|\n| x | 1.23 |\n"
