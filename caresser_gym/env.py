@@ -244,6 +244,13 @@ class CaresserEnv(gym.Env):
         return self.model.horizon
 
     @property
+    def absorbing(self) -> np.ndarray:
+        """(S,) True for the absorbing terminal state (read by ``irl.TabularMDP.from_env``)."""
+        mask = np.zeros(self.model.n_states, dtype=bool)
+        mask[self.model.layout.terminal] = True
+        return mask
+
+    @property
     def P(self) -> dict[int, dict[int, list[tuple[float, int, float, bool]]]]:
         """Toy-text model: ``P[s][a] = [(prob, next_state, reward, terminated), ...]``."""
         if not hasattr(self, "_toy_text"):

@@ -872,3 +872,16 @@ def test_render_without_a_mode_warns_and_returns_none():
 def test_metadata_lists_the_render_modes():
     assert CaresserEnv.metadata["render_modes"] == ["ansi", "rgb_array"]
     assert CaresserEnv.metadata["render_fps"] > 0
+
+
+def test_irl_reads_the_exact_model_and_the_absorbing_terminal_state():
+    import irl
+
+    env = gym.make("Caresser-v0")
+    mdp = irl.TabularMDP.from_env(env)
+    assert mdp.horizon == 20 and mdp.n_states == 61
+    absorbing = np.asarray(mdp.absorbing)
+    assert absorbing.sum() == 1 and absorbing[60]
+    np.testing.assert_allclose(
+        np.asarray(mdp.transition), env.unwrapped.transition_matrix, atol=1e-6
+    )
