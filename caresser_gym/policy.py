@@ -224,6 +224,31 @@ def plan(
     return Policy(probs, mdp.layout.max_attempts), q
 
 
+def fit_reward(mdp: ExerciseMDP, demonstrations, config: LearningConfig = LearningConfig()):
+    """MCE-IRL with the features of Sect. 5.3 (Alg. 3, line 7).
+
+    Args:
+      mdp: the exercise MDP.
+      demonstrations: an :class:`irl.Demonstrations` (padded states and actions with a mask)
+        or anything else :func:`irl.mce_irl` accepts.
+
+    Returns:
+      ``(reward, result)``: the learnt (S, L) reward and the :class:`irl.MCEIRLResult`.
+    """
+    import irl
+
+    result = irl.mce_irl(
+        irl_mdp(mdp, config),
+        caresser_features(mdp),
+        demonstrations,
+        optimizer=config.optimizer,
+        max_iterations=config.max_iterations,
+        learning_rate=config.learning_rate,
+        l2=config.l2,
+    )
+    return np.asarray(result.reward, dtype=np.float64), result
+
+
 def learn(
     mdp: ExerciseMDP, episodes: Episodes, config: LearningConfig = LearningConfig()
 ) -> LearnedPolicy:
@@ -235,21 +260,11 @@ def learn(
             f"episodes ({episodes.n_levels} levels, horizon {episodes.states.shape[1]}) do not fit "
             f"the MDP ({mdp.n_actions} levels, horizon {mdp.horizon})"
         )
-    features = caresser_features(mdp)
     demonstrations = irl.Demonstrations(episodes.states, episodes.actions, episodes.mask)
-    result = irl.mce_irl(
-        irl_mdp(mdp, config),
-        features,
-        demonstrations,
-        optimizer=config.optimizer,
-        max_iterations=config.max_iterations,
-        learning_rate=config.learning_rate,
-        l2=config.l2,
-    )
-    reward = np.asarray(result.reward, dtype=np.float64)
+    reward, result = fit_reward(mdp, demonstrations, config)
     policy, q = plan(mdp, reward, config)
     gap = float(np.max(np.abs(np.asarray(result.feature_gap))))
     return LearnedPolicy(reward, q, policy, bool(result.converged), int(result.iterations), gap)
 
 
-__all__ = ["LearnedPolicy", "LearningConfig", "Policy", "irl_mdp", "learn", "plan"]
+__all__ = ["LearnedPolicy", "LearningConfig", "Policy", "fit_reward", "irl_mdp", "learn", "plan"]
