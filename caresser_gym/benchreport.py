@@ -33,8 +33,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from caresser_gym._io import read_json, write_atomic, write_text_atomic
+from caresser_gym._io import read_json, write_text_atomic
 from caresser_gym.baselines import RESULT_COLUMNS, summarise
+from caresser_gym.plots import new_figure, save_png
 
 SUITE = "irl-vs-rl"
 RATIO_PREFIXES = ("ratio_vs_", "speedup")
@@ -316,21 +317,6 @@ def render_markdown(data: dict[str, Any], plots: list[Path]) -> str:
 # --- plots --------------------------------------------------------------------------------------
 
 
-def _figure(rows: int, cols: int, size: tuple[float, float]):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    figure = Figure(figsize=size, dpi=100, layout="constrained")
-    FigureCanvasAgg(figure)
-    return figure, figure.subplots(rows, cols, squeeze=False)
-
-
-def _save(figure, path: str | os.PathLike) -> Path:
-    return write_atomic(
-        path, lambda tmp: figure.savefig(tmp, format="png", metadata={"Software": "caresser-gym"})
-    )
-
-
 def _band(ax, x, mean, half, label, **style) -> None:
     x, mean = np.asarray(x, float), np.asarray(mean, float)
     (line,) = ax.plot(x, mean, marker="o", label=label, **style)
@@ -346,7 +332,7 @@ def plot_learning_curves(results: pd.DataFrame, path: str | os.PathLike) -> Path
       path: the PNG file to write.
     """
     summary = summarise(results)
-    figure, axes = _figure(1, 2, (12, 4.8))
+    figure, axes = new_figure(1, 2, (12, 4.8))
     left, right = axes[0, 0], axes[0, 1]
     for method, group in summary[summary["kind"] == "rl"].groupby("method", sort=False):
         group = group.sort_values("budget")
@@ -389,14 +375,14 @@ def plot_learning_curves(results: pd.DataFrame, path: str | os.PathLike) -> Path
     high = max(left.get_ylim()[1], right.get_ylim()[1])
     left.set_ylim(low, high)
     right.set_ylim(low, high)
-    return _save(figure, path)
+    return save_png(figure, path)
 
 
 def plot_speed_ratios(ratios: list[tuple[str, float]], path: str | os.PathLike) -> Path:
     """A horizontal bar chart (log scale) of speed ratios, with the parity line at 1."""
     if not ratios:
         raise ValueError("plot_speed_ratios needs at least one ratio")
-    figure, axes = _figure(1, 1, (10, 0.9 + 0.32 * len(ratios)))
+    figure, axes = new_figure(1, 1, (10, 0.9 + 0.32 * len(ratios)))
     ax = axes[0, 0]
     labels = [label for label, _ in ratios]
     values = np.array([value for _, value in ratios])
@@ -410,7 +396,7 @@ def plot_speed_ratios(ratios: list[tuple[str, float]], path: str | os.PathLike) 
     ax.axvline(1.0, color="black", linewidth=1)
     ax.set_xlim(min(0.5, values.min() / 2), values.max() * 8)
     ax.set(xlabel="ratio (log scale; > 1: faster than the baseline)", title="Speed ratios")
-    return _save(figure, path)
+    return save_png(figure, path)
 
 
 def render_report(json_path: str | os.PathLike, out_dir: str | os.PathLike) -> list[Path]:

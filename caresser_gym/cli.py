@@ -49,6 +49,8 @@ def _config(args: argparse.Namespace):
 
 
 def _add_loop_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
     group = parser.add_argument_group("CARESSER loop")
     group.add_argument("--sessions", type=int, default=6, help="robot sessions to play (default 6)")
     group.add_argument("--epochs", type=int, default=5, help="GOAL epochs N (default 5)")
@@ -302,8 +304,6 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="delete an existing run directory instead of resuming it",
     )
-    run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    run.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_loop_options(run)
     run.set_defaults(func=cmd_run)
 
@@ -324,8 +324,6 @@ def build_parser() -> argparse.ArgumentParser:
     cohort.add_argument(
         "--mild-dementia", type=int, default=12, help="patients with mild dementia (default 12)"
     )
-    cohort.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    cohort.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_loop_options(cohort)
     cohort.set_defaults(func=cmd_cohort)
 

@@ -383,7 +383,10 @@ def is_unambiguous(numbers: np.ndarray, rule: SortRule) -> bool:
     No two of the first six qualifying tokens share a sort key: the order of the solution and
     the choice of its fifth token are then forced by the rule alone.
     """
-    ordered = rule.order(numbers)
+    return _unambiguous_order(rule.order(numbers), rule)
+
+
+def _unambiguous_order(ordered: np.ndarray, rule: SortRule) -> bool:
     if len(ordered) < TASK_LENGTH:
         return False
     keys = rule.key(ordered[: TASK_LENGTH + 1])
@@ -407,9 +410,18 @@ def generate_board(
     sort_rule = get_rule(rule)
     low, high = DIGIT_POOLS[validate_digits(digits)]
     for _ in range(max_tries):
-        numbers = rng.choice(np.arange(low, high + 1), size=N_TOKENS, replace=False)
-        if is_unambiguous(numbers, sort_rule):
-            return Board(rule, digits, numbers.reshape(BOARD_ROWS - 1, BOARD_COLS))
+        numbers = rng.choice(high - low + 1, size=N_TOKENS, replace=False) + low
+        ordered = sort_rule.order(numbers)
+        if _unambiguous_order(ordered, sort_rule):
+            # Valid by construction: skip Board's checks (env resets deal a board each time)
+            # and keep the solution just computed.
+            board = object.__new__(Board)
+            tokens = numbers.reshape(BOARD_ROWS - 1, BOARD_COLS)
+            tokens.flags.writeable = False
+            solution = ordered[:TASK_LENGTH]
+            solution.flags.writeable = False
+            board.__dict__.update(rule=rule, digits=int(digits), tokens=tokens, solution=solution)
+            return board
     raise RuntimeError(f"no valid board for {rule!r} with {digits} digits in {max_tries} tries")
 
 

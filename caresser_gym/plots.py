@@ -14,7 +14,8 @@ import pandas as pd
 from caresser_gym._io import write_atomic
 
 
-def _figure(rows: int, cols: int, size: tuple[float, float]):
+def new_figure(rows: int, cols: int, size: tuple[float, float]):
+    """A matplotlib Figure on an Agg canvas and its (rows, cols) axes grid."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -23,7 +24,8 @@ def _figure(rows: int, cols: int, size: tuple[float, float]):
     return figure, figure.subplots(rows, cols, squeeze=False)
 
 
-def _save(figure, path: str | os.PathLike) -> Path:
+def save_png(figure, path: str | os.PathLike) -> Path:
+    """Write a figure as PNG, atomically."""
     # A fixed Software tag keeps the bytes independent of the matplotlib version's default.
     return write_atomic(
         path, lambda tmp: figure.savefig(tmp, format="png", metadata={"Software": "caresser-gym"})
@@ -32,7 +34,7 @@ def _save(figure, path: str | os.PathLike) -> Path:
 
 def plot_run(summary: pd.DataFrame, path: str | os.PathLike) -> Path:
     """One patient's study: attempts, ratings, assistance and model error per session."""
-    figure, axes = _figure(2, 2, (10, 7))
+    figure, axes = new_figure(2, 2, (10, 7))
     therapist = summary[summary["phase"] == "therapist"]
     robot = summary[summary["phase"] == "robot"]
     ax = axes[0, 0]
@@ -60,7 +62,7 @@ def plot_run(summary: pd.DataFrame, path: str | os.PathLike) -> Path:
     if len(robot):
         ax.plot(robot["session"], robot["model_distance_to_truth"], "s-", color="tab:green")
     ax.set(xlabel="session", ylabel="mean TV distance", title="Patient model vs. the true patient")
-    return _save(figure, path)
+    return save_png(figure, path)
 
 
 def plot_cohort(results: dict, folder: str | os.PathLike) -> list[Path]:
@@ -72,14 +74,14 @@ def plot_cohort(results: dict, folder: str | os.PathLike) -> list[Path]:
     folder = Path(folder)
     paths = []
     ratings = np.asarray(results["ratings"])  # (P, N)
-    figure, axes = _figure(1, 1, (6, 4))
+    figure, axes = new_figure(1, 1, (6, 4))
     axes[0, 0].boxplot(ratings, tick_labels=[f"S{k + 1}" for k in range(ratings.shape[1])])
     axes[0, 0].set(
         ylabel="therapist's rating", ylim=(1, 5.2), title="Fig. 8: rating of the robot per session"
     )
-    paths.append(_save(figure, folder / "fig8_ratings.png"))
+    paths.append(save_png(figure, folder / "fig8_ratings.png"))
 
-    figure, axes = _figure(1, 2, (11, 4))
+    figure, axes = new_figure(1, 2, (11, 4))
     attempts = [
         np.asarray(results[k]).mean(axis=1)
         for k in ("therapist_attempts", "goal_attempts", "robot_attempts")
@@ -97,23 +99,23 @@ def plot_cohort(results: dict, folder: str | os.PathLike) -> list[Path]:
         title="Fig. 9b: assistance levels",
     )
     axes[0, 1].legend()
-    paths.append(_save(figure, folder / "fig9_performance_levels.png"))
+    paths.append(save_png(figure, folder / "fig9_performance_levels.png"))
 
-    figure, axes = _figure(1, 1, (5, 4))
+    figure, axes = new_figure(1, 1, (5, 4))
     axes[0, 0].boxplot(
         [results["therapist_sd"], results["robot_sd"]], tick_labels=["therapist", "robot"]
     )
     axes[0, 0].set(
         ylabel="SD of attempts over sessions", title="Fig. 11: keeping performance constant"
     )
-    paths.append(_save(figure, folder / "fig11_sd.png"))
+    paths.append(save_png(figure, folder / "fig11_sd.png"))
 
-    figure, axes = _figure(1, 2, (11, 5))
+    figure, axes = new_figure(1, 2, (11, 5))
     for ax, key, title in zip(
         axes[0], ("therapist_match", "robot_match"), ("therapist", "robot"), strict=True
     ):
         image = ax.imshow(np.asarray(results[key]), vmin=0, vmax=1, cmap="viridis")
         ax.set(title=f"Fig. 12: action match, {title}", xlabel="patient", ylabel="patient")
         figure.colorbar(image, ax=ax, shrink=0.8)
-    paths.append(_save(figure, folder / "fig12_action_match.png"))
+    paths.append(save_png(figure, folder / "fig12_action_match.png"))
     return paths
