@@ -46,7 +46,7 @@ import pandas as pd
 
 from caresser_gym._io import read_json, write_atomic, write_json_atomic
 from caresser_gym.bn.inference import patient_outcome_table
-from caresser_gym.bn.learning import DEFAULT_ALPHA, DirichletBelief, update_bn_model
+from caresser_gym.bn.learning import DEFAULT_ALPHA, dirichlet_posterior, update_bn_model
 from caresser_gym.bn.questionnaire import Questionnaire, questionnaire_cpds
 from caresser_gym.env import build_mdp
 from caresser_gym.exercise import DEFAULT_TIMEOUT
@@ -279,23 +279,17 @@ class Caresser:
                 therapist = update_bn_model(therapist, log, c.alpha, c.log_prior_weight)
         else:
             prior = self._prior()
-            patient = _posterior(prior.patient, [*self.therapist_logs, *robot_logs], c.confidence)
+            patient = dirichlet_posterior(
+                prior.patient, [*self.therapist_logs, *robot_logs], c.confidence
+            )
             therapist_history = [*self.therapist_logs, *(robot_logs if c.update_therapist else [])]
-            therapist = _posterior(prior.therapist, therapist_history, c.confidence)
+            therapist = dirichlet_posterior(prior.therapist, therapist_history, c.confidence)
         mode = tracker_mode(self.expected_score, score(log), c.threshold)
         result = self._learn(
             dataclasses.replace(self.profile, patient=patient, therapist=therapist), mode, rng
         )
         self.robot_logs = robot_logs
         return result
-
-
-def _posterior(prior, logs: list[pd.DataFrame], confidence: float):
-    """The Dirichlet posterior mean of a model given all logs so far."""
-    belief = DirichletBelief(prior, confidence)
-    for log in logs:
-        belief = belief.update(log)
-    return belief.model
 
 
 # --- the simulated study ------------------------------------------------------------------------

@@ -168,6 +168,14 @@ class DirichletBelief:
         return DirichletBelief(self.prior, self.confidence, total)
 
 
+def dirichlet_posterior(prior: M, logs: Iterable[pd.DataFrame], confidence: float = 10.0) -> M:
+    """The posterior-mean model of :class:`DirichletBelief` after all ``logs``."""
+    belief = DirichletBelief(prior, confidence)
+    for log in logs:
+        belief = belief.update(log)
+    return belief.model
+
+
 def fit_networks(
     patient: PatientModel,
     therapist: TherapistModel,
@@ -194,10 +202,9 @@ def fit_networks(
             therapist = update_bn_model(therapist, log, alpha, prior_weight)
         return patient, therapist
     if method == "dirichlet":
-        beliefs = DirichletBelief(patient, confidence), DirichletBelief(therapist, confidence)
-        for log in logs:
-            beliefs = tuple(b.update(log) for b in beliefs)
-        return beliefs[0].model, beliefs[1].model
+        return dirichlet_posterior(patient, logs, confidence), dirichlet_posterior(
+            therapist, logs, confidence
+        )
     raise ValueError(f"method must be 'blend' or 'dirichlet', got {method!r}")
 
 
