@@ -3,7 +3,7 @@
 Two implementations of Alg. 2 on the bundled default patient, in help mode (epsilon = 0.3, so
 the therapist's level is sampled too):
 
-* ``caresser_gym.goal.simulate``: compiled numpy tables, all 10,000 episodes at once;
+* ``caresser_gym.sim.goal.simulate``: compiled numpy tables, all 10,000 episodes at once;
 * a straightforward loop written here that asks pgmpy's ``VariableElimination`` for
   ``P(TAB | ES, ATT)`` and ``P(PA | TAB, ES, ATT)`` at every move, as the original code did
   (it built the inference object inside every query; this baseline builds one per network,
@@ -21,9 +21,9 @@ import numpy as np
 import pytest
 
 from caresser_gym.bn.inference import patient_outcome_table, therapist_level_table
-from caresser_gym.exercise import ES_NAMES, PA_NAMES, PA_TO_OUTCOME, attempt_names, level_names
-from caresser_gym.goal import Tracker, simulate
-from caresser_gym.patients import default_patient
+from caresser_gym.patients.profile import default_patient
+from caresser_gym.sim.goal import Tracker, simulate
+from caresser_gym.task.exercise import ES_NAMES, PA_NAMES, PA_TO_OUTCOME, attempt_names, level_names
 
 N_EPISODES = 10_000
 N_BASELINE_EPISODES = 20

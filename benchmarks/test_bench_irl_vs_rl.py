@@ -12,11 +12,11 @@ Group ``irl-vs-rl``, one benchmark per method, each timing one round over all se
 Every return is exact (finite-horizon policy evaluation on the model). ``extra_info`` holds the
 tidy result rows (``rows``: method, seed, env_steps, n_demonstrations, return, normalised
 return, action match, wall-clock), the curve means and 95% CIs (``curve``) and the final-budget
-summary; ``caresser bench`` renders them. Run everything with::
+summary; ``benchmarks/report.py`` renders them. Run everything with::
 
     mkdir -p bench-results  # pytest-benchmark does not create the folder
     python -m pytest benchmarks --benchmark-only --benchmark-json=bench-results/benchmarks.json
-    caresser bench --json bench-results/benchmarks.json --out bench-results
+    python benchmarks/report.py --json bench-results/benchmarks.json --out bench-results
 """
 
 from __future__ import annotations

@@ -7,44 +7,50 @@ matplotlib load only where they are needed.
 """
 
 import importlib
+from importlib import metadata
 
 import gymnasium
 
-__version__ = "0.1.0"
+try:
+    __version__ = metadata.version("caresser-gym")  # the one place is pyproject.toml
+except metadata.PackageNotFoundError:  # a source tree on sys.path that was never installed
+    __version__ = "0+unknown"
 
 ENV_ID = "Caresser-v0"
 
 if ENV_ID not in gymnasium.registry:
     gymnasium.register(
         id=ENV_ID,
-        entry_point="caresser_gym.env:CaresserEnv",
-        vector_entry_point="caresser_gym.env:CaresserVectorEnv",
+        entry_point="caresser_gym.envs.caresser:CaresserEnv",
+        vector_entry_point="caresser_gym.envs.vector:CaresserVectorEnv",
         max_episode_steps=100,
     )
 
 _LAZY = {
-    "CaresserEnv": "caresser_gym.env",
-    "CaresserVectorEnv": "caresser_gym.env",
-    "RewardWeights": "caresser_gym.mdp",
-    "ExerciseMDP": "caresser_gym.mdp",
-    "StateLayout": "caresser_gym.mdp",
-    "GoalConfig": "caresser_gym.goal",
-    "Tracker": "caresser_gym.goal",
-    "run_goal": "caresser_gym.goal",
-    "validated_goal": "caresser_gym.goal",
+    "CaresserEnv": "caresser_gym.envs.caresser",
+    "CaresserVectorEnv": "caresser_gym.envs.vector",
+    "RewardWeights": "caresser_gym.task.mdp",
+    "ExerciseMDP": "caresser_gym.task.mdp",
+    "StateLayout": "caresser_gym.task.mdp",
+    "build_mdp": "caresser_gym.task.mdp",
+    "Episodes": "caresser_gym.records.episodes",
+    "GoalConfig": "caresser_gym.sim.goal",
+    "Tracker": "caresser_gym.sim.goal",
+    "run_goal": "caresser_gym.sim.goal",
+    "validated_goal": "caresser_gym.sim.goal",
     "Questionnaire": "caresser_gym.bn.questionnaire",
     "PatientModel": "caresser_gym.bn.models",
     "TherapistModel": "caresser_gym.bn.models",
-    "PatientProfile": "caresser_gym.patients",
-    "default_patient": "caresser_gym.patients",
-    "load_profile": "caresser_gym.patients",
-    "Policy": "caresser_gym.policy",
-    "LearningConfig": "caresser_gym.policy",
-    "learn": "caresser_gym.policy",
-    "Caresser": "caresser_gym.pipeline",
-    "CaresserConfig": "caresser_gym.pipeline",
-    "run_study": "caresser_gym.pipeline",
-    "run_cohort": "caresser_gym.pipeline",
+    "PatientProfile": "caresser_gym.patients.profile",
+    "default_patient": "caresser_gym.patients.profile",
+    "load_profile": "caresser_gym.patients.profile",
+    "Policy": "caresser_gym.learning.policy",
+    "LearningConfig": "caresser_gym.learning.policy",
+    "learn": "caresser_gym.learning.policy",
+    "Caresser": "caresser_gym.loop.caresser",
+    "CaresserConfig": "caresser_gym.loop.caresser",
+    "run_study": "caresser_gym.loop.study",
+    "run_cohort": "caresser_gym.loop.cohort",
 }
 
 __all__ = ["ENV_ID", "__version__", *_LAZY]

@@ -1,11 +1,10 @@
-"""The ``caresser`` command: argument parsing only; the work is in :mod:`caresser_gym.pipeline`.
+"""The ``caresser`` command: argument parsing only; the work is in :mod:`caresser_gym.loop`.
 
 Commands:
   run       the main job: offline phase + robot sessions for one patient (default: bundled)
   cohort    the 22-patient study in simulation, with the paper's measures next to ours
   simulate  GOAL episodes for a patient, to a CSV file (session-log schema)
   learn     MCE-IRL + value iteration from an episodes or session-log CSV, to reward and policy
-  bench     render the benchmark table and plots from pytest-benchmark JSON
 """
 
 from __future__ import annotations
@@ -35,8 +34,8 @@ SUMMARY_COLUMNS = [
 
 
 def _config(args: argparse.Namespace):
-    from caresser_gym.goal import GoalConfig
-    from caresser_gym.pipeline import CaresserConfig
+    from caresser_gym.loop.caresser import CaresserConfig
+    from caresser_gym.sim.goal import GoalConfig
 
     return CaresserConfig(
         goal=GoalConfig(epochs=args.epochs, runs=args.runs, epsilon=args.epsilon),
@@ -101,7 +100,7 @@ def _add_learning_options(group) -> None:
 
 
 def _learning_config(args: argparse.Namespace):
-    from caresser_gym.policy import LearningConfig
+    from caresser_gym.learning.policy import LearningConfig
 
     return LearningConfig(
         infinite=args.discount < 1.0,
@@ -125,9 +124,9 @@ def _print_table(frame, columns: list[str]) -> None:
 def cmd_run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from caresser_gym.patients import default_patient_dir
-    from caresser_gym.pipeline import run_study
-    from caresser_gym.plots import plot_run
+    from caresser_gym.loop.plots import plot_run
+    from caresser_gym.loop.study import run_study
+    from caresser_gym.patients.profile import default_patient_dir
 
     patient = Path(args.patient) if args.patient else default_patient_dir()
     out = Path(args.out)
@@ -163,8 +162,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_cohort(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from caresser_gym.pipeline import cohort_table, run_cohort
-    from caresser_gym.plots import plot_cohort
+    from caresser_gym.loop.cohort import cohort_table, run_cohort
+    from caresser_gym.loop.plots import plot_cohort
 
     out = Path(args.out)
     size = {"mci": args.mci, "mild_dementia": args.mild_dementia}
@@ -182,7 +181,7 @@ def cmd_cohort(args: argparse.Namespace) -> int:
             progress=lambda name, metrics: bar.update(1),
         )
     table = cohort_table(results)
-    from caresser_gym._io import write_text_atomic
+    from caresser_gym.records.io import write_text_atomic
 
     write_text_atomic(out / "cohort_table.md", markdown_table(table))
     if not args.no_plots:
@@ -207,9 +206,9 @@ def markdown_table(frame, float_format: str = "{:.2f}") -> str:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from caresser_gym.goal import GoalConfig, Tracker, run_goal
-    from caresser_gym.logs import write_log
-    from caresser_gym.patients import load_profile
+    from caresser_gym.patients.profile import load_profile
+    from caresser_gym.records.logs import write_log
+    from caresser_gym.sim.goal import GoalConfig, Tracker, run_goal
 
     profile = load_profile(args.patient, seed=args.seed if args.patient == "random" else None)
     if args.episodes < 1:
@@ -237,12 +236,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_learn(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from caresser_gym._io import write_atomic
-    from caresser_gym.env import build_mdp
-    from caresser_gym.goal import Episodes
-    from caresser_gym.logs import read_log
-    from caresser_gym.patients import load_profile
-    from caresser_gym.policy import learn
+    from caresser_gym.learning.policy import learn
+    from caresser_gym.patients.profile import load_profile
+    from caresser_gym.records.episodes import Episodes
+    from caresser_gym.records.io import write_atomic
+    from caresser_gym.records.logs import read_log
+    from caresser_gym.task.mdp import build_mdp
 
     profile = load_profile(args.patient, seed=args.seed if args.patient == "random" else None)
     log = read_log(args.episodes, n_levels=profile.n_levels, max_attempts=profile.max_attempts)
@@ -259,15 +258,6 @@ def cmd_learn(args: argparse.Namespace) -> int:
         f"MCE-IRL on {episodes.n_episodes} episodes ({status} after {learned.iterations} iterations, "
         f"feature gap {learned.feature_gap:.2e}) -> {out}/reward.csv, {out}/policy.json"
     )
-    return 0
-
-
-def cmd_bench(args: argparse.Namespace) -> int:
-    from caresser_gym.benchreport import render_report
-
-    paths = render_report(args.json, args.out)
-    for path in paths:
-        print(path)
     return 0
 
 
@@ -380,22 +370,6 @@ def build_parser() -> argparse.ArgumentParser:
     _add_learning_options(learn.add_argument_group("learning"))
     learn.set_defaults(func=cmd_learn)
 
-    bench = commands.add_parser(
-        "bench",
-        help="benchmark table and plots from pytest-benchmark JSON",
-        description="Render the results table (Markdown) and plots from the JSON that "
-        "'pytest benchmarks --benchmark-only --benchmark-json=FILE' writes.",
-    )
-    bench.add_argument(
-        "--json",
-        default="bench-results/benchmarks.json",
-        help="pytest-benchmark JSON (default bench-results/benchmarks.json)",
-    )
-    bench.add_argument(
-        "--out", default="bench-results", help="output folder (default bench-results)"
-    )
-    bench.add_argument("--seed", type=int, default=0, help="unused; accepted for uniformity")
-    bench.set_defaults(func=cmd_bench)
     return parser
 
 

@@ -8,10 +8,10 @@ Run: python examples/learn_patient_policy.py
 
 import numpy as np
 
-from caresser_gym.metrics import action_match
-from caresser_gym.patients import default_patient_dir
-from caresser_gym.pipeline import Caresser
-from caresser_gym.virtual import load_virtual
+from caresser_gym.loop.caresser import Caresser
+from caresser_gym.loop.metrics import action_match
+from caresser_gym.patients.profile import default_patient_dir
+from caresser_gym.patients.virtual import load_virtual
 
 folder = default_patient_dir()
 caresser = Caresser.from_folder(folder)

@@ -7,7 +7,7 @@ import gymnasium as gym
 import numpy as np
 
 import caresser_gym  # noqa: F401  (registers Caresser-v0)
-from caresser_gym.exercise import AssistanceLevel
+from caresser_gym.task.exercise import AssistanceLevel
 
 env = gym.make("Caresser-v0", patient="default", render_mode="ansi")
 obs, info = env.reset(seed=0)

@@ -33,8 +33,8 @@ import pandas as pd
 
 from caresser_gym.bn.cpd import normalise
 from caresser_gym.bn.models import PatientModel, TherapistModel, _Network
-from caresser_gym.exercise import ES_NAMES, N_PATIENT_ACTIONS
-from caresser_gym.logs import LogArrays, log_arrays
+from caresser_gym.records.logs import LogArrays, log_arrays
+from caresser_gym.task.exercise import ES_NAMES, N_PATIENT_ACTIONS
 
 M = TypeVar("M", bound=_Network)
 

@@ -27,7 +27,7 @@ from typing import ClassVar, Self
 import numpy as np
 
 from caresser_gym.bn.cpd import check_cpd, uniform
-from caresser_gym.exercise import (
+from caresser_gym.task.exercise import (
     ES_NAMES,
     PA_NAMES,
     attempt_names,

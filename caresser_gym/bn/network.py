@@ -13,9 +13,9 @@ from typing import TypeVar
 
 import numpy as np
 
-from caresser_gym._io import write_atomic
 from caresser_gym.bn.models import ATT, ES, PA, TAB, PatientModel, TherapistModel, _Network
-from caresser_gym.exercise import ES_NAMES, PA_NAMES
+from caresser_gym.records.io import write_atomic
+from caresser_gym.task.exercise import ES_NAMES, PA_NAMES
 
 M = TypeVar("M", bound=_Network)
 

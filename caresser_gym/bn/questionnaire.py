@@ -60,11 +60,11 @@ from typing import Any
 
 import numpy as np
 
-from caresser_gym._io import read_json, write_json_atomic
 from caresser_gym.bn.cpd import smooth
 from caresser_gym.bn.inference import ImpossibleEvidenceError, patient_outcome_table
 from caresser_gym.bn.models import PatientModel, TherapistModel
-from caresser_gym.exercise import (
+from caresser_gym.records.io import read_json, write_json_atomic
+from caresser_gym.task.exercise import (
     ES_NAMES,
     PA_TO_OUTCOME,
     Outcome,

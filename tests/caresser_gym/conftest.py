@@ -7,14 +7,27 @@ tests expect are written out, with the rows they come from, in ``bn/test_learnin
 
 from __future__ import annotations
 
+import jax
 import numpy as np
 import pandas as pd
 import pytest
 
 from caresser_gym.bn.models import PatientModel, TherapistModel
 from caresser_gym.bn.questionnaire import Questionnaire
-from caresser_gym.exercise import DEFAULT_TIMEOUT, SORTING_RULES, Exercise, generate_board
-from caresser_gym.logs import LOG_COLUMNS, make_log
+from caresser_gym.records.logs import LOG_COLUMNS, make_log
+from caresser_gym.task.exercise import DEFAULT_TIMEOUT, SORTING_RULES, Exercise, generate_board
+
+
+@pytest.fixture(scope="module")
+def float64():
+    """JAX in float64 for the module that asks for it, restored afterwards.
+
+    Tests that compare :mod:`irl` results with float64 numpy references to 1e-9 need it; every
+    other test runs in JAX's default precision, whatever else the session has switched on.
+    """
+    with jax.enable_x64(True):
+        yield
+
 
 # --- the questionnaire of Table 3 ----------------------------------------------------------
 

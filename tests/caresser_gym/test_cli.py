@@ -5,13 +5,13 @@ import json
 import pytest
 
 from caresser_gym.cli import build_parser, main, markdown_table
-from caresser_gym.logs import read_log
-from caresser_gym.policy import Policy
+from caresser_gym.learning.policy import Policy
+from caresser_gym.records.logs import read_log
 
 FAST = ["--epochs", "1", "--runs", "20", "--irl-iterations", "200"]
 
 
-@pytest.mark.parametrize("command", ["run", "cohort", "simulate", "learn", "bench"])
+@pytest.mark.parametrize("command", ["run", "cohort", "simulate", "learn"])
 def test_every_command_has_help_that_mentions_seed(command, capsys):
     with pytest.raises(SystemExit) as exit_info:
         main([command, "--help"])

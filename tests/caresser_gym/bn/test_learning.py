@@ -24,8 +24,8 @@ from caresser_gym.bn.learning import (
 )
 from caresser_gym.bn.models import PatientModel, TherapistModel
 from caresser_gym.bn.questionnaire import questionnaire_cpds
-from caresser_gym.exercise import ES_NAMES, PA_NAMES
-from caresser_gym.logs import log_arrays
+from caresser_gym.records.logs import log_arrays
+from caresser_gym.task.exercise import ES_NAMES, PA_NAMES
 
 PA = {name: k for k, name in enumerate(PA_NAMES)}
 ES = {name: k for k, name in enumerate(ES_NAMES)}

@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 from caresser_gym.bn.inference import patient_outcome_table
 from caresser_gym.bn.questionnaire import FORMAT, Questionnaire, questionnaire_cpds
-from caresser_gym.exercise import PA_NAMES
+from caresser_gym.task.exercise import PA_NAMES
 
 CORRECT, WRONG, TIMEOUT = slice(0, 3), slice(3, 6), 6  # PA index groups (PA_NAMES order)
 

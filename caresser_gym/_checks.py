@@ -1,0 +1,104 @@
+"""Validation of scalar arguments, shared by every layer.
+
+Each check returns the value as a plain Python ``int`` or ``float`` or raises a ``ValueError``
+that names the argument, the expectation and the value received (``bool`` is never accepted
+as a number).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+
+def check_int(name: str, value: Any, *, minimum: int = 1, maximum: int | None = None) -> int:
+    """Return ``value`` as an int if it is an integer in ``minimum..maximum``.
+
+    Args:
+        name: the argument's name, for the message.
+        value: what was passed.
+        minimum: the smallest accepted value (1: "a positive int").
+        maximum: the largest accepted value, or None for no bound.
+
+    Returns:
+        ``int(value)``.
+
+    Raises:
+        ValueError: ``value`` is not an int (a bool is not) or is out of range.
+
+    Example:
+        >>> check_int("epochs", 5)
+        5
+        >>> check_int("epochs", 0)
+        Traceback (most recent call last):
+        ...
+        ValueError: epochs must be a positive int, got 0
+    """
+    ok = isinstance(value, int | np.integer) and not isinstance(value, bool)
+    if not ok or value < minimum or (maximum is not None and value > maximum):
+        if maximum is not None:
+            expected = f"an int in {minimum}..{maximum}"
+        elif minimum == 1:
+            expected = "a positive int"
+        else:
+            expected = f"an int >= {minimum}"
+        raise ValueError(f"{name} must be {expected}, got {value!r}")
+    return int(value)
+
+
+def check_number(
+    name: str,
+    value: Any,
+    *,
+    low: float | None = None,
+    high: float | None = None,
+    low_open: bool = False,
+    high_open: bool = False,
+) -> float:
+    """Return ``value`` as a float if it is a finite real number in the given interval.
+
+    Args:
+        name: the argument's name, for the message.
+        value: what was passed.
+        low, high: the bounds of the interval, or None for none.
+        low_open, high_open: exclude the bound itself (``(0, 1]`` is ``low=0, high=1,
+            low_open=True``).
+
+    Returns:
+        ``float(value)``.
+
+    Raises:
+        ValueError: ``value`` is not a real number (a bool is not), is NaN or infinite, or lies
+            outside the interval.
+
+    Example:
+        >>> check_number("alpha", 0.6, low=0, high=1)
+        0.6
+        >>> check_number("confidence", 0, low=0, low_open=True)
+        Traceback (most recent call last):
+        ...
+        ValueError: confidence must be > 0, got 0
+    """
+    ok = isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
+    ok = ok and math.isfinite(value)
+    if ok and low is not None:
+        ok = value > low if low_open else value >= low
+    if ok and high is not None:
+        ok = value < high if high_open else value <= high
+    if not ok:
+        raise ValueError(
+            f"{name} must be {_interval(low, high, low_open, high_open)}, got {value!r}"
+        )
+    return float(value)
+
+
+def _interval(low: float | None, high: float | None, low_open: bool, high_open: bool) -> str:
+    if low is not None and high is not None:
+        return f"in {'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
+    if low is not None:
+        return f"{'>' if low_open else '>='} {low:g}"
+    if high is not None:
+        return f"{'<' if high_open else '<='} {high:g}"
+    return "a finite number"

@@ -1,0 +1,315 @@
+"""What the RL baselines share: their typed frozen configs, budgets and training runs.
+
+The configs of PPO, A2C and DQN (stable-baselines3) and of tabular Q-learning are validated on
+construction; :data:`DEFAULT_CONFIGS` maps a method to its default. Every trainer takes a
+budget of environment steps (:func:`check_budgets`) and a seed, and returns a
+:class:`TrainingRun` whose checkpoints hold the (S, A) policy table at several step counts
+within one training run (the learning curve).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from collections.abc import Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from caresser_gym._checks import check_int, check_number
+
+INSTALL_HINT = 'pip install "caresser-gym[rl]"'
+SB3_METHODS = ("ppo", "a2c", "dqn")
+RL_METHODS = (*SB3_METHODS, "q_learning")
+
+
+# --- configs ------------------------------------------------------------------------------------
+
+
+def _check_net_arch(value: Any) -> None:
+    if (
+        not isinstance(value, tuple)
+        or not value
+        or not all(
+            isinstance(width, int) and not isinstance(width, bool) and width >= 1 for width in value
+        )
+    ):
+        raise ValueError(f"net_arch must be a non-empty tuple of positive ints, got {value!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig:
+    """stable-baselines3 PPO settings for Caresser-v0.
+
+    Why these values: an exercise lasts at most 20 moves and its return is undiscounted, so
+    ``gamma = 1``. Eight envs x 128 steps give rollouts of 1,024 moves (about 100 exercises),
+    which keeps the advantage estimates of this noisy patient model usable, and eight envs
+    make SB3 about 7x faster per step here than one. The one-hot observation and seven actions
+    need only a small (64, 64) network, and a learning rate of 1e-3 (above SB3's 3e-4) suits
+    budgets of tens of thousands of steps. The best levels of many states differ by a few
+    hundredths in return, so a small entropy bonus (0.01) keeps PPO from committing early.
+
+    Attributes:
+      n_envs: parallel ``Caresser-v0`` copies (a DummyVecEnv).
+      learning_rate, n_steps, batch_size, n_epochs, gamma, gae_lambda, clip_range, ent_coef,
+        vf_coef, max_grad_norm: as in ``stable_baselines3.PPO``.
+      net_arch: hidden layer widths of the policy and value networks.
+    """
+
+    n_envs: int = 8
+    learning_rate: float = 1e-3
+    n_steps: int = 128
+    batch_size: int = 256
+    n_epochs: int = 4
+    gamma: float = 1.0
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.01
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    net_arch: tuple[int, ...] = (64, 64)
+
+    def __post_init__(self) -> None:
+        for name in ("n_envs", "n_steps", "batch_size", "n_epochs"):
+            check_int(name, getattr(self, name))
+        for name in ("learning_rate", "clip_range", "max_grad_norm"):
+            check_number(name, getattr(self, name), low=0, low_open=True)
+        check_number("gamma", self.gamma, low=0, high=1, low_open=True)
+        check_number("gae_lambda", self.gae_lambda, low=0, high=1)
+        for name in ("ent_coef", "vf_coef"):
+            check_number(name, getattr(self, name), low=0)
+        if self.batch_size > self.n_envs * self.n_steps:
+            raise ValueError(
+                f"batch_size must be <= n_envs * n_steps = {self.n_envs * self.n_steps}, "
+                f"got {self.batch_size!r}"
+            )
+        _check_net_arch(self.net_arch)
+
+    def kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of ``stable_baselines3.PPO`` (``n_envs`` excluded)."""
+        fields = dataclasses.asdict(self)
+        fields.pop("n_envs")
+        fields["policy_kwargs"] = {"net_arch": list(fields.pop("net_arch"))}
+        return fields
+
+
+@dataclasses.dataclass(frozen=True)
+class A2CConfig:
+    """stable-baselines3 A2C settings for Caresser-v0.
+
+    Why these values: ``gamma = 1`` (undiscounted exercises of at most 20 moves); eight envs
+    x 8 steps give 64 moves per update (SB3's default, one env x 5 steps, makes very noisy
+    updates on this stochastic patient, and eight envs run about 8x faster per step); SB3's
+    RMSprop learning rate 7e-4; ``gae_lambda = 1`` is A2C's plain n-step return. Entropy
+    bonus and network as for :class:`PPOConfig`.
+
+    Attributes:
+      n_envs: parallel ``Caresser-v0`` copies.
+      learning_rate, n_steps, gamma, gae_lambda, ent_coef, vf_coef, max_grad_norm: as in
+        ``stable_baselines3.A2C``.
+      net_arch: hidden layer widths.
+    """
+
+    n_envs: int = 8
+    learning_rate: float = 7e-4
+    n_steps: int = 8
+    gamma: float = 1.0
+    gae_lambda: float = 1.0
+    ent_coef: float = 0.01
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    net_arch: tuple[int, ...] = (64, 64)
+
+    def __post_init__(self) -> None:
+        for name in ("n_envs", "n_steps"):
+            check_int(name, getattr(self, name))
+        for name in ("learning_rate", "max_grad_norm"):
+            check_number(name, getattr(self, name), low=0, low_open=True)
+        check_number("gamma", self.gamma, low=0, high=1, low_open=True)
+        check_number("gae_lambda", self.gae_lambda, low=0, high=1)
+        for name in ("ent_coef", "vf_coef"):
+            check_number(name, getattr(self, name), low=0)
+        _check_net_arch(self.net_arch)
+
+    def kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of ``stable_baselines3.A2C`` (``n_envs`` excluded)."""
+        fields = dataclasses.asdict(self)
+        fields.pop("n_envs")
+        fields["policy_kwargs"] = {"net_arch": list(fields.pop("net_arch"))}
+        return fields
+
+
+@dataclasses.dataclass(frozen=True)
+class DQNConfig:
+    """stable-baselines3 DQN settings for Caresser-v0.
+
+    Why these values: ``gamma = 1`` (undiscounted, at most 20 moves); four envs with one
+    gradient step per vector step (one update per 4 moves, SB3's default ratio) run about 1.5x
+    faster per step than one env; learning starts after 1,000 moves (about 100 exercises, every
+    early state visited); a 50,000-move buffer holds a whole small-budget run; the target
+    network is copied every 500 gradient steps; epsilon falls from 1 to 0.05 over the first 30%
+    of the budget. A learning rate of 5e-4 and batches of 64 learn within tens of thousands of
+    moves without diverging on the patient's noisy outcomes.
+
+    Attributes:
+      n_envs: parallel ``Caresser-v0`` copies.
+      learning_rate, buffer_size, learning_starts, batch_size, train_freq, gradient_steps,
+        target_update_interval, exploration_fraction, exploration_initial_eps,
+        exploration_final_eps, gamma: as in ``stable_baselines3.DQN`` (``train_freq`` counts
+        vector steps).
+      net_arch: hidden layer widths of the Q-network.
+    """
+
+    n_envs: int = 4
+    learning_rate: float = 5e-4
+    buffer_size: int = 50_000
+    learning_starts: int = 1_000
+    batch_size: int = 64
+    train_freq: int = 1
+    gradient_steps: int = 1
+    target_update_interval: int = 500
+    exploration_fraction: float = 0.3
+    exploration_initial_eps: float = 1.0
+    exploration_final_eps: float = 0.05
+    gamma: float = 1.0
+    net_arch: tuple[int, ...] = (64, 64)
+
+    def __post_init__(self) -> None:
+        for name in (
+            "n_envs",
+            "buffer_size",
+            "batch_size",
+            "train_freq",
+            "gradient_steps",
+            "target_update_interval",
+        ):
+            check_int(name, getattr(self, name))
+        check_int("learning_starts", self.learning_starts, minimum=0)
+        check_number("learning_rate", self.learning_rate, low=0, low_open=True)
+        check_number("gamma", self.gamma, low=0, high=1, low_open=True)
+        for name in ("exploration_fraction", "exploration_initial_eps", "exploration_final_eps"):
+            check_number(name, getattr(self, name), low=0, high=1)
+        _check_net_arch(self.net_arch)
+
+    def kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of ``stable_baselines3.DQN`` (``n_envs`` excluded)."""
+        fields = dataclasses.asdict(self)
+        fields.pop("n_envs")
+        fields["policy_kwargs"] = {"net_arch": list(fields.pop("net_arch"))}
+        return fields
+
+
+@dataclasses.dataclass(frozen=True)
+class QLearningConfig:
+    """Tabular Q-learning (Watkins) with epsilon-greedy exploration on the native vector env.
+
+    The update, for each real transition (s, a, r, s') of the ``num_envs`` sub-environments::
+
+        Q(s, a) <- Q(s, a) + alpha_n(s, a) * (r + gamma * [s' live] * max_b Q(s', b) - Q(s, a))
+        alpha_n(s, a) = max(min_learning_rate, n(s, a) ** -learning_rate_power)
+
+    with n(s, a) the visits so far (including this one). A power in (1/2, 1] satisfies the
+    Robbins-Monro conditions (Even-Dar and Mansour, "Learning rates for Q-learning", JMLR 2003,
+    found 0.7-0.85 fastest), which matters here because the patient's outcomes are noisy: a
+    constant rate never averages them out. The k transitions of one (s, a) in one vector step
+    are applied as one update of rate ``min(1, k alpha)`` on their mean TD error.
+
+    Exploration: epsilon falls linearly from ``epsilon_start`` to ``epsilon_end`` over the first
+    ``exploration_fraction`` of the budget, then stays. Greedy ties go to the lowest level.
+
+    Attributes:
+      num_envs: sub-environments of :class:`caresser_gym.envs.vector.CaresserVectorEnv` (16 keeps the
+        per-step numpy overhead low while the schedule still sees each step's transitions).
+      gamma: discount (1: exercises are short and undiscounted).
+      learning_rate_power, min_learning_rate: the step-size schedule above.
+      epsilon_start, epsilon_end, exploration_fraction: the exploration schedule.
+      initial_q: the starting Q-values.
+    """
+
+    num_envs: int = 16
+    gamma: float = 1.0
+    learning_rate_power: float = 0.7
+    min_learning_rate: float = 0.0
+    epsilon_start: float = 1.0
+    epsilon_end: float = 0.05
+    exploration_fraction: float = 0.5
+    initial_q: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_int("num_envs", self.num_envs)
+        check_number("gamma", self.gamma, low=0, high=1, low_open=True)
+        check_number(
+            "learning_rate_power", self.learning_rate_power, low=0.5, high=1, low_open=True
+        )
+        for name in ("min_learning_rate", "epsilon_start", "epsilon_end", "exploration_fraction"):
+            check_number(name, getattr(self, name), low=0, high=1)
+        if self.epsilon_end > self.epsilon_start:
+            raise ValueError(
+                f"epsilon_end must be <= epsilon_start = {self.epsilon_start!r}, "
+                f"got {self.epsilon_end!r}"
+            )
+        check_number("initial_q", self.initial_q)
+
+
+RLConfig = PPOConfig | A2CConfig | DQNConfig | QLearningConfig
+DEFAULT_CONFIGS: dict[str, RLConfig] = {
+    "ppo": PPOConfig(),
+    "a2c": A2CConfig(),
+    "dqn": DQNConfig(),
+    "q_learning": QLearningConfig(),
+}
+_CONFIG_TYPES = {
+    "ppo": PPOConfig,
+    "a2c": A2CConfig,
+    "dqn": DQNConfig,
+    "q_learning": QLearningConfig,
+}
+
+
+def check_budgets(env_steps: Sequence[int] | int) -> tuple[int, ...]:
+    """Environment-step budgets as a strictly increasing tuple of positive ints.
+
+    Args:
+        env_steps: one budget, or increasing checkpoints whose last is the budget.
+
+    Raises:
+        ValueError: an empty sequence, a budget that is not a positive int, or budgets out of
+            order.
+    """
+    steps = (env_steps,) if isinstance(env_steps, int | np.integer) else tuple(env_steps)
+    if not steps:
+        raise ValueError("env_steps must give at least one budget, got an empty sequence")
+    for value in steps:
+        check_int("env_steps", value)
+    if any(b <= a for a, b in itertools.pairwise(steps)):
+        raise ValueError(f"env_steps must be strictly increasing, got {list(steps)!r}")
+    return tuple(int(v) for v in steps)
+
+
+def check_seed(seed: Any) -> int:
+    """A seed as an int >= 0."""
+    return check_int("seed", seed, minimum=0)
+
+
+class Checkpoint(NamedTuple):
+    """A learner's policy at one point of its training run."""
+
+    budget: int
+    """The checkpoint asked for (environment steps)."""
+    env_steps: int
+    """Environment steps (real transitions) taken so far (>= budget)."""
+    seconds: float
+    """Training wall-clock so far, checkpoint evaluation excluded."""
+    policy: np.ndarray
+    """(S, A) action probabilities (one-hot for greedy policies)."""
+
+
+class TrainingRun(NamedTuple):
+    """One training run of an RL baseline."""
+
+    method: str
+    seed: int
+    checkpoints: list[Checkpoint]
+    """In increasing ``env_steps``; the last one is the final policy."""
+    model: Any
+    """The trained SB3 model, or the (S, A) Q-table of Q-learning."""

@@ -1,0 +1,164 @@
+"""``CaresserVectorEnv``: ``num_envs`` copies of ``Caresser-v0`` stepped at once in numpy.
+
+Registered as the vector entry point of ``Caresser-v0`` (``gym.make_vec("Caresser-v0",
+num_envs=N)``). It samples the same exact model (:class:`caresser_gym.task.mdp.ExerciseMDP`)
+as :class:`caresser_gym.envs.caresser.CaresserEnv`, from tables laid out for one gather per
+step.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from caresser_gym.envs.caresser import MAX_EPISODE_STEPS, UNIFORM_BUFFER
+from caresser_gym.patients.profile import load_profile
+from caresser_gym.task.exercise import DEFAULT_TIMEOUT, N_PATIENT_ACTIONS
+from caresser_gym.task.mdp import build_mdp
+
+
+class CaresserVectorEnv(VectorEnv):
+    """``num_envs`` copies of :class:`CaresserEnv` stepped at once in numpy.
+
+    Sub-environment ``i`` draws the same random stream as a single env seeded ``seed + i``,
+    so the two agree move for move. Autoreset follows Gymnasium's NEXT_STEP mode: the step
+    after an episode ends resets that sub-environment (reward 0, not terminated) and ignores
+    its action. ``info`` holds arrays ``patient_action`` (PA index, -1 on reset steps) and
+    ``therapist_placed``; boards are not dealt (use the single env to render).
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+        "render_modes": [],
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        patient: Any = "default",
+        *,
+        patient_seed: int | None = None,
+        n_levels: int | None = None,
+        max_attempts: int | None = None,
+        reward: Any = None,
+        max_episode_steps: int | None = MAX_EPISODE_STEPS,
+        rule: str | None = None,
+        digits: int | None = None,
+        timeout: float = DEFAULT_TIMEOUT,
+        render_mode: str | None = None,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
+        if render_mode is not None:
+            raise ValueError("CaresserVectorEnv does not render; use CaresserEnv for pictures")
+        if max_episode_steps is not None and max_episode_steps < 1:
+            raise ValueError(f"max_episode_steps must be >= 1 or None, got {max_episode_steps!r}")
+        del rule, digits, timeout  # the board does not affect the dynamics
+        profile = load_profile(
+            patient, seed=patient_seed, n_levels=n_levels, max_attempts=max_attempts
+        )
+        self.model = build_mdp(profile, reward)
+        self.num_envs = num_envs
+        self.max_episode_steps = max_episode_steps
+        self.single_observation_space = spaces.Discrete(self.model.n_states)
+        self.single_action_space = spaces.Discrete(self.model.n_actions)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        layout = self.model.layout
+        n_actions = self.model.n_actions
+        self._n_actions, self._initial, self._terminal = n_actions, layout.initial, layout.terminal
+        # The model's tables laid out for one gather per step (derived once, read-only):
+        # the CDF as (7, S*A) columns, and next state / reward / placement by (s*A + a)*7 + pa.
+        self._cdf_t = np.ascontiguousarray(self.model.cdf.reshape(-1, N_PATIENT_ACTIONS).T)
+        self._next = np.repeat(layout.next_state[:, None, :], n_actions, axis=1).reshape(-1)
+        self._reward = self.model.move_reward.reshape(-1)
+        self._placed = np.repeat(layout.therapist_placed[:, None, :], n_actions, axis=1).reshape(-1)
+        self._rows = np.arange(num_envs)
+        self._rngs: list[np.random.Generator] = []
+        self._uniforms = np.zeros((num_envs, UNIFORM_BUFFER))
+        self._uniforms_flat = self._uniforms.reshape(-1)  # a view: refills show through
+        self._offsets = self._rows * UNIFORM_BUFFER
+        self._cursor = np.zeros(num_envs, dtype=np.int64)
+        self._state = np.full(num_envs, self.model.layout.initial)
+        self._steps = np.zeros(num_envs, dtype=np.int64)
+        self._autoreset = np.zeros(num_envs, dtype=bool)
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
+        if seed is None and not self._rngs:
+            seed = int(np.random.SeedSequence().generate_state(1)[0])
+        if seed is not None:
+            seeds = (
+                [seed + i for i in range(self.num_envs)]
+                if isinstance(seed, int | np.integer)
+                else list(seed)
+            )
+            if len(seeds) != self.num_envs:
+                raise ValueError(
+                    f"seed must be an int or a list of {self.num_envs} ints, got {len(seeds)} seeds"
+                )
+            self._rngs = [
+                np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(s)))) for s in seeds
+            ]
+            self._np_random_seed = seeds[0]
+            self._cursor[:] = UNIFORM_BUFFER
+            self._refill(self._rows)
+        self._state[:] = self._initial
+        self._steps[:] = 0
+        self._autoreset[:] = False
+        return self._state.copy(), {}
+
+    def step(self, actions):
+        actions = np.asarray(actions)
+        if actions.shape != (self.num_envs,) or actions.dtype.kind not in "iu":
+            raise ValueError(f"actions must be {self.num_envs} integer levels, got {actions!r}")
+        if actions.min() < 0 or actions.max() >= self._n_actions:
+            raise ValueError(
+                f"actions must be assistance levels in 0..{self._n_actions - 1}, got {actions!r}"
+            )
+        if not self._rngs:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        actions = actions.astype(np.int64, copy=False)  # uint64 levels would make float indices
+        resetting = self._autoreset
+        u = self._uniforms_flat.take(self._offsets + self._cursor)
+        self._cursor += ~resetting
+        if self._cursor.max() >= UNIFORM_BUFFER:
+            self._refill(np.flatnonzero(self._cursor >= UNIFORM_BUFFER))
+        sa = self._state * self._n_actions + actions
+        # PA = the number of CDF entries <= u (as the single env's bisect_right).
+        pa = (self._cdf_t.take(sa, axis=1) <= u).sum(axis=0)
+        move = sa * N_PATIENT_ACTIONS + pa
+        nxt = self._next.take(move)
+        reward = self._reward.take(move)
+        placed = self._placed.take(move)
+        terminated = nxt == self._terminal
+        self._steps += 1
+        if resetting.any():
+            rows = np.flatnonzero(resetting)
+            nxt[rows] = self._initial
+            reward[rows] = 0.0
+            terminated[rows] = False
+            placed[rows] = False
+            pa[rows] = -1
+            self._steps[rows] = 0
+        if self.max_episode_steps is None:
+            truncated = np.zeros(self.num_envs, dtype=bool)
+        else:
+            # As gymnasium's TimeLimit: an episode that ends at the limit is both.
+            truncated = self._steps >= self.max_episode_steps
+        self._state = nxt
+        self._autoreset = terminated | truncated
+        info = {"patient_action": pa, "therapist_placed": placed}
+        return nxt.copy(), reward, terminated, truncated, info
+
+    def _refill(self, envs: np.ndarray) -> None:
+        for i in envs:
+            self._uniforms[i] = self._rngs[i].random(UNIFORM_BUFFER)
+        self._cursor[envs] = 0
+
+
+__all__ = ["CaresserVectorEnv"]

@@ -1,0 +1,270 @@
+"""The robot's policy: learnt by MCE-IRL from GOAL episodes, planned by value iteration (Sect. 5.3).
+
+:func:`learn` is Alg. 3, lines 6-8: the MDP of the exercise (the exact model Caresser-v0
+exposes) with GOAL's episodes as demonstrations and the features of :mod:`caresser_gym.task.features`
+go to :func:`irl.mce_irl`, whose reward R(s, a) :func:`plan` turns into a policy by value
+iteration, deterministic (greedy) or stochastic (Boltzmann).
+
+Planning. With a finite horizon H (default: 5K, the longest possible exercise) the planner is
+undiscounted by default; since every exercise ends within H moves from any state, the first
+step of the H-step plan is the optimal stationary policy, and that is the robot's policy. With
+``horizon=None`` a discount ``gamma < 1`` gives the usual stationary discounted plan. MCE-IRL
+and value iteration always use the same horizon and discount (the original code used 0.1 in
+one and 0.9 in the other).
+
+Policies are stored as JSON (``format = "caresser-policy/1"``): for each state its decoded
+fields, the greedy level and the action probabilities.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from caresser_gym.records.episodes import Episodes
+from caresser_gym.records.io import read_json, write_json_atomic
+from caresser_gym.task.features import caresser_features
+from caresser_gym.task.mdp import ExerciseMDP, StateLayout
+
+POLICY_FORMAT = "caresser-policy/1"
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Policy:
+    """A stationary policy over the MDP states.
+
+    Attributes:
+      probabilities: (S, L) action probabilities; rows sum to 1.
+      max_attempts: K, which fixes the state layout (S = 15K + 1).
+    """
+
+    probabilities: np.ndarray
+    max_attempts: int = 4
+
+    def __post_init__(self) -> None:
+        layout = StateLayout(self.max_attempts)
+        probs = np.array(self.probabilities, dtype=np.float64)
+        if probs.ndim != 2 or probs.shape[0] != layout.n_states or probs.shape[1] < 2:
+            raise ValueError(
+                f"policy probabilities must have shape ({layout.n_states}, L) with L >= 2 for "
+                f"max_attempts={self.max_attempts}, got {probs.shape}"
+            )
+        if not np.all(np.isfinite(probs)) or np.any(probs < 0):
+            raise ValueError("policy probabilities must be finite and non-negative")
+        worst = int(np.argmax(np.abs(probs.sum(axis=1) - 1)))
+        if abs(probs[worst].sum() - 1) > 1e-6:
+            raise ValueError(
+                f"policy probabilities of state {worst} sum to {probs[worst].sum()!r}, not 1"
+            )
+        probs.flags.writeable = False
+        object.__setattr__(self, "probabilities", probs)
+
+    @property
+    def layout(self) -> StateLayout:
+        return StateLayout(self.max_attempts)
+
+    @property
+    def n_levels(self) -> int:
+        return self.probabilities.shape[1]
+
+    @property
+    def levels(self) -> np.ndarray:
+        """(S,) the most likely level in each state (the lowest on ties)."""
+        return self.probabilities.argmax(axis=1)
+
+    @property
+    def deterministic(self) -> bool:
+        return bool(np.all(self.probabilities.max(axis=1) == 1.0))
+
+    @classmethod
+    def from_levels(cls, levels: np.ndarray, n_levels: int, max_attempts: int = 4) -> Policy:
+        """A deterministic policy from one level per state."""
+        levels = np.asarray(levels)
+        probs = np.zeros((len(levels), n_levels))
+        probs[np.arange(len(levels)), levels] = 1.0
+        return cls(probs, max_attempts)
+
+    @classmethod
+    def uniform(cls, n_levels: int = 7, max_attempts: int = 4) -> Policy:
+        """Every level equally likely in every state (the random baseline)."""
+        n_states = StateLayout(max_attempts).n_states
+        return cls(np.full((n_states, n_levels), 1.0 / n_levels), max_attempts)
+
+    def to_dict(self) -> dict[str, Any]:
+        layout = self.layout
+        states = []
+        for s in range(layout.n_states):
+            entry = {"state": s} | layout.describe(s)
+            entry |= {"level": int(self.levels[s]), "probabilities": self.probabilities[s].tolist()}
+            states.append(entry)
+        return {
+            "format": POLICY_FORMAT,
+            "n_states": layout.n_states,
+            "n_levels": self.n_levels,
+            "max_attempts": self.max_attempts,
+            "deterministic": self.deterministic,
+            "state_index": "(tokens_placed * max_attempts + attempt - 1) * 3 + previous_outcome; terminal last",
+            "states": states,
+        }
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the policy as JSON, atomically."""
+        return write_json_atomic(path, self.to_dict())
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> Policy:
+        """Read a policy JSON file written by :meth:`save`."""
+        source = f"policy file {str(path)!r}"
+        data = read_json(path, "policy")
+        if not isinstance(data, dict) or data.get("format") != POLICY_FORMAT:
+            raise ValueError(f"{source} must be a JSON object with format {POLICY_FORMAT!r}")
+        try:
+            rows = {int(entry["state"]): entry["probabilities"] for entry in data["states"]}
+            probs = [rows[s] for s in range(int(data["n_states"]))]
+            return cls(np.array(probs, dtype=np.float64), int(data["max_attempts"]))
+        except (KeyError, TypeError, ValueError) as err:
+            raise ValueError(f"{source} is malformed: {err}") from None
+
+
+@dataclasses.dataclass(frozen=True)
+class LearningConfig:
+    """Settings of the learning component (MCE-IRL then value iteration).
+
+    Attributes:
+      horizon: planning horizon; None means 5K (every exercise); use ``infinite=True`` with
+        ``discount < 1`` for a discounted infinite-horizon problem.
+      infinite: plan over an infinite horizon with ``discount`` instead of a finite one.
+      discount: gamma, the same for MCE-IRL and value iteration.
+      deterministic: greedy policy (True) or Boltzmann policy with ``temperature``.
+      temperature: of the Boltzmann policy.
+      optimizer: ``"lbfgs"`` (default) or ``"adam"``, the optax optimiser of MCE-IRL.
+      max_iterations: cap on MCE-IRL iterations.
+      learning_rate: of Adam (L-BFGS uses a line search and ignores it).
+      l2: L2 penalty on theta. GOAL's therapist is deterministic in each state, so without a
+        penalty the dual has no finite optimum (theta grows without bound and MCE-IRL never
+        converges); 0.01 gives a bounded reward that still reproduces the demonstrated
+        level in every visited state, and L-BFGS then converges in a few dozen iterations.
+    """
+
+    horizon: int | None = None
+    infinite: bool = False
+    discount: float = 1.0
+    deterministic: bool = True
+    temperature: float = 1.0
+    optimizer: str = "lbfgs"
+    max_iterations: int = 500
+    learning_rate: float = 0.1
+    l2: float = 1e-2
+
+    def __post_init__(self) -> None:
+        if self.infinite and not 0 < self.discount < 1:
+            raise ValueError(
+                f"an infinite horizon needs a discount in (0, 1), got {self.discount!r}"
+            )
+        if not 0 < self.discount <= 1:
+            raise ValueError(f"discount must be in (0, 1], got {self.discount!r}")
+        if self.horizon is not None and (not isinstance(self.horizon, int) or self.horizon < 1):
+            raise ValueError(f"horizon must be a positive int or None, got {self.horizon!r}")
+        if not self.temperature > 0:
+            raise ValueError(f"temperature must be > 0, got {self.temperature!r}")
+        if not isinstance(self.max_iterations, int) or self.max_iterations < 1:
+            raise ValueError(f"max_iterations must be a positive int, got {self.max_iterations!r}")
+        if self.optimizer not in ("lbfgs", "adam"):
+            raise ValueError(f"optimizer must be 'lbfgs' or 'adam', got {self.optimizer!r}")
+        if not self.learning_rate > 0:
+            raise ValueError(f"learning_rate must be > 0, got {self.learning_rate!r}")
+        if not self.l2 >= 0:
+            raise ValueError(f"l2 must be >= 0, got {self.l2!r}")
+
+
+class LearnedPolicy(NamedTuple):
+    """What the learning component produces for one session."""
+
+    reward: np.ndarray
+    """(S, L) the learnt reward R(s, a)."""
+    q: np.ndarray
+    """(S, L) the optimal Q under that reward (first step for a finite horizon)."""
+    policy: Policy
+    converged: bool
+    iterations: int
+    feature_gap: float
+    """Final max |expected - demonstrated| feature expectation."""
+
+
+def irl_mdp(mdp: ExerciseMDP, config: LearningConfig = LearningConfig()):
+    """The exercise MDP as an :class:`irl.TabularMDP` (terminal state absorbing)."""
+    import irl
+
+    horizon = None if config.infinite else (config.horizon or mdp.horizon)
+    return irl.TabularMDP(
+        mdp.transition_matrix,
+        mdp.initial_state_dist,
+        horizon=horizon,
+        discount=config.discount,
+        absorbing=[mdp.layout.terminal],
+    )
+
+
+def plan(
+    mdp: ExerciseMDP, reward: np.ndarray, config: LearningConfig = LearningConfig()
+) -> tuple[Policy, np.ndarray]:
+    """Value iteration on a reward (Alg. 3, line 8): the policy and its (S, L) Q-values."""
+    import irl
+
+    temperature = None if config.deterministic else config.temperature
+    result = irl.value_iteration(irl_mdp(mdp, config), np.asarray(reward), temperature=temperature)
+    q, probs = np.asarray(result.q, dtype=np.float64), np.asarray(result.policy, dtype=np.float64)
+    if q.ndim == 3:  # finite horizon: the first step is the stationary optimum (module docstring)
+        q, probs = q[0], probs[0]
+    probs = probs / probs.sum(axis=1, keepdims=True)
+    return Policy(probs, mdp.layout.max_attempts), q
+
+
+def fit_reward(mdp: ExerciseMDP, demonstrations, config: LearningConfig = LearningConfig()):
+    """MCE-IRL with the features of Sect. 5.3 (Alg. 3, line 7).
+
+    Args:
+      mdp: the exercise MDP.
+      demonstrations: an :class:`irl.Demonstrations` (padded states and actions with a mask)
+        or anything else :func:`irl.mce_irl` accepts.
+
+    Returns:
+      ``(reward, result)``: the learnt (S, L) reward and the :class:`irl.MCEIRLResult`.
+    """
+    import irl
+
+    result = irl.mce_irl(
+        irl_mdp(mdp, config),
+        caresser_features(mdp),
+        demonstrations,
+        optimizer=config.optimizer,
+        max_iterations=config.max_iterations,
+        learning_rate=config.learning_rate,
+        l2=config.l2,
+    )
+    return np.asarray(result.reward, dtype=np.float64), result
+
+
+def learn(
+    mdp: ExerciseMDP, episodes: Episodes, config: LearningConfig = LearningConfig()
+) -> LearnedPolicy:
+    """MCE-IRL on GOAL episodes, then value iteration (Alg. 3, lines 6-8)."""
+    import irl
+
+    if episodes.n_levels != mdp.n_actions or episodes.states.shape[1] != mdp.horizon:
+        raise ValueError(
+            f"episodes ({episodes.n_levels} levels, horizon {episodes.states.shape[1]}) do not fit "
+            f"the MDP ({mdp.n_actions} levels, horizon {mdp.horizon})"
+        )
+    demonstrations = irl.Demonstrations(episodes.states, episodes.actions, episodes.mask)
+    reward, result = fit_reward(mdp, demonstrations, config)
+    policy, q = plan(mdp, reward, config)
+    gap = float(np.max(np.abs(np.asarray(result.feature_gap))))
+    return LearnedPolicy(reward, q, policy, bool(result.converged), int(result.iterations), gap)
+
+
+__all__ = ["LearnedPolicy", "LearningConfig", "Policy", "fit_reward", "irl_mdp", "learn", "plan"]

@@ -1,0 +1,274 @@
+"""The CARESSER loop (Alg. 3, Fig. 4): offline phase, then session after session online.
+
+Offline (Steps 1-6): the questionnaire and the therapist-session logs build the patient and
+therapist networks; GOAL simulates episodes; MCE-IRL learns a reward R(s, a) from them on the
+exercise MDP; value iteration turns it into the robot's first policy.
+
+Online (Steps 7, 3-6), after every robot session: the session log updates both networks
+(Alg. 1, or the Dirichlet alternative); the performance tracker compares the session's score
+c_s with the therapist-session average m_s; GOAL reruns in the tracker's mode with the
+validation loop; a new reward and policy are learnt for the next session.
+
+:class:`Caresser` holds that state and works with real logs: a deployment calls
+:meth:`Caresser.update` with each session's log. :mod:`caresser_gym.loop.study` plays the whole
+study in simulation with it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from caresser_gym.bn.learning import DEFAULT_ALPHA, dirichlet_posterior, update_bn_model
+from caresser_gym.bn.questionnaire import Questionnaire, questionnaire_cpds
+from caresser_gym.learning.policy import LearnedPolicy, LearningConfig, learn
+from caresser_gym.patients.profile import (
+    PatientProfile,
+    profile_from_questionnaire,
+    therapist_session_logs,
+)
+from caresser_gym.records.episodes import Episodes
+from caresser_gym.records.logs import read_log, validate_log
+from caresser_gym.sim.goal import (
+    GoalConfig,
+    Tracker,
+    run_goal,
+    tracker_mode,
+    validated_goal,
+)
+from caresser_gym.task.exercise import DEFAULT_TIMEOUT
+from caresser_gym.task.mdp import build_mdp
+
+
+@dataclasses.dataclass(frozen=True)
+class CaresserConfig:
+    """Settings of the CARESSER loop (the inputs of Alg. 3).
+
+    Attributes:
+      goal: GOAL's epochs x runs, epsilon and patient sampling (its mode is set by the tracker).
+      learning: MCE-IRL and value-iteration settings (horizon or discount, deterministic).
+      offline: how the therapist sessions are folded into the questionnaire's networks:
+        ``"dirichlet"`` counts all of them on the questionnaire prior (Sect. 5.1.1: "counting
+        the occurrences"), ``"blend"`` applies Alg. 1 once per session.
+      update: how each robot session updates the networks online: ``"blend"`` (Alg. 1, the
+        paper's) or ``"dirichlet"`` (see :mod:`caresser_gym.bn.learning`).
+      alpha: learning rate of Alg. 1.
+      log_prior_weight: pseudo-observations of the current model in Alg. 1's session model
+        (line 5; 0 = raw frequencies, the literal algorithm). Sessions have about ten moves, so
+        raw frequencies are 0/1 in most columns and, blended at alpha = 0.6, drag the model
+        away from the patient; 10 keeps single observations from dominating.
+      confidence: the Dirichlet prior's pseudo-observations per CPD column.
+      update_therapist: also fold robot sessions into the therapist network (Alg. 3, line 4).
+      threshold: thr of the performance tracker, in attempts.
+      min_episode_fraction: the validation loop needs this fraction of GOAL's episodes within
+        ``threshold`` of the expected score (n = fraction x N x M).
+      max_retries: of the validation loop.
+      sessions: robot sessions to play.
+      floor: uniform mixing applied to the questionnaire's CPDs.
+      timeout: seconds (reaction-time bins and simulated logs).
+    """
+
+    goal: GoalConfig = dataclasses.field(default_factory=GoalConfig)
+    learning: LearningConfig = dataclasses.field(default_factory=LearningConfig)
+    offline: str = "dirichlet"
+    update: str = "blend"
+    alpha: float = DEFAULT_ALPHA
+    log_prior_weight: float = 10.0
+    confidence: float = 10.0
+    update_therapist: bool = True
+    threshold: float = 1.0
+    min_episode_fraction: float = 0.25
+    max_retries: int = 6
+    sessions: int = 6
+    floor: float = 0.0
+    timeout: float = DEFAULT_TIMEOUT
+
+    def __post_init__(self) -> None:
+        for name in ("offline", "update"):
+            if getattr(self, name) not in ("blend", "dirichlet"):
+                raise ValueError(
+                    f"{name} must be 'blend' or 'dirichlet', got {getattr(self, name)!r}"
+                )
+        if not 0.0 <= self.alpha <= 1.0:
+            raise ValueError(f"alpha must be in [0, 1], got {self.alpha!r}")
+        if not self.log_prior_weight >= 0:
+            raise ValueError(f"log_prior_weight must be >= 0, got {self.log_prior_weight!r}")
+        if not self.confidence > 0:
+            raise ValueError(f"confidence must be > 0, got {self.confidence!r}")
+        if not self.threshold >= 0:
+            raise ValueError(f"threshold must be >= 0, got {self.threshold!r}")
+        if not 0.0 < self.min_episode_fraction <= 1.0:
+            raise ValueError(
+                f"min_episode_fraction must be in (0, 1], got {self.min_episode_fraction!r}"
+            )
+        if (
+            isinstance(self.sessions, bool)
+            or not isinstance(self.sessions, int)
+            or self.sessions < 1
+        ):
+            raise ValueError(f"sessions must be a positive int, got {self.sessions!r}")
+
+    @property
+    def min_episodes(self) -> int:
+        return max(1, round(self.min_episode_fraction * self.goal.n_episodes))
+
+    def to_dict(self) -> dict[str, Any]:
+        data = dataclasses.asdict(self)
+        data["goal"]["mode"] = self.goal.mode.value
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> CaresserConfig:
+        data = dict(data)
+        goal, learning = dict(data.pop("goal")), dict(data.pop("learning"))
+        goal["mode"] = Tracker(goal["mode"])
+        return cls(goal=GoalConfig(**goal), learning=LearningConfig(**learning), **data)
+
+
+def score(log: pd.DataFrame) -> float:
+    """A session's score: its number of attempts (patient moves); fewer is better."""
+    return float(len(log))
+
+
+def mean_score(logs: list[pd.DataFrame]) -> float:
+    """m_s: the average score over sessions."""
+    if not logs:
+        raise ValueError("the average score m_s needs at least one session log")
+    return float(np.mean([score(log) for log in logs]))
+
+
+@dataclasses.dataclass(frozen=True)
+class SessionResult:
+    """The outcome of one pass of Alg. 3."""
+
+    profile: PatientProfile
+    episodes: Episodes
+    learned: LearnedPolicy
+    mode: Tracker
+    epsilon: float
+    validation: str
+
+
+class Caresser:
+    """The CARESSER framework for one patient: its networks, its policy, its history.
+
+    Example (offline, then one session with a real log)::
+
+        caresser = Caresser.from_folder("caresser_gym/data/default_patient")
+        first = caresser.offline(np.random.default_rng(0))
+        ...the robot plays with first.learned.policy and logs the session...
+        second = caresser.update(log, np.random.default_rng(1))
+    """
+
+    def __init__(
+        self,
+        questionnaire: Questionnaire,
+        therapist_logs: list[pd.DataFrame],
+        config: CaresserConfig = CaresserConfig(),
+    ) -> None:
+        self.questionnaire = questionnaire
+        self.config = config
+        kw = {"n_levels": questionnaire.n_levels, "max_attempts": questionnaire.max_attempts}
+        self.therapist_logs = [
+            validate_log(log, source=f"therapist session log {i + 1}", **kw)
+            for i, log in enumerate(therapist_logs)
+        ]
+        self.robot_logs: list[pd.DataFrame] = []
+        self.profile: PatientProfile | None = None
+        self.expected_score = mean_score(self.therapist_logs)
+
+    @classmethod
+    def from_folder(
+        cls, folder: str | os.PathLike, config: CaresserConfig = CaresserConfig()
+    ) -> Caresser:
+        """A patient folder: ``questionnaire.json`` and ``therapist_session_*.csv``."""
+        folder = Path(folder)
+        questionnaire = Questionnaire.load(folder / "questionnaire.json")
+        kw = {"n_levels": questionnaire.n_levels, "max_attempts": questionnaire.max_attempts}
+        logs = [read_log(path, **kw) for path in therapist_session_logs(folder)]
+        if not logs:
+            raise ValueError(f"patient folder {str(folder)!r} has no therapist_session_*.csv logs")
+        return cls(questionnaire, logs, config)
+
+    def _prior(self) -> PatientProfile:
+        q = self.questionnaire
+        patient, therapist = questionnaire_cpds(q, floor=self.config.floor)
+        return PatientProfile(patient, therapist, q.rule, q.digits, q.patient)
+
+    def _learn(
+        self, profile: PatientProfile, mode: Tracker, rng: np.random.Generator
+    ) -> SessionResult:
+        config = self.config
+        goal = dataclasses.replace(config.goal, mode=mode)
+        if mode is Tracker.NEUTRAL:
+            episodes = run_goal(profile.patient, profile.therapist, goal, rng)
+            epsilon, validation = goal.epsilon, "neutral mode: no reshaping to validate"
+        else:
+            episodes, report = validated_goal(
+                profile.patient,
+                profile.therapist,
+                goal,
+                rng,
+                target=self.expected_score,
+                threshold=config.threshold,
+                min_episodes=config.min_episodes,
+                max_retries=config.max_retries,
+            )
+            epsilon, validation = report.epsilon, report.message
+        learned = learn(build_mdp(profile), episodes, config.learning)
+        self.profile = profile
+        return SessionResult(profile, episodes, learned, mode, epsilon, validation)
+
+    def offline(self, rng: np.random.Generator) -> SessionResult:
+        """Steps 1-6: networks from the questionnaire and therapist logs, GOAL, MCE-IRL, policy."""
+        c = self.config
+        profile = profile_from_questionnaire(
+            self.questionnaire,
+            self.therapist_logs,
+            floor=c.floor,
+            method=c.offline,
+            alpha=c.alpha,
+            confidence=c.confidence,
+            prior_weight=c.log_prior_weight,
+        )
+        self.robot_logs = []
+        return self._learn(profile, Tracker.NEUTRAL, rng)
+
+    def update(self, log: pd.DataFrame, rng: np.random.Generator) -> SessionResult:
+        """Steps 3-6 after a robot session: update the networks with its log, relearn.
+
+        The log is validated first: a bad log raises and leaves the current model untouched.
+        """
+        if self.profile is None:
+            raise ValueError("run offline() before update(): there is no model to update yet")
+        q, c = self.questionnaire, self.config
+        log = validate_log(
+            log, n_levels=q.n_levels, max_attempts=q.max_attempts, source="robot session log"
+        )
+        robot_logs = [*self.robot_logs, log]
+        if c.update == "blend":
+            patient = update_bn_model(self.profile.patient, log, c.alpha, c.log_prior_weight)
+            therapist = self.profile.therapist
+            if c.update_therapist:
+                therapist = update_bn_model(therapist, log, c.alpha, c.log_prior_weight)
+        else:
+            prior = self._prior()
+            patient = dirichlet_posterior(
+                prior.patient, [*self.therapist_logs, *robot_logs], c.confidence
+            )
+            therapist_history = [*self.therapist_logs, *(robot_logs if c.update_therapist else [])]
+            therapist = dirichlet_posterior(prior.therapist, therapist_history, c.confidence)
+        mode = tracker_mode(self.expected_score, score(log), c.threshold)
+        result = self._learn(
+            dataclasses.replace(self.profile, patient=patient, therapist=therapist), mode, rng
+        )
+        self.robot_logs = robot_logs
+        return result
+
+
+__all__ = ["Caresser", "CaresserConfig", "SessionResult", "mean_score", "score"]

@@ -1,0 +1,190 @@
+"""The cohort study of Sect. 7-8 in simulation, and the paper's measures next to this run's.
+
+:func:`run_cohort` draws the study's 22 virtual patients (:func:`caresser_gym.patients.virtual.
+cohort`), writes each one's questionnaire and therapist sessions, plays each one's study with
+:func:`caresser_gym.loop.study.run_study`, and aggregates the measures of Figs. 8, 9, 11 and
+12; :func:`cohort_table` sets them next to the paper's (:data:`PAPER`).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from caresser_gym.bn.learning import update_bn_model
+from caresser_gym.learning.policy import Policy
+from caresser_gym.loop.caresser import Caresser, CaresserConfig
+from caresser_gym.loop.metrics import level_distribution
+from caresser_gym.loop.study import run_study, session_dir
+from caresser_gym.records.io import read_json, write_json_atomic
+
+PAPER = {
+    "therapist_mean_attempts": 11.55,
+    "robot_mean_attempts": 9.42,
+    "goal_mean_attempts": 10.68,
+    "therapist_sd": 2.34,
+    "robot_sd": 1.73,
+    "ratings": [3.51, 4.13, 4.38, 4.46, 4.78, 4.77],
+    "robot_level_shares": [0.234, 0.135, 0.287, 0.165, 0.090, 0.044, 0.044],
+    "therapist_level_shares": [0.199, 0.125, 0.261, 0.199, 0.120, 0.059, 0.034],
+}
+"""The paper's reported measures (Sect. 7.4, 8.3; Figs. 8, 9b, 11)."""
+
+
+def run_cohort(
+    out_dir: str | os.PathLike,
+    *,
+    seed: int = 0,
+    config: CaresserConfig = CaresserConfig(),
+    size: dict[str, int] | None = None,
+    progress: Callable[[str, dict[str, Any]], None] | None = None,
+) -> dict[str, Any]:
+    """The study of Sect. 7-8 in simulation: every patient of :func:`caresser_gym.patients.virtual.cohort`.
+
+    For each patient the virtual therapist answers the questionnaire and plays the therapist
+    sessions (``out_dir/patients/<name>``), then :func:`run_study` plays the robot sessions
+    (``out_dir/runs/<name>``, resumable). The measures of the paper are aggregated into the
+    returned dictionary, which is also written to ``out_dir/results.json``.
+    """
+    from caresser_gym.loop.metrics import action_match_matrix, performance_sd
+    from caresser_gym.patients.virtual import cohort, write_study_folder
+
+    out_dir = Path(out_dir)
+    people = cohort(np.random.default_rng(np.random.SeedSequence([int(seed), 0])), size=size)
+    therapist_attempts, robot_attempts, goal_attempts, ratings = [], [], [], []
+    therapist_levels, robot_counts, therapist_policies, robot_policies = [], [], [], []
+    names = []
+    for i, (patient, therapist) in enumerate(people):
+        folder = out_dir / "patients" / patient.name
+        if not (folder / "truth" / "virtual.json").is_file():
+            write_study_folder(
+                folder,
+                patient,
+                therapist,
+                np.random.default_rng(np.random.SeedSequence([int(seed), 1, i])),
+            )
+        callback = None if progress is None else (lambda m, name=patient.name: progress(name, m))
+        summary = run_study(
+            folder,
+            out_dir / "runs" / patient.name,
+            seed=seed,
+            config=config,
+            truth=(patient, therapist),
+            progress=callback,
+        )
+        names.append(patient.name)
+        t_rows, r_rows = (
+            summary[summary["phase"] == "therapist"],
+            summary[summary["phase"] == "robot"],
+        )
+        therapist_attempts.append(t_rows["attempts"].to_list())
+        robot_attempts.append(r_rows["attempts"].to_list())
+        goal_attempts.append(r_rows["goal_mean_attempts"].to_list())
+        ratings.append(r_rows["rating"].to_list())
+        run = out_dir / "runs" / patient.name
+        robot_counts.append(
+            np.sum(
+                [
+                    read_json(session_dir(run, k) / "metrics.json", "metrics")["level_counts"]
+                    for k in range(1, config.sessions + 1)
+                ],
+                axis=0,
+            )
+        )
+        robot_policies.append(
+            np.stack(
+                [
+                    Policy.load(session_dir(run, k) / "policy.json").levels
+                    for k in range(config.sessions)
+                ]
+            )
+        )
+        caresser = Caresser.from_folder(folder, config)
+        therapist_levels.append(
+            np.concatenate(
+                [
+                    log["assistance"].str.removeprefix("lev_").astype(int).to_numpy()
+                    for log in caresser.therapist_logs
+                ]
+            )
+        )
+        therapist_policies.append(_therapist_policies(caresser))
+    n_levels = people[0][0].model.n_levels
+    layout_live = np.flatnonzero(
+        Policy.uniform(n_levels, people[0][0].model.max_attempts).layout.reachable
+    )
+    therapist_shares = level_distribution(np.concatenate(therapist_levels), n_levels)
+    robot_total = np.sum(robot_counts, axis=0)
+    results = {
+        "patients": names,
+        "therapist_attempts": therapist_attempts,
+        "robot_attempts": robot_attempts,
+        "goal_attempts": goal_attempts,
+        "ratings": ratings,
+        "therapist_sd": performance_sd(np.array(therapist_attempts)).tolist(),
+        "robot_sd": performance_sd(np.array(robot_attempts)).tolist(),
+        "level_shares": [therapist_shares.tolist(), (robot_total / robot_total.sum()).tolist()],
+        "therapist_match": action_match_matrix(therapist_policies, layout_live).tolist(),
+        "robot_match": action_match_matrix(robot_policies, layout_live).tolist(),
+    }
+    write_json_atomic(out_dir / "results.json", results)
+    return results
+
+
+def _therapist_policies(caresser: Caresser) -> np.ndarray:
+    """(N, S) the therapist's policy after each therapist session: the greedy level of the
+    therapist network fitted on the sessions so far (what Fig. 12a compares)."""
+    prior = caresser._prior()
+    layout = Policy.uniform(prior.n_levels, prior.max_attempts).layout
+    policies, therapist = [], prior.therapist
+    for log in caresser.therapist_logs:
+        therapist = update_bn_model(
+            therapist, log, caresser.config.alpha, caresser.config.log_prior_weight
+        )
+        table = therapist.tab_given_es_att.argmax(axis=0)  # (3, K)
+        policies.append(table[layout.es, layout.attempt - 1])
+    return np.stack(policies)
+
+
+def cohort_table(results: dict[str, Any]) -> pd.DataFrame:
+    """The paper's measures next to this run's (means over patients)."""
+
+    def mean(key: str) -> float:
+        return float(np.mean(results[key]))
+
+    rows = [
+        (
+            "mean attempts, therapist sessions",
+            PAPER["therapist_mean_attempts"],
+            mean("therapist_attempts"),
+        ),
+        ("mean attempts, robot sessions", PAPER["robot_mean_attempts"], mean("robot_attempts")),
+        ("mean attempts, GOAL (simulated)", PAPER["goal_mean_attempts"], mean("goal_attempts")),
+        ("per-patient SD of attempts, therapist", PAPER["therapist_sd"], mean("therapist_sd")),
+        ("per-patient SD of attempts, robot", PAPER["robot_sd"], mean("robot_sd")),
+    ]
+    session_ratings = np.mean(results["ratings"], axis=0)
+    rows += [
+        (f"therapist rating, S{k + 1}", PAPER["ratings"][k], float(session_ratings[k]))
+        for k in range(min(6, len(session_ratings)))
+    ]
+    shares = results["level_shares"]
+    for level in range(len(shares[1])):
+        paper_robot = (
+            PAPER["robot_level_shares"][level]
+            if level < len(PAPER["robot_level_shares"])
+            else float("nan")
+        )
+        paper_therapist = (
+            PAPER["therapist_level_shares"][level]
+            if level < len(PAPER["therapist_level_shares"])
+            else float("nan")
+        )
+        rows.append((f"share of lev_{level}, robot", paper_robot, shares[1][level]))
+        rows.append((f"share of lev_{level}, therapist", paper_therapist, shares[0][level]))
+    return pd.DataFrame(rows, columns=["measure", "paper", "this run"])

@@ -1,0 +1,7 @@
+"""Patients: who plays the exercise.
+
+* :mod:`~caresser_gym.patients.profile`: a patient's networks and exercise, the bundled default
+  patient, and the one resolver of patient specifications.
+* :mod:`~caresser_gym.patients.virtual`: virtual patients and therapists with a known truth, and
+  the study's cohort.
+"""

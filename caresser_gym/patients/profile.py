@@ -1,0 +1,259 @@
+"""Where a patient comes from: the bundled default, a questionnaire, BIF networks, or a seed.
+
+A :class:`PatientProfile` bundles what the simulator and the environment need about one
+patient: the patient network (their abilities), the therapist network (the assistance the
+therapist would give them), and their exercise (rule and digit variant).
+
+The bundled default patient (``caresser_gym/data/default_patient``) is a fictitious patient of
+the study's mild-dementia group (Sect. 4.2: ``sort_descending_odd`` with 3-digit tokens): a
+questionnaire and six therapist-session logs, from which the networks are built as in the
+offline phase (questionnaire CPDs, then one Alg. 1 update per session).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import os
+from collections.abc import Sequence
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from caresser_gym.bn.inference import patient_outcome_table
+from caresser_gym.bn.learning import fit_networks
+from caresser_gym.bn.models import PatientModel, TherapistModel
+from caresser_gym.bn.network import load_patient_bif, load_therapist_bif, save_bif
+from caresser_gym.bn.questionnaire import Questionnaire, questionnaire_cpds
+from caresser_gym.records.io import read_json, write_json_atomic
+from caresser_gym.records.logs import read_log
+from caresser_gym.task.exercise import (
+    DEFAULT_MAX_ATTEMPTS,
+    DEFAULT_N_LEVELS,
+    get_rule,
+    validate_digits,
+    validate_max_attempts,
+    validate_n_levels,
+)
+
+DEFAULT_RULE = "sort_descending_odd"
+DEFAULT_DIGITS = 3
+
+
+@dataclasses.dataclass(frozen=True)
+class PatientProfile:
+    """One patient as the simulator sees them.
+
+    Attributes:
+      patient: the patient network's CPDs.
+      therapist: the therapist network's CPDs for this patient.
+      rule: the patient's exercise.
+      digits: the digit variant of the tokens.
+      name: an identifier.
+    """
+
+    patient: PatientModel
+    therapist: TherapistModel
+    rule: str = DEFAULT_RULE
+    digits: int = DEFAULT_DIGITS
+    name: str = "patient"
+
+    def __post_init__(self) -> None:
+        get_rule(self.rule)
+        validate_digits(self.digits)
+        if self.patient.shape_key != self.therapist.shape_key:
+            raise ValueError(
+                f"patient network (L={self.patient.n_levels}, K={self.patient.max_attempts}) "
+                f"and therapist network (L={self.therapist.n_levels}, "
+                f"K={self.therapist.max_attempts}) disagree"
+            )
+
+    @property
+    def n_levels(self) -> int:
+        return self.patient.n_levels
+
+    @property
+    def max_attempts(self) -> int:
+        return self.patient.max_attempts
+
+    @functools.cached_property
+    def outcome_table(self) -> np.ndarray:
+        """(L, 3, K, 7) the patient's compiled ``P(PA | TAB, ES, ATT)``, built once."""
+        return patient_outcome_table(self.patient)
+
+
+def default_patient_dir() -> Path:
+    """The folder of the bundled default patient (questionnaire.json, session_*.csv)."""
+    return Path(str(resources.files("caresser_gym") / "data" / "default_patient"))
+
+
+def therapist_session_logs(folder: str | os.PathLike) -> list[Path]:
+    """The therapist-session logs of a patient folder, in session order (numerically: session
+    10 comes after session 9; names without a number come last)."""
+
+    def session_number(path: Path) -> tuple[int, int, str]:
+        suffix = path.stem.removeprefix("therapist_session_")
+        return (0, int(suffix), "") if suffix.isdigit() else (1, 0, suffix)
+
+    return sorted(Path(folder).glob("therapist_session_*.csv"), key=session_number)
+
+
+@functools.cache
+def default_patient() -> PatientProfile:
+    """The bundled default patient, networks built from its questionnaire and six sessions."""
+    folder = default_patient_dir()
+    return profile_from_questionnaire(folder / "questionnaire.json", therapist_session_logs(folder))
+
+
+def profile_from_questionnaire(
+    questionnaire: str | os.PathLike | Questionnaire,
+    logs: Sequence[str | os.PathLike | pd.DataFrame] = (),
+    *,
+    floor: float = 0.0,
+    method: str = "dirichlet",
+    alpha: float = 0.6,
+    confidence: float = 10.0,
+    prior_weight: float = 10.0,
+) -> PatientProfile:
+    """Build a profile as in the offline phase (Step 3): questionnaire CPDs, then the logs.
+
+    Args:
+      questionnaire: a :class:`Questionnaire` or its JSON file.
+      logs: the therapist-session logs (files or DataFrames), in session order.
+      floor, method, alpha, confidence, prior_weight: see
+        :func:`caresser_gym.bn.questionnaire.questionnaire_cpds` and
+        :func:`caresser_gym.bn.learning.fit_networks`; the defaults are those of the CARESSER
+        pipeline (all logs counted on the questionnaire prior, 10 pseudo-observations per
+        column).
+    """
+    if not isinstance(questionnaire, Questionnaire):
+        questionnaire = Questionnaire.load(questionnaire)
+    patient, therapist = questionnaire_cpds(questionnaire, floor=floor)
+    kw = {"n_levels": questionnaire.n_levels, "max_attempts": questionnaire.max_attempts}
+    frames = [log if isinstance(log, pd.DataFrame) else read_log(log, **kw) for log in logs]
+    patient, therapist = fit_networks(
+        patient,
+        therapist,
+        frames,
+        method=method,
+        alpha=alpha,
+        confidence=confidence,
+        prior_weight=prior_weight,
+    )
+    return PatientProfile(
+        patient, therapist, questionnaire.rule, questionnaire.digits, questionnaire.patient
+    )
+
+
+def random_profile(seed: int | np.random.Generator, **questionnaire_kwargs) -> PatientProfile:
+    """A seeded random patient: random plausible questionnaire answers, no logs."""
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    questionnaire = Questionnaire.random(rng, **questionnaire_kwargs)
+    return profile_from_questionnaire(questionnaire)
+
+
+def load_profile(
+    spec: str | os.PathLike | PatientProfile | None = None,
+    *,
+    seed: int | None = None,
+    n_levels: int | None = None,
+    max_attempts: int | None = None,
+) -> PatientProfile:
+    """Resolve a patient specification: the one place that turns ``patient=...`` into a profile.
+
+    Args:
+      spec: ``None`` or ``"default"`` (the bundled patient); ``"random"`` (a random profile
+        from ``seed``); a questionnaire ``.json`` file; a folder holding ``patient.bif`` and
+        ``therapist.bif`` (as a CARESSER run writes them) or a ``questionnaire.json`` with
+        ``therapist_session_*.csv`` logs; or a ready :class:`PatientProfile`.
+      seed: the seed of a random profile (required for ``"random"``).
+      n_levels, max_attempts: L and K. They set the size of a random profile (default 7 and
+        4); for any other profile they are checked against its networks.
+
+    Raises:
+      ValueError: an unknown specification, ``"random"`` without a seed, a bad L or K, or an L
+        or K that the profile's networks do not have.
+    """
+    if n_levels is not None:
+        validate_n_levels(n_levels)
+    if max_attempts is not None:
+        validate_max_attempts(max_attempts)
+    if spec == "random":
+        if seed is None:
+            raise ValueError(
+                "patient='random' needs a patient_seed (an int) so that it is reproducible"
+            )
+        return random_profile(
+            seed,
+            n_levels=DEFAULT_N_LEVELS if n_levels is None else n_levels,
+            max_attempts=DEFAULT_MAX_ATTEMPTS if max_attempts is None else max_attempts,
+        )
+    profile = _resolve(spec)
+    for name, wanted, have in (
+        ("n_levels", n_levels, profile.n_levels),
+        ("max_attempts", max_attempts, profile.max_attempts),
+    ):
+        if wanted is not None and wanted != have:
+            raise ValueError(
+                f"{name}={wanted} does not match the patient network, which has {name}={have}"
+            )
+    return profile
+
+
+def _resolve(spec: str | os.PathLike | PatientProfile | None) -> PatientProfile:
+    """A profile from every specification but ``"random"`` (see :func:`load_profile`)."""
+    if isinstance(spec, PatientProfile):
+        return spec
+    if spec is None or spec == "default":
+        return default_patient()
+    path = Path(spec)
+    if path.is_dir():
+        if (path / "patient.bif").is_file():
+            return load_profile_folder(path)
+        if (path / "questionnaire.json").is_file():
+            return profile_from_questionnaire(
+                path / "questionnaire.json", therapist_session_logs(path)
+            )
+        raise ValueError(
+            f"patient folder {str(path)!r} has neither patient.bif nor questionnaire.json"
+        )
+    if path.suffix == ".json":
+        return profile_from_questionnaire(path)
+    raise ValueError(
+        f"patient must be 'default', 'random', a questionnaire .json file, a patient folder or a "
+        f"PatientProfile, got {spec!r}"
+    )
+
+
+def save_profile(profile: PatientProfile, folder: str | os.PathLike) -> Path:
+    """Write ``patient.bif``, ``therapist.bif`` and ``profile.json`` (exercise, name), atomically."""
+    folder = Path(folder)
+    save_bif(profile.patient, folder / "patient.bif")
+    save_bif(profile.therapist, folder / "therapist.bif")
+    write_json_atomic(
+        folder / "profile.json",
+        {"rule": profile.rule, "digits": profile.digits, "name": profile.name},
+    )
+    return folder
+
+
+def load_profile_folder(folder: str | os.PathLike) -> PatientProfile:
+    """Read a folder written by :func:`save_profile` (``profile.json`` is optional)."""
+    folder = Path(folder)
+    meta = {"rule": DEFAULT_RULE, "digits": DEFAULT_DIGITS, "name": folder.name}
+    if (folder / "profile.json").is_file():
+        data = read_json(folder / "profile.json", "patient profile")
+        if not isinstance(data, dict):
+            raise ValueError(
+                f"patient profile {str(folder / 'profile.json')!r} must be a JSON object"
+            )
+        meta |= {k: data[k] for k in meta if k in data}
+    return PatientProfile(
+        load_patient_bif(folder / "patient.bif"),
+        load_therapist_bif(folder / "therapist.bif"),
+        rule=meta["rule"],
+        digits=meta["digits"],
+        name=str(meta["name"]),
+    )

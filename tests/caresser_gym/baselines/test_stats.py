@@ -1,0 +1,103 @@
+"""Tests of caresser_gym.baselines.stats: t-intervals against a t-table, the summary of a
+hand-made comparison table, and the result files."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from caresser_gym import baselines
+
+
+def results_table() -> pd.DataFrame:
+    """Two seeds of one RL method at two budgets and of the random reference."""
+    rows = []
+    for seed, returns in enumerate(([1.0, 2.0], [1.4, 2.6])):
+        for budget, value in zip((100, 1_000), returns, strict=True):
+            rows.append(
+                {
+                    "method": "ppo",
+                    "kind": "rl",
+                    "seed": seed,
+                    "budget": budget,
+                    "env_steps": budget + seed,
+                    "n_demonstrations": 0,
+                    "demo_transitions": 0,
+                    "return": value,
+                    "normalised_return": value / 3,
+                    "action_match": 0.5 + 0.1 * seed,
+                    "wall_clock_s": 1.0 + seed,
+                }
+            )
+        rows.append(
+            {
+                "method": "random",
+                "kind": "reference",
+                "seed": seed,
+                "budget": 0,
+                "env_steps": 0,
+                "n_demonstrations": 0,
+                "demo_transitions": 0,
+                "return": 0.25,
+                "normalised_return": 0.0,
+                "action_match": 1 / 7,
+                "wall_clock_s": 0.0,
+            }
+        )
+    table = pd.DataFrame(rows, columns=baselines.RESULT_COLUMNS)
+    table.attrs.update(optimal_return=3.0, random_return=0.25)
+    return table
+
+
+def test_summarise_gives_means_and_t_intervals_over_seeds():
+    summary = baselines.summarise(results_table())
+    assert list(summary[["method", "budget"]].itertuples(index=False, name=None)) == [
+        ("ppo", 100),
+        ("ppo", 1_000),
+        ("random", 0),
+    ]  # in the order the rows first appear
+    row = summary.iloc[1]
+    assert row["n_seeds"] == 2
+    assert row["env_steps"] == 1_000.5
+    assert row["return_mean"] == pytest.approx(2.3)
+    # Two seeds: t(0.975, 1) = 12.706 (a t-table); sd = 0.4243; half-width = t sd / sqrt(2).
+    assert row["return_ci95"] == pytest.approx(12.706 * 0.42426 / np.sqrt(2), rel=1e-4)
+    assert summary.iloc[2]["return_ci95"] == 0.0  # a constant reference has no spread
+
+
+def test_summarise_names_missing_columns():
+    with pytest.raises(ValueError, match=r"results lack the columns \['wall_clock_s'\]"):
+        baselines.summarise(results_table().drop(columns="wall_clock_s"))
+
+
+def test_confidence_interval_matches_a_t_table():
+    mean, half = baselines.confidence_interval([1.0, 2.0, 3.0])
+    # sd = 1, t(0.975, 2) = 4.303 (a t-table): 4.303 / sqrt(3) = 2.484.
+    assert mean == 2.0
+    assert half == pytest.approx(2.484, abs=1e-3)
+    assert np.isnan(baselines.confidence_interval([5.0])[1])
+    with pytest.raises(ValueError, match="values must be a non-empty 1-D sequence"):
+        baselines.confidence_interval([])
+
+
+def test_to_records_gives_plain_python_values_and_none_for_nan():
+    table = pd.DataFrame({"a": np.array([1, 2]), "b": [float("nan"), 0.5]})
+    records = baselines.to_records(table)
+    assert records == [{"a": 1, "b": None}, {"a": 2, "b": 0.5}]
+    assert type(records[0]["a"]) is int
+    json.dumps(records)  # serialisable as it is
+
+
+def test_write_results_writes_csv_json_and_summary(tmp_path):
+    results = results_table()
+    paths = baselines.write_results(results, tmp_path)
+    assert [p.name for p in paths] == ["results.csv", "results.json", "summary.csv"]
+    pd.testing.assert_frame_equal(pd.read_csv(paths[0]), results, check_dtype=False)
+    data = json.loads(paths[1].read_text())
+    assert data["attrs"] == {"optimal_return": 3.0, "random_return": 0.25}
+    assert data["rows"] == baselines.to_records(results)
+    summary = pd.read_csv(paths[2])
+    assert summary["return_mean"].tolist() == pytest.approx([1.2, 2.3, 0.25])

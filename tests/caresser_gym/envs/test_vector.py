@@ -1,0 +1,212 @@
+"""Tests of caresser_gym.envs.vector: the native vector env against N single envs under the same
+seeds, autoreset, time limits and bad arguments."""
+
+from __future__ import annotations
+
+import inspect
+import re
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import caresser_gym  # noqa: F401  (registers Caresser-v0)
+from caresser_gym.envs.caresser import CaresserEnv
+from caresser_gym.envs.vector import CaresserVectorEnv
+
+PA_NAMES = [
+    "correct_fast",
+    "correct_medium",
+    "correct_slow",
+    "wrong_fast",
+    "wrong_medium",
+    "wrong_slow",
+    "timeout",
+]
+
+
+def test_make_vec_returns_the_native_vector_env():
+    envs = gym.make_vec("Caresser-v0", num_envs=4)
+    assert type(envs) is CaresserVectorEnv
+    assert envs.num_envs == 4
+    assert envs.single_observation_space == gym.spaces.Discrete(61)
+    assert envs.single_action_space == gym.spaces.Discrete(7)
+    assert envs.observation_space == gym.spaces.MultiDiscrete([61] * 4)
+    assert envs.action_space == gym.spaces.MultiDiscrete([7] * 4)
+    assert envs.max_episode_steps == 100
+    obs, _ = envs.reset(seed=0)
+    np.testing.assert_array_equal(obs, [0, 0, 0, 0])
+    envs.close()
+
+
+def test_make_vec_passes_the_patient_kwargs():
+    envs = gym.make_vec(
+        "Caresser-v0", num_envs=2, patient="random", patient_seed=1, n_levels=3, max_attempts=2
+    )
+    assert type(envs) is CaresserVectorEnv
+    assert envs.single_observation_space.n == 31 and envs.single_action_space.n == 3
+
+
+def test_the_same_seed_gives_identical_vector_episodes_and_other_seeds_differ():
+    actions = np.random.default_rng(1).integers(0, 7, (200, 8))
+
+    def run(seed):
+        envs = CaresserVectorEnv(8)
+        steps = [envs.reset(seed=seed)[0]]
+        for a in actions:
+            obs, reward, terminated, truncated, info = envs.step(a)
+            steps.append(
+                np.concatenate([obs, reward, terminated, truncated, info["patient_action"]])
+            )
+        return np.array(steps[1:])
+
+    first, again, other = run(3), run(3), run(4)
+    np.testing.assert_array_equal(first, again)
+    assert not np.array_equal(first, other)
+
+
+@pytest.mark.parametrize(("num_envs", "max_episode_steps", "seed"), [(5, 100, 100), (3, 9, 7)])
+def test_vector_env_equals_single_envs_under_the_same_seeds(num_envs, max_episode_steps, seed):
+    # Sub-env i is seeded seed + i; a single env is reset without a seed after it ends, which
+    # is the step where the vector env (NEXT_STEP autoreset) returns the reset observation.
+    envs = CaresserVectorEnv(num_envs, max_episode_steps=max_episode_steps)
+    singles = [
+        gym.make("Caresser-v0", max_episode_steps=max_episode_steps) for _ in range(num_envs)
+    ]
+    obs, _ = envs.reset(seed=seed)
+    single_obs = [single.reset(seed=seed + i)[0] for i, single in enumerate(singles)]
+    np.testing.assert_array_equal(obs, single_obs)
+    rng = np.random.default_rng(seed)
+    done = [False] * num_envs
+    episodes = np.zeros(num_envs, dtype=int)
+    ends = {"terminated": 0, "truncated": 0, "both": 0}
+    for _ in range(250):
+        actions = rng.integers(0, 7, num_envs)
+        obs, reward, terminated, truncated, info = envs.step(actions)
+        for i, single in enumerate(singles):
+            if done[i]:
+                expected = (single.reset()[0], 0.0, False, False)
+                expected_pa, expected_placed = -1, False
+            else:
+                o, r, term, trunc, single_info = single.step(int(actions[i]))
+                expected = (o, r, term, trunc)
+                expected_pa = PA_NAMES.index(single_info["patient_action"])
+                expected_placed = single_info["therapist_placed"]
+                episodes[i] += term or trunc
+                if term or trunc:
+                    ends["both" if term and trunc else "terminated" if term else "truncated"] += 1
+            assert (obs[i], reward[i], terminated[i], truncated[i]) == expected, i
+            assert (info["patient_action"][i], info["therapist_placed"][i]) == (
+                expected_pa,
+                expected_placed,
+            )
+            done[i] = bool(expected[2] or expected[3])
+    assert episodes.min() >= 5  # several episodes each, with autoresets in between
+    if max_episode_steps < 20:  # the time limit cut some episodes, and some ended right at it
+        assert ends["truncated"] > 0 and ends["both"] > 0 and ends["terminated"] > 0, ends
+
+
+def test_vector_env_info_keys_are_the_documented_ones():
+    doc = inspect.getdoc(CaresserVectorEnv)
+    documented = set(re.findall(r"``([a-z_]+)``", doc.split("``info`` holds arrays")[1]))
+    envs = CaresserVectorEnv(2)
+    envs.reset(seed=0)
+    info = envs.step(np.array([0, 1]))[4]
+    assert set(info) == documented == {"patient_action", "therapist_placed"}
+    assert info["patient_action"].shape == info["therapist_placed"].shape == (2,)
+
+
+def test_vector_env_autoresets_on_the_step_after_an_end():
+    envs = CaresserVectorEnv(1)
+    envs.reset(seed=0)
+    for _ in range(30):
+        obs, _, terminated, _, _ = envs.step(np.array([6]))
+        if terminated[0]:
+            break
+    assert terminated[0] and obs[0] == 60
+    obs, reward, terminated, truncated, info = envs.step(np.array([6]))
+    assert (obs[0], reward[0], terminated[0], truncated[0]) == (0, 0.0, False, False)
+    assert info["patient_action"][0] == -1 and not info["therapist_placed"][0]
+    assert envs.metadata["autoreset_mode"] is gym.vector.AutoresetMode.NEXT_STEP
+
+
+def test_vector_env_truncates_at_its_time_limit():
+    envs = CaresserVectorEnv(4, max_episode_steps=2)
+    envs.reset(seed=0)
+    envs.step(np.zeros(4, dtype=int))
+    obs, _, terminated, truncated, _ = envs.step(np.zeros(4, dtype=int))
+    np.testing.assert_array_equal(truncated, ~terminated)
+    np.testing.assert_array_equal(truncated, [True] * 4)  # no exercise ends in two moves
+    obs, reward, *_ = envs.step(np.zeros(4, dtype=int))
+    np.testing.assert_array_equal(obs, [0] * 4)
+    np.testing.assert_array_equal(reward, [0.0] * 4)
+
+
+def test_vector_env_accepts_a_list_of_seeds():
+    envs = CaresserVectorEnv(2)
+    envs.reset(seed=[10, 20])
+    a = np.array([3, 3])
+    got = [envs.step(a)[0] for _ in range(5)]
+    single = CaresserEnv()
+    single.reset(seed=20)
+    assert [int(g[1]) for g in got] == [single.step(3)[0] for _ in range(5)]
+
+
+def test_vector_env_shares_the_model_arrays():
+    envs = CaresserVectorEnv(3)
+    single = CaresserEnv()
+    np.testing.assert_array_equal(envs.model.transition_matrix, single.transition_matrix)
+    np.testing.assert_array_equal(envs.model.reward_matrix, single.reward_matrix)
+
+
+@pytest.mark.parametrize("dtype", [np.int8, np.int32, np.uint8, np.uint64])
+def test_vector_env_accepts_any_integer_action_dtype(dtype):
+    envs, reference = CaresserVectorEnv(4), CaresserVectorEnv(4)
+    envs.reset(seed=0)
+    reference.reset(seed=0)
+    for a in np.random.default_rng(0).integers(0, 7, (30, 4)):
+        got, expected = envs.step(a.astype(dtype)), reference.step(a)
+        for x, y in zip(got[:4], expected[:4], strict=True):
+            np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize(
+    ("actions", "message"),
+    [
+        (np.array([0, 1, 2, 7]), r"actions must be assistance levels in 0\.\.6, got"),
+        (np.array([0, -1, 2, 3]), r"actions must be assistance levels in 0\.\.6, got"),
+        (np.array([0, 1, 2]), "actions must be 4 integer levels, got"),
+        (np.array([0.0, 1.0, 2.0, 3.0]), "actions must be 4 integer levels, got"),
+        (np.array([[0, 1, 2, 3]]), "actions must be 4 integer levels, got"),
+    ],
+)
+def test_out_of_range_vector_actions_are_rejected(actions, message):
+    envs = CaresserVectorEnv(4)
+    envs.reset(seed=0)
+    with pytest.raises(ValueError, match=message):
+        envs.step(actions)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"num_envs": 0}, "num_envs must be a positive int, got 0"),
+        ({"num_envs": 2.0}, "num_envs must be a positive int, got 2.0"),
+        ({"num_envs": 2, "render_mode": "ansi"}, "CaresserVectorEnv does not render"),
+        ({"num_envs": 2, "max_episode_steps": 0}, "max_episode_steps must be >= 1 or None, got 0"),
+        ({"num_envs": 2, "n_levels": 1}, r"n_levels \(L\) must be at least 2, got 1"),
+        ({"num_envs": 2, "reward": np.zeros((61, 3))}, r"reward table must have shape"),
+        ({"num_envs": 2, "patient": "random"}, "patient='random' needs a patient_seed"),
+    ],
+)
+def test_bad_vector_kwargs_raise_clear_errors(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        CaresserVectorEnv(**kwargs)
+
+
+def test_vector_env_rejects_a_seed_list_of_the_wrong_length_and_steps_before_reset():
+    envs = CaresserVectorEnv(3)
+    with pytest.raises(gym.error.ResetNeeded, match="call reset\\(\\) before step\\(\\)"):
+        envs.step(np.zeros(3, dtype=int))
+    with pytest.raises(ValueError, match="seed must be an int or a list of 3 ints, got 2 seeds"):
+        envs.reset(seed=[1, 2])

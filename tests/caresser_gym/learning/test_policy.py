@@ -1,0 +1,131 @@
+"""Tests of the learning component (caresser_gym.learning.policy): Policy files, planning, MCE-IRL."""
+
+import json
+
+import numpy as np
+import pytest
+
+from caresser_gym.bn.inference import therapist_level_table
+from caresser_gym.learning.policy import LearningConfig, Policy, learn, plan
+from caresser_gym.loop.metrics import action_match
+from caresser_gym.patients.profile import default_patient
+from caresser_gym.sim.goal import GoalConfig, run_goal, therapist_policy
+from caresser_gym.task.mdp import build_mdp
+
+
+@pytest.fixture(scope="module")
+def profile():
+    return default_patient()
+
+
+@pytest.fixture(scope="module")
+def mdp(profile):
+    return build_mdp(profile)
+
+
+def test_policy_json_round_trip_keeps_probabilities_exactly(tmp_path):
+    rng = np.random.default_rng(0)
+    probs = rng.dirichlet(np.ones(7), size=61)
+    policy = Policy(probs)
+    path = policy.save(tmp_path / "policy.json")
+    loaded = Policy.load(path)
+    np.testing.assert_array_equal(loaded.probabilities, policy.probabilities)
+    data = json.loads(path.read_text())
+    assert data["format"] == "caresser-policy/1" and data["n_states"] == 61
+    assert data["states"][32]["tokens_placed"] == 2 and data["states"][32]["attempt"] == 3
+    assert data["states"][5]["level"] == int(probs[5].argmax())
+
+
+def test_policy_rejects_bad_tables(tmp_path):
+    with pytest.raises(ValueError, match=r"shape \(61, L\)"):
+        Policy(np.full((36, 7), 1 / 7))
+    with pytest.raises(ValueError, match="state 3 sum to"):
+        bad = np.full((61, 7), 1 / 7)
+        bad[3, 0] = 0.9
+        Policy(bad)
+    with pytest.raises(ValueError, match="non-negative"):
+        Policy(np.full((61, 7), np.nan))
+    (tmp_path / "p.json").write_text('{"format": "other"}')
+    with pytest.raises(ValueError, match="caresser-policy/1"):
+        Policy.load(tmp_path / "p.json")
+    (tmp_path / "q.json").write_text('{"format": "caresser-policy/1", "states": []}')
+    with pytest.raises(ValueError, match="malformed"):
+        Policy.load(tmp_path / "q.json")
+
+
+def test_from_levels_and_uniform_policies():
+    levels = np.arange(61) % 7
+    policy = Policy.from_levels(levels, 7)
+    assert policy.deterministic and np.array_equal(policy.levels, levels)
+    uniform = Policy.uniform()
+    assert not uniform.deterministic and np.allclose(uniform.probabilities, 1 / 7)
+
+
+def test_plan_equals_numpy_backward_induction(mdp):
+    rng = np.random.default_rng(1)
+    reward = rng.normal(size=(61, 7))
+    reward[mdp.layout.terminal] = 0
+    policy, q = plan(mdp, reward)
+    v = np.zeros(61)
+    for _ in range(mdp.horizon):
+        q_ref = reward + mdp.transition_matrix @ v
+        v = q_ref.max(axis=1)
+    np.testing.assert_allclose(q, q_ref, atol=1e-4)
+    live = np.arange(mdp.layout.n_live)
+    assert np.array_equal(policy.levels[live], q_ref.argmax(axis=1)[live])
+
+
+def test_plan_boltzmann_policy_is_a_softmax_of_q(mdp):
+    rng = np.random.default_rng(2)
+    reward = rng.normal(size=(61, 7))
+    reward[mdp.layout.terminal] = 0
+    policy, q = plan(mdp, reward, LearningConfig(deterministic=False, temperature=0.5))
+    expected = np.exp((q - q.max(axis=1, keepdims=True)) / 0.5)
+    expected /= expected.sum(axis=1, keepdims=True)
+    live = np.arange(mdp.layout.n_live)
+    np.testing.assert_allclose(policy.probabilities[live], expected[live], atol=1e-4)
+
+
+def test_learn_reproduces_the_goal_therapist_in_visited_states(profile, mdp):
+    episodes = run_goal(profile.patient, profile.therapist, GoalConfig(), np.random.default_rng(0))
+    learned = learn(mdp, episodes)
+    assert learned.converged
+    demonstrator = therapist_policy(therapist_level_table(profile.therapist)).argmax(axis=1)
+    visited = np.unique(episodes.states[episodes.mask])
+    assert action_match(learned.policy.levels, demonstrator, visited) >= 0.95
+    assert learned.reward.shape == (61, 7) and np.all(learned.reward[mdp.layout.terminal] == 0)
+
+
+def test_learn_with_a_discounted_infinite_horizon(profile, mdp):
+    episodes = run_goal(
+        profile.patient, profile.therapist, GoalConfig(epochs=1), np.random.default_rng(0)
+    )
+    learned = learn(mdp, episodes, LearningConfig(infinite=True, discount=0.95))
+    assert learned.policy.probabilities.shape == (61, 7)
+    assert np.all(np.isfinite(learned.q))
+
+
+def test_learn_rejects_episodes_of_another_shape(mdp, profile):
+    episodes = run_goal(
+        profile.patient, profile.therapist, GoalConfig(epochs=1, runs=2), np.random.default_rng(0)
+    )
+    bad = episodes._replace(n_levels=5)
+    with pytest.raises(ValueError, match="do not fit the MDP"):
+        learn(mdp, bad)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"infinite": True, "discount": 1.0}, r"infinite horizon needs a discount in \(0, 1\)"),
+        ({"discount": 0.0}, r"discount must be in \(0, 1\]"),
+        ({"horizon": 0}, "horizon must be a positive int"),
+        ({"temperature": 0.0}, "temperature must be > 0"),
+        ({"max_iterations": 0}, "max_iterations must be a positive int"),
+        ({"optimizer": "sgd"}, "optimizer must be 'lbfgs' or 'adam'"),
+        ({"l2": -1.0}, "l2 must be >= 0"),
+    ],
+)
+def test_learning_config_rejects_bad_values(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        LearningConfig(**kwargs)

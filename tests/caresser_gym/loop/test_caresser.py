@@ -1,0 +1,150 @@
+"""Tests of the CARESSER loop (caresser_gym.loop.caresser): Alg. 3 offline and online, the
+tracker, and bad input."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from caresser_gym.bn.inference import patient_outcome_table
+from caresser_gym.learning.policy import LearningConfig, Policy
+from caresser_gym.loop.caresser import Caresser, CaresserConfig, mean_score
+from caresser_gym.loop.metrics import action_match, model_distance
+from caresser_gym.patients.profile import default_patient_dir
+from caresser_gym.patients.virtual import load_virtual
+from caresser_gym.sim.goal import GoalConfig, Tracker
+
+SMALL = CaresserConfig(
+    goal=GoalConfig(epochs=2, runs=25),
+    learning=LearningConfig(max_iterations=200),
+    sessions=3,
+)
+
+
+@pytest.fixture(scope="module")
+def truth():
+    return load_virtual(default_patient_dir() / "truth")
+
+
+def test_offline_policy_agrees_with_the_therapist_clearly_more_than_a_uniform_random_policy(truth):
+    therapist = truth[1]
+    caresser = Caresser.from_folder(default_patient_dir())
+    result = caresser.offline(np.random.default_rng(0))
+    layout = result.learned.policy.layout
+    states = np.flatnonzero(layout.reachable)
+    preferred = therapist.preferred_levels(layout)
+    learned = action_match(result.learned.policy.levels, preferred, states)
+    # A uniform random policy picks the preferred level with probability 1 / L in each state.
+    rng = np.random.default_rng(1)
+    random_match = np.mean(
+        [action_match(rng.integers(0, 7, layout.n_states), preferred, states) for _ in range(200)]
+    )
+    assert random_match == pytest.approx(1 / 7, abs=0.02)
+    assert learned >= 0.6
+    assert learned >= 3 * random_match
+
+
+def test_online_dirichlet_updates_move_the_patient_model_toward_the_true_patient(truth):
+    patient = truth[0]
+    patient = dataclasses.replace(patient, drift=0.0)  # a stationary truth to converge to
+    config = dataclasses.replace(SMALL, update="dirichlet", confidence=3.0)
+    caresser = Caresser.from_folder(default_patient_dir(), config)
+    result = caresser.offline(np.random.default_rng(0))
+    true_table = patient_outcome_table(patient.model)
+    distances = [model_distance(patient_outcome_table(result.profile.patient), true_table)]
+    for k in range(10):
+        _, log = patient.play(
+            result.learned.policy.probabilities, np.random.default_rng(100 + k), session=7 + k
+        )
+        result = caresser.update(log, np.random.default_rng(200 + k))
+        distances.append(model_distance(patient_outcome_table(result.profile.patient), true_table))
+    slope = np.polyfit(np.arange(len(distances)), distances, 1)[0]
+    assert distances[-1] < distances[0] - 0.02
+    assert slope < 0
+
+
+def test_the_tracker_mode_follows_the_session_score(truth):
+    patient, _ = truth
+    caresser = Caresser.from_folder(default_patient_dir(), SMALL)
+    caresser.offline(np.random.default_rng(0))
+    log = patient.play(Policy.uniform().probabilities, np.random.default_rng(3), session=7)[1]
+    result = caresser.update(log, np.random.default_rng(4))
+    expected = caresser.expected_score
+    if len(log) > expected + SMALL.threshold:
+        assert result.mode is Tracker.HELP
+    elif len(log) < expected - SMALL.threshold:
+        assert result.mode is Tracker.CHALLENGE
+    else:
+        assert result.mode is Tracker.NEUTRAL
+    assert caresser.robot_logs[-1].equals(log)
+
+
+def test_mean_score_is_the_mean_number_of_moves():
+    logs = [pd.DataFrame({"x": range(n)}) for n in (10, 12, 8)]
+    assert mean_score(logs) == 10.0
+    with pytest.raises(ValueError, match="at least one session log"):
+        mean_score([])
+
+
+def test_a_bad_session_log_raises_and_leaves_the_model_intact(truth):
+    patient, _ = truth
+    caresser = Caresser.from_folder(default_patient_dir(), SMALL)
+    caresser.offline(np.random.default_rng(0))
+    before = caresser.profile
+    log = patient.play(Policy.uniform().probabilities, np.random.default_rng(3), session=7)[1]
+    bad = log.copy()
+    bad.loc[1, "attempt"] = 9
+    with pytest.raises(ValueError, match=r"robot session log row 1 .*attempt"):
+        caresser.update(bad, np.random.default_rng(4))
+    unknown = log.copy()
+    unknown.loc[0, "outcome"] = "brilliant"
+    with pytest.raises(ValueError, match="unknown state 'brilliant'"):
+        caresser.update(unknown, np.random.default_rng(4))
+    assert caresser.profile is before
+    assert caresser.robot_logs == []
+    caresser.update(log, np.random.default_rng(4))  # a good log still works afterwards
+    assert len(caresser.robot_logs) == 1
+
+
+def test_update_before_offline_is_an_error():
+    caresser = Caresser.from_folder(default_patient_dir(), SMALL)
+    with pytest.raises(ValueError, match="offline"):
+        caresser.update(caresser.therapist_logs[0], np.random.default_rng(0))
+
+
+def test_a_bad_questionnaire_gives_a_clear_error(tmp_path):
+    folder = tmp_path / "patient"
+    folder.mkdir()
+    data = json.loads((default_patient_dir() / "questionnaire.json").read_text())
+    data["correct_after_level"]["lev_3"] = 7
+    (folder / "questionnaire.json").write_text(json.dumps(data))
+    with pytest.raises(
+        ValueError, match=r"correct_after_level\.lev_3 must be a score in 0..5, got 7"
+    ):
+        Caresser.from_folder(folder)
+
+
+def test_a_patient_folder_without_therapist_logs_is_an_error(tmp_path):
+    folder = tmp_path / "patient"
+    folder.mkdir()
+    (folder / "questionnaire.json").write_text(
+        (default_patient_dir() / "questionnaire.json").read_text()
+    )
+    with pytest.raises(ValueError, match="no therapist_session"):
+        Caresser.from_folder(folder)
+
+
+def test_config_rejects_bad_values():
+    with pytest.raises(ValueError, match="update must be 'blend' or 'dirichlet'"):
+        CaresserConfig(update="average")
+    with pytest.raises(ValueError, match="alpha must be in"):
+        CaresserConfig(alpha=1.5)
+    with pytest.raises(ValueError, match="sessions must be a positive int"):
+        CaresserConfig(sessions=0)
+
+
+def test_config_round_trips_through_a_dict():
+    config = dataclasses.replace(SMALL, update="dirichlet", goal=GoalConfig(mode=Tracker.HELP))
+    assert CaresserConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config

@@ -1,0 +1,119 @@
+"""Tests of caresser_gym.loop.study: a simulated study's artefacts, reproducibility, resumption
+and its run directory."""
+
+from __future__ import annotations
+
+import dataclasses
+import filecmp
+import json
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from caresser_gym.learning.policy import LearningConfig
+from caresser_gym.loop.caresser import CaresserConfig
+from caresser_gym.loop.study import completed_sessions, run_study, session_dir
+from caresser_gym.patients.profile import default_patient_dir
+from caresser_gym.records.logs import read_log
+from caresser_gym.sim.goal import GoalConfig
+
+SMALL = CaresserConfig(
+    goal=GoalConfig(epochs=2, runs=25),
+    learning=LearningConfig(max_iterations=200),
+    sessions=3,
+)
+
+
+@pytest.fixture(scope="module")
+def full_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "full"
+    summary = run_study(default_patient_dir(), out, seed=7, config=SMALL)
+    return out, summary
+
+
+def test_a_run_writes_every_session_artefact_and_a_summary(full_run):
+    out, summary = full_run
+    assert completed_sessions(out) == SMALL.sessions
+    for k in range(SMALL.sessions + 1):
+        names = {p.name for p in session_dir(out, k).iterdir()}
+        expected = {
+            "patient.bif",
+            "therapist.bif",
+            "profile.json",
+            "episodes.csv",
+            "reward.csv",
+            "policy.json",
+            "metrics.json",
+        }
+        assert expected | ({"log.csv"} if k else set()) == names
+    assert list(summary["phase"]) == ["therapist"] * 6 + ["robot"] * SMALL.sessions
+    assert list(summary["session"]) == list(range(1, 7 + SMALL.sessions))
+    # The robot session logs are valid logs numbered after the six therapist sessions.
+    log = read_log(session_dir(out, 2) / "log.csv")
+    assert set(log["session"]) == {8}
+    assert (out / "summary.csv").is_file()
+    metrics = json.loads((session_dir(out, 1) / "metrics.json").read_text())
+    assert {
+        "attempts",
+        "rating",
+        "tracker_mode",
+        "policy_match_therapist",
+        "model_distance_to_truth",
+    } <= set(metrics)
+    assert 1 <= metrics["rating"] <= 5
+
+
+def test_the_same_seed_gives_byte_identical_policies_and_logs(full_run, tmp_path):
+    out, _ = full_run
+    again = tmp_path / "again"
+    run_study(default_patient_dir(), again, seed=7, config=SMALL)
+    for k in range(SMALL.sessions + 1):
+        names = ["policy.json", "reward.csv", "episodes.csv", "patient.bif", "metrics.json"] + (
+            ["log.csv"] if k else []
+        )
+        for name in names:
+            assert filecmp.cmp(
+                session_dir(out, k) / name, session_dir(again, k) / name, shallow=False
+            ), (k, name)
+    other = tmp_path / "other"
+    run_study(default_patient_dir(), other, seed=8, config=dataclasses.replace(SMALL, sessions=1))
+    assert not filecmp.cmp(
+        session_dir(out, 1) / "log.csv", session_dir(other, 1) / "log.csv", shallow=False
+    )
+
+
+def test_resuming_an_interrupted_run_gives_the_uninterrupted_result(full_run, tmp_path):
+    out, summary = full_run
+    resumed = tmp_path / "resumed"
+    run_study(default_patient_dir(), resumed, seed=7, config=SMALL, stop_after=1)
+    assert completed_sessions(resumed) == 1
+    # An interruption in the middle of session 2 leaves files but no metrics.json.
+    (session_dir(resumed, 2)).mkdir()
+    (session_dir(resumed, 2) / "log.csv").write_text("garbage")
+    summary_resumed = run_study(default_patient_dir(), resumed, seed=7, config=SMALL)
+    pd.testing.assert_frame_equal(summary, summary_resumed)
+    for k in range(SMALL.sessions + 1):
+        for path in sorted(session_dir(out, k).iterdir()):
+            assert filecmp.cmp(path, session_dir(resumed, k) / path.name, shallow=False), (
+                k,
+                path.name,
+            )
+
+
+def test_a_run_directory_with_other_settings_is_refused(full_run):
+    out, _ = full_run
+    with pytest.raises(ValueError, match="other settings"):
+        run_study(default_patient_dir(), out, seed=8, config=SMALL)
+    with pytest.raises(ValueError, match="already holds a run"):
+        run_study(default_patient_dir(), out, seed=7, config=SMALL, resume=False)
+
+
+def test_overwrite_starts_the_run_again(tmp_path):
+    out = tmp_path / "run"
+    small = dataclasses.replace(SMALL, sessions=1)
+    run_study(default_patient_dir(), out, seed=1, config=small)
+    (out / "stale.txt").write_text("old")
+    run_study(default_patient_dir(), out, seed=2, config=small, overwrite=True)
+    assert not (out / "stale.txt").exists()
+    assert json.loads((Path(out) / "config.json").read_text())["seed"] == 2

@@ -1,0 +1,180 @@
+"""Helpers shared by the GOAL / environment tests (imported explicitly, not a conftest).
+
+Everything here is written independently of the package's vectorised code: the exercise rules
+as plain if / else, the state index as the formula of the mdp docstring, and random patient
+networks from Dirichlet draws.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from caresser_gym.bn.models import PatientModel, TherapistModel
+from caresser_gym.records.episodes import Episodes
+
+CORRECT, WRONG, TIMEOUT = 0, 1, 2
+# PA index -> collapsed outcome, written out from Table 2: three correct bins, three wrong
+# bins, then the timeout.
+OUTCOME_OF_PA = (CORRECT, CORRECT, CORRECT, WRONG, WRONG, WRONG, TIMEOUT)
+# ES of a token count: 0-1 beginning, 2-3 middle, 4 end.
+ES_OF_TOKENS = (0, 0, 1, 1, 2)
+
+
+def state_index(tokens: int, attempt: int, previous: int, max_attempts: int = 4) -> int:
+    """The mdp docstring's formula ``(tokens * K + attempt - 1) * 3 + previous``."""
+    return (tokens * max_attempts + attempt - 1) * 3 + previous
+
+
+def live_states(max_attempts: int = 4):
+    """``(index, tokens, attempt, previous)`` of every live state, by nested loops."""
+    for tokens in range(5):
+        for attempt in range(1, max_attempts + 1):
+            for previous in (CORRECT, WRONG, TIMEOUT):
+                yield (
+                    state_index(tokens, attempt, previous, max_attempts),
+                    tokens,
+                    attempt,
+                    previous,
+                )
+
+
+def reference_move(tokens: int, attempt: int, pa: int, max_attempts: int = 4):
+    """``(next state index, therapist placed)`` after patient action ``pa``, by the rules of
+    Sect. 3: a correct move places the token; a failure before the last attempt tries again;
+    the last allowed failure makes the therapist place the token; five tokens end the game."""
+    terminal = 15 * max_attempts
+    outcome = OUTCOME_OF_PA[pa]
+    if outcome == CORRECT:
+        placed_by_therapist, tokens, attempt = False, tokens + 1, 1
+    elif attempt == max_attempts:
+        placed_by_therapist, tokens, attempt = True, tokens + 1, 1
+    else:
+        placed_by_therapist, attempt = False, attempt + 1
+    if tokens == 5:
+        return terminal, placed_by_therapist
+    return state_index(tokens, attempt, outcome, max_attempts), placed_by_therapist
+
+
+def reachable_states(max_attempts: int = 4) -> list[int]:
+    """Live states an exercise can visit: attempt 1 after a correct move or a therapist
+    placement (only the start for the first token), later attempts after a failure."""
+    states = [state_index(0, 1, CORRECT, max_attempts)]
+    for tokens in range(5):
+        for attempt in range(1, max_attempts + 1):
+            for previous in (CORRECT, WRONG, TIMEOUT):
+                if attempt == 1 and tokens > 0:
+                    states.append(state_index(tokens, 1, previous, max_attempts))
+                elif attempt > 1 and previous != CORRECT:
+                    states.append(state_index(tokens, attempt, previous, max_attempts))
+    return sorted(set(states))
+
+
+def _dirichlet_cpd(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    columns = rng.dirichlet(np.ones(shape[0]), size=shape[1:])  # (*parents, child)
+    return np.moveaxis(np.atleast_2d(columns), -1, 0).reshape(shape)
+
+
+def random_networks(seed: int, n_levels: int = 7, max_attempts: int = 4):
+    """A patient and a therapist network with every CPD a random Dirichlet(1) draw."""
+    rng = np.random.default_rng(seed)
+    patient = PatientModel(
+        tab=_dirichlet_cpd(rng, (n_levels,)),
+        pa_given_tab=_dirichlet_cpd(rng, (7, n_levels)),
+        att_given_pa=_dirichlet_cpd(rng, (max_attempts, 7)),
+        es_given_pa=_dirichlet_cpd(rng, (3, 7)),
+    )
+    therapist = TherapistModel(
+        es=_dirichlet_cpd(rng, (3,)),
+        att=_dirichlet_cpd(rng, (max_attempts,)),
+        tab_given_es_att=_dirichlet_cpd(rng, (n_levels, 3, max_attempts)),
+    )
+    return patient, therapist
+
+
+def scripted_outcome_probs(
+    script: dict[tuple[int, int], int], n_levels: int = 3, max_attempts: int = 4
+):
+    """(S, L, 7) P(PA | s, a) of a patient who plays ``script[(tokens, attempt)]`` (a PA
+    index) whatever the level; unscripted states play correct_fast. The terminal row is the
+    module's convention (all mass on correct_fast)."""
+    n_states = 15 * max_attempts + 1
+    probs = np.zeros((n_states, n_levels, 7))
+    probs[..., 0] = 1.0
+    for index, tokens, attempt, _ in live_states(max_attempts):
+        pa = script.get((tokens, attempt), 0)
+        probs[index] = 0.0
+        probs[index, :, pa] = 1.0
+    return probs
+
+
+def value_iteration(transition: np.ndarray, reward: np.ndarray, *, sweeps: int = 200):
+    """Undiscounted Bellman optimality backups ``Q = R + T V``, ``V = max_a Q``.
+
+    The state graph is acyclic apart from the absorbing, zero-reward terminal state, so the
+    backups are exact after at most ``horizon + 1`` sweeps; returns ``(V, Q, sweeps used)``.
+    """
+    value = np.zeros(transition.shape[0])
+    for sweep in range(1, sweeps + 1):
+        q = reward + transition @ value
+        new = q.max(axis=1)
+        if np.array_equal(new, value):
+            return value, q, sweep
+        value = new
+    raise AssertionError(f"value iteration did not converge in {sweeps} sweeps")
+
+
+# --- a scripted patient --------------------------------------------------------------------
+
+SCRIPT = {
+    (0, 1): 3,
+    (0, 2): 3,
+    (0, 3): 3,
+    (0, 4): 3,  # wrong_fast x 4
+    (1, 1): 6,
+    (1, 2): 2,  # timeout, correct_slow
+    (2, 1): 4,
+    (2, 2): 1,  # wrong_medium, correct_medium
+    (3, 1): 0,  # correct_fast
+    (4, 1): 5,
+    (4, 2): 6,
+    (4, 3): 0,  # wrong_slow, timeout, correct_fast
+}
+
+
+SCRIPTED_MOVES = [
+    (state_index(0, 1, 0), 0, 3, state_index(0, 2, 1)),
+    (state_index(0, 2, 1), 1, 3, state_index(0, 3, 1)),
+    (state_index(0, 3, 1), 2, 3, state_index(0, 4, 1)),
+    (state_index(0, 4, 1), 3, 3, state_index(1, 1, 1)),  # the therapist places token 0
+    (state_index(1, 1, 1), 0, 6, state_index(1, 2, 2)),
+    (state_index(1, 2, 2), 1, 2, state_index(2, 1, 0)),
+    (state_index(2, 1, 0), 0, 4, state_index(2, 2, 1)),
+    (state_index(2, 2, 1), 1, 1, state_index(3, 1, 0)),
+    (state_index(3, 1, 0), 0, 0, state_index(4, 1, 0)),
+    (state_index(4, 1, 0), 0, 5, state_index(4, 2, 1)),
+    (state_index(4, 2, 1), 1, 6, state_index(4, 3, 2)),
+    (state_index(4, 3, 2), 2, 0, 60),
+]
+
+
+def attempt_policy(n_levels: int = 4) -> np.ndarray:
+    """(S, L) deterministic: level = attempt - 1."""
+    attempt = [attempt for _, _, attempt, _ in live_states()] + [1]  # the terminal state last
+    return np.eye(n_levels)[np.minimum(np.array(attempt) - 1, n_levels - 1)]
+
+
+def scripted_episodes_by_hand(n_episodes: int, n_levels: int = 4) -> Episodes:
+    """``n_episodes`` copies of ``SCRIPTED_MOVES`` under ``attempt_policy``, padded to 20 moves
+    by hand (terminal state 60, level 0, PA -1)."""
+    horizon, n = 20, len(SCRIPTED_MOVES)
+    states = np.full((n_episodes, horizon), 60)
+    actions = np.zeros((n_episodes, horizon), dtype=np.int64)
+    next_states = np.full((n_episodes, horizon), 60)
+    patient_actions = np.full((n_episodes, horizon), -1)
+    mask = np.zeros((n_episodes, horizon), dtype=bool)
+    placed = np.zeros((n_episodes, horizon), dtype=bool)
+    for t, (s, a, pa, s_next) in enumerate(SCRIPTED_MOVES):
+        states[:, t], actions[:, t], patient_actions[:, t], next_states[:, t] = s, a, pa, s_next
+    mask[:, :n] = True
+    placed[:, 3] = True  # the fourth failure on token 0
+    return Episodes(states, actions, next_states, patient_actions, mask, placed, n_levels)
