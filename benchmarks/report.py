@@ -43,7 +43,7 @@ import pandas as pd
 from caresser_gym.baselines.protocol import RESULT_COLUMNS
 from caresser_gym.baselines.stats import summarise
 from caresser_gym.loop.plots import new_figure, save_png
-from caresser_gym.records.io import read_json, write_text_atomic
+from caresser_gym.records.io import markdown_table, read_json, write_text_atomic
 
 SUITE = "irl-vs-rl"
 RATIO_PREFIXES = ("ratio_vs_", "speedup")
@@ -202,14 +202,9 @@ def _mean_ci(mean: float, half: float, digits: int = 3) -> str:
     return f"{mean:.{digits}f} ± {half:.{digits}f}"
 
 
-def _escape(text: str) -> str:
-    return str(text).replace("|", "\\|")
-
-
 def _markdown_table(header: list[str], rows: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(_escape(cell) for cell in row) + " |" for row in rows]
-    return "\n".join(lines)
+    """Pre-formatted string cells as one Markdown table (no trailing newline)."""
+    return markdown_table(pd.DataFrame(rows, columns=header)).rstrip("\n")
 
 
 def _label(method: str) -> str:

@@ -56,6 +56,7 @@ def check_number(
     high: float | None = None,
     low_open: bool = False,
     high_open: bool = False,
+    unit: str = "",
 ) -> float:
     """Return ``value`` as a float if it is a finite real number in the given interval.
 
@@ -65,6 +66,7 @@ def check_number(
         low, high: the bounds of the interval, or None for none.
         low_open, high_open: exclude the bound itself (``(0, 1]`` is ``low=0, high=1,
             low_open=True``).
+        unit: what the number counts, for the message (``"seconds"``).
 
     Returns:
         ``float(value)``.
@@ -88,9 +90,10 @@ def check_number(
     if ok and high is not None:
         ok = value < high if high_open else value <= high
     if not ok:
-        raise ValueError(
-            f"{name} must be {_interval(low, high, low_open, high_open)}, got {value!r}"
-        )
+        expected = _interval(low, high, low_open, high_open)
+        if unit:
+            expected += f" of {unit}" if low is None and high is None else f" {unit}"
+        raise ValueError(f"{name} must be {expected}, got {value!r}")
     return float(value)
 
 

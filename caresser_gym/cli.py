@@ -164,6 +164,7 @@ def cmd_cohort(args: argparse.Namespace) -> int:
 
     from caresser_gym.loop.cohort import cohort_table, run_cohort
     from caresser_gym.loop.plots import plot_cohort
+    from caresser_gym.records.io import markdown_table, write_text_atomic
 
     out = Path(args.out)
     size = {"mci": args.mci, "mild_dementia": args.mild_dementia}
@@ -181,8 +182,6 @@ def cmd_cohort(args: argparse.Namespace) -> int:
             progress=lambda name, metrics: bar.update(1),
         )
     table = cohort_table(results)
-    from caresser_gym.records.io import write_text_atomic
-
     write_text_atomic(out / "cohort_table.md", markdown_table(table))
     if not args.no_plots:
         plot_cohort(results, out / "plots")
@@ -190,19 +189,6 @@ def cmd_cohort(args: argparse.Namespace) -> int:
     _print_table(table, ["measure", "paper", "this run"])
     print(f"done in {time.perf_counter() - start:.1f} s")
     return 0
-
-
-def markdown_table(frame, float_format: str = "{:.2f}") -> str:
-    """A DataFrame as a GitHub Markdown table (no extra dependency)."""
-
-    def cell(value) -> str:
-        return float_format.format(value) if isinstance(value, float) else str(value)
-
-    lines = ["| " + " | ".join(map(str, frame.columns)) + " |", "|" + "---|" * len(frame.columns)]
-    lines += [
-        "| " + " | ".join(cell(v) for v in row) + " |" for row in frame.itertuples(index=False)
-    ]
-    return "\n".join(lines) + "\n"
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -234,24 +220,18 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_learn(args: argparse.Namespace) -> int:
-    import pandas as pd
-
-    from caresser_gym.learning.policy import learn
+    from caresser_gym.learning.policy import learn, save_reward
     from caresser_gym.patients.profile import load_profile
     from caresser_gym.records.episodes import Episodes
-    from caresser_gym.records.io import write_atomic
-    from caresser_gym.records.logs import read_log
     from caresser_gym.task.mdp import build_mdp
 
     profile = load_profile(args.patient, seed=args.seed if args.patient == "random" else None)
-    log = read_log(args.episodes, n_levels=profile.n_levels, max_attempts=profile.max_attempts)
-    episodes = Episodes.from_log(log, n_levels=profile.n_levels, max_attempts=profile.max_attempts)
-    config = _learning_config(args)
-    learned = learn(build_mdp(profile), episodes, config)
+    episodes = Episodes.from_log(
+        args.episodes, n_levels=profile.n_levels, max_attempts=profile.max_attempts
+    )
+    learned = learn(build_mdp(profile), episodes, _learning_config(args))
     out = Path(args.out)
-    reward = pd.DataFrame(learned.reward, columns=[f"lev_{a}" for a in range(profile.n_levels)])
-    reward.index.name = "state"
-    write_atomic(out / "reward.csv", lambda tmp: reward.to_csv(tmp))
+    save_reward(learned.reward, out / "reward.csv")
     learned.policy.save(out / "policy.json")
     status = "converged" if learned.converged else "did not converge"
     print(

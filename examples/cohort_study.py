@@ -7,9 +7,9 @@ Run: python examples/cohort_study.py [--full]
 
 import sys
 
-from caresser_gym.cli import markdown_table
 from caresser_gym.loop.cohort import cohort_table, run_cohort
 from caresser_gym.loop.plots import plot_cohort
+from caresser_gym.records.io import markdown_table
 
 size = None if "--full" in sys.argv else {"mci": 2, "mild_dementia": 2}
 results = run_cohort("runs/cohort-example", seed=0, size=size)

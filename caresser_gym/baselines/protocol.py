@@ -40,9 +40,9 @@ from caresser_gym.baselines.qlearning import train_q_learning
 from caresser_gym.baselines.sb3 import train_sb3
 from caresser_gym.learning.evaluation import (
     OptimalPlan,
-    _reward_array,
-    expected_return,
+    evaluation_reward,
     optimal_policy,
+    policy_return,
 )
 from caresser_gym.learning.policy import LearningConfig, fit_reward, irl_mdp, plan
 from caresser_gym.loop.metrics import action_match
@@ -240,7 +240,7 @@ def make_setup(config: ComparisonConfig = ComparisonConfig()) -> ComparisonSetup
     env_kwargs: dict[str, Any] = {"patient": profile}
     if config.ground_truth == "env":
         mdp = build_mdp(profile)
-        reward = _reward_array(mdp, None)
+        reward = evaluation_reward(mdp)
     else:
         reward = random_linear_reward(build_mdp(profile), config.reward_seed)
         mdp = build_mdp(profile, reward)
@@ -257,14 +257,14 @@ def make_setup(config: ComparisonConfig = ComparisonConfig()) -> ComparisonSetup
         expert_policy=expert,
         expert_greedy=expert[0].argmax(axis=1),
         optimal=optimal_policy(mdp, reward),
-        expert_return=expected_return(mdp, expert, reward),
-        random_return=expected_return(mdp, uniform, reward),
+        expert_return=policy_return(mdp, expert, reward),
+        random_return=policy_return(mdp, uniform, reward),
     )
 
 
 def _row(setup: ComparisonSetup, method: str, kind: str, seed: int, policy: np.ndarray, **fields):
     """One tidy result row: the exact return, normalised return and action match of a policy."""
-    value = expected_return(setup.mdp, policy, setup.reward)
+    value = policy_return(setup.mdp, policy, setup.reward)
     span = setup.optimal.value - setup.random_return
     greedy = np.asarray(policy)
     greedy = greedy[0] if greedy.ndim == 3 else greedy

@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from caresser_gym.bn.models import ATT, ES, PA, TAB, PatientModel, TherapistModel
+from caresser_gym.task.mdp import StateLayout
 
 
 class ImpossibleEvidenceError(ValueError):
@@ -67,6 +68,25 @@ def therapist_level_table(model: TherapistModel) -> np.ndarray:
     table = np.ascontiguousarray(np.moveaxis(model.tab_given_es_att, 0, -1))
     table.flags.writeable = False
     return table
+
+
+def preferred_levels(level_table: np.ndarray, layout: StateLayout) -> np.ndarray:
+    """The therapist's preferred level in every MDP state.
+
+    The preferred level at (ES, ATT) is the most likely level of ``P(TAB | ES, ATT)`` (the
+    lowest on ties); GOAL's neutral therapist gives it (Alg. 2), a virtual therapist rates the
+    robot by it, and Fig. 12a compares therapists by it.
+
+    Args:
+        level_table: (3, K, L) compiled ``P(TAB | ES, ATT)`` (:func:`therapist_level_table`).
+        layout: the MDP's state layout (K must match the table).
+
+    Returns:
+        (S,) level indices, lev_0 in the terminal state (no assistance is given there).
+    """
+    levels = layout.at_es_att(np.asarray(level_table).argmax(axis=-1))
+    levels[layout.terminal] = 0
+    return levels
 
 
 def query_patient(network, tab: str, es: str, att: str) -> np.ndarray:

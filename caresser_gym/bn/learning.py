@@ -29,11 +29,11 @@ from collections.abc import Iterable
 from typing import TypeVar
 
 import numpy as np
-import pandas as pd
 
+from caresser_gym._checks import check_number
 from caresser_gym.bn.cpd import normalise
 from caresser_gym.bn.models import PatientModel, TherapistModel, _Network
-from caresser_gym.records.logs import LogArrays, log_arrays
+from caresser_gym.records.logs import LogSource, SessionLog, session_log
 from caresser_gym.task.exercise import ES_NAMES, N_PATIENT_ACTIONS
 
 M = TypeVar("M", bound=_Network)
@@ -42,9 +42,9 @@ DEFAULT_ALPHA = 0.6
 """The learning rate of Alg. 1 used in the paper."""
 
 
-def patient_counts(moves: LogArrays, n_levels: int, max_attempts: int) -> dict[str, np.ndarray]:
+def patient_counts(moves: SessionLog) -> dict[str, np.ndarray]:
     """Occurrence counts for each CPD of the patient network, keyed like ``PatientModel``."""
-    k, n_es, n_pa = max_attempts, len(ES_NAMES), N_PATIENT_ACTIONS
+    k, n_es, n_pa, n_levels = moves.max_attempts, len(ES_NAMES), N_PATIENT_ACTIONS, moves.n_levels
     return {
         "tab": np.bincount(moves.tab, minlength=n_levels).astype(np.float64),
         "pa_given_tab": _count2(moves.pa, moves.tab, (n_pa, n_levels)),
@@ -53,9 +53,9 @@ def patient_counts(moves: LogArrays, n_levels: int, max_attempts: int) -> dict[s
     }
 
 
-def therapist_counts(moves: LogArrays, n_levels: int, max_attempts: int) -> dict[str, np.ndarray]:
+def therapist_counts(moves: SessionLog) -> dict[str, np.ndarray]:
     """Occurrence counts for each CPD of the therapist network, keyed like ``TherapistModel``."""
-    n_es = len(ES_NAMES)
+    n_es, n_levels, max_attempts = len(ES_NAMES), moves.n_levels, moves.max_attempts
     tab = np.zeros((n_levels, n_es, max_attempts))
     np.add.at(tab, (moves.tab, moves.es, moves.att), 1.0)
     return {
@@ -66,12 +66,19 @@ def therapist_counts(moves: LogArrays, n_levels: int, max_attempts: int) -> dict
 
 
 def counts_from_log(
-    log: pd.DataFrame, kind: type[M], *, n_levels: int, max_attempts: int
+    log: LogSource, kind: type[M], *, n_levels: int, max_attempts: int
 ) -> dict[str, np.ndarray]:
-    """Validate a session log and count its moves for the CPDs of ``kind``."""
-    moves = log_arrays(log, n_levels=n_levels, max_attempts=max_attempts)
+    """Count a session log's moves for the CPDs of ``kind``.
+
+    Args:
+        log: a :class:`caresser_gym.records.logs.SessionLog` (taken as it is), or a DataFrame or
+            CSV file, validated here (:func:`caresser_gym.records.logs.session_log`).
+        kind: ``PatientModel`` or ``TherapistModel``.
+        n_levels, max_attempts: L and K of the model the counts are for.
+    """
+    moves = session_log(log, n_levels=n_levels, max_attempts=max_attempts)
     counter = patient_counts if kind is PatientModel else therapist_counts
-    return counter(moves, n_levels, max_attempts)
+    return counter(moves)
 
 
 def from_counts(
@@ -90,8 +97,7 @@ def from_counts(
         this model; None means uniform.
       pseudo_count: added to every count first (Laplace smoothing; 0 = pure frequencies).
     """
-    if pseudo_count < 0:
-        raise ValueError(f"pseudo_count must be >= 0, got {pseudo_count!r}")
+    check_number("pseudo_count", pseudo_count, low=0)
     n_levels, max_attempts = _dims(counts)
     fallback = unvisited if unvisited is not None else kind.uniform(n_levels, max_attempts)
     return kind(
@@ -104,13 +110,12 @@ def from_counts(
 
 def blend(old: M, new: M, alpha: float = DEFAULT_ALPHA) -> M:
     """Alg. 1, lines 6-9: ``(1 - alpha) * old + alpha * new`` for every CPD column."""
-    if not 0.0 <= alpha <= 1.0:
-        raise ValueError(f"alpha must be in [0, 1], got {alpha!r}")
+    check_number("alpha", alpha, low=0, high=1)
     return old.map(lambda a, b: (1.0 - alpha) * a + alpha * b, new)
 
 
 def update_bn_model(
-    old: M, log: pd.DataFrame, alpha: float = DEFAULT_ALPHA, prior_weight: float = 0.0
+    old: M, log: LogSource, alpha: float = DEFAULT_ALPHA, prior_weight: float = 0.0
 ) -> M:
     """Alg. 1: fold one session log into a model.
 
@@ -123,8 +128,7 @@ def update_bn_model(
     ``old``. A log that fails validation raises before anything is computed, so ``old`` is
     never half-updated.
     """
-    if not prior_weight >= 0:
-        raise ValueError(f"prior_weight must be >= 0, got {prior_weight!r}")
+    check_number("prior_weight", prior_weight, low=0)
     counts = counts_from_log(log, type(old), n_levels=old.n_levels, max_attempts=old.max_attempts)
     from_log = type(old)(
         **{f: normalise(counts[f] + prior_weight * cpd, cpd) for f, cpd in old.cpds()}
@@ -140,8 +144,7 @@ class DirichletBelief:
     """
 
     def __init__(self, prior: M, confidence: float = 10.0, counts: dict | None = None) -> None:
-        if not confidence > 0:
-            raise ValueError(f"confidence must be > 0 pseudo-observations, got {confidence!r}")
+        check_number("confidence", confidence, low=0, low_open=True, unit="pseudo-observations")
         self.prior = prior
         self.confidence = float(confidence)
         zeros = {f: np.zeros_like(cpd) for f, cpd in prior.cpds()}
@@ -160,7 +163,7 @@ class DirichletBelief:
             }
         )
 
-    def update(self, log: pd.DataFrame) -> DirichletBelief:
+    def update(self, log: LogSource) -> DirichletBelief:
         """A new belief with the log's counts added (this one is unchanged)."""
         kind, p = type(self.prior), self.prior
         counts = counts_from_log(log, kind, n_levels=p.n_levels, max_attempts=p.max_attempts)
@@ -168,7 +171,7 @@ class DirichletBelief:
         return DirichletBelief(self.prior, self.confidence, total)
 
 
-def dirichlet_posterior(prior: M, logs: Iterable[pd.DataFrame], confidence: float = 10.0) -> M:
+def dirichlet_posterior(prior: M, logs: Iterable[LogSource], confidence: float = 10.0) -> M:
     """The posterior-mean model of :class:`DirichletBelief` after all ``logs``."""
     belief = DirichletBelief(prior, confidence)
     for log in logs:
@@ -179,7 +182,7 @@ def dirichlet_posterior(prior: M, logs: Iterable[pd.DataFrame], confidence: floa
 def fit_networks(
     patient: PatientModel,
     therapist: TherapistModel,
-    logs: Iterable[pd.DataFrame],
+    logs: Iterable[LogSource],
     *,
     method: str = "blend",
     alpha: float = DEFAULT_ALPHA,

@@ -60,6 +60,7 @@ from typing import Any
 
 import numpy as np
 
+from caresser_gym._checks import check_number
 from caresser_gym.bn.cpd import smooth
 from caresser_gym.bn.inference import ImpossibleEvidenceError, patient_outcome_table
 from caresser_gym.bn.models import PatientModel, TherapistModel
@@ -230,8 +231,7 @@ class Questionnaire:
         levels = np.linspace(0.0, 1.0, n_levels)
         if ability is None:
             ability = float(rng.uniform(0.15, 0.85))
-        if not 0.0 <= ability <= 1.0:
-            raise ValueError(f"ability must be in [0, 1], got {ability!r}")
+        check_number("ability", ability, low=0, high=1)
         boost = levels ** rng.uniform(0.5, 2.0)
         after = np.sort(
             np.round(5 * (ability + (1 - ability) * boost) + rng.normal(0, 0.5, n_levels))

@@ -8,7 +8,6 @@
 
 from __future__ import annotations
 
-import bisect
 import operator
 from typing import Any, ClassVar
 
@@ -16,6 +15,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from caresser_gym._checks import check_number
+from caresser_gym._sampling import draw_one
 from caresser_gym.envs.render import board_image, board_text
 from caresser_gym.patients.profile import load_profile
 from caresser_gym.task.exercise import (
@@ -134,8 +135,7 @@ class CaresserEnv(gym.Env):
             raise ValueError(
                 f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
             )
-        if not timeout > 0:
-            raise ValueError(f"timeout must be > 0 seconds, got {timeout!r}")
+        check_number("timeout", timeout, low=0, low_open=True, unit="seconds")
         self.profile = load_profile(
             patient, seed=patient_seed, n_levels=n_levels, max_attempts=max_attempts
         )
@@ -251,7 +251,7 @@ class CaresserEnv(gym.Env):
             self._uniforms = self.np_random.random(UNIFORM_BUFFER).tolist()
             cursor = 0
         self._cursor = cursor + 1
-        pa = bisect.bisect_right(self._cdf[s][a], self._uniforms[cursor])
+        pa = draw_one(self._cdf[s][a], self._uniforms[cursor])
         self.state = nxt = self._next[s][pa]
         info = self._step_info[s][pa].copy()
         info["assistance"] = self._levels[a]

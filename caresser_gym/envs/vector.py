@@ -16,6 +16,8 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from caresser_gym._checks import check_int
+from caresser_gym._sampling import draw
 from caresser_gym.envs.caresser import MAX_EPISODE_STEPS, UNIFORM_BUFFER
 from caresser_gym.patients.profile import load_profile
 from caresser_gym.task.exercise import DEFAULT_TIMEOUT, N_PATIENT_ACTIONS
@@ -52,8 +54,7 @@ class CaresserVectorEnv(VectorEnv):
         timeout: float = DEFAULT_TIMEOUT,
         render_mode: str | None = None,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
+        check_int("num_envs", num_envs)
         if render_mode is not None:
             raise ValueError("CaresserVectorEnv does not render; use CaresserEnv for pictures")
         if max_episode_steps is not None and max_episode_steps < 1:
@@ -129,8 +130,7 @@ class CaresserVectorEnv(VectorEnv):
         if self._cursor.max() >= UNIFORM_BUFFER:
             self._refill(np.flatnonzero(self._cursor >= UNIFORM_BUFFER))
         sa = self._state * self._n_actions + actions
-        # PA = the number of CDF entries <= u (as the single env's bisect_right).
-        pa = (self._cdf_t.take(sa, axis=1) <= u).sum(axis=0)
+        pa = draw(self._cdf_t.take(sa, axis=1), u, axis=0)  # as the single env's draw_one
         move = sa * N_PATIENT_ACTIONS + pa
         nxt = self._next.take(move)
         reward = self._reward.take(move)

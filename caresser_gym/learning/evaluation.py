@@ -1,6 +1,7 @@
 """Exact and Monte-Carlo evaluation of a policy on the exercise MDP.
 
-Exact evaluation is finite-horizon policy evaluation on the exact model (no sampling noise)::
+Exact evaluation (:func:`policy_return`) is finite-horizon policy evaluation on the exact
+model, through :mod:`irl`'s occupancy measures (no sampling noise, no second planner)::
 
     V_H(s) = 0,   V_t(s) = sum_a pi_t(a | s) [R(s, a) + sum_s' T(s' | s, a) V_{t+1}(s')],
     G(pi) = sum_s rho_0(s) V_0(s),
@@ -18,10 +19,10 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from caresser_gym._checks import check_int
+from caresser_gym._sampling import draw, sampling_cdf
 from caresser_gym.envs.vector import CaresserVectorEnv
+from caresser_gym.learning.policy import LearningConfig, irl_mdp, plan
 from caresser_gym.task.mdp import ExerciseMDP
-
-# --- exact evaluation ---------------------------------------------------------------------------
 
 
 def _policy_array(policy: Any, n_states: int, n_actions: int, horizon: int) -> np.ndarray:
@@ -46,8 +47,16 @@ def _policy_array(policy: Any, n_states: int, n_actions: int, horizon: int) -> n
     return probs[:horizon]
 
 
-def _reward_array(mdp: ExerciseMDP, reward: Any) -> np.ndarray:
-    """(S, A) float64 reward (default the MDP's), zero in the terminal state."""
+def evaluation_reward(mdp: ExerciseMDP, reward: Any = None) -> np.ndarray:
+    """The (S, A) float64 reward a policy is evaluated under, zero in the terminal state.
+
+    Args:
+        mdp: the exact model.
+        reward: an (S, A) reward table, or None for ``mdp.reward_matrix``.
+
+    Raises:
+        ValueError: a table of another shape, or with NaN or infinite entries.
+    """
     table = mdp.reward_matrix if reward is None else np.asarray(reward, dtype=np.float64)
     if table.shape != (mdp.n_states, mdp.n_actions):
         raise ValueError(
@@ -60,60 +69,38 @@ def _reward_array(mdp: ExerciseMDP, reward: Any) -> np.ndarray:
     return table
 
 
-def policy_evaluation(
-    transition: np.ndarray, reward: np.ndarray, policy: np.ndarray, *, horizon: int
-) -> np.ndarray:
-    """Finite-horizon policy evaluation by backward induction.
+def policy_return(mdp: ExerciseMDP, policy: Any, reward: Any = None) -> float:
+    """The exact expected return of a policy from the start state, by :func:`irl.expected_return`.
 
-    ``V[H] = 0`` and ``V[t, s] = sum_a pi[t, s, a] (R[s, a] + sum_s' T[s, a, s'] V[t + 1, s'])``.
-
-    Args:
-      transition: (S, A, S) transition probabilities, rows sum to 1.
-      reward: (S, A) expected reward (absorbing states should have reward 0).
-      policy: (S, A) stationary or (H, S, A) time-indexed action probabilities.
-      horizon: H >= 1.
-
-    Returns:
-      (H + 1, S) the values ``V[t, s]`` of following the policy from state s at time t.
-    """
-    check_int("horizon", horizon)
-    transition = np.asarray(transition, dtype=np.float64)
-    reward = np.asarray(reward, dtype=np.float64)
-    n_states, n_actions = reward.shape
-    if transition.shape != (n_states, n_actions, n_states):
-        raise ValueError(
-            f"transition must have shape (S, A, S) = {(n_states, n_actions, n_states)}, "
-            f"got {transition.shape}"
-        )
-    pi = _policy_array(policy, n_states, n_actions, horizon)
-    values = np.zeros((horizon + 1, n_states))  # V[t, s]
-    for t in range(horizon - 1, -1, -1):
-        q_t = reward + transition @ values[t + 1]  # (S, A)
-        values[t] = np.einsum("sa,sa->s", pi[t], q_t)
-    return values
-
-
-def expected_return(mdp: ExerciseMDP, policy: Any, reward: Any = None) -> float:
-    """The exact expected return of a policy from the initial state distribution.
+    The return is that of a whole exercise: ``G(pi) = sum_{s,a} D_pi(s, a) R(s, a)`` with the
+    occupancy ``D_pi`` over the horizon H = 5K (the module docstring's ``sum_s rho_0(s)
+    V_0(s)``). Not to be confused with :func:`irl.expected_return` itself, which takes an
+    :class:`irl.TabularMDP` and a reward that it does not default.
 
     Args:
-      mdp: the exact model (:func:`caresser_gym.task.mdp.build_mdp`, or
-        ``env.unwrapped.model``).
-      policy: (S, A) or (H, S, A) action probabilities, or a :class:`caresser_gym.learning.policy.Policy`.
-      reward: (S, A) reward to evaluate under; default ``mdp.reward_matrix``. The terminal
-        state's reward is taken as 0.
+        mdp: the exact model (:func:`caresser_gym.task.mdp.build_mdp`, or
+            ``env.unwrapped.model``).
+        policy: (S, A) or (H', S, A) with H' >= H action probabilities, or a
+            :class:`caresser_gym.learning.policy.Policy`.
+        reward: (S, A) reward to evaluate under; default ``mdp.reward_matrix``. The terminal
+            state's reward is taken as 0.
 
     Returns:
-      ``sum_s rho_0(s) V_0(s)`` over the horizon H = 5K (every exercise ends within it).
+        The expected return, in JAX's precision (float64 when ``jax_enable_x64`` is on).
+
+    Raises:
+        ValueError: a policy or reward of the wrong shape, or a policy whose rows are not
+            distributions (the message names the step and state).
     """
-    values = policy_evaluation(
-        mdp.transition_matrix, _reward_array(mdp, reward), policy, horizon=mdp.horizon
-    )
-    return float(mdp.initial_state_dist @ values[0])
+    import irl
+
+    probs = _policy_array(policy, mdp.n_states, mdp.n_actions, mdp.horizon)
+    value = irl.expected_return(irl_mdp(mdp), probs, evaluation_reward(mdp, reward))
+    return float(value)
 
 
 class OptimalPlan(NamedTuple):
-    """The optimal policy of a finite-horizon undiscounted MDP (the upper bound)."""
+    """The optimal policy of the finite-horizon undiscounted exercise MDP (the upper bound)."""
 
     policy: np.ndarray
     """(S, A) one-hot greedy policy of the first step (optimal and stationary: every exercise
@@ -121,27 +108,23 @@ class OptimalPlan(NamedTuple):
     q: np.ndarray
     """(S, A) optimal Q-values of the first step."""
     value: float
-    """The optimal expected return from the initial state distribution."""
+    """The optimal expected return from the start state."""
 
 
 def optimal_policy(mdp: ExerciseMDP, reward: Any = None) -> OptimalPlan:
-    """Value iteration (backward induction over H = 5K steps) on the exact model, in float64.
+    """The optimal policy by value iteration on the exact model (:func:`irl.value_iteration`).
 
-    ``Q[t] = R + T V[t + 1]``, ``V[t] = max_a Q[t]``, ``V[H] = 0``; the first step's greedy
-    policy is returned (:class:`OptimalPlan`).
+    ``Q_t = R + T V_{t+1}``, ``V_t = max_a Q_t``, ``V_H = 0`` over H = 5K steps, through
+    :func:`caresser_gym.learning.policy.plan` (the planner of the learning component, with its
+    default finite horizon and no discount); the first step's greedy policy is returned.
 
     Args:
-      mdp: the exact model.
-      reward: (S, A) reward; default ``mdp.reward_matrix`` (terminal reward taken as 0).
+        mdp: the exact model.
+        reward: (S, A) reward; default ``mdp.reward_matrix`` (terminal reward taken as 0).
     """
-    reward = _reward_array(mdp, reward)
-    transition = mdp.transition_matrix
-    v_tp1 = np.zeros(mdp.n_states)
-    for _ in range(mdp.horizon):
-        q_t = reward + transition @ v_tp1  # (S, A)
-        v_tp1 = q_t.max(axis=1)
-    policy = np.eye(mdp.n_actions)[q_t.argmax(axis=1)]
-    return OptimalPlan(policy, q_t, float(mdp.initial_state_dist @ v_tp1))
+    reward = evaluation_reward(mdp, reward)
+    policy, q = plan(mdp, reward, LearningConfig())
+    return OptimalPlan(policy.probabilities, q, policy_return(mdp, policy, reward))
 
 
 class MonteCarloReturn(NamedTuple):
@@ -186,14 +169,13 @@ def monte_carlo_return(
         model = envs.model
         if probs is None:
             probs = _policy_array(policy, model.n_states, model.n_actions, model.horizon)
-            cdf = np.cumsum(probs, axis=-1)
-            cdf /= cdf[..., -1:]
+            cdf = sampling_cdf(probs)
         state, _ = envs.reset(seed=int(rng.integers(2**31)))
         total = np.zeros(count)
         live = np.ones(count, dtype=bool)
         for t in range(model.horizon):
             u = rng.random(count)
-            actions = (cdf[t, state] <= u[:, None]).sum(axis=1)
+            actions = draw(cdf[t, state], u)
             state, reward, terminated, _, _ = envs.step(actions)
             total += np.where(live, reward, 0.0)
             live &= ~terminated

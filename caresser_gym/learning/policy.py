@@ -24,9 +24,12 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
+import pandas as pd
 
+from caresser_gym._checks import check_int, check_number
 from caresser_gym.records.episodes import Episodes
-from caresser_gym.records.io import read_json, write_json_atomic
+from caresser_gym.records.io import read_json, write_atomic, write_json_atomic
+from caresser_gym.task.exercise import level_names
 from caresser_gym.task.features import caresser_features
 from caresser_gym.task.mdp import ExerciseMDP, StateLayout
 
@@ -130,6 +133,20 @@ class Policy:
             raise ValueError(f"{source} is malformed: {err}") from None
 
 
+def save_reward(reward: np.ndarray, path: str | os.PathLike) -> Path:
+    """Write a learnt (S, L) reward R(s, a) as CSV, atomically.
+
+    The file has a ``state`` column (the state index, as in the policy JSON) and one column
+    per level, ``lev_0`` .. ``lev_{L-1}``; floats round-trip exactly.
+    """
+    reward = np.asarray(reward, dtype=np.float64)
+    if reward.ndim != 2:
+        raise ValueError(f"reward must be an (S, L) table, got shape {reward.shape}")
+    frame = pd.DataFrame(reward, columns=list(level_names(reward.shape[1])))
+    frame.index.name = "state"
+    return write_atomic(path, lambda tmp: frame.to_csv(tmp))
+
+
 @dataclasses.dataclass(frozen=True)
 class LearningConfig:
     """Settings of the learning component (MCE-IRL then value iteration).
@@ -165,20 +182,15 @@ class LearningConfig:
             raise ValueError(
                 f"an infinite horizon needs a discount in (0, 1), got {self.discount!r}"
             )
-        if not 0 < self.discount <= 1:
-            raise ValueError(f"discount must be in (0, 1], got {self.discount!r}")
-        if self.horizon is not None and (not isinstance(self.horizon, int) or self.horizon < 1):
-            raise ValueError(f"horizon must be a positive int or None, got {self.horizon!r}")
-        if not self.temperature > 0:
-            raise ValueError(f"temperature must be > 0, got {self.temperature!r}")
-        if not isinstance(self.max_iterations, int) or self.max_iterations < 1:
-            raise ValueError(f"max_iterations must be a positive int, got {self.max_iterations!r}")
+        check_number("discount", self.discount, low=0, high=1, low_open=True)
+        if self.horizon is not None:
+            check_int("horizon", self.horizon)
+        check_number("temperature", self.temperature, low=0, low_open=True)
+        check_int("max_iterations", self.max_iterations)
         if self.optimizer not in ("lbfgs", "adam"):
             raise ValueError(f"optimizer must be 'lbfgs' or 'adam', got {self.optimizer!r}")
-        if not self.learning_rate > 0:
-            raise ValueError(f"learning_rate must be > 0, got {self.learning_rate!r}")
-        if not self.l2 >= 0:
-            raise ValueError(f"l2 must be >= 0, got {self.l2!r}")
+        check_number("learning_rate", self.learning_rate, low=0, low_open=True)
+        check_number("l2", self.l2, low=0)
 
 
 class LearnedPolicy(NamedTuple):
@@ -253,18 +265,25 @@ def learn(
     mdp: ExerciseMDP, episodes: Episodes, config: LearningConfig = LearningConfig()
 ) -> LearnedPolicy:
     """MCE-IRL on GOAL episodes, then value iteration (Alg. 3, lines 6-8)."""
-    import irl
 
     if episodes.n_levels != mdp.n_actions or episodes.states.shape[1] != mdp.horizon:
         raise ValueError(
             f"episodes ({episodes.n_levels} levels, horizon {episodes.states.shape[1]}) do not fit "
             f"the MDP ({mdp.n_actions} levels, horizon {mdp.horizon})"
         )
-    demonstrations = irl.Demonstrations(episodes.states, episodes.actions, episodes.mask)
-    reward, result = fit_reward(mdp, demonstrations, config)
+    reward, result = fit_reward(mdp, episodes.demonstrations(), config)
     policy, q = plan(mdp, reward, config)
     gap = float(np.max(np.abs(np.asarray(result.feature_gap))))
     return LearnedPolicy(reward, q, policy, bool(result.converged), int(result.iterations), gap)
 
 
-__all__ = ["LearnedPolicy", "LearningConfig", "Policy", "fit_reward", "irl_mdp", "learn", "plan"]
+__all__ = [
+    "LearnedPolicy",
+    "LearningConfig",
+    "Policy",
+    "fit_reward",
+    "irl_mdp",
+    "learn",
+    "plan",
+    "save_reward",
+]

@@ -18,22 +18,23 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
+from caresser_gym._checks import check_int, check_number
 from caresser_gym.bn.learning import DEFAULT_ALPHA, dirichlet_posterior, update_bn_model
 from caresser_gym.bn.questionnaire import Questionnaire, questionnaire_cpds
 from caresser_gym.learning.policy import LearnedPolicy, LearningConfig, learn
 from caresser_gym.patients.profile import (
     PatientProfile,
     profile_from_questionnaire,
-    therapist_session_logs,
+    therapist_log_paths,
 )
 from caresser_gym.records.episodes import Episodes
-from caresser_gym.records.logs import read_log, validate_log
+from caresser_gym.records.logs import LogSource, SessionLog, session_log
 from caresser_gym.sim.goal import (
     GoalConfig,
     Tracker,
@@ -94,24 +95,17 @@ class CaresserConfig:
                 raise ValueError(
                     f"{name} must be 'blend' or 'dirichlet', got {getattr(self, name)!r}"
                 )
-        if not 0.0 <= self.alpha <= 1.0:
-            raise ValueError(f"alpha must be in [0, 1], got {self.alpha!r}")
-        if not self.log_prior_weight >= 0:
-            raise ValueError(f"log_prior_weight must be >= 0, got {self.log_prior_weight!r}")
-        if not self.confidence > 0:
-            raise ValueError(f"confidence must be > 0, got {self.confidence!r}")
-        if not self.threshold >= 0:
-            raise ValueError(f"threshold must be >= 0, got {self.threshold!r}")
-        if not 0.0 < self.min_episode_fraction <= 1.0:
-            raise ValueError(
-                f"min_episode_fraction must be in (0, 1], got {self.min_episode_fraction!r}"
-            )
-        if (
-            isinstance(self.sessions, bool)
-            or not isinstance(self.sessions, int)
-            or self.sessions < 1
-        ):
-            raise ValueError(f"sessions must be a positive int, got {self.sessions!r}")
+        check_number("alpha", self.alpha, low=0, high=1)
+        check_number("log_prior_weight", self.log_prior_weight, low=0)
+        check_number("confidence", self.confidence, low=0, low_open=True)
+        check_number("threshold", self.threshold, low=0)
+        check_number(
+            "min_episode_fraction", self.min_episode_fraction, low=0, high=1, low_open=True
+        )
+        check_int("max_retries", self.max_retries, minimum=0)
+        check_int("sessions", self.sessions)
+        check_number("floor", self.floor, low=0, high=1, high_open=True)
+        check_number("timeout", self.timeout, low=0, low_open=True, unit="seconds")
 
     @property
     def min_episodes(self) -> int:
@@ -130,12 +124,12 @@ class CaresserConfig:
         return cls(goal=GoalConfig(**goal), learning=LearningConfig(**learning), **data)
 
 
-def score(log: pd.DataFrame) -> float:
+def score(log: SessionLog) -> float:
     """A session's score: its number of attempts (patient moves); fewer is better."""
-    return float(len(log))
+    return float(log.n_moves)
 
 
-def mean_score(logs: list[pd.DataFrame]) -> float:
+def mean_score(logs: Sequence[SessionLog]) -> float:
     """m_s: the average score over sessions."""
     if not logs:
         raise ValueError("the average score m_s needs at least one session log")
@@ -168,17 +162,22 @@ class Caresser:
     def __init__(
         self,
         questionnaire: Questionnaire,
-        therapist_logs: list[pd.DataFrame],
+        therapist_logs: Sequence[LogSource],
         config: CaresserConfig = CaresserConfig(),
     ) -> None:
+        """Args:
+        questionnaire: the therapist's answers about the patient.
+        therapist_logs: the therapist sessions in play order, as DataFrames, CSV files or
+            :class:`~caresser_gym.records.logs.SessionLog`; each is validated here, once.
+        config: the loop's settings.
+        """
         self.questionnaire = questionnaire
         self.config = config
-        kw = {"n_levels": questionnaire.n_levels, "max_attempts": questionnaire.max_attempts}
-        self.therapist_logs = [
-            validate_log(log, source=f"therapist session log {i + 1}", **kw)
+        self.therapist_logs: list[SessionLog] = [
+            self._validated(log, f"therapist session log {i + 1}")
             for i, log in enumerate(therapist_logs)
         ]
-        self.robot_logs: list[pd.DataFrame] = []
+        self.robot_logs: list[SessionLog] = []
         self.profile: PatientProfile | None = None
         self.expected_score = mean_score(self.therapist_logs)
 
@@ -189,16 +188,46 @@ class Caresser:
         """A patient folder: ``questionnaire.json`` and ``therapist_session_*.csv``."""
         folder = Path(folder)
         questionnaire = Questionnaire.load(folder / "questionnaire.json")
-        kw = {"n_levels": questionnaire.n_levels, "max_attempts": questionnaire.max_attempts}
-        logs = [read_log(path, **kw) for path in therapist_session_logs(folder)]
-        if not logs:
+        paths = therapist_log_paths(folder)
+        if not paths:
             raise ValueError(f"patient folder {str(folder)!r} has no therapist_session_*.csv logs")
-        return cls(questionnaire, logs, config)
+        return cls(questionnaire, paths, config)
+
+    def _validated(self, log: LogSource, source: str) -> SessionLog:
+        """The one validation of a log (a file is named by its path in messages)."""
+        q = self.questionnaire
+        return session_log(log, n_levels=q.n_levels, max_attempts=q.max_attempts, source=source)
+
+    def offline_profile(self, logs: Sequence[SessionLog] | None = None) -> PatientProfile:
+        """Step 3: the questionnaire's networks with therapist sessions folded in.
+
+        Args:
+            logs: the sessions to fold in, by ``config.offline`` (default: all of
+                ``therapist_logs``).
+        """
+        c = self.config
+        return profile_from_questionnaire(
+            self.questionnaire,
+            self.therapist_logs if logs is None else logs,
+            floor=c.floor,
+            method=c.offline,
+            alpha=c.alpha,
+            confidence=c.confidence,
+            prior_weight=c.log_prior_weight,
+        )
 
     def _prior(self) -> PatientProfile:
         q = self.questionnaire
         patient, therapist = questionnaire_cpds(q, floor=self.config.floor)
         return PatientProfile(patient, therapist, q.rule, q.digits, q.patient)
+
+    def restore(self, profile: PatientProfile, robot_logs: Sequence[LogSource]) -> None:
+        """Continue from a saved state: the networks after the last session and the robot
+        sessions' logs so far (validated here, once), as a resumed run rebuilds them."""
+        self.robot_logs = [
+            self._validated(log, f"robot session log {i + 1}") for i, log in enumerate(robot_logs)
+        ]
+        self.profile = profile
 
     def _learn(
         self, profile: PatientProfile, mode: Tracker, rng: np.random.Generator
@@ -226,30 +255,24 @@ class Caresser:
 
     def offline(self, rng: np.random.Generator) -> SessionResult:
         """Steps 1-6: networks from the questionnaire and therapist logs, GOAL, MCE-IRL, policy."""
-        c = self.config
-        profile = profile_from_questionnaire(
-            self.questionnaire,
-            self.therapist_logs,
-            floor=c.floor,
-            method=c.offline,
-            alpha=c.alpha,
-            confidence=c.confidence,
-            prior_weight=c.log_prior_weight,
-        )
+        profile = self.offline_profile()
         self.robot_logs = []
         return self._learn(profile, Tracker.NEUTRAL, rng)
 
-    def update(self, log: pd.DataFrame, rng: np.random.Generator) -> SessionResult:
+    def update(self, log: LogSource, rng: np.random.Generator) -> SessionResult:
         """Steps 3-6 after a robot session: update the networks with its log, relearn.
 
-        The log is validated first: a bad log raises and leaves the current model untouched.
+        Args:
+            log: the session's log (a DataFrame, a CSV file or a validated
+                :class:`~caresser_gym.records.logs.SessionLog`). It is validated once, first:
+                a bad log raises and leaves the current model untouched. Afterwards it is
+                ``robot_logs[-1]``.
+            rng: the randomness of GOAL's episodes.
         """
         if self.profile is None:
             raise ValueError("run offline() before update(): there is no model to update yet")
-        q, c = self.questionnaire, self.config
-        log = validate_log(
-            log, n_levels=q.n_levels, max_attempts=q.max_attempts, source="robot session log"
-        )
+        c = self.config
+        log = self._validated(log, "robot session log")
         robot_logs = [*self.robot_logs, log]
         if c.update == "blend":
             patient = update_bn_model(self.profile.patient, log, c.alpha, c.log_prior_weight)

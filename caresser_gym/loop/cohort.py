@@ -16,12 +16,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from caresser_gym.bn.learning import update_bn_model
+from caresser_gym.bn.inference import preferred_levels, therapist_level_table
 from caresser_gym.learning.policy import Policy
 from caresser_gym.loop.caresser import Caresser, CaresserConfig
 from caresser_gym.loop.metrics import level_distribution
 from caresser_gym.loop.study import run_study, session_dir
 from caresser_gym.records.io import read_json, write_json_atomic
+from caresser_gym.task.mdp import StateLayout
 
 PAPER = {
     "therapist_mean_attempts": 11.55,
@@ -105,19 +106,10 @@ def run_cohort(
             )
         )
         caresser = Caresser.from_folder(folder, config)
-        therapist_levels.append(
-            np.concatenate(
-                [
-                    log["assistance"].str.removeprefix("lev_").astype(int).to_numpy()
-                    for log in caresser.therapist_logs
-                ]
-            )
-        )
+        therapist_levels.append(np.concatenate([log.tab for log in caresser.therapist_logs]))
         therapist_policies.append(_therapist_policies(caresser))
     n_levels = people[0][0].model.n_levels
-    layout_live = np.flatnonzero(
-        Policy.uniform(n_levels, people[0][0].model.max_attempts).layout.reachable
-    )
+    layout_live = np.flatnonzero(StateLayout(people[0][0].model.max_attempts).reachable)
     therapist_shares = level_distribution(np.concatenate(therapist_levels), n_levels)
     robot_total = np.sum(robot_counts, axis=0)
     results = {
@@ -137,18 +129,14 @@ def run_cohort(
 
 
 def _therapist_policies(caresser: Caresser) -> np.ndarray:
-    """(N, S) the therapist's policy after each therapist session: the greedy level of the
-    therapist network fitted on the sessions so far (what Fig. 12a compares)."""
-    prior = caresser._prior()
-    layout = Policy.uniform(prior.n_levels, prior.max_attempts).layout
-    policies, therapist = [], prior.therapist
-    for log in caresser.therapist_logs:
-        therapist = update_bn_model(
-            therapist, log, caresser.config.alpha, caresser.config.log_prior_weight
-        )
-        table = therapist.tab_given_es_att.argmax(axis=0)  # (3, K)
-        policies.append(table[layout.es, layout.attempt - 1])
-    return np.stack(policies)
+    """(N, S) the therapist's policy after each of the N therapist sessions (what Fig. 12a
+    compares): the preferred level in every state of the therapist network fitted on the
+    sessions so far, by the same update as the offline phase (:meth:`Caresser.offline_profile`).
+    """
+    layout = StateLayout(caresser.questionnaire.max_attempts)
+    logs = caresser.therapist_logs
+    fitted = (caresser.offline_profile(logs[: k + 1]).therapist for k in range(len(logs)))
+    return np.stack([preferred_levels(therapist_level_table(t), layout) for t in fitted])
 
 
 def cohort_table(results: dict[str, Any]) -> pd.DataFrame:

@@ -28,7 +28,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +36,7 @@ import numpy as np
 import pandas as pd
 
 from caresser_gym.bn.inference import patient_outcome_table
-from caresser_gym.learning.policy import Policy
+from caresser_gym.learning.policy import Policy, save_reward
 from caresser_gym.loop.caresser import Caresser, CaresserConfig, SessionResult
 from caresser_gym.loop.metrics import action_match, model_distance
 from caresser_gym.patients.profile import (
@@ -46,7 +46,7 @@ from caresser_gym.patients.profile import (
 from caresser_gym.patients.virtual import VirtualPatient, VirtualTherapist, load_virtual
 from caresser_gym.records.episodes import Episodes
 from caresser_gym.records.io import read_json, write_atomic, write_json_atomic
-from caresser_gym.records.logs import read_log, write_log
+from caresser_gym.records.logs import SessionLog, write_log
 
 RUN_FORMAT = "caresser-run/1"
 
@@ -64,18 +64,13 @@ def _write_session(
     folder: Path,
     result: SessionResult,
     metrics: dict[str, Any],
-    log: pd.DataFrame | None,
+    log: SessionLog | None,
     rng: np.random.Generator,
     timeout: float,
 ) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     if log is not None:
-        write_log(
-            log,
-            folder / "log.csv",
-            n_levels=result.profile.n_levels,
-            max_attempts=result.profile.max_attempts,
-        )
+        write_log(log, folder / "log.csv")
     save_profile(result.profile, folder)
     episodes_log = result.episodes.to_log(rng, timeout=timeout)
     write_log(
@@ -84,11 +79,7 @@ def _write_session(
         n_levels=result.profile.n_levels,
         max_attempts=result.profile.max_attempts,
     )
-    reward = pd.DataFrame(
-        result.learned.reward, columns=[f"lev_{a}" for a in range(result.profile.n_levels)]
-    )
-    reward.index.name = "state"
-    write_atomic(folder / "reward.csv", lambda tmp: reward.to_csv(tmp))
+    save_reward(result.learned.reward, folder / "reward.csv")
     result.learned.policy.save(folder / "policy.json")
     write_json_atomic(folder / "metrics.json", metrics)  # last: marks the session complete
 
@@ -99,7 +90,6 @@ def _session_metrics(
     truth: VirtualPatient,
     therapist: VirtualTherapist,
     played: Episodes | None,
-    log: pd.DataFrame | None,
 ) -> dict[str, Any]:
     profile = result.profile
     layout = result.learned.policy.layout
@@ -121,7 +111,7 @@ def _session_metrics(
             patient_outcome_table(profile.patient), truth_table
         ),
     }
-    if played is not None and log is not None:
+    if played is not None:
         real = played.mask[0]
         ratings = therapist.rate(layout, played.states[0, real], played.actions[0, real])
         metrics |= {
@@ -206,28 +196,27 @@ def run_study(
     _check_run_dir(run_dir, meta, resume)
     done = completed_sessions(run_dir)
     last = config.sessions if stop_after is None else min(stop_after, config.sessions)
-    q = caresser.questionnaire
-    kw = {"n_levels": q.n_levels, "max_attempts": q.max_attempts}
     # Rebuild the state of a resumed run from its saved artefacts.
     if done >= 0:
-        caresser.profile = load_profile_folder(session_dir(run_dir, done))
-        caresser.robot_logs = [
-            read_log(session_dir(run_dir, k) / "log.csv", **kw) for k in range(1, done + 1)
-        ]
+        caresser.restore(
+            load_profile_folder(session_dir(run_dir, done)),
+            [session_dir(run_dir, k) / "log.csv" for k in range(1, done + 1)],
+        )
         policy = Policy.load(session_dir(run_dir, done) / "policy.json")
     for session in range(done + 1, last + 1):
         if session == 0:
             result = caresser.offline(session_rng(seed, 0, 0))
             played = log = None
         else:
-            played, log = virtual_patient.play(
+            played, frame = virtual_patient.play(
                 policy.probabilities,
                 session_rng(seed, session, 1),
                 session=len(caresser.therapist_logs) + session,
                 timeout=config.timeout,
             )
-            result = caresser.update(log, session_rng(seed, session, 0))
-        metrics = _session_metrics(session, result, virtual_patient, virtual_therapist, played, log)
+            result = caresser.update(frame, session_rng(seed, session, 0))
+            log = caresser.robot_logs[-1]  # the log as update() validated it
+        metrics = _session_metrics(session, result, virtual_patient, virtual_therapist, played)
         _write_session(
             session_dir(run_dir, session),
             result,
@@ -248,7 +237,7 @@ def run_study(
 
 def study_summary(
     run_dir: str | os.PathLike,
-    therapist_logs: list[pd.DataFrame],
+    therapist_logs: Sequence[SessionLog],
     therapist: VirtualTherapist,
     max_attempts: int,
 ) -> pd.DataFrame:

@@ -20,7 +20,6 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from caresser_gym.bn.inference import patient_outcome_table
 from caresser_gym.bn.learning import fit_networks
@@ -28,7 +27,7 @@ from caresser_gym.bn.models import PatientModel, TherapistModel
 from caresser_gym.bn.network import load_patient_bif, load_therapist_bif, save_bif
 from caresser_gym.bn.questionnaire import Questionnaire, questionnaire_cpds
 from caresser_gym.records.io import read_json, write_json_atomic
-from caresser_gym.records.logs import read_log
+from caresser_gym.records.logs import LogSource, session_log
 from caresser_gym.task.exercise import (
     DEFAULT_MAX_ATTEMPTS,
     DEFAULT_N_LEVELS,
@@ -89,9 +88,9 @@ def default_patient_dir() -> Path:
     return Path(str(resources.files("caresser_gym") / "data" / "default_patient"))
 
 
-def therapist_session_logs(folder: str | os.PathLike) -> list[Path]:
-    """The therapist-session logs of a patient folder, in session order (numerically: session
-    10 comes after session 9; names without a number come last)."""
+def therapist_log_paths(folder: str | os.PathLike) -> list[Path]:
+    """The paths of a patient folder's therapist-session logs, in session order (numerically:
+    ``therapist_session_10.csv`` comes after ``_9``; names without a number come last)."""
 
     def session_number(path: Path) -> tuple[int, int, str]:
         suffix = path.stem.removeprefix("therapist_session_")
@@ -104,12 +103,12 @@ def therapist_session_logs(folder: str | os.PathLike) -> list[Path]:
 def default_patient() -> PatientProfile:
     """The bundled default patient, networks built from its questionnaire and six sessions."""
     folder = default_patient_dir()
-    return profile_from_questionnaire(folder / "questionnaire.json", therapist_session_logs(folder))
+    return profile_from_questionnaire(folder / "questionnaire.json", therapist_log_paths(folder))
 
 
 def profile_from_questionnaire(
     questionnaire: str | os.PathLike | Questionnaire,
-    logs: Sequence[str | os.PathLike | pd.DataFrame] = (),
+    logs: Sequence[LogSource] = (),
     *,
     floor: float = 0.0,
     method: str = "dirichlet",
@@ -121,7 +120,8 @@ def profile_from_questionnaire(
 
     Args:
       questionnaire: a :class:`Questionnaire` or its JSON file.
-      logs: the therapist-session logs (files or DataFrames), in session order.
+      logs: the therapist-session logs (files, DataFrames or validated logs), in session
+        order; each is validated once.
       floor, method, alpha, confidence, prior_weight: see
         :func:`caresser_gym.bn.questionnaire.questionnaire_cpds` and
         :func:`caresser_gym.bn.learning.fit_networks`; the defaults are those of the CARESSER
@@ -132,11 +132,10 @@ def profile_from_questionnaire(
         questionnaire = Questionnaire.load(questionnaire)
     patient, therapist = questionnaire_cpds(questionnaire, floor=floor)
     kw = {"n_levels": questionnaire.n_levels, "max_attempts": questionnaire.max_attempts}
-    frames = [log if isinstance(log, pd.DataFrame) else read_log(log, **kw) for log in logs]
     patient, therapist = fit_networks(
         patient,
         therapist,
-        frames,
+        [session_log(log, **kw) for log in logs],
         method=method,
         alpha=alpha,
         confidence=confidence,
@@ -214,7 +213,7 @@ def _resolve(spec: str | os.PathLike | PatientProfile | None) -> PatientProfile:
             return load_profile_folder(path)
         if (path / "questionnaire.json").is_file():
             return profile_from_questionnaire(
-                path / "questionnaire.json", therapist_session_logs(path)
+                path / "questionnaire.json", therapist_log_paths(path)
             )
         raise ValueError(
             f"patient folder {str(path)!r} has neither patient.bif nor questionnaire.json"

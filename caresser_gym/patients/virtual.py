@@ -25,8 +25,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from caresser_gym._checks import check_int
 from caresser_gym.bn.cpd import normalise
-from caresser_gym.bn.inference import patient_outcome_table, therapist_level_table
+from caresser_gym.bn.inference import (
+    patient_outcome_table,
+    preferred_levels,
+    therapist_level_table,
+)
 from caresser_gym.bn.models import PatientModel, TherapistModel
 from caresser_gym.bn.network import load_patient_bif, load_therapist_bif, save_bif
 from caresser_gym.bn.questionnaire import MAX_SCORE, Questionnaire, questionnaire_cpds
@@ -72,8 +77,7 @@ class VirtualPatient:
     def at_session(self, session: int) -> PatientModel:
         """The true network at a study session (1-based): drift applied ``session - 1`` times
         to the log-odds of a correct move after each level, P(PA | TAB)."""
-        if isinstance(session, bool) or not isinstance(session, int | np.integer) or session < 1:
-            raise ValueError(f"session must be an int >= 1, got {session!r}")
+        check_int("session", session)
         if self.drift == 0 or session == 1:
             return self.model
         pa_given_tab = self.model.pa_given_tab
@@ -126,15 +130,11 @@ class VirtualTherapist:
 
     def preferred_levels(self, layout: StateLayout) -> np.ndarray:
         """(S,) the preferred level in every MDP state (lev_0 in the terminal state)."""
-        levels = self.preferred[layout.es, layout.attempt - 1]
-        levels[layout.terminal] = 0
-        return levels
+        return preferred_levels(therapist_level_table(self.model), layout)
 
     def policy(self, layout: StateLayout) -> np.ndarray:
         """(S, L) how the therapist actually assists: a draw from P(TAB | ES, ATT)."""
-        table = therapist_level_table(self.model)
-        policy = table[layout.es, layout.attempt - 1].copy()
-        return policy
+        return layout.at_es_att(therapist_level_table(self.model))
 
     def rate(self, layout: StateLayout, states: np.ndarray, levels: np.ndarray) -> np.ndarray:
         """H1 ratings 1..5 of robot actions: 5 when a level is the preferred one, one point

@@ -15,8 +15,10 @@ from typing import NamedTuple
 import numpy as np
 import pandas as pd
 
-from caresser_gym.records.logs import log_arrays, make_log
+from caresser_gym.records.logs import LogSource, make_log, session_log
 from caresser_gym.task.exercise import (
+    DEFAULT_MAX_ATTEMPTS,
+    DEFAULT_N_LEVELS,
     DEFAULT_TIMEOUT,
     ES_NAMES,
     PA_NAMES,
@@ -30,10 +32,10 @@ from caresser_gym.task.mdp import StateLayout
 
 
 class Episodes(NamedTuple):
-    """Simulated exercises, padded to the horizon H = 5K moves.
+    """Exercises, simulated or logged, padded to the horizon H = 5K moves.
 
     Shapes: E episodes, H moves, L levels. Padding steps have ``mask = False``, state and
-    next state terminal, action 0 and outcome -1.
+    next state terminal, action 0 and patient action -1.
     """
 
     states: np.ndarray
@@ -42,8 +44,9 @@ class Episodes(NamedTuple):
     """(E, H) assistance level given before the move."""
     next_states: np.ndarray
     """(E, H) MDP state after the move."""
-    outcomes: np.ndarray
-    """(E, H) patient action PA (0..6: outcome and reaction-time bin), -1 on padding."""
+    patient_actions: np.ndarray
+    """(E, H) the patient's action PA (0..6: outcome and reaction-time bin, Table 2), -1 on
+    padding; ``PA_TO_OUTCOME`` collapses it to the 3-way :class:`Outcome`."""
     mask: np.ndarray
     """(E, H) True for real moves."""
     therapist_placed: np.ndarray
@@ -81,7 +84,7 @@ class Episodes(NamedTuple):
         return (one_hot & self.mask[..., None]).sum(axis=1)
 
     def _count(self, outcome: Outcome) -> np.ndarray:
-        collapsed = np.where(self.mask, PA_TO_OUTCOME[np.maximum(self.outcomes, 0)], -1)
+        collapsed = np.where(self.mask, PA_TO_OUTCOME[np.maximum(self.patient_actions, 0)], -1)
         return (collapsed == outcome).sum(axis=1)
 
     def to_log(
@@ -99,7 +102,7 @@ class Episodes(NamedTuple):
         """
         layout = StateLayout((self.states.shape[1]) // TASK_LENGTH)
         episode, step = np.nonzero(self.mask)
-        state, pa = self.states[episode, step], self.outcomes[episode, step]
+        state, pa = self.states[episode, step], self.patient_actions[episode, step]
         is_timeout = pa == PatientAction.TIMEOUT
         rt_bin = np.where(is_timeout, 3, pa % 3)
         # Times are logged to the millisecond and kept inside their bin [low, high): rounded
@@ -134,14 +137,25 @@ class Episodes(NamedTuple):
         )
 
     @classmethod
-    def from_log(cls, log: pd.DataFrame, *, n_levels: int = 7, max_attempts: int = 4) -> Episodes:
+    def from_log(
+        cls,
+        log: LogSource,
+        *,
+        n_levels: int = DEFAULT_N_LEVELS,
+        max_attempts: int = DEFAULT_MAX_ATTEMPTS,
+    ) -> Episodes:
         """Episodes from a session log (one episode per session), e.g. therapist demonstrations.
 
         The previous outcome of a session's first move is "correct" (nothing failed yet), as
         in the MDP's start state; a session that stopped early is an episode that never
-        reaches the terminal state.
+        reaches the terminal state. Episodes are in the order of their session numbers.
+
+        Args:
+            log: a :class:`caresser_gym.records.logs.SessionLog`, or a DataFrame or CSV file
+                (validated here).
+            n_levels, max_attempts: L and K of the log.
         """
-        moves = log_arrays(log, n_levels=n_levels, max_attempts=max_attempts)
+        moves = session_log(log, n_levels=n_levels, max_attempts=max_attempts)
         layout = StateLayout(max_attempts)
         sessions, episode = np.unique(moves.session, return_inverse=True)
         first = np.r_[True, episode[1:] != episode[:-1]]
@@ -154,18 +168,25 @@ class Episodes(NamedTuple):
             "states": np.full(shape, layout.terminal),
             "actions": np.zeros(shape, dtype=np.int64),
             "next_states": np.full(shape, layout.terminal),
-            "outcomes": np.full(shape, -1),
+            "patient_actions": np.full(shape, -1),
             "mask": np.zeros(shape, dtype=bool),
             "therapist_placed": np.zeros(shape, dtype=bool),
         }
         index = (episode, step)
         arrays["states"][index], arrays["actions"][index] = states, moves.tab
-        arrays["next_states"][index], arrays["outcomes"][index] = next_states, moves.pa
+        arrays["next_states"][index], arrays["patient_actions"][index] = next_states, moves.pa
         arrays["mask"][index] = True
         arrays["therapist_placed"][index] = layout.therapist_placed[states, moves.pa]
         return cls(**arrays, n_levels=n_levels)
 
+    def demonstrations(self):
+        """The episodes as :class:`irl.Demonstrations` (states, actions and mask, (E, H) each)."""
+        import irl
+
+        return irl.Demonstrations(self.states, self.actions, self.mask)
+
     def concatenate(self, other: Episodes) -> Episodes:
+        """These episodes followed by ``other``'s (same L and horizon)."""
         if other.n_levels != self.n_levels or other.states.shape[1] != self.states.shape[1]:
             raise ValueError("cannot concatenate episodes of different shapes")
         return Episodes(

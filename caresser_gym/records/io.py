@@ -1,7 +1,8 @@
-"""Atomic file writes: every artefact is written to a temporary file and renamed into place.
+"""Files: atomic writes, JSON reading, and Markdown tables.
 
-A crash or a failed validation half-way through a write therefore never leaves a truncated
-network, log or policy behind: readers see either the old file or the new one.
+Every artefact is written to a temporary file and renamed into place, so a crash or a failed
+validation half-way through a write never leaves a truncated network, log or policy behind:
+readers see either the old file or the new one.
 """
 
 from __future__ import annotations
@@ -79,3 +80,32 @@ def read_json(path: str | os.PathLike, what: str) -> Any:
             f"{what} file {str(path)!r} is not valid JSON: {err.msg} at line {err.lineno}, "
             f"column {err.colno}"
         ) from None
+
+
+def markdown_table(frame: Any, float_format: str = "{:.2f}") -> str:
+    """A table as GitHub Markdown: a header row, a rule, then one line per row.
+
+    Args:
+        frame: a :class:`pandas.DataFrame` (its columns are the header).
+        float_format: how float cells are written; other cells are written with ``str``.
+
+    Returns:
+        The table, one line each, ending in a newline; a ``|`` inside a cell is escaped.
+
+    Example:
+        >>> import pandas as pd
+        >>> print(markdown_table(pd.DataFrame({"measure": ["a|b"], "value": [0.5]})), end="")
+        | measure | value |
+        |---|---|
+        | a\\|b | 0.50 |
+    """
+
+    def cell(value: Any) -> str:
+        text = float_format.format(value) if isinstance(value, float) else str(value)
+        return text.replace("|", "\\|")
+
+    lines = ["| " + " | ".join(map(cell, frame.columns)) + " |", "|" + "---|" * len(frame.columns)]
+    lines += [
+        "| " + " | ".join(cell(v) for v in row) + " |" for row in frame.itertuples(index=False)
+    ]
+    return "\n".join(lines) + "\n"

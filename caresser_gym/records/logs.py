@@ -26,10 +26,11 @@ line.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -63,19 +64,44 @@ _INT_COLUMNS = ("session", "step", "token", "attempt")
 _FLOAT_COLUMNS = ("reaction_time", "elapsed_time")
 
 
-class LogArrays(NamedTuple):
-    """A validated log as 0-based index arrays, each (M,) for M moves."""
+@dataclasses.dataclass(frozen=True, eq=False)
+class SessionLog:
+    """A validated session log: its typed table and its variables as 0-based index arrays.
 
+    Build one with :func:`session_log`, the one place where a log is checked; everything
+    downstream (counting CPDs in :mod:`caresser_gym.bn.learning`, :meth:`caresser_gym.records.
+    episodes.Episodes.from_log`, the CARESSER loop, :func:`write_log`) takes it as it is.
+
+    Attributes:
+        table: the typed log, columns in ``LOG_COLUMNS`` order, rows 0..M-1.
+        session: (M,) session numbers.
+        token: (M,) index 0..4 of the token being sought.
+        es: (M,) ES index 0..2.
+        att: (M,) ATT index 0..K-1 (attempt - 1).
+        tab: (M,) assistance level 0..L-1.
+        pa: (M,) PA index 0..6 (see ``PatientAction``).
+        n_levels: L, the levels the log was checked against.
+        max_attempts: K, the attempt limit the log was checked against.
+    """
+
+    table: pd.DataFrame
     session: np.ndarray
     token: np.ndarray
     es: np.ndarray
-    """ES index 0..2."""
     att: np.ndarray
-    """ATT index 0..max_attempts-1 (attempt - 1)."""
     tab: np.ndarray
-    """assistance level 0..L-1."""
     pa: np.ndarray
-    """PA index 0..6 (see ``PatientAction``)."""
+    n_levels: int
+    max_attempts: int
+
+    @property
+    def n_moves(self) -> int:
+        """M, the number of logged moves."""
+        return len(self.pa)
+
+
+LogSource = pd.DataFrame | SessionLog | str | os.PathLike
+"""What :func:`session_log` accepts: a DataFrame, a validated log, or a CSV file."""
 
 
 class _RowError(ValueError):
@@ -132,24 +158,52 @@ def validate_log(
     return typed
 
 
-def log_arrays(
-    log: pd.DataFrame,
+def session_log(
+    log: LogSource,
     *,
     n_levels: int = DEFAULT_N_LEVELS,
     max_attempts: int = DEFAULT_MAX_ATTEMPTS,
-) -> LogArrays:
-    """Validate ``log`` and return its variables as index arrays (for counting CPDs)."""
-    log = validate_log(log, n_levels=n_levels, max_attempts=max_attempts)
-    levels = {name: k for k, name in enumerate(level_names(n_levels))}
-    es = {name: k for k, name in enumerate(ES_NAMES)}
-    pa = {name: k for k, name in enumerate(PA_NAMES)}
-    return LogArrays(
-        session=log["session"].to_numpy(),
-        token=log["token"].to_numpy(),
-        es=log["exercise_state"].map(es).to_numpy(dtype=np.int64),
-        att=log["attempt"].to_numpy() - 1,
-        tab=log["assistance"].map(levels).to_numpy(dtype=np.int64),
-        pa=log["outcome"].map(pa).to_numpy(dtype=np.int64),
+    source: str = "session log",
+) -> SessionLog:
+    """Validate a log once and return it with its index arrays.
+
+    Args:
+        log: a DataFrame in the schema, a CSV file (str or path), or a :class:`SessionLog`,
+            which is returned as it is (it was validated when it was made).
+        n_levels, max_attempts: L and K to check against.
+        source: how error messages name the log (a file is named by its path).
+
+    Raises:
+        ValueError: naming the column, the row and the offending value (see
+            :func:`validate_log`), or a :class:`SessionLog` checked for another L or K.
+    """
+    if isinstance(log, SessionLog):
+        if (log.n_levels, log.max_attempts) != (n_levels, max_attempts):
+            raise ValueError(
+                f"{source} was validated for n_levels={log.n_levels}, "
+                f"max_attempts={log.max_attempts}, not n_levels={n_levels}, "
+                f"max_attempts={max_attempts}"
+            )
+        return log
+    if isinstance(log, str | os.PathLike):
+        log, source = _read_csv(log)
+    table = validate_log(log, n_levels=n_levels, max_attempts=max_attempts, source=source)
+    index = {
+        "exercise_state": {name: k for k, name in enumerate(ES_NAMES)},
+        "assistance": {name: k for k, name in enumerate(level_names(n_levels))},
+        "outcome": {name: k for k, name in enumerate(PA_NAMES)},
+    }
+    codes = {c: table[c].map(index[c]).to_numpy(dtype=np.int64) for c in index}
+    return SessionLog(
+        table=table,
+        session=table["session"].to_numpy(),
+        token=table["token"].to_numpy(),
+        es=codes["exercise_state"],
+        att=table["attempt"].to_numpy() - 1,
+        tab=codes["assistance"],
+        pa=codes["outcome"],
+        n_levels=n_levels,
+        max_attempts=max_attempts,
     )
 
 
@@ -159,28 +213,38 @@ def read_log(
     n_levels: int = DEFAULT_N_LEVELS,
     max_attempts: int = DEFAULT_MAX_ATTEMPTS,
 ) -> pd.DataFrame:
-    """Read and validate a session-log CSV."""
+    """Read and validate a session-log CSV (the typed table of :func:`session_log`)."""
+    return session_log(path, n_levels=n_levels, max_attempts=max_attempts).table
+
+
+def _read_csv(path: str | os.PathLike) -> tuple[pd.DataFrame, str]:
+    """The cells of a log CSV as strings, and the log's name for messages."""
     path = Path(path)
     source = f"session log {str(path)!r}"
     try:
-        log = pd.read_csv(path, dtype=str, keep_default_na=False)
+        return pd.read_csv(path, dtype=str, keep_default_na=False), source
     except FileNotFoundError:
         raise ValueError(f"{source} does not exist") from None
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
         raise ValueError(f"{source} is not a readable CSV file: {err}") from None
-    return validate_log(log, n_levels=n_levels, max_attempts=max_attempts, source=source)
 
 
 def write_log(
-    log: pd.DataFrame,
+    log: pd.DataFrame | SessionLog,
     path: str | os.PathLike,
     *,
     n_levels: int = DEFAULT_N_LEVELS,
     max_attempts: int = DEFAULT_MAX_ATTEMPTS,
 ) -> Path:
-    """Validate ``log`` and write it as CSV atomically (floats round-trip exactly)."""
-    log = validate_log(log, n_levels=n_levels, max_attempts=max_attempts)
-    return write_atomic(path, lambda tmp: log.to_csv(tmp, index=False))
+    """Write a log as CSV atomically (floats round-trip exactly).
+
+    A DataFrame is validated first; a :class:`SessionLog` was validated when it was made.
+    """
+    if isinstance(log, SessionLog):
+        table = log.table
+    else:
+        table = validate_log(log, n_levels=n_levels, max_attempts=max_attempts)
+    return write_atomic(path, lambda tmp: table.to_csv(tmp, index=False))
 
 
 # --- checks ---------------------------------------------------------------------------------

@@ -33,13 +33,19 @@ import enum
 
 import numpy as np
 
-from caresser_gym.bn.inference import patient_outcome_table, therapist_level_table
+from caresser_gym._checks import check_int, check_number
+from caresser_gym._sampling import draw, sampling_cdf
+from caresser_gym.bn.inference import (
+    patient_outcome_table,
+    preferred_levels,
+    therapist_level_table,
+)
 from caresser_gym.bn.models import PatientModel, TherapistModel
 from caresser_gym.records.episodes import Episodes
 from caresser_gym.task.exercise import (
     TASK_LENGTH,
 )
-from caresser_gym.task.mdp import N_PREVIOUS, StateLayout, outcome_probabilities, sampling_cdf
+from caresser_gym.task.mdp import N_PREVIOUS, StateLayout, outcome_probabilities
 
 
 class Tracker(enum.Enum):
@@ -58,11 +64,9 @@ def tracker_mode(mean_score: float, current_score: float, threshold: float) -> T
       current_score: c_s, the attempts in the latest session.
       threshold: thr >= 0.
     """
-    if not threshold >= 0:
-        raise ValueError(f"threshold must be >= 0, got {threshold!r}")
-    for name, value in (("mean_score", mean_score), ("current_score", current_score)):
-        if not np.isfinite(value):
-            raise ValueError(f"{name} must be a finite number of attempts, got {value!r}")
+    check_number("threshold", threshold, low=0)
+    check_number("mean_score", mean_score, unit="attempts")
+    check_number("current_score", current_score, unit="attempts")
     if current_score < mean_score - threshold:
         return Tracker.CHALLENGE
     if current_score > mean_score + threshold:
@@ -84,12 +88,10 @@ def therapist_policy(
     Returns:
       (S, L) action probabilities, one row per MDP state (the terminal row is lev_0).
     """
-    if not 0.0 <= epsilon <= 1.0:
-        raise ValueError(f"epsilon must be in [0, 1], got {epsilon!r}")
+    check_number("epsilon", epsilon, low=0, high=1)
     _, k, n_levels = level_table.shape
     layout = StateLayout(k)
-    best = level_table.argmax(axis=-1)[layout.es, layout.attempt - 1]  # (S,)
-    best[layout.terminal] = 0
+    best = preferred_levels(level_table, layout)  # (S,)
     shift = {Tracker.NEUTRAL: 0, Tracker.HELP: 1, Tracker.CHALLENGE: -1}[Tracker(mode)]
     rows = np.arange(layout.n_states)
     policy = np.zeros((layout.n_states, n_levels))
@@ -130,12 +132,7 @@ def rollout(
         raise ValueError(
             "policy rows must be probability distributions (non-negative, summing to 1)"
         )
-    if (
-        isinstance(n_episodes, bool)
-        or not isinstance(n_episodes, int | np.integer)
-        or n_episodes < 1
-    ):
-        raise ValueError(f"n_episodes must be a positive int, got {n_episodes!r}")
+    check_int("n_episodes", n_episodes)
     horizon = layout.horizon
     action_cdf = sampling_cdf(policy)
     outcome_cdf = sampling_cdf(outcome_probs)
@@ -146,7 +143,7 @@ def rollout(
     states = np.full((n_episodes, horizon), layout.terminal)
     actions = np.zeros((n_episodes, horizon), dtype=np.int64)
     next_states = np.full((n_episodes, horizon), layout.terminal)
-    outcomes = np.full((n_episodes, horizon), -1)
+    patient_actions = np.full((n_episodes, horizon), -1)
     placed_by_therapist = np.zeros((n_episodes, horizon), dtype=bool)
     mask = np.zeros((n_episodes, horizon), dtype=bool)
 
@@ -159,18 +156,20 @@ def rollout(
         if deterministic:
             level = greedy[s]
         else:
-            level = (rng.random(live.size)[:, None] >= action_cdf[s]).sum(axis=1)
+            level = draw(action_cdf[s], rng.random(live.size))
         if patient_argmax:
             pa = most_likely[s, level]
         else:
-            pa = (rng.random(live.size)[:, None] >= outcome_cdf[s, level]).sum(axis=1)
+            pa = draw(outcome_cdf[s, level], rng.random(live.size))
         nxt = layout.next_state[s, pa]
         states[live, t], actions[live, t], next_states[live, t] = s, level, nxt
-        outcomes[live, t], mask[live, t] = pa, True
+        patient_actions[live, t], mask[live, t] = pa, True
         placed_by_therapist[live, t] = layout.therapist_placed[s, pa]
         state[live] = nxt
         live = live[nxt != layout.terminal]
-    return Episodes(states, actions, next_states, outcomes, mask, placed_by_therapist, n_levels)
+    return Episodes(
+        states, actions, next_states, patient_actions, mask, placed_by_therapist, n_levels
+    )
 
 
 def simulate(
@@ -220,12 +219,9 @@ class GoalConfig:
     patient_argmax: bool = False
 
     def __post_init__(self) -> None:
-        for name in ("epochs", "runs"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be a positive int, got {value!r}")
-        if not 0.0 <= self.epsilon <= 1.0:
-            raise ValueError(f"epsilon must be in [0, 1], got {self.epsilon!r}")
+        check_int("epochs", self.epochs)
+        check_int("runs", self.runs)
+        check_number("epsilon", self.epsilon, low=0, high=1)
         object.__setattr__(self, "mode", Tracker(self.mode))
 
     @property
@@ -302,18 +298,9 @@ def validated_goal(
       The episodes of the successful run (or, failing that, of the run with the most
       episodes meeting the target) and the report.
     """
-    if (
-        isinstance(min_episodes, bool)
-        or not isinstance(min_episodes, int)
-        or not 0 < min_episodes <= config.n_episodes
-    ):
-        raise ValueError(
-            f"min_episodes must be an int in 1..{config.n_episodes}, got {min_episodes!r}"
-        )
-    if not threshold >= 0:
-        raise ValueError(f"threshold must be >= 0, got {threshold!r}")
-    if isinstance(max_retries, bool) or not isinstance(max_retries, int) or max_retries < 0:
-        raise ValueError(f"max_retries must be an int >= 0, got {max_retries!r}")
+    check_int("min_episodes", min_episodes, maximum=config.n_episodes)
+    check_number("threshold", threshold, low=0)
+    check_int("max_retries", max_retries, minimum=0)
     tables = patient_outcome_table(patient), therapist_level_table(therapist)
     runs: dict[float, tuple[int, float, Episodes]] = {}
     tries: list[tuple[float, int, float]] = []

@@ -22,6 +22,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from caresser_gym._checks import check_number
+
 TASK_LENGTH = 5
 """Tokens to place (T in Alg. 2); also the width of the board."""
 BOARD_ROWS = 4
@@ -156,10 +158,8 @@ def patient_action(outcome: Outcome | int, reaction_time: float, timeout: float)
 
     A reaction time at or beyond ``timeout`` makes the move a timeout whatever ``outcome`` says.
     """
-    if not np.isfinite(reaction_time) or reaction_time < 0:
-        raise ValueError(f"reaction_time must be a finite number >= 0, got {reaction_time!r}")
-    if not timeout > 0:
-        raise ValueError(f"timeout must be > 0 seconds, got {timeout!r}")
+    check_number("reaction_time", reaction_time, low=0, unit="seconds")
+    check_number("timeout", timeout, low=0, low_open=True, unit="seconds")
     outcome = Outcome(outcome)
     if outcome is Outcome.TIMEOUT or reaction_time >= timeout:
         return PatientAction.TIMEOUT
@@ -501,8 +501,7 @@ class Exercise:
         max_attempts: int = DEFAULT_MAX_ATTEMPTS,
         timeout: float = DEFAULT_TIMEOUT,
     ) -> None:
-        if not timeout > 0:
-            raise ValueError(f"timeout must be > 0 seconds, got {timeout!r}")
+        check_number("timeout", timeout, low=0, low_open=True, unit="seconds")
         self.board = board
         self.max_attempts = validate_max_attempts(max_attempts)
         self.timeout = float(timeout)

@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from caresser_gym._sampling import sampling_cdf
 from caresser_gym.task.exercise import (
     DEFAULT_MAX_ATTEMPTS,
     N_PATIENT_ACTIONS,
@@ -112,6 +113,20 @@ class StateLayout:
         """(S,) exercise state 0..2 of each state (``end`` for the terminal state)."""
         return np.append(exercise_state(self.tokens[:-1]), 2)
 
+    def at_es_att(self, table: np.ndarray) -> np.ndarray:
+        """(S, ...) the entries of a (3, K, ...) table at each state's (ES, ATT).
+
+        The networks condition on (ES, ATT), the MDP on its finer state: this is how a
+        per-(ES, ATT) table (a therapist's P(TAB | ES, ATT), a patient's P(PA | ..., ES, ATT))
+        becomes a per-state one. The terminal state reads (end, att_1).
+        """
+        table = np.asarray(table)
+        if table.shape[:2] != (3, self.max_attempts):
+            raise ValueError(
+                f"table must have shape (3, K, ...) with K={self.max_attempts}, got {table.shape}"
+            )
+        return table[self.es, self.attempt - 1]
+
     @cached_property
     def reachable(self) -> np.ndarray:
         """(S,) live states that some exercise can visit.
@@ -177,18 +192,6 @@ class StateLayout:
         }
 
 
-def sampling_cdf(probs: np.ndarray) -> np.ndarray:
-    """Cumulative sums along the last axis with the last entry exactly 1.
-
-    A uniform ``u`` in [0, 1) then picks category ``(u >= cdf).sum()``, which can never be a
-    category of probability zero beyond the last positive one (the rounding defect the
-    original sampler had).
-    """
-    cdf = np.cumsum(probs, axis=-1)
-    cdf[..., -1] = 1.0
-    return cdf
-
-
 def outcome_probabilities(layout: StateLayout, outcome_table: np.ndarray) -> np.ndarray:
     """P(PA | state, action) for every state.
 
@@ -200,13 +203,13 @@ def outcome_probabilities(layout: StateLayout, outcome_table: np.ndarray) -> np.
       (S, L, 7); the terminal state's rows put all mass on ``correct_fast`` (any action is
       harmless there: it is absorbing).
     """
-    n_levels, _, k, n_pa = outcome_table.shape
+    k = outcome_table.shape[2]
     if k != layout.max_attempts:
         raise ValueError(f"outcome table has K={k} attempts, the layout has {layout.max_attempts}")
-    live = outcome_table[:, layout.es[:-1], layout.attempt[:-1] - 1, :]  # (L, S-1, 7)
-    terminal = np.zeros((1, n_levels, n_pa))
-    terminal[..., 0] = 1.0
-    return np.concatenate([np.moveaxis(live, 0, 1), terminal], axis=0)
+    probs = layout.at_es_att(np.moveaxis(outcome_table, 0, 2))  # (S, L, 7)
+    probs[layout.terminal] = 0.0
+    probs[layout.terminal, :, 0] = 1.0
+    return probs
 
 
 def transition_matrix(layout: StateLayout, outcome_probs: np.ndarray) -> np.ndarray:
@@ -350,7 +353,7 @@ class ExerciseMDP:
 
     @cached_property
     def cdf(self) -> np.ndarray:
-        """(S, A, 7) cumulative P(PA | s, a) for inverse-CDF sampling."""
+        """(S, A, 7) cumulative P(PA | s, a) for inverse-CDF sampling (:mod:`caresser_gym._sampling`)."""
         return sampling_cdf(self.outcome_probs)
 
 

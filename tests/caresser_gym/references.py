@@ -178,3 +178,33 @@ def scripted_episodes_by_hand(n_episodes: int, n_levels: int = 4) -> Episodes:
     mask[:, :n] = True
     placed[:, 3] = True  # the fourth failure on token 0
     return Episodes(states, actions, next_states, patient_actions, mask, placed, n_levels)
+
+
+def scripted_log(moves: str, *, session: int = 0, level: str = "lev_2"):
+    """A session log of moves written as letters, C correct, W wrong, T timeout, applied by
+    ``reference_move``'s rules (K = 4) with the same assistance level before every move."""
+    import pandas as pd
+
+    code = {"C": 0, "W": 3, "T": 6}  # correct_fast, wrong_fast, timeout
+    names = ("correct_fast", "", "", "wrong_fast", "", "", "timeout")
+    rows, tokens, attempt = [], 0, 1
+    for step, letter in enumerate(moves):
+        pa = code[letter]
+        rows.append(
+            {
+                "session": session,
+                "step": step,
+                "token": tokens,
+                "exercise_state": ("beginning", "middle", "end")[ES_OF_TOKENS[tokens]],
+                "attempt": attempt,
+                "assistance": level,
+                "outcome": names[pa],
+                "reaction_time": 15.0 if letter == "T" else 2.0,
+                "elapsed_time": 0.0 if letter == "T" else 1.0,
+            }
+        )
+        if OUTCOME_OF_PA[pa] == CORRECT or attempt == 4:
+            tokens, attempt = tokens + 1, 1
+        else:
+            attempt += 1
+    return pd.DataFrame(rows)

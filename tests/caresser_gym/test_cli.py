@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from caresser_gym.cli import build_parser, main, markdown_table
+from caresser_gym.cli import build_parser, main
 from caresser_gym.learning.policy import Policy
 from caresser_gym.records.logs import read_log
 
@@ -81,10 +81,3 @@ def test_unknown_options_are_rejected_by_argparse():
     with pytest.raises(SystemExit) as exit_info:
         build_parser().parse_args(["run", "--update", "average"])
     assert exit_info.value.code == 2
-
-
-def test_markdown_table_formats_floats():
-    import pandas as pd
-
-    text = markdown_table(pd.DataFrame({"a": ["x"], "b": [1.234]}))
-    assert text == "| a | b |\n|---|---|\n| x | 1.23 |\n"

@@ -73,7 +73,7 @@ def test_irl_from_300_demonstrations_reaches_95_percent_of_the_experts_return(se
     demos = baselines.sample_expert_demonstrations(setup, 300, seed)
     policy, reward, _ = baselines.fit_irl(setup, demos)
     assert reward.shape == (setup.mdp.n_states, setup.mdp.n_actions)
-    value = evaluation.expected_return(setup.mdp, policy, setup.reward)
+    value = evaluation.policy_return(setup.mdp, policy, setup.reward)
     assert setup.expert_return > 0
     assert value >= 0.95 * setup.expert_return
     assert value <= setup.optimal.value + 1e-9
@@ -85,7 +85,7 @@ def test_irl_recovers_a_random_linear_reward_to_95_percent_of_the_expert(reward_
     setup = baselines.make_setup(config)
     assert setup.env_kwargs["reward"] is setup.reward
     policy, _, _ = baselines.fit_irl(setup, baselines.sample_expert_demonstrations(setup, 300, 0))
-    value = evaluation.expected_return(setup.mdp, policy, setup.reward)
+    value = evaluation.policy_return(setup.mdp, policy, setup.reward)
     # Normalised by the random policy, since a random reward's returns can be of either sign.
     gained = (value - setup.random_return) / (setup.expert_return - setup.random_return)
     assert gained >= 0.95

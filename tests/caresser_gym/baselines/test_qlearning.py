@@ -29,8 +29,8 @@ def test_q_learning_trains_and_evaluates_on_caresser(mdp):
     for point, budget in zip(run.checkpoints, (1_000, 50_000), strict=True):
         assert budget <= point.env_steps < budget + baselines.QLearningConfig().num_envs
     best = evaluation.optimal_policy(mdp).value
-    random_return = evaluation.expected_return(mdp, uniform(mdp))
-    final = evaluation.expected_return(mdp, run.checkpoints[-1].policy)
+    random_return = evaluation.policy_return(mdp, uniform(mdp))
+    final = evaluation.policy_return(mdp, run.checkpoints[-1].policy)
     assert final <= best + 1e-9
     assert (final - random_return) / (best - random_return) > 0.5  # well above random
 

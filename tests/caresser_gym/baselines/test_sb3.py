@@ -43,7 +43,7 @@ def test_each_sb3_baseline_trains_and_evaluates_on_caresser(mdp, method):
     for point in run.checkpoints:
         assert point.policy.shape == (mdp.n_states, mdp.n_actions)
         np.testing.assert_allclose(point.policy.sum(axis=1), 1.0)
-        assert -10 < evaluation.expected_return(mdp, point.policy) <= best + 1e-9
+        assert -10 < evaluation.policy_return(mdp, point.policy) <= best + 1e-9
 
 
 def test_sb3_policy_table_answers_like_predict_on_each_state(mdp):

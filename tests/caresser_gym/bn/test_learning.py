@@ -24,7 +24,7 @@ from caresser_gym.bn.learning import (
 )
 from caresser_gym.bn.models import PatientModel, TherapistModel
 from caresser_gym.bn.questionnaire import questionnaire_cpds
-from caresser_gym.records.logs import log_arrays
+from caresser_gym.records.logs import session_log
 from caresser_gym.task.exercise import ES_NAMES, PA_NAMES
 
 PA = {name: k for k, name in enumerate(PA_NAMES)}
@@ -136,9 +136,9 @@ def test_counts_of_simulated_logs_equal_a_row_by_row_count(
     att_pa = Counter((r.attempt - 1, PA[r.outcome]) for r in rows)
     es_pa = Counter((ES[r.exercise_state], PA[r.outcome]) for r in rows)
     tab_es_att = Counter((int(r.assistance[4:]), ES[r.exercise_state], r.attempt - 1) for r in rows)
-    moves = log_arrays(log, n_levels=n_levels, max_attempts=max_attempts)
-    patient = patient_counts(moves, n_levels, max_attempts)
-    therapist = therapist_counts(moves, n_levels, max_attempts)
+    moves = session_log(log, n_levels=n_levels, max_attempts=max_attempts)
+    patient = patient_counts(moves)
+    therapist = therapist_counts(moves)
     np.testing.assert_array_equal(patient["tab"], [tab[k] for k in range(n_levels)])
     np.testing.assert_array_equal(patient["pa_given_tab"], table((7, n_levels), pa_tab))
     np.testing.assert_array_equal(patient["att_given_pa"], table((max_attempts, 7), att_pa))

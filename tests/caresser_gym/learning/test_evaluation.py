@@ -1,15 +1,17 @@
-"""Tests of caresser_gym.learning.evaluation: exact policy evaluation against a dense
-Bellman loop and a hand-computed chain, and the Monte-Carlo check."""
+"""Tests of caresser_gym.learning.evaluation: exact policy evaluation against a hand count on a
+scripted patient and a dense Bellman loop, the optimum against optimal backups, and the
+Monte-Carlo check."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from references import SCRIPT, attempt_policy, scripted_outcome_probs
 
 from caresser_gym import baselines
 from caresser_gym.learning import evaluation
 from caresser_gym.patients.profile import load_profile
-from caresser_gym.task.mdp import build_mdp
+from caresser_gym.task.mdp import ExerciseMDP, RewardWeights, StateLayout, build_mdp
 
 pytestmark = pytest.mark.usefixtures("float64")
 
@@ -40,49 +42,61 @@ def bellman_optimum(mdp, reward) -> float:
     return float(values[mdp.layout.initial])
 
 
-def test_policy_evaluation_matches_a_hand_computed_two_state_chain():
-    # State 0: action 0 pays 1 and stays (p = 0.5) or moves to the absorbing state 1;
-    # action 1 pays 2 and always moves to 1. State 1 pays nothing.
-    transition = np.array(
-        [
-            [[0.5, 0.5], [0.0, 1.0]],
-            [[0.0, 1.0], [0.0, 1.0]],
-        ]
+def bellman_return(mdp, policy, reward) -> float:
+    """An independent reference: H undiscounted policy backups with a dense loop over s, a;
+    ``policy`` is (S, A) or (H, S, A)."""
+    reward = np.array(reward, dtype=np.float64)
+    reward[mdp.layout.terminal] = 0.0
+    policy = np.broadcast_to(policy, (mdp.horizon, mdp.n_states, mdp.n_actions))
+    values = np.zeros(mdp.n_states)
+    for t in reversed(range(mdp.horizon)):
+        new = np.zeros(mdp.n_states)
+        for s in range(mdp.n_states):
+            for a in range(mdp.n_actions):
+                future = sum(
+                    mdp.transition_matrix[s, a, u] * values[u] for u in range(mdp.n_states)
+                )
+                new[s] += policy[t, s, a] * (reward[s, a] + future)
+        values = new
+    return float(values[mdp.layout.initial])
+
+
+def test_the_return_of_a_scripted_patient_is_the_hand_count():
+    # SCRIPT fixes every move (references.SCRIPTED_MOVES): 12 moves under level = attempt - 1,
+    # with L = 4 levels and the default weights: 4 correct (+1), 6 wrong (-0.25), 2 timeouts
+    # (-0.5), the therapist places token 0 (-1), and the levels 0,1,2,3,0,1,0,1,0,0,1,2 cost
+    # 0.6 * 11 / 3 = 2.2; the return is 4 - 1.5 - 1 - 1 - 2.2 = -1.7.
+    layout = StateLayout()
+    mdp = ExerciseMDP(
+        layout, scripted_outcome_probs(SCRIPT, n_levels=4), RewardWeights().table(layout, 4)
     )
-    reward = np.array([[1.0, 2.0], [0.0, 0.0]])
-    policy = np.array([[0.5, 0.5], [1.0, 0.0]])
-    values = evaluation.policy_evaluation(transition, reward, policy, horizon=2)
-    # V_1(0) = 0.5 * 1 + 0.5 * 2 = 1.5; V_0(0) = 1.5 + 0.5 * (0.5 * 1.5) = 1.875.
-    np.testing.assert_allclose(values[:, 0], [1.875, 1.5, 0.0])
-    np.testing.assert_allclose(values[:, 1], 0.0)
-    assert values.shape == (3, 2)
+    assert evaluation.policy_return(mdp, attempt_policy(4)) == pytest.approx(-1.7, abs=1e-12)
 
 
-def test_policy_evaluation_accepts_a_time_indexed_policy():
-    transition = np.array([[[0.5, 0.5], [0.0, 1.0]], [[0.0, 1.0], [0.0, 1.0]]])
-    reward = np.array([[1.0, 2.0], [0.0, 0.0]])
-    # t = 0: action 0; t = 1: action 1 -> 1 + 0.5 * 2 = 2.
-    policy = np.array([[[1.0, 0.0], [1.0, 0.0]], [[0.0, 1.0], [1.0, 0.0]]])
-    values = evaluation.policy_evaluation(transition, reward, policy, horizon=2)
-    assert values[0, 0] == pytest.approx(2.0)
+@pytest.mark.parametrize("time_indexed", [False, True])
+def test_policy_return_equals_a_dense_bellman_loop(mdp, time_indexed):
+    rng = np.random.default_rng(4)
+    shape = (mdp.horizon, mdp.n_states) if time_indexed else (mdp.n_states,)
+    policy = rng.dirichlet(np.ones(mdp.n_actions), size=shape)
+    reward = rng.normal(size=(mdp.n_states, mdp.n_actions))
+    assert evaluation.policy_return(mdp, policy, reward) == pytest.approx(
+        bellman_return(mdp, policy, reward), abs=1e-9
+    )
 
 
-def test_expected_return_of_the_optimal_policy_equals_value_iterations_value(mdp):
+def test_policy_return_takes_a_policy_object(mdp):
+    from caresser_gym.learning.policy import Policy
+
+    policy = Policy.uniform()
+    assert evaluation.policy_return(mdp, policy) == evaluation.policy_return(mdp, uniform(mdp))
+
+
+def test_the_optimal_policy_earns_the_value_of_optimal_bellman_backups(mdp):
     plan = evaluation.optimal_policy(mdp)
     assert plan.policy.shape == (mdp.n_states, mdp.n_actions)
     assert plan.q.shape == (mdp.n_states, mdp.n_actions)
-    assert evaluation.expected_return(mdp, plan.policy) == pytest.approx(plan.value, abs=1e-9)
+    assert evaluation.policy_return(mdp, plan.policy) == pytest.approx(plan.value, abs=1e-9)
     assert plan.value == pytest.approx(bellman_optimum(mdp, mdp.reward_matrix), abs=1e-9)
-
-
-def test_optimal_value_agrees_with_irls_value_iteration(mdp):
-    import irl
-    from caresser_gym.learning.policy import irl_mdp
-
-    result = irl.value_iteration(irl_mdp(mdp), mdp.reward_matrix)
-    assert float(np.asarray(result.v)[0, mdp.layout.initial]) == pytest.approx(
-        evaluation.optimal_policy(mdp).value, abs=1e-9
-    )
 
 
 def test_no_policy_beats_the_optimal_value(mdp):
@@ -90,13 +104,13 @@ def test_no_policy_beats_the_optimal_value(mdp):
     best = evaluation.optimal_policy(mdp).value
     for _ in range(20):
         policy = rng.dirichlet(np.ones(mdp.n_actions), size=mdp.n_states)
-        assert evaluation.expected_return(mdp, policy) <= best + 1e-9
+        assert evaluation.policy_return(mdp, policy) <= best + 1e-9
 
 
 @pytest.mark.parametrize("which", ["uniform", "optimal"])
 def test_exact_evaluation_equals_monte_carlo_within_statistical_error(mdp, which):
     policy = uniform(mdp) if which == "uniform" else evaluation.optimal_policy(mdp).policy
-    exact = evaluation.expected_return(mdp, policy)
+    exact = evaluation.policy_return(mdp, policy)
     estimate = evaluation.monte_carlo_return(policy, 40_000, np.random.default_rng(1))
     assert estimate.n_episodes == 40_000
     assert abs(estimate.mean - exact) < 4 * estimate.stderr
@@ -105,19 +119,19 @@ def test_exact_evaluation_equals_monte_carlo_within_statistical_error(mdp, which
 def test_exact_evaluation_equals_monte_carlo_under_a_reward_table(mdp):
     reward = baselines.random_linear_reward(mdp, 3)
     policy = np.random.default_rng(2).dirichlet(np.ones(mdp.n_actions), size=mdp.n_states)
-    exact = evaluation.expected_return(mdp, policy, reward)
+    exact = evaluation.policy_return(mdp, policy, reward)
     estimate = evaluation.monte_carlo_return(
         policy, 20_000, np.random.default_rng(3), batch_size=5_000, reward=reward
     )
     assert abs(estimate.mean - exact) < 4 * estimate.stderr
 
 
-def test_expected_return_ignores_the_terminal_states_reward(mdp):
+def test_policy_return_ignores_the_terminal_states_reward(mdp):
     reward = np.array(mdp.reward_matrix)
     shifted = reward.copy()
     shifted[mdp.layout.terminal] = 100.0
     policy = uniform(mdp)
-    assert evaluation.expected_return(mdp, policy, shifted) == evaluation.expected_return(
+    assert evaluation.policy_return(mdp, policy, shifted) == evaluation.policy_return(
         mdp, policy, reward
     )
 
@@ -125,21 +139,23 @@ def test_expected_return_ignores_the_terminal_states_reward(mdp):
 @pytest.mark.parametrize(
     ("call", "match"),
     [
-        (lambda m: evaluation.expected_return(m, np.ones((3, 7)) / 7), r"policy must have shape"),
+        (lambda m: evaluation.policy_return(m, np.ones((3, 7)) / 7), r"policy must have shape"),
         (
-            lambda m: evaluation.expected_return(m, np.ones((61, 7))),
+            lambda m: evaluation.policy_return(m, np.ones((61, 7))),
             r"\(t, s\) = \(0, 0\) sums to 7",
         ),
-        (lambda m: evaluation.expected_return(m, -np.ones((61, 7))), r"non-negative"),
+        (lambda m: evaluation.policy_return(m, -np.ones((61, 7))), r"non-negative"),
         (
-            lambda m: evaluation.expected_return(m, np.ones((61, 7)) / 7, np.zeros((61, 6))),
+            lambda m: evaluation.policy_return(m, np.ones((61, 7)) / 7, np.zeros((61, 6))),
             r"reward must have shape \(S, A\) = \(61, 7\), got \(61, 6\)",
         ),
         (
-            lambda m: evaluation.policy_evaluation(
-                m.transition_matrix, m.reward_matrix, np.ones((61, 7)) / 7, horizon=0
-            ),
-            r"horizon must be a positive int, got 0",
+            lambda m: evaluation.policy_return(m, np.ones((19, 61, 7)) / 7),
+            r"policy must have shape \(S, A\) = \(61, 7\) or \(H, S, A\) with H >= 20",
+        ),
+        (
+            lambda m: evaluation.policy_return(m, uniform(m), np.full((61, 7), np.nan)),
+            r"reward must be finite",
         ),
         (
             lambda m: evaluation.monte_carlo_return(

@@ -1,12 +1,14 @@
 """Tests of the CARESSER loop (caresser_gym.loop.caresser): Alg. 3 offline and online, the
 tracker, and bad input."""
 
+import copy
 import dataclasses
 import json
 
 import numpy as np
 import pandas as pd
 import pytest
+from references import scripted_log
 
 from caresser_gym.bn.inference import patient_outcome_table
 from caresser_gym.learning.policy import LearningConfig, Policy
@@ -14,6 +16,7 @@ from caresser_gym.loop.caresser import Caresser, CaresserConfig, mean_score
 from caresser_gym.loop.metrics import action_match, model_distance
 from caresser_gym.patients.profile import default_patient_dir
 from caresser_gym.patients.virtual import load_virtual
+from caresser_gym.records.logs import session_log
 from caresser_gym.sim.goal import GoalConfig, Tracker
 
 SMALL = CaresserConfig(
@@ -65,25 +68,36 @@ def test_online_dirichlet_updates_move_the_patient_model_toward_the_true_patient
     assert slope < 0
 
 
-def test_the_tracker_mode_follows_the_session_score(truth):
-    patient, _ = truth
+@pytest.fixture(scope="module")
+def after_offline():
     caresser = Caresser.from_folder(default_patient_dir(), SMALL)
     caresser.offline(np.random.default_rng(0))
-    log = patient.play(Policy.uniform().probabilities, np.random.default_rng(3), session=7)[1]
+    return caresser
+
+
+@pytest.mark.parametrize(
+    ("moves", "mode"),
+    [
+        ("C" * 5, Tracker.CHALLENGE),  # 5 attempts, well below m_s
+        ("W" * 20, Tracker.HELP),  # every token placed by the therapist: 20 attempts
+        ("WCWCWCWCWC", Tracker.NEUTRAL),  # 10 attempts
+    ],
+)
+def test_the_tracker_mode_follows_the_session_score(after_offline, moves, mode):
+    # The bundled patient's six therapist sessions took 10, 9, 13, 7, 11 and 11 attempts:
+    # m_s = 61 / 6 = 10.17, and the default threshold is 1 attempt.
+    caresser = copy.copy(after_offline)
+    assert caresser.expected_score == pytest.approx(61 / 6)
+    log = scripted_log(moves, session=7)
     result = caresser.update(log, np.random.default_rng(4))
-    expected = caresser.expected_score
-    if len(log) > expected + SMALL.threshold:
-        assert result.mode is Tracker.HELP
-    elif len(log) < expected - SMALL.threshold:
-        assert result.mode is Tracker.CHALLENGE
-    else:
-        assert result.mode is Tracker.NEUTRAL
-    assert caresser.robot_logs[-1].equals(log)
+    assert result.mode is mode
+    assert caresser.robot_logs[-1].n_moves == len(moves)
+    pd.testing.assert_frame_equal(caresser.robot_logs[-1].table, log, check_dtype=False)
 
 
 def test_mean_score_is_the_mean_number_of_moves():
-    logs = [pd.DataFrame({"x": range(n)}) for n in (10, 12, 8)]
-    assert mean_score(logs) == 10.0
+    logs = [session_log(scripted_log(moves)) for moves in ("C" * 5, "W" * 20, "WC" * 5)]
+    assert mean_score(logs) == pytest.approx((5 + 20 + 10) / 3)
     with pytest.raises(ValueError, match="at least one session log"):
         mean_score([])
 
@@ -148,3 +162,29 @@ def test_config_rejects_bad_values():
 def test_config_round_trips_through_a_dict():
     config = dataclasses.replace(SMALL, update="dirichlet", goal=GoalConfig(mode=Tracker.HELP))
     assert CaresserConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config
+
+
+@pytest.fixture
+def validations(monkeypatch):
+    """The ``source`` of every log validation from here on."""
+    import caresser_gym.records.logs as logs
+
+    calls, real = [], logs.validate_log
+
+    def counting(*args, **kwargs):
+        calls.append(kwargs.get("source"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(logs, "validate_log", counting)
+    return calls
+
+
+@pytest.mark.parametrize("update", ["blend", "dirichlet"])
+def test_each_log_is_validated_once(update, validations):
+    config = dataclasses.replace(SMALL, update=update)
+    caresser = Caresser.from_folder(default_patient_dir(), config)
+    assert len(validations) == 6  # the therapist sessions, when they are read
+    caresser.offline(np.random.default_rng(0))
+    caresser.update(scripted_log("CWC" * 2 + "C", session=7), np.random.default_rng(1))
+    caresser.update(scripted_log("C" * 5, session=8), np.random.default_rng(2))
+    assert validations[6:] == ["robot session log", "robot session log"]

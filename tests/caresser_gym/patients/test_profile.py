@@ -21,7 +21,7 @@ from caresser_gym.patients.profile import (
     profile_from_questionnaire,
     random_profile,
     save_profile,
-    therapist_session_logs,
+    therapist_log_paths,
 )
 from caresser_gym.patients.virtual import (
     VirtualPatient,
@@ -42,16 +42,14 @@ def same_networks(a: PatientProfile, b: PatientProfile, atol: float = 1e-12) -> 
 def test_default_patient_folder_holds_a_questionnaire_and_six_sessions():
     folder = default_patient_dir()
     assert (folder / "questionnaire.json").is_file()
-    logs = therapist_session_logs(folder)
+    logs = therapist_log_paths(folder)
     assert [p.name for p in logs] == [f"therapist_session_{k}.csv" for k in range(1, 7)]
 
 
 def test_default_patient_is_built_from_its_questionnaire_and_sessions():
     profile = default_patient()
     folder = default_patient_dir()
-    rebuilt = profile_from_questionnaire(
-        folder / "questionnaire.json", therapist_session_logs(folder)
-    )
+    rebuilt = profile_from_questionnaire(folder / "questionnaire.json", therapist_log_paths(folder))
     assert same_networks(profile, rebuilt)
     assert (profile.rule, profile.digits, profile.name) == ("sort_descending_odd", 3, "default")
     assert (profile.n_levels, profile.max_attempts) == (7, 4)
@@ -131,7 +129,7 @@ def test_load_profile_reads_a_questionnaire_file(tmp_path, questionnaire):
 def test_load_profile_reads_a_folder_of_questionnaire_and_logs(tmp_path):
     source = default_patient_dir()
     shutil.copy(source / "questionnaire.json", tmp_path / "questionnaire.json")
-    for log in therapist_session_logs(source):
+    for log in therapist_log_paths(source):
         shutil.copy(log, tmp_path / log.name)
     assert same_networks(load_profile(tmp_path), default_patient())
 
@@ -147,7 +145,7 @@ def test_session_logs_are_folded_in_numeric_session_order(tmp_path, questionnair
     for k, log in enumerate(logs, start=1):
         write_log(log, tmp_path / f"therapist_session_{k}.csv")
     ordered = [tmp_path / f"therapist_session_{k}.csv" for k in range(1, 12)]
-    assert therapist_session_logs(tmp_path) == ordered
+    assert therapist_log_paths(tmp_path) == ordered
     profile = load_profile(tmp_path)
     assert same_networks(
         profile, profile_from_questionnaire(tmp_path / "questionnaire.json", ordered)

@@ -90,7 +90,7 @@ def test_drift_keeps_valid_cpds_and_the_split_within_an_outcome(pair):
 
 @pytest.mark.parametrize("session", [0, -1, 1.0, True])
 def test_at_session_rejects_a_bad_session(pair, session):
-    with pytest.raises(ValueError, match="session must be an int >= 1, got"):
+    with pytest.raises(ValueError, match="session must be a positive int, got"):
         pair[0].at_session(session)
 
 

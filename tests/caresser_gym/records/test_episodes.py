@@ -49,7 +49,7 @@ def test_episode_statistics_match_a_loop_count_on_a_random_rollout():
             if not ep.mask[e, t]:
                 continue
             attempts += 1
-            pa = int(ep.outcomes[e, t])
+            pa = int(ep.patient_actions[e, t])
             mistakes += pa in (3, 4, 5)
             timeouts += pa == 6
             therapist += bool(ep.therapist_placed[e, t])
@@ -85,7 +85,7 @@ def test_episodes_to_log_validates_and_records_every_move():
         "wrong_slow",
         "timeout",
     ]
-    np.testing.assert_array_equal(log["outcome"], [pa_names[p] for p in ep.outcomes[e, t]])
+    np.testing.assert_array_equal(log["outcome"], [pa_names[p] for p in ep.patient_actions[e, t]])
 
 
 @pytest.mark.parametrize("timeout", [15.0, 9.0])

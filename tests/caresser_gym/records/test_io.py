@@ -6,6 +6,7 @@ import pytest
 
 from caresser_gym.records.io import (
     atomic_path,
+    markdown_table,
     read_json,
     write_atomic,
     write_json_atomic,
@@ -100,3 +101,11 @@ def test_read_json_names_a_file_that_is_not_utf_8_text(tmp_path):
     path.write_bytes(b"\xff\xfe{}")
     with pytest.raises(ValueError, match=r"questionnaire file '.*binary\.json' is not UTF-8 text"):
         read_json(path, "questionnaire")
+
+
+def test_markdown_table_formats_floats_and_escapes_pipes():
+    import pandas as pd
+
+    text = markdown_table(pd.DataFrame({"a": ["x|y", "z"], "b": [1.234, 5]}))
+    assert text == "| a | b |\n|---|---|\n| x\\|y | 1.23 |\n| z | 5.00 |\n"
+    assert markdown_table(pd.DataFrame({"n": [0.5]}), float_format="{:.3f}").endswith("| 0.500 |\n")

@@ -13,9 +13,10 @@ import pytest
 
 from caresser_gym.records.logs import (
     LOG_COLUMNS,
-    log_arrays,
+    SessionLog,
     make_log,
     read_log,
+    session_log,
     validate_log,
     write_log,
 )
@@ -78,8 +79,10 @@ def test_read_log_parses_the_hand_written_csv_into_typed_columns(write_csv, hand
     pd.testing.assert_frame_equal(log, validate_log(hand_log))
 
 
-def test_log_arrays_gives_the_hand_indexed_variables(hand_log):
-    moves = log_arrays(hand_log)
+def test_session_log_gives_the_hand_indexed_variables(hand_log):
+    moves = session_log(hand_log)
+    pd.testing.assert_frame_equal(moves.table, validate_log(hand_log))
+    assert (moves.n_moves, moves.n_levels, moves.max_attempts) == (14, 7, 4)
     # rows: see HAND_LOG_ROWS; ES 0 beginning / 1 middle / 2 end, ATT = attempt - 1, PA in
     # PA_NAMES order (0 correct_fast ... 3 wrong_fast ... 6 timeout)
     assert moves.session.tolist() == [0] * 6 + [1] * 8
@@ -107,7 +110,7 @@ def test_simulated_logs_pass_validation_and_round_trip(tmp_path, simulate_log):
 def test_an_empty_log_is_valid(tmp_path):
     empty = make_log([])
     assert len(validate_log(empty)) == 0
-    assert log_arrays(empty).pa.shape == (0,)
+    assert session_log(empty).pa.shape == (0,)
     path = tmp_path / "empty.csv"
     path.write_text(",".join(LOG_COLUMNS) + "\n")
     assert len(read_log(path)) == 0
@@ -298,3 +301,38 @@ def test_write_log_validates_first_and_leaves_the_old_file_intact(tmp_path, hand
         write_log(bad, path)
     assert path.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["log.csv"]
+
+
+def test_session_log_reads_a_csv_file_and_names_it_in_errors(tmp_path, hand_log_csv):
+    path = tmp_path / "session.csv"
+    path.write_text(hand_log_csv)
+    moves = session_log(path)
+    assert moves.pa.tolist() == session_log(read_log(path)).pa.tolist()
+    path.write_text(hand_log_csv.replace("lev_5", "lev_9"))
+    with pytest.raises(ValueError, match=r"session log '.*session\.csv' row 11 .*assistance"):
+        session_log(path)
+
+
+def test_a_validated_log_is_taken_as_it_is_and_never_validated_again(hand_log, monkeypatch):
+    import caresser_gym.records.logs as logs
+
+    moves = session_log(hand_log)
+    calls = []
+    monkeypatch.setattr(logs, "validate_log", lambda *a, **k: calls.append(1))
+    assert session_log(moves) is moves
+    assert calls == []
+
+
+def test_a_validated_log_for_other_sizes_is_refused(hand_log):
+    moves = session_log(hand_log)
+    with pytest.raises(
+        ValueError, match=r"was validated for n_levels=7, max_attempts=4, not n_levels=8"
+    ):
+        session_log(moves, n_levels=8)
+
+
+def test_write_log_writes_a_validated_log_as_it_was_read(tmp_path, hand_log):
+    moves = session_log(hand_log)
+    path = write_log(moves, tmp_path / "again.csv")
+    pd.testing.assert_frame_equal(read_log(path), moves.table, check_exact=True)
+    assert isinstance(session_log(path), SessionLog)

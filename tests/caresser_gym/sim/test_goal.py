@@ -189,7 +189,7 @@ def test_scripted_rollout_plays_the_moves_written_out(scripted_episodes):
             zip(
                 ep.states[e, :n],
                 ep.actions[e, :n],
-                ep.outcomes[e, :n],
+                ep.patient_actions[e, :n],
                 ep.next_states[e, :n],
                 strict=True,
             )
@@ -204,7 +204,7 @@ def test_scripted_rollout_pads_after_the_end(scripted_episodes):
     ep = scripted_episodes
     assert ep.mask[:, :12].all() and not ep.mask[:, 12:].any()
     assert np.all(ep.states[:, 12:] == 60) and np.all(ep.next_states[:, 12:] == 60)
-    assert np.all(ep.actions[:, 12:] == 0) and np.all(ep.outcomes[:, 12:] == -1)
+    assert np.all(ep.actions[:, 12:] == 0) and np.all(ep.patient_actions[:, 12:] == -1)
 
 
 def test_rollout_chains_states_and_stays_within_the_horizon():
@@ -223,13 +223,13 @@ def test_rollout_chains_states_and_stays_within_the_horizon():
 def test_patient_argmax_makes_every_episode_identical():
     outcomes, levels = profile_tables("default")
     ep = simulate(outcomes, levels, 50, np.random.default_rng(0), patient_argmax=True)
-    for field in ("states", "actions", "outcomes", "mask"):
+    for field in ("states", "actions", "patient_actions", "mask"):
         array = getattr(ep, field)
         assert np.all(array == array[0]), field
     probs = outcome_probabilities(StateLayout(), outcomes)
     real = ep.mask[0]
     np.testing.assert_array_equal(
-        ep.outcomes[0, real], probs[ep.states[0, real], ep.actions[0, real]].argmax(axis=-1)
+        ep.patient_actions[0, real], probs[ep.states[0, real], ep.actions[0, real]].argmax(axis=-1)
     )
 
 
@@ -242,7 +242,7 @@ def test_the_same_seed_gives_identical_episodes_and_other_seeds_differ():
     first, again, other = run(7), run(7), run(8)
     for field in Episodes._fields[:-1]:
         np.testing.assert_array_equal(getattr(first, field), getattr(again, field))
-    assert not np.array_equal(first.outcomes, other.outcomes)
+    assert not np.array_equal(first.patient_actions, other.patient_actions)
 
 
 def test_run_goal_equals_simulate_on_the_compiled_tables():

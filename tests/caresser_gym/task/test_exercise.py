@@ -512,7 +512,7 @@ def test_patient_action_matches_the_documented_comparisons(timeout, fraction, ou
 
 @pytest.mark.parametrize("seconds", [-0.1, float("nan"), float("inf")])
 def test_patient_action_rejects_a_negative_or_non_finite_reaction_time(seconds):
-    with pytest.raises(ValueError, match=r"reaction_time must be a finite number >= 0, got"):
+    with pytest.raises(ValueError, match=r"reaction_time must be >= 0 seconds, got"):
         patient_action(Outcome.CORRECT, seconds, 15.0)
 
 
@@ -678,7 +678,7 @@ def test_exercise_rejects_bad_timeouts_and_attempt_limits():
         Exercise(board, timeout=0)
     with pytest.raises(ValueError, match="max_attempts must be at least 1, got 0"):
         Exercise(board, max_attempts=0)
-    with pytest.raises(ValueError, match="reaction_time must be a finite number >= 0, got -1"):
+    with pytest.raises(ValueError, match="reaction_time must be >= 0 seconds, got -1"):
         Exercise(board).move(123, -1)
 
 
