@@ -66,12 +66,12 @@ def load_benchmarks(json_path: str | os.PathLike) -> dict[str, Any]:
     """Read and check a pytest-benchmark JSON file.
 
     Returns:
-      The parsed object; every entry of ``benchmarks`` has ``name``, ``group``, ``stats``
-      (with ``median``) and ``extra_info`` (a dict, possibly empty).
+        The parsed object; every entry of ``benchmarks`` has ``name``, ``group``, ``stats``
+        (with ``median``) and ``extra_info`` (a dict, possibly empty).
 
     Raises:
-      ValueError: the file is missing, unreadable, not JSON, or not pytest-benchmark's layout
-        (the first offending entry is named).
+        ValueError: the file is missing, unreadable, not JSON, or not pytest-benchmark's layout
+            (the first offending entry is named).
     """
     data = read_json(json_path, "benchmark JSON")
     source = f"benchmark JSON {str(json_path)!r}"
@@ -102,7 +102,7 @@ def benchmark_table(data: dict[str, Any]) -> pd.DataFrame:
     """One row per benchmark: file, group, name, median_s, rounds and its scalar extra_info.
 
     Args:
-      data: :func:`load_benchmarks`'s object.
+        data: :func:`load_benchmarks`'s object.
     """
     rows = []
     for entry in data["benchmarks"]:
@@ -133,11 +133,11 @@ def irl_vs_rl_results(data: dict[str, Any]) -> pd.DataFrame:
     """The tidy IRL-versus-RL rows of every ``irl-vs-rl`` benchmark, concatenated.
 
     Returns:
-      A table with :data:`caresser_gym.baselines.RESULT_COLUMNS` (empty when the file holds
-      none).
+        A table with :data:`caresser_gym.baselines.RESULT_COLUMNS` (empty when the file holds
+        none).
 
     Raises:
-      ValueError: an entry's rows lack one of the columns.
+        ValueError: an entry's rows lack one of the columns.
     """
     rows = []
     for entry in data["benchmarks"]:
@@ -331,8 +331,8 @@ def plot_learning_curves(results: pd.DataFrame, path: str | os.PathLike) -> Path
     """Return vs env steps (RL) and vs demonstrations (MCE-IRL), with the reference lines.
 
     Args:
-      results: the tidy IRL-versus-RL rows (:func:`irl_vs_rl_results`).
-      path: the PNG file to write.
+        results: the tidy IRL-versus-RL rows (:func:`irl_vs_rl_results`).
+        path: the PNG file to write.
     """
     summary = summarise(results)
     figure, axes = new_figure(1, 2, (12, 4.8))
@@ -406,14 +406,14 @@ def render_report(json_path: str | os.PathLike, out_dir: str | os.PathLike) -> l
     """Write ``benchmarks.md`` and the PNG plots for a pytest-benchmark JSON file.
 
     Args:
-      json_path: the file ``pytest benchmarks --benchmark-only --benchmark-json=...`` wrote.
-      out_dir: the folder to write into (created if needed).
+        json_path: the file ``pytest benchmarks --benchmark-only --benchmark-json=...`` wrote.
+        out_dir: the folder to write into (created if needed).
 
     Returns:
-      The paths written: ``benchmarks.md`` first, then the plots there was data for.
+        The paths written: ``benchmarks.md`` first, then the plots there was data for.
 
     Raises:
-      ValueError: the JSON is missing or malformed (see :func:`load_benchmarks`).
+        ValueError: the JSON is missing or malformed (see :func:`load_benchmarks`).
     """
     data = load_benchmarks(json_path)
     out = Path(out_dir)

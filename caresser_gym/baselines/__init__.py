@@ -1,6 +1,7 @@
 """RL baselines on ``Caresser-v0`` and the IRL-versus-RL comparison protocol.
 
-* :mod:`~caresser_gym.baselines.configs`: typed frozen configs of PPO, A2C, DQN and Q-learning.
+* :mod:`~caresser_gym.baselines.configs`: typed frozen configs of PPO, A2C, DQN (on one SB3
+  base) and Q-learning; budgets and training runs.
 * :mod:`~caresser_gym.baselines.sb3`: PPO, A2C and DQN from stable-baselines3 (the ``rl`` extra).
 * :mod:`~caresser_gym.baselines.qlearning`: tabular Q-learning on the native vector env, and
   :func:`train` for any method.
@@ -16,10 +17,12 @@ from caresser_gym.baselines.configs import (
     RL_METHODS,
     SB3_METHODS,
     A2CConfig,
+    ActorCriticConfig,
     DQNConfig,
     PPOConfig,
     QLearningConfig,
     RLConfig,
+    SB3Config,
 )
 from caresser_gym.baselines.protocol import (
     IRL_METHOD,
@@ -49,6 +52,7 @@ __all__ = [
     "RL_METHODS",
     "SB3_METHODS",
     "A2CConfig",
+    "ActorCriticConfig",
     "Checkpoint",
     "ComparisonConfig",
     "ComparisonSetup",
@@ -56,6 +60,7 @@ __all__ = [
     "PPOConfig",
     "QLearningConfig",
     "RLConfig",
+    "SB3Config",
     "TrainingRun",
     "compare",
     "confidence_interval",

@@ -23,9 +23,6 @@ SB3_METHODS = ("ppo", "a2c", "dqn")
 RL_METHODS = (*SB3_METHODS, "q_learning")
 
 
-# --- configs ------------------------------------------------------------------------------------
-
-
 def _check_net_arch(value: Any) -> None:
     if (
         not isinstance(value, tuple)
@@ -38,126 +35,132 @@ def _check_net_arch(value: Any) -> None:
 
 
 @dataclasses.dataclass(frozen=True)
-class PPOConfig:
-    """stable-baselines3 PPO settings for Caresser-v0.
+class SB3Config:
+    """What every stable-baselines3 config here has; PPO, A2C and DQN build on it.
 
-    Why these values: an exercise lasts at most 20 moves and its return is undiscounted, so
-    ``gamma = 1``. Eight envs x 128 steps give rollouts of 1,024 moves (about 100 exercises),
-    which keeps the advantage estimates of this noisy patient model usable, and eight envs
-    make SB3 about 7x faster per step here than one. The one-hot observation and seven actions
-    need only a small (64, 64) network, and a learning rate of 1e-3 (above SB3's 3e-4) suits
-    budgets of tens of thousands of steps. The best levels of many states differ by a few
-    hundredths in return, so a small entropy bonus (0.01) keeps PPO from committing early.
+    Every learner uses ``gamma = 1``: an exercise lasts at most 20 moves and its return is
+    undiscounted. The one-hot observation and seven actions need only a small (64, 64)
+    network.
 
     Attributes:
-      n_envs: parallel ``Caresser-v0`` copies (a DummyVecEnv).
-      learning_rate, n_steps, batch_size, n_epochs, gamma, gae_lambda, clip_range, ent_coef,
-        vf_coef, max_grad_norm: as in ``stable_baselines3.PPO``.
-      net_arch: hidden layer widths of the policy and value networks.
+        n_envs: parallel ``Caresser-v0`` copies (a DummyVecEnv).
+        learning_rate: the optimiser's step size.
+        gamma: the discount, in (0, 1].
+        net_arch: hidden layer widths of the networks.
     """
 
     n_envs: int = 8
     learning_rate: float = 1e-3
-    n_steps: int = 128
-    batch_size: int = 256
-    n_epochs: int = 4
     gamma: float = 1.0
-    gae_lambda: float = 0.95
-    clip_range: float = 0.2
-    ent_coef: float = 0.01
-    vf_coef: float = 0.5
-    max_grad_norm: float = 0.5
     net_arch: tuple[int, ...] = (64, 64)
 
     def __post_init__(self) -> None:
-        for name in ("n_envs", "n_steps", "batch_size", "n_epochs"):
-            check_int(name, getattr(self, name))
-        for name in ("learning_rate", "clip_range", "max_grad_norm"):
-            check_number(name, getattr(self, name), low=0, low_open=True)
+        check_int("n_envs", self.n_envs)
+        check_number("learning_rate", self.learning_rate, low=0, low_open=True)
         check_number("gamma", self.gamma, low=0, high=1, low_open=True)
+        _check_net_arch(self.net_arch)
+
+    def kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of the SB3 algorithm (``n_envs`` excluded; ``net_arch`` goes in
+        ``policy_kwargs``)."""
+        fields = dataclasses.asdict(self)
+        fields.pop("n_envs")
+        fields["policy_kwargs"] = {"net_arch": list(fields.pop("net_arch"))}
+        return fields
+
+
+@dataclasses.dataclass(frozen=True)
+class ActorCriticConfig(SB3Config):
+    """The settings PPO and A2C share (as in ``stable_baselines3``).
+
+    A small entropy bonus (0.01) keeps them from committing early: the best levels of many
+    states differ by a few hundredths in return.
+
+    Attributes:
+        n_steps: steps per env and update.
+        gae_lambda: of the advantage estimate, in [0, 1].
+        ent_coef, vf_coef: weights of the entropy bonus and the value loss (>= 0).
+        max_grad_norm: gradient clipping (> 0).
+    """
+
+    n_steps: int = 8
+    gae_lambda: float = 1.0
+    ent_coef: float = 0.01
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_int("n_steps", self.n_steps)
         check_number("gae_lambda", self.gae_lambda, low=0, high=1)
-        for name in ("ent_coef", "vf_coef"):
-            check_number(name, getattr(self, name), low=0)
+        check_number("ent_coef", self.ent_coef, low=0)
+        check_number("vf_coef", self.vf_coef, low=0)
+        check_number("max_grad_norm", self.max_grad_norm, low=0, low_open=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig(ActorCriticConfig):
+    """stable-baselines3 PPO settings for Caresser-v0.
+
+    Why these values: eight envs x 128 steps give rollouts of 1,024 moves (about 100
+    exercises), which keeps the advantage estimates of this noisy patient model usable, and
+    eight envs make SB3 about 7x faster per step here than one. A learning rate of 1e-3 (above
+    SB3's 3e-4) suits budgets of tens of thousands of steps.
+
+    Attributes:
+        batch_size, n_epochs, clip_range: as in ``stable_baselines3.PPO``; the others are
+            those of :class:`ActorCriticConfig` and :class:`SB3Config`.
+    """
+
+    n_steps: int = 128
+    gae_lambda: float = 0.95
+    batch_size: int = 256
+    n_epochs: int = 4
+    clip_range: float = 0.2
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_int("batch_size", self.batch_size)
+        check_int("n_epochs", self.n_epochs)
+        check_number("clip_range", self.clip_range, low=0, low_open=True)
         if self.batch_size > self.n_envs * self.n_steps:
             raise ValueError(
                 f"batch_size must be <= n_envs * n_steps = {self.n_envs * self.n_steps}, "
                 f"got {self.batch_size!r}"
             )
-        _check_net_arch(self.net_arch)
-
-    def kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of ``stable_baselines3.PPO`` (``n_envs`` excluded)."""
-        fields = dataclasses.asdict(self)
-        fields.pop("n_envs")
-        fields["policy_kwargs"] = {"net_arch": list(fields.pop("net_arch"))}
-        return fields
 
 
 @dataclasses.dataclass(frozen=True)
-class A2CConfig:
+class A2CConfig(ActorCriticConfig):
     """stable-baselines3 A2C settings for Caresser-v0.
 
-    Why these values: ``gamma = 1`` (undiscounted exercises of at most 20 moves); eight envs
-    x 8 steps give 64 moves per update (SB3's default, one env x 5 steps, makes very noisy
-    updates on this stochastic patient, and eight envs run about 8x faster per step); SB3's
-    RMSprop learning rate 7e-4; ``gae_lambda = 1`` is A2C's plain n-step return. Entropy
-    bonus and network as for :class:`PPOConfig`.
-
-    Attributes:
-      n_envs: parallel ``Caresser-v0`` copies.
-      learning_rate, n_steps, gamma, gae_lambda, ent_coef, vf_coef, max_grad_norm: as in
-        ``stable_baselines3.A2C``.
-      net_arch: hidden layer widths.
+    Why these values: eight envs x 8 steps give 64 moves per update (SB3's default, one env x
+    5 steps, makes very noisy updates on this stochastic patient, and eight envs run about 8x
+    faster per step); SB3's RMSprop learning rate 7e-4; ``gae_lambda = 1`` is A2C's plain
+    n-step return. The fields are those of :class:`ActorCriticConfig` and
+    :class:`SB3Config`.
     """
 
-    n_envs: int = 8
     learning_rate: float = 7e-4
-    n_steps: int = 8
-    gamma: float = 1.0
-    gae_lambda: float = 1.0
-    ent_coef: float = 0.01
-    vf_coef: float = 0.5
-    max_grad_norm: float = 0.5
-    net_arch: tuple[int, ...] = (64, 64)
-
-    def __post_init__(self) -> None:
-        for name in ("n_envs", "n_steps"):
-            check_int(name, getattr(self, name))
-        for name in ("learning_rate", "max_grad_norm"):
-            check_number(name, getattr(self, name), low=0, low_open=True)
-        check_number("gamma", self.gamma, low=0, high=1, low_open=True)
-        check_number("gae_lambda", self.gae_lambda, low=0, high=1)
-        for name in ("ent_coef", "vf_coef"):
-            check_number(name, getattr(self, name), low=0)
-        _check_net_arch(self.net_arch)
-
-    def kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of ``stable_baselines3.A2C`` (``n_envs`` excluded)."""
-        fields = dataclasses.asdict(self)
-        fields.pop("n_envs")
-        fields["policy_kwargs"] = {"net_arch": list(fields.pop("net_arch"))}
-        return fields
 
 
 @dataclasses.dataclass(frozen=True)
-class DQNConfig:
+class DQNConfig(SB3Config):
     """stable-baselines3 DQN settings for Caresser-v0.
 
-    Why these values: ``gamma = 1`` (undiscounted, at most 20 moves); four envs with one
-    gradient step per vector step (one update per 4 moves, SB3's default ratio) run about 1.5x
-    faster per step than one env; learning starts after 1,000 moves (about 100 exercises, every
-    early state visited); a 50,000-move buffer holds a whole small-budget run; the target
-    network is copied every 500 gradient steps; epsilon falls from 1 to 0.05 over the first 30%
-    of the budget. A learning rate of 5e-4 and batches of 64 learn within tens of thousands of
-    moves without diverging on the patient's noisy outcomes.
+    Why these values: four envs with one gradient step per vector step (one update per 4
+    moves, SB3's default ratio) run about 1.5x faster per step than one env; learning starts
+    after 1,000 moves (about 100 exercises, every early state visited); a 50,000-move buffer
+    holds a whole small-budget run; the target network is copied every 500 gradient steps;
+    epsilon falls from 1 to 0.05 over the first 30% of the budget. A learning rate of 5e-4 and
+    batches of 64 learn within tens of thousands of moves without diverging on the patient's
+    noisy outcomes.
 
     Attributes:
-      n_envs: parallel ``Caresser-v0`` copies.
-      learning_rate, buffer_size, learning_starts, batch_size, train_freq, gradient_steps,
-        target_update_interval, exploration_fraction, exploration_initial_eps,
-        exploration_final_eps, gamma: as in ``stable_baselines3.DQN`` (``train_freq`` counts
-        vector steps).
-      net_arch: hidden layer widths of the Q-network.
+        buffer_size, learning_starts, batch_size, train_freq, gradient_steps,
+            target_update_interval, exploration_fraction, exploration_initial_eps,
+            exploration_final_eps: as in ``stable_baselines3.DQN`` (``train_freq`` counts
+            vector steps); the others are those of :class:`SB3Config`.
     """
 
     n_envs: int = 4
@@ -171,12 +174,10 @@ class DQNConfig:
     exploration_fraction: float = 0.3
     exploration_initial_eps: float = 1.0
     exploration_final_eps: float = 0.05
-    gamma: float = 1.0
-    net_arch: tuple[int, ...] = (64, 64)
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         for name in (
-            "n_envs",
             "buffer_size",
             "batch_size",
             "train_freq",
@@ -185,18 +186,8 @@ class DQNConfig:
         ):
             check_int(name, getattr(self, name))
         check_int("learning_starts", self.learning_starts, minimum=0)
-        check_number("learning_rate", self.learning_rate, low=0, low_open=True)
-        check_number("gamma", self.gamma, low=0, high=1, low_open=True)
         for name in ("exploration_fraction", "exploration_initial_eps", "exploration_final_eps"):
             check_number(name, getattr(self, name), low=0, high=1)
-        _check_net_arch(self.net_arch)
-
-    def kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of ``stable_baselines3.DQN`` (``n_envs`` excluded)."""
-        fields = dataclasses.asdict(self)
-        fields.pop("n_envs")
-        fields["policy_kwargs"] = {"net_arch": list(fields.pop("net_arch"))}
-        return fields
 
 
 @dataclasses.dataclass(frozen=True)
@@ -218,12 +209,12 @@ class QLearningConfig:
     ``exploration_fraction`` of the budget, then stays. Greedy ties go to the lowest level.
 
     Attributes:
-      num_envs: sub-environments of :class:`caresser_gym.envs.vector.CaresserVectorEnv` (16 keeps the
-        per-step numpy overhead low while the schedule still sees each step's transitions).
-      gamma: discount (1: exercises are short and undiscounted).
-      learning_rate_power, min_learning_rate: the step-size schedule above.
-      epsilon_start, epsilon_end, exploration_fraction: the exploration schedule.
-      initial_q: the starting Q-values.
+        num_envs: sub-environments of :class:`caresser_gym.envs.vector.CaresserVectorEnv` (16 keeps the
+            per-step numpy overhead low while the schedule still sees each step's transitions).
+        gamma: discount (1: exercises are short and undiscounted).
+        learning_rate_power, min_learning_rate: the step-size schedule above.
+        epsilon_start, epsilon_end, exploration_fraction: the exploration schedule.
+        initial_q: the starting Q-values.
     """
 
     num_envs: int = 16

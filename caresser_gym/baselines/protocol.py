@@ -106,31 +106,31 @@ class ComparisonConfig:
     """The IRL-versus-RL comparison (module docstring; README "IRL versus RL").
 
     Attributes:
-      seeds: one run of every method per seed (the seed draws the demonstrations and seeds
-        the RL runs).
-      n_demonstrations: the numbers N of expert demonstrations given to IRL (the first N of
-        one sample per seed, so the sets are nested).
-      env_steps: increasing environment-step budgets at which every RL run is evaluated; the
-        last is each run's budget.
-      methods: the RL methods to run (a subset of :data:`RL_METHODS`); IRL and the references
-        (optimal, expert, random) always run.
-      ground_truth: the hidden reward: ``"env"`` (the env's ``reward_matrix``) or
-        ``"random-linear"`` (theta ~ N(0, I) from ``reward_seed`` in the CARESSER features,
-        scaled to max |R| = 1 over live states; the RL envs are made with this reward).
-      reward_seed: seed of the random linear reward.
-      rationality: beta; the expert is the MCE policy of soft value iteration under beta * R
-        (beta = 1 is the plain soft-optimal policy, larger is closer to optimal). The reward's
-        per-move scale is about 1 while the best levels' returns differ by hundredths, so
-        beta = 1 gives an expert barely better than random; the default 10 gives a stochastic
-        but competent expert (its return is reported as the ``expert`` reference).
-      patient, patient_seed: the patient (``Caresser-v0``'s arguments).
-      deterministic: evaluate the greedy policies of PPO, A2C and DQN (True, as SB3's
-        ``evaluate_policy(deterministic=True)``) or their stochastic ones (DQN's
-        epsilon-greedy at its current rate); Q-learning and IRL are always evaluated greedily.
-      irl: MCE-IRL and planning settings (:class:`caresser_gym.learning.policy.LearningConfig`; greedy
-        planning is required).
-      rl_configs: per-method configs overriding :data:`DEFAULT_CONFIGS`, as (method, config)
-        pairs.
+        seeds: one run of every method per seed (the seed draws the demonstrations and seeds
+            the RL runs).
+        n_demonstrations: the numbers N of expert demonstrations given to IRL (the first N of
+            one sample per seed, so the sets are nested).
+        env_steps: increasing environment-step budgets at which every RL run is evaluated; the
+            last is each run's budget.
+        methods: the RL methods to run (a subset of :data:`RL_METHODS`); IRL and the references
+            (optimal, expert, random) always run.
+        ground_truth: the hidden reward: ``"env"`` (the env's ``reward_matrix``) or
+            ``"random-linear"`` (theta ~ N(0, I) from ``reward_seed`` in the CARESSER features,
+            scaled to max |R| = 1 over live states; the RL envs are made with this reward).
+        reward_seed: seed of the random linear reward.
+        rationality: beta; the expert is the MCE policy of soft value iteration under beta * R
+            (beta = 1 is the plain soft-optimal policy, larger is closer to optimal). The reward's
+            per-move scale is about 1 while the best levels' returns differ by hundredths, so
+            beta = 1 gives an expert barely better than random; the default 10 gives a stochastic
+            but competent expert (its return is reported as the ``expert`` reference).
+        patient, patient_seed: the patient (``Caresser-v0``'s arguments).
+        deterministic: evaluate the greedy policies of PPO, A2C and DQN (True, as SB3's
+            ``evaluate_policy(deterministic=True)``) or their stochastic ones (DQN's
+            epsilon-greedy at its current rate); Q-learning and IRL are always evaluated greedily.
+        irl: MCE-IRL and planning settings (:class:`caresser_gym.learning.policy.LearningConfig`; greedy
+            planning is required).
+        rl_configs: per-method configs overriding :data:`DEFAULT_CONFIGS`, as (method, config)
+            pairs.
     """
 
     seeds: tuple[int, ...] = (0, 1, 2)
@@ -222,8 +222,8 @@ def random_linear_reward(mdp: ExerciseMDP, seed: int) -> np.ndarray:
     """(S, A) ``phi . theta`` with theta ~ N(0, I), scaled to max |R| = 1 over live states.
 
     Args:
-      mdp: the exact model (its CARESSER features, :func:`caresser_features`).
-      seed: seeds theta's generator.
+        mdp: the exact model (its CARESSER features, :func:`caresser_features`).
+        seed: seeds theta's generator.
     """
     features = caresser_features(mdp)
     theta = np.random.default_rng(check_seed(seed)).standard_normal(features.shape[-1])
@@ -314,8 +314,8 @@ def fit_irl(setup: ComparisonSetup, demonstrations, config: LearningConfig | Non
     """MCE-IRL on demonstrations with the CARESSER features, then the greedy planned policy.
 
     Returns:
-      ``(policy, reward, result)``: the (S, A) one-hot policy, the learnt (S, A) reward and
-      the :class:`irl.MCEIRLResult`.
+        ``(policy, reward, result)``: the (S, A) one-hot policy, the learnt (S, A) reward and
+        the :class:`irl.MCEIRLResult`.
     """
     config = LearningConfig() if config is None else config
     reward, result = fit_reward(setup.mdp, demonstrations, config)
@@ -391,8 +391,8 @@ def compare(config: ComparisonConfig = ComparisonConfig()) -> pd.DataFrame:
     """Run the whole comparison: references, MCE-IRL and every RL method, for every seed.
 
     Returns:
-      The tidy table (:data:`RESULT_COLUMNS`), one row per method x seed x budget. IRL times
-      exclude JAX's one-off compilation (``df.attrs["irl_compile_s"]``).
+        The tidy table (:data:`RESULT_COLUMNS`), one row per method x seed x budget. IRL times
+        exclude JAX's one-off compilation (``df.attrs["irl_compile_s"]``).
     """
     setup = make_setup(config)
     compile_s = warm_up_irl(setup, config)

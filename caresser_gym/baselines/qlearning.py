@@ -37,15 +37,15 @@ def train_q_learning(
     """Tabular Q-learning (:class:`QLearningConfig`) on the native vector env.
 
     Args:
-      env_steps: the budget of real transitions, or increasing checkpoints ending with it;
-        a checkpoint is taken at the first vector step that reaches it (it may overshoot by
-        fewer than ``num_envs`` steps; the checkpoint records the steps actually taken).
-      seed: seeds the env (``seed``, sub-env i ``seed + i``) and the agent's generator.
-      config: the settings (default :data:`DEFAULT_CONFIGS` ``["q_learning"]``).
-      env_kwargs: ``Caresser-v0`` arguments.
+        env_steps: the budget of real transitions, or increasing checkpoints ending with it;
+            a checkpoint is taken at the first vector step that reaches it (it may overshoot by
+            fewer than ``num_envs`` steps; the checkpoint records the steps actually taken).
+        seed: seeds the env (``seed``, sub-env i ``seed + i``) and the agent's generator.
+        config: the settings (default :data:`DEFAULT_CONFIGS` ``["q_learning"]``).
+        env_kwargs: ``Caresser-v0`` arguments.
 
     Returns:
-      A :class:`TrainingRun`; checkpoints hold the greedy policy, ``model`` the (S, A) Q-table.
+        A :class:`TrainingRun`; checkpoints hold the greedy policy, ``model`` the (S, A) Q-table.
     """
     config = DEFAULT_CONFIGS["q_learning"] if config is None else config
     if not isinstance(config, QLearningConfig):

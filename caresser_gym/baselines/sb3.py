@@ -67,11 +67,11 @@ def sb3_policy_table(model: Any, n_states: int, *, deterministic: bool = True) -
     """The (S, A) policy of an SB3 model, queried at every (Discrete) observation.
 
     Args:
-      model: a trained PPO / A2C / DQN model on ``Discrete(S)`` observations.
-      n_states: S.
-      deterministic: one-hot greedy actions (``model.predict(..., deterministic=True)``), or the
-        stochastic policy: the action distribution of PPO / A2C, DQN's epsilon-greedy at its
-        current exploration rate.
+        model: a trained PPO / A2C / DQN model on ``Discrete(S)`` observations.
+        n_states: S.
+        deterministic: one-hot greedy actions (``model.predict(..., deterministic=True)``), or the
+            stochastic policy: the action distribution of PPO / A2C, DQN's epsilon-greedy at its
+            current exploration rate.
     """
     _, torch = _require_sb3()
     observations = np.arange(n_states)
@@ -105,19 +105,19 @@ def train_sb3(
     budget on the way (within the one run), at the first vector step that reaches it.
 
     Args:
-      method: ``"ppo"``, ``"a2c"`` or ``"dqn"``.
-      env_steps: the budget, or increasing checkpoints whose last is the budget.
-      seed: seeds the model, its envs (``seed + i`` for env i) and SB3's global generators.
-      config: the algorithm's config (default :data:`DEFAULT_CONFIGS`).
-      deterministic: checkpoint the greedy policy (True) or the stochastic one.
-      env_kwargs: ``Caresser-v0`` arguments (``patient``, ``reward``, ...).
+        method: ``"ppo"``, ``"a2c"`` or ``"dqn"``.
+        env_steps: the budget, or increasing checkpoints whose last is the budget.
+        seed: seeds the model, its envs (``seed + i`` for env i) and SB3's global generators.
+        config: the algorithm's config (default :data:`DEFAULT_CONFIGS`).
+        deterministic: checkpoint the greedy policy (True) or the stochastic one.
+        env_kwargs: ``Caresser-v0`` arguments (``patient``, ``reward``, ...).
 
     Returns:
-      A :class:`TrainingRun` with one checkpoint per budget and the SB3 model.
+        A :class:`TrainingRun` with one checkpoint per budget and the SB3 model.
 
     Raises:
-      ValueError: unknown method, config of the wrong kind, bad budgets or seed.
-      ImportError: stable-baselines3 or torch is missing (names the install command).
+        ValueError: unknown method, config of the wrong kind, bad budgets or seed.
+        ImportError: stable-baselines3 or torch is missing (names the install command).
     """
     if method not in SB3_METHODS:
         raise ValueError(f"method must be one of {list(SB3_METHODS)}, got {method!r}")

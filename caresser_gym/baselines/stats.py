@@ -25,7 +25,7 @@ def confidence_interval(values: Sequence[float]) -> tuple[float, float]:
     """Mean and 95% t-interval half-width of a sample (half-width NaN for one value).
 
     Args:
-      values: (N,) the per-seed results.
+        values: (N,) the per-seed results.
     """
     data = np.asarray(values, dtype=np.float64)
     if data.ndim != 1 or data.size == 0:
@@ -45,13 +45,13 @@ def summarise(results: pd.DataFrame) -> pd.DataFrame:
     """Mean and 95% CI over seeds of each method x budget.
 
     Args:
-      results: :func:`compare`'s table (or rows with its columns).
+        results: :func:`compare`'s table (or rows with its columns).
 
     Returns:
-      One row per (method, kind, budget) with ``n_seeds``, the means of ``env_steps``,
-      ``n_demonstrations`` and ``demo_transitions``, and, for each of return,
-      normalised_return, action_match and wall_clock_s, ``<name>_mean`` and ``<name>_ci95``
-      (the t-interval half-width), in the order the rows first appear.
+        One row per (method, kind, budget) with ``n_seeds``, the means of ``env_steps``,
+        ``n_demonstrations`` and ``demo_transitions``, and, for each of return,
+        normalised_return, action_match and wall_clock_s, ``<name>_mean`` and ``<name>_ci95``
+        (the t-interval half-width), in the order the rows first appear.
     """
     missing = [c for c in RESULT_COLUMNS if c not in results.columns]
     if missing:

@@ -26,14 +26,14 @@ def check_cpd(
     """Validate a CPD and return it as a read-only float64 array.
 
     Args:
-      values: ``(|X|, |Y1|, ..., |Yn|)`` probabilities.
-      variable: the child's name, used in messages.
-      states: the child's state names.
-      parents: ``(name, state names)`` of each parent, in axis order.
+        values: ``(|X|, |Y1|, ..., |Yn|)`` probabilities.
+        variable: the child's name, used in messages.
+        states: the child's state names.
+        parents: ``(name, state names)`` of each parent, in axis order.
 
     Raises:
-      ValueError: wrong shape, a non-finite or negative entry, or a column whose sum is not
-        1 within ``SUM_TOLERANCE``; the message names the CPD, the column and the value.
+        ValueError: wrong shape, a non-finite or negative entry, or a column whose sum is not
+            1 within ``SUM_TOLERANCE``; the message names the CPD, the column and the value.
     """
     label = f"P({variable} | {', '.join(p for p, _ in parents)})" if parents else f"P({variable})"
     try:
@@ -71,8 +71,8 @@ def normalise(counts: np.ndarray, fallback: np.ndarray) -> np.ndarray:
     """Turn counts ``(|X|, ...)`` into a CPD; columns with no counts take ``fallback``'s.
 
     Args:
-      counts: non-negative counts, child on axis 0.
-      fallback: a CPD of the same shape, used where a parent configuration was never seen.
+        counts: non-negative counts, child on axis 0.
+        fallback: a CPD of the same shape, used where a parent configuration was never seen.
     """
     counts = np.asarray(counts, dtype=np.float64)
     totals = counts.sum(axis=0, keepdims=True)

@@ -28,11 +28,11 @@ def patient_outcome_table(model: PatientModel) -> np.ndarray:
     """Compile ``P(PA | TAB, ES, ATT)``.
 
     Returns:
-      (L, 3, K, 7) array ``table[tab, es, att, pa]``; each ``table[tab, es, att]`` sums to 1.
+        (L, 3, K, 7) array ``table[tab, es, att, pa]``; each ``table[tab, es, att]`` sums to 1.
 
     Raises:
-      ValueError: when the network gives some evidence combination probability zero, so
-        that the conditional is undefined; the message lists the combinations.
+        ValueError: when the network gives some evidence combination probability zero, so
+            that the conditional is undefined; the message lists the combinations.
     """
     joint = (
         model.pa_given_tab.T[:, None, None, :]
@@ -63,7 +63,7 @@ def therapist_level_table(model: TherapistModel) -> np.ndarray:
     """Compile ``P(TAB | ES, ATT)``.
 
     Returns:
-      (3, K, L) array ``table[es, att, tab]``; each ``table[es, att]`` sums to 1.
+        (3, K, L) array ``table[es, att, tab]``; each ``table[es, att]`` sums to 1.
     """
     table = np.ascontiguousarray(np.moveaxis(model.tab_given_es_att, 0, -1))
     table.flags.writeable = False
@@ -93,11 +93,11 @@ def query_patient(network, tab: str, es: str, att: str) -> np.ndarray:
     """``P(PA | TAB=tab, ES=es, ATT=att)`` by pgmpy variable elimination.
 
     Args:
-      network: the pgmpy ``DiscreteBayesianNetwork`` of a patient
-        (:func:`caresser_gym.bn.network.patient_network`).
+        network: the pgmpy ``DiscreteBayesianNetwork`` of a patient
+            (:func:`caresser_gym.bn.network.patient_network`).
 
     Returns:
-      (7,) probabilities in ``PA_NAMES`` order.
+        (7,) probabilities in ``PA_NAMES`` order.
     """
     return _query(network, PA, {TAB: tab, ES: es, ATT: att})
 

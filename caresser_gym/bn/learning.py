@@ -91,11 +91,11 @@ def from_counts(
     """A model by normalising counts per parent configuration (Sect. 5.1.1).
 
     Args:
-      counts: per-CPD counts, as returned by :func:`patient_counts` / :func:`therapist_counts`.
-      kind: ``PatientModel`` or ``TherapistModel``.
-      unvisited: where a parent configuration has no counts at all, its column is copied from
-        this model; None means uniform.
-      pseudo_count: added to every count first (Laplace smoothing; 0 = pure frequencies).
+        counts: per-CPD counts, as returned by :func:`patient_counts` / :func:`therapist_counts`.
+        kind: ``PatientModel`` or ``TherapistModel``.
+        unvisited: where a parent configuration has no counts at all, its column is copied from
+            this model; None means uniform.
+        pseudo_count: added to every count first (Laplace smoothing; 0 = pure frequencies).
     """
     check_number("pseudo_count", pseudo_count, low=0)
     n_levels, max_attempts = _dims(counts)
@@ -192,11 +192,11 @@ def fit_networks(
     """Fold the therapist-session logs into the questionnaire's networks (offline Step 3).
 
     Args:
-      patient, therapist: the questionnaire's models (the prior).
-      logs: session logs in play order; with ``"blend"`` each one is one Alg. 1 update.
-      method: ``"blend"`` (Alg. 1 per log, see :func:`update_bn_model` for ``alpha`` and
-        ``prior_weight``) or ``"dirichlet"`` (all counts on a prior of ``confidence``
-        pseudo-observations per column).
+        patient, therapist: the questionnaire's models (the prior).
+        logs: session logs in play order; with ``"blend"`` each one is one Alg. 1 update.
+        method: ``"blend"`` (Alg. 1 per log, see :func:`update_bn_model` for ``alpha`` and
+            ``prior_weight``) or ``"dirichlet"`` (all counts on a prior of ``confidence``
+            pseudo-observations per column).
     """
     logs = list(logs)
     if method == "blend":

@@ -129,10 +129,10 @@ class PatientModel(_Network):
     """CPDs of the patient network (Fig. 5a): TAB -> PA, PA -> ATT, PA -> ES.
 
     Attributes:
-      tab: (L,) P(TAB).
-      pa_given_tab: (7, L) P(PA | TAB).
-      att_given_pa: (K, 7) P(ATT | PA).
-      es_given_pa: (3, 7) P(ES | PA).
+        tab: (L,) P(TAB).
+        pa_given_tab: (7, L) P(PA | TAB).
+        att_given_pa: (K, 7) P(ATT | PA).
+        es_given_pa: (3, 7) P(ES | PA).
     """
 
     tab: np.ndarray
@@ -161,9 +161,9 @@ class TherapistModel(_Network):
     """CPDs of the therapist network (Fig. 5b): ES -> TAB <- ATT.
 
     Attributes:
-      es: (3,) P(ES).
-      att: (K,) P(ATT).
-      tab_given_es_att: (L, 3, K) P(TAB | ES, ATT).
+        es: (3,) P(ES).
+        att: (K,) P(ATT).
+        tab_given_es_att: (L, 3, K) P(TAB | ES, ATT).
     """
 
     es: np.ndarray

@@ -85,13 +85,13 @@ class Questionnaire:
     """One therapist's answers about one patient (scores 0..5).
 
     Attributes:
-      correct_at_attempt: (K,) score of a correct move at attempt k.
-      correct_at_state: (3,) score of a correct move at the beginning, middle, end.
-      correct_after_level: (L,) score of a correct move after assistance level l.
-      offer_level: (K, L) score of offering level l at attempt k.
-      rule: the patient's exercise (a sorting rule name).
-      digits: the digit variant of the tokens (2, 3 or 4).
-      patient: an identifier, free text.
+        correct_at_attempt: (K,) score of a correct move at attempt k.
+        correct_at_state: (3,) score of a correct move at the beginning, middle, end.
+        correct_after_level: (L,) score of a correct move after assistance level l.
+        offer_level: (K, L) score of offering level l at attempt k.
+        rule: the patient's exercise (a sorting rule name).
+        digits: the digit variant of the tokens (2, 3 or 4).
+        patient: an identifier, free text.
     """
 
     correct_at_attempt: np.ndarray
@@ -260,11 +260,11 @@ def questionnaire_cpds(
     """The patient and therapist CPDs that a questionnaire encodes (module docstring).
 
     Args:
-      questionnaire: the answers.
-      floor: weight of the uniform distribution mixed into every CPD column (0 = none).
+        questionnaire: the answers.
+        floor: weight of the uniform distribution mixed into every CPD column (0 = none).
 
     Raises:
-      ValueError: when the answers are contradictory (some evidence gets probability 0).
+        ValueError: when the answers are contradictory (some evidence gets probability 0).
     """
     q = questionnaire
     n_levels, max_attempts = q.n_levels, q.max_attempts

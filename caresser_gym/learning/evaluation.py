@@ -147,14 +147,14 @@ def monte_carlo_return(
     """Estimate a policy's return by playing whole exercises in the native vector env.
 
     Args:
-      policy: (S, A) or (H, S, A) action probabilities (or a ``Policy``).
-      n_episodes: exercises to play.
-      rng: draws the actions and the env seeds.
-      batch_size: exercises played at once.
-      **env_kwargs: ``Caresser-v0`` arguments (``patient``, ``patient_seed``, ``reward``, ...).
+        policy: (S, A) or (H, S, A) action probabilities (or a ``Policy``).
+        n_episodes: exercises to play.
+        rng: draws the actions and the env seeds.
+        batch_size: exercises played at once.
+        **env_kwargs: ``Caresser-v0`` arguments (``patient``, ``patient_seed``, ``reward``, ...).
 
     Returns:
-      The mean return, its standard error and the number of episodes.
+        The mean return, its standard error and the number of episodes.
     """
     if not isinstance(rng, np.random.Generator):
         raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")

@@ -41,8 +41,8 @@ class Policy:
     """A stationary policy over the MDP states.
 
     Attributes:
-      probabilities: (S, L) action probabilities; rows sum to 1.
-      max_attempts: K, which fixes the state layout (S = 15K + 1).
+        probabilities: (S, L) action probabilities; rows sum to 1.
+        max_attempts: K, which fixes the state layout (S = 15K + 1).
     """
 
     probabilities: np.ndarray
@@ -152,19 +152,19 @@ class LearningConfig:
     """Settings of the learning component (MCE-IRL then value iteration).
 
     Attributes:
-      horizon: planning horizon; None means 5K (every exercise); use ``infinite=True`` with
-        ``discount < 1`` for a discounted infinite-horizon problem.
-      infinite: plan over an infinite horizon with ``discount`` instead of a finite one.
-      discount: gamma, the same for MCE-IRL and value iteration.
-      deterministic: greedy policy (True) or Boltzmann policy with ``temperature``.
-      temperature: of the Boltzmann policy.
-      optimizer: ``"lbfgs"`` (default) or ``"adam"``, the optax optimiser of MCE-IRL.
-      max_iterations: cap on MCE-IRL iterations.
-      learning_rate: of Adam (L-BFGS uses a line search and ignores it).
-      l2: L2 penalty on theta. GOAL's therapist is deterministic in each state, so without a
-        penalty the dual has no finite optimum (theta grows without bound and MCE-IRL never
-        converges); 0.01 gives a bounded reward that still reproduces the demonstrated
-        level in every visited state, and L-BFGS then converges in a few dozen iterations.
+        horizon: planning horizon; None means 5K (every exercise); use ``infinite=True`` with
+            ``discount < 1`` for a discounted infinite-horizon problem.
+        infinite: plan over an infinite horizon with ``discount`` instead of a finite one.
+        discount: gamma, the same for MCE-IRL and value iteration.
+        deterministic: greedy policy (True) or Boltzmann policy with ``temperature``.
+        temperature: of the Boltzmann policy.
+        optimizer: ``"lbfgs"`` (default) or ``"adam"``, the optax optimiser of MCE-IRL.
+        max_iterations: cap on MCE-IRL iterations.
+        learning_rate: of Adam (L-BFGS uses a line search and ignores it).
+        l2: L2 penalty on theta. GOAL's therapist is deterministic in each state, so without a
+            penalty the dual has no finite optimum (theta grows without bound and MCE-IRL never
+            converges); 0.01 gives a bounded reward that still reproduces the demonstrated
+            level in every visited state, and L-BFGS then converges in a few dozen iterations.
     """
 
     horizon: int | None = None
@@ -240,12 +240,12 @@ def fit_reward(mdp: ExerciseMDP, demonstrations, config: LearningConfig = Learni
     """MCE-IRL with the features of Sect. 5.3 (Alg. 3, line 7).
 
     Args:
-      mdp: the exercise MDP.
-      demonstrations: an :class:`irl.Demonstrations` (padded states and actions with a mask)
-        or anything else :func:`irl.mce_irl` accepts.
+        mdp: the exercise MDP.
+        demonstrations: an :class:`irl.Demonstrations` (padded states and actions with a mask)
+            or anything else :func:`irl.mce_irl` accepts.
 
     Returns:
-      ``(reward, result)``: the learnt (S, L) reward and the :class:`irl.MCEIRLResult`.
+        ``(reward, result)``: the learnt (S, L) reward and the :class:`irl.MCEIRLResult`.
     """
     import irl
 

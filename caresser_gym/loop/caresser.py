@@ -51,27 +51,27 @@ class CaresserConfig:
     """Settings of the CARESSER loop (the inputs of Alg. 3).
 
     Attributes:
-      goal: GOAL's epochs x runs, epsilon and patient sampling (its mode is set by the tracker).
-      learning: MCE-IRL and value-iteration settings (horizon or discount, deterministic).
-      offline: how the therapist sessions are folded into the questionnaire's networks:
-        ``"dirichlet"`` counts all of them on the questionnaire prior (Sect. 5.1.1: "counting
-        the occurrences"), ``"blend"`` applies Alg. 1 once per session.
-      update: how each robot session updates the networks online: ``"blend"`` (Alg. 1, the
-        paper's) or ``"dirichlet"`` (see :mod:`caresser_gym.bn.learning`).
-      alpha: learning rate of Alg. 1.
-      log_prior_weight: pseudo-observations of the current model in Alg. 1's session model
-        (line 5; 0 = raw frequencies, the literal algorithm). Sessions have about ten moves, so
-        raw frequencies are 0/1 in most columns and, blended at alpha = 0.6, drag the model
-        away from the patient; 10 keeps single observations from dominating.
-      confidence: the Dirichlet prior's pseudo-observations per CPD column.
-      update_therapist: also fold robot sessions into the therapist network (Alg. 3, line 4).
-      threshold: thr of the performance tracker, in attempts.
-      min_episode_fraction: the validation loop needs this fraction of GOAL's episodes within
-        ``threshold`` of the expected score (n = fraction x N x M).
-      max_retries: of the validation loop.
-      sessions: robot sessions to play.
-      floor: uniform mixing applied to the questionnaire's CPDs.
-      timeout: seconds (reaction-time bins and simulated logs).
+        goal: GOAL's epochs x runs, epsilon and patient sampling (its mode is set by the tracker).
+        learning: MCE-IRL and value-iteration settings (horizon or discount, deterministic).
+        offline: how the therapist sessions are folded into the questionnaire's networks:
+            ``"dirichlet"`` counts all of them on the questionnaire prior (Sect. 5.1.1: "counting
+            the occurrences"), ``"blend"`` applies Alg. 1 once per session.
+        update: how each robot session updates the networks online: ``"blend"`` (Alg. 1, the
+            paper's) or ``"dirichlet"`` (see :mod:`caresser_gym.bn.learning`).
+        alpha: learning rate of Alg. 1.
+        log_prior_weight: pseudo-observations of the current model in Alg. 1's session model
+            (line 5; 0 = raw frequencies, the literal algorithm). Sessions have about ten moves, so
+            raw frequencies are 0/1 in most columns and, blended at alpha = 0.6, drag the model
+            away from the patient; 10 keeps single observations from dominating.
+        confidence: the Dirichlet prior's pseudo-observations per CPD column.
+        update_therapist: also fold robot sessions into the therapist network (Alg. 3, line 4).
+        threshold: thr of the performance tracker, in attempts.
+        min_episode_fraction: the validation loop needs this fraction of GOAL's episodes within
+            ``threshold`` of the expected score (n = fraction x N x M).
+        max_retries: of the validation loop.
+        sessions: robot sessions to play.
+        floor: uniform mixing applied to the questionnaire's CPDs.
+        timeout: seconds (reaction-time bins and simulated logs).
     """
 
     goal: GoalConfig = dataclasses.field(default_factory=GoalConfig)
@@ -165,11 +165,13 @@ class Caresser:
         therapist_logs: Sequence[LogSource],
         config: CaresserConfig = CaresserConfig(),
     ) -> None:
-        """Args:
-        questionnaire: the therapist's answers about the patient.
-        therapist_logs: the therapist sessions in play order, as DataFrames, CSV files or
-            :class:`~caresser_gym.records.logs.SessionLog`; each is validated here, once.
-        config: the loop's settings.
+        """Set up the loop for one patient before the offline phase.
+
+        Args:
+            questionnaire: the therapist's answers about the patient.
+            therapist_logs: the therapist sessions in play order, as DataFrames, CSV files or
+                :class:`~caresser_gym.records.logs.SessionLog`; each is validated here, once.
+            config: the loop's settings.
         """
         self.questionnaire = questionnaire
         self.config = config

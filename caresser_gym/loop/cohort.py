@@ -1,9 +1,10 @@
 """The cohort study of Sect. 7-8 in simulation, and the paper's measures next to this run's.
 
-:func:`run_cohort` draws the study's 22 virtual patients (:func:`caresser_gym.patients.virtual.
-cohort`), writes each one's questionnaire and therapist sessions, plays each one's study with
-:func:`caresser_gym.loop.study.run_study`, and aggregates the measures of Figs. 8, 9, 11 and
-12; :func:`cohort_table` sets them next to the paper's (:data:`PAPER`).
+:func:`run_cohort` draws the study's 22 virtual patients
+(:func:`caresser_gym.patients.virtual.cohort`), writes each one's questionnaire and therapist
+sessions, plays each one's study with :func:`caresser_gym.loop.study.run_study`, and
+aggregates the measures of Figs. 8, 9, 11 and 12; :func:`cohort_table` sets them next to the
+paper's (:data:`PAPER`).
 """
 
 from __future__ import annotations
@@ -19,8 +20,9 @@ import pandas as pd
 from caresser_gym.bn.inference import preferred_levels, therapist_level_table
 from caresser_gym.learning.policy import Policy
 from caresser_gym.loop.caresser import Caresser, CaresserConfig
-from caresser_gym.loop.metrics import level_distribution
+from caresser_gym.loop.metrics import action_match_matrix, level_distribution, performance_sd
 from caresser_gym.loop.study import run_study, session_dir
+from caresser_gym.patients.virtual import cohort, write_study_folder
 from caresser_gym.records.io import read_json, write_json_atomic
 from caresser_gym.task.mdp import StateLayout
 
@@ -45,20 +47,32 @@ def run_cohort(
     size: dict[str, int] | None = None,
     progress: Callable[[str, dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
-    """The study of Sect. 7-8 in simulation: every patient of :func:`caresser_gym.patients.virtual.cohort`.
+    """The study of Sect. 7-8 in simulation, for every patient of :func:`cohort`.
 
     For each patient the virtual therapist answers the questionnaire and plays the therapist
-    sessions (``out_dir/patients/<name>``), then :func:`run_study` plays the robot sessions
-    (``out_dir/runs/<name>``, resumable). The measures of the paper are aggregated into the
-    returned dictionary, which is also written to ``out_dir/results.json``.
-    """
-    from caresser_gym.loop.metrics import action_match_matrix, performance_sd
-    from caresser_gym.patients.virtual import cohort, write_study_folder
+    sessions (``out_dir/patients/<name>``, written once), then :func:`run_study` plays the
+    robot sessions (``out_dir/runs/<name>``, resumable). The measures of the paper are
+    aggregated into the returned dictionary, which is also written to
+    ``out_dir/results.json``.
 
+    Args:
+        out_dir: where everything goes; a second call with the same arguments resumes.
+        seed: draws the cohort and seeds every patient's study.
+        config: the loop's settings (``config.sessions >= 2``: the SD of Fig. 11 needs two).
+        size: patients per group (default 10 MCI and 12 mild dementia).
+        progress: called with the patient's name and each session's metrics.
+
+    Returns:
+        For P patients, N therapist sessions and R robot sessions: ``patients`` (P names);
+        ``therapist_attempts`` (P, N), ``robot_attempts`` (P, R), ``goal_attempts`` (P, R,
+        GOAL's mean before each robot session) and ``ratings`` (P, R) for Figs. 8 and 9a;
+        ``therapist_sd``, ``robot_sd`` (P,) for Fig. 11; ``level_shares`` (2, L), therapist
+        then robot, for Fig. 9b; ``therapist_match``, ``robot_match`` (P, P) for Fig. 12.
+    """
     out_dir = Path(out_dir)
     people = cohort(np.random.default_rng(np.random.SeedSequence([int(seed), 0])), size=size)
     therapist_attempts, robot_attempts, goal_attempts, ratings = [], [], [], []
-    therapist_levels, robot_counts, therapist_policies, robot_policies = [], [], [], []
+    therapist_levels, robot_counts, fig12_therapist, fig12_robot = [], [], [], []
     names = []
     for i, (patient, therapist) in enumerate(people):
         folder = out_dir / "patients" / patient.name
@@ -97,7 +111,7 @@ def run_cohort(
                 axis=0,
             )
         )
-        robot_policies.append(
+        fig12_robot.append(
             np.stack(
                 [
                     Policy.load(session_dir(run, k) / "policy.json").levels
@@ -107,7 +121,7 @@ def run_cohort(
         )
         caresser = Caresser.from_folder(folder, config)
         therapist_levels.append(np.concatenate([log.tab for log in caresser.therapist_logs]))
-        therapist_policies.append(_therapist_policies(caresser))
+        fig12_therapist.append(therapist_policies(caresser))
     n_levels = people[0][0].model.n_levels
     layout_live = np.flatnonzero(StateLayout(people[0][0].model.max_attempts).reachable)
     therapist_shares = level_distribution(np.concatenate(therapist_levels), n_levels)
@@ -121,14 +135,14 @@ def run_cohort(
         "therapist_sd": performance_sd(np.array(therapist_attempts)).tolist(),
         "robot_sd": performance_sd(np.array(robot_attempts)).tolist(),
         "level_shares": [therapist_shares.tolist(), (robot_total / robot_total.sum()).tolist()],
-        "therapist_match": action_match_matrix(therapist_policies, layout_live).tolist(),
-        "robot_match": action_match_matrix(robot_policies, layout_live).tolist(),
+        "therapist_match": action_match_matrix(fig12_therapist, layout_live).tolist(),
+        "robot_match": action_match_matrix(fig12_robot, layout_live).tolist(),
     }
     write_json_atomic(out_dir / "results.json", results)
     return results
 
 
-def _therapist_policies(caresser: Caresser) -> np.ndarray:
+def therapist_policies(caresser: Caresser) -> np.ndarray:
     """(N, S) the therapist's policy after each of the N therapist sessions (what Fig. 12a
     compares): the preferred level in every state of the therapist network fitted on the
     sessions so far, by the same update as the offline phase (:meth:`Caresser.offline_profile`).
@@ -140,7 +154,16 @@ def _therapist_policies(caresser: Caresser) -> np.ndarray:
 
 
 def cohort_table(results: dict[str, Any]) -> pd.DataFrame:
-    """The paper's measures next to this run's (means over patients)."""
+    """The paper's measures next to this run's (means over patients).
+
+    Args:
+        results: :func:`run_cohort`'s dictionary.
+
+    Returns:
+        Columns ``measure``, ``paper`` and ``this run``: mean attempts (therapist, robot,
+        GOAL), the per-patient SDs, the rating of each of the first six robot sessions and
+        each level's share (NaN in ``paper`` for levels beyond the paper's seven).
+    """
 
     def mean(key: str) -> float:
         return float(np.mean(results[key]))
@@ -161,18 +184,13 @@ def cohort_table(results: dict[str, Any]) -> pd.DataFrame:
         (f"therapist rating, S{k + 1}", PAPER["ratings"][k], float(session_ratings[k]))
         for k in range(min(6, len(session_ratings)))
     ]
-    shares = results["level_shares"]
+    shares = results["level_shares"]  # therapist, robot
     for level in range(len(shares[1])):
-        paper_robot = (
-            PAPER["robot_level_shares"][level]
-            if level < len(PAPER["robot_level_shares"])
-            else float("nan")
-        )
-        paper_therapist = (
-            PAPER["therapist_level_shares"][level]
-            if level < len(PAPER["therapist_level_shares"])
-            else float("nan")
-        )
-        rows.append((f"share of lev_{level}, robot", paper_robot, shares[1][level]))
-        rows.append((f"share of lev_{level}, therapist", paper_therapist, shares[0][level]))
+        for who, share in (("robot", shares[1]), ("therapist", shares[0])):
+            reported = PAPER[f"{who}_level_shares"]
+            paper = reported[level] if level < len(reported) else float("nan")
+            rows.append((f"share of lev_{level}, {who}", paper, share[level]))
     return pd.DataFrame(rows, columns=["measure", "paper", "this run"])
+
+
+__all__ = ["PAPER", "cohort_table", "run_cohort", "therapist_policies"]

@@ -43,13 +43,13 @@ def action_match(
     ``a_match = 1 / (N |S|) sum_r sum_s [argmax_a Q_x^r[s, a] = argmax_a Q_y^r[s, a]]``
 
     Args:
-      policy_x, policy_y: one policy per session, as greedy actions (S,) or (N, S), or as
-        Q-values / action probabilities (S, A) or (N, S, A) (argmax taken, first on ties).
-      states: optional (S,) boolean mask or index array of the states to compare (e.g. the live,
-        reachable ones); default all.
+        policy_x, policy_y: one policy per session, as greedy actions (S,) or (N, S), or as
+            Q-values / action probabilities (S, A) or (N, S, A) (argmax taken, first on ties).
+        states: optional (S,) boolean mask or index array of the states to compare (e.g. the live,
+            reachable ones); default all.
 
     Returns:
-      A number in [0, 1].
+        A number in [0, 1].
     """
     x, y = _greedy(policy_x, "policy_x"), _greedy(policy_y, "policy_y")
     if x.shape != y.shape:
@@ -70,8 +70,8 @@ def action_match_matrix(
     """Fig. 12: the (P, P) matrix of :func:`action_match` between every pair of P patients.
 
     Args:
-      policies: per patient, their policies over the sessions (any form :func:`action_match`
-        accepts); all of the same shape.
+        policies: per patient, their policies over the sessions (any form :func:`action_match`
+            accepts); all of the same shape.
     """
     count = len(policies)
     matrix = np.ones((count, count))
@@ -85,10 +85,10 @@ def performance_sd(scores: np.ndarray) -> np.ndarray:
     """Sect. 8.3.4: each patient's sample standard deviation of performance over sessions.
 
     Args:
-      scores: (P, N) performance (e.g. attempts per exercise) of P patients in N >= 2 sessions.
+        scores: (P, N) performance (e.g. attempts per exercise) of P patients in N >= 2 sessions.
 
     Returns:
-      (P,) standard deviations (ddof = 1).
+        (P,) standard deviations (ddof = 1).
     """
     scores = np.asarray(scores, dtype=np.float64)
     if scores.ndim != 2 or scores.shape[1] < 2:
@@ -150,10 +150,10 @@ def session_ratings(ratings: np.ndarray) -> np.ndarray:
     """Fig. 8: the mean rating per session over patients.
 
     Args:
-      ratings: (P, N) each patient's mean rating (1..5) of the robot in each session.
+        ratings: (P, N) each patient's mean rating (1..5) of the robot in each session.
 
     Returns:
-      (N,) means over patients.
+        (N,) means over patients.
     """
     ratings = np.asarray(ratings, dtype=np.float64)
     if ratings.ndim != 2:
@@ -167,10 +167,10 @@ def model_distance(table_a: np.ndarray, table_b: np.ndarray) -> float:
     """Mean total-variation distance between two compiled ``P(PA | TAB, ES, ATT)`` tables.
 
     Args:
-      table_a, table_b: (L, 3, K, 7) tables (:func:`caresser_gym.bn.patient_outcome_table`).
+        table_a, table_b: (L, 3, K, 7) tables (:func:`caresser_gym.bn.patient_outcome_table`).
 
     Returns:
-      ``mean over (TAB, ES, ATT) of 1/2 sum_PA |a - b|``, in [0, 1]; 0 for identical patients.
+        ``mean over (TAB, ES, ATT) of 1/2 sum_PA |a - b|``, in [0, 1]; 0 for identical patients.
     """
     a, b = np.asarray(table_a, dtype=np.float64), np.asarray(table_b, dtype=np.float64)
     if a.shape != b.shape or a.ndim != 4:

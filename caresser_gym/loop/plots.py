@@ -69,7 +69,7 @@ def plot_cohort(results: dict, folder: str | os.PathLike) -> list[Path]:
     """The cohort figures: Fig. 8 (ratings), 9a (attempts), 9b (levels), 11 (SD), 12 (match).
 
     Args:
-      results: the dictionary returned by :func:`caresser_gym.loop.cohort.run_cohort`.
+        results: the dictionary returned by :func:`caresser_gym.loop.cohort.run_cohort`.
     """
     folder = Path(folder)
     paths = []

@@ -166,18 +166,18 @@ def run_study(
     """Play the study for one patient in simulation: offline phase, then ``config.sessions``.
 
     Args:
-      patient_dir: the patient's folder: questionnaire.json, therapist_session_*.csv, and the
-        hidden truth in ``truth/`` (unless ``truth`` is given).
-      run_dir: where the artefacts go.
-      seed: the run's seed; the same seed gives byte-identical policies and logs.
-      resume: continue from the last completed session of an existing run with the same
-        settings.
-      overwrite: delete an existing run directory first.
-      stop_after: stop after this session (for tests of interruption).
-      progress: called with each session's metrics.
+        patient_dir: the patient's folder: questionnaire.json, therapist_session_*.csv, and the
+            hidden truth in ``truth/`` (unless ``truth`` is given).
+        run_dir: where the artefacts go.
+        seed: the run's seed; the same seed gives byte-identical policies and logs.
+        resume: continue from the last completed session of an existing run with the same
+            settings.
+        overwrite: delete an existing run directory first.
+        stop_after: stop after this session (for tests of interruption).
+        progress: called with each session's metrics.
 
     Returns:
-      The summary table, one row per session (therapist sessions, then robot sessions).
+        The summary table, one row per session (therapist sessions, then robot sessions).
     """
     patient_dir, run_dir = Path(patient_dir), Path(run_dir)
     if overwrite and run_dir.exists():

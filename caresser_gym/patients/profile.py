@@ -46,11 +46,11 @@ class PatientProfile:
     """One patient as the simulator sees them.
 
     Attributes:
-      patient: the patient network's CPDs.
-      therapist: the therapist network's CPDs for this patient.
-      rule: the patient's exercise.
-      digits: the digit variant of the tokens.
-      name: an identifier.
+        patient: the patient network's CPDs.
+        therapist: the therapist network's CPDs for this patient.
+        rule: the patient's exercise.
+        digits: the digit variant of the tokens.
+        name: an identifier.
     """
 
     patient: PatientModel
@@ -119,14 +119,14 @@ def profile_from_questionnaire(
     """Build a profile as in the offline phase (Step 3): questionnaire CPDs, then the logs.
 
     Args:
-      questionnaire: a :class:`Questionnaire` or its JSON file.
-      logs: the therapist-session logs (files, DataFrames or validated logs), in session
-        order; each is validated once.
-      floor, method, alpha, confidence, prior_weight: see
-        :func:`caresser_gym.bn.questionnaire.questionnaire_cpds` and
-        :func:`caresser_gym.bn.learning.fit_networks`; the defaults are those of the CARESSER
-        pipeline (all logs counted on the questionnaire prior, 10 pseudo-observations per
-        column).
+        questionnaire: a :class:`Questionnaire` or its JSON file.
+        logs: the therapist-session logs (files, DataFrames or validated logs), in session
+            order; each is validated once.
+        floor, method, alpha, confidence, prior_weight: see
+            :func:`caresser_gym.bn.questionnaire.questionnaire_cpds` and
+            :func:`caresser_gym.bn.learning.fit_networks`; the defaults are those of the CARESSER
+            pipeline (all logs counted on the questionnaire prior, 10 pseudo-observations per
+            column).
     """
     if not isinstance(questionnaire, Questionnaire):
         questionnaire = Questionnaire.load(questionnaire)
@@ -163,17 +163,17 @@ def load_profile(
     """Resolve a patient specification: the one place that turns ``patient=...`` into a profile.
 
     Args:
-      spec: ``None`` or ``"default"`` (the bundled patient); ``"random"`` (a random profile
-        from ``seed``); a questionnaire ``.json`` file; a folder holding ``patient.bif`` and
-        ``therapist.bif`` (as a CARESSER run writes them) or a ``questionnaire.json`` with
-        ``therapist_session_*.csv`` logs; or a ready :class:`PatientProfile`.
-      seed: the seed of a random profile (required for ``"random"``).
-      n_levels, max_attempts: L and K. They set the size of a random profile (default 7 and
-        4); for any other profile they are checked against its networks.
+        spec: ``None`` or ``"default"`` (the bundled patient); ``"random"`` (a random profile
+            from ``seed``); a questionnaire ``.json`` file; a folder holding ``patient.bif`` and
+            ``therapist.bif`` (as a CARESSER run writes them) or a ``questionnaire.json`` with
+            ``therapist_session_*.csv`` logs; or a ready :class:`PatientProfile`.
+        seed: the seed of a random profile (required for ``"random"``).
+        n_levels, max_attempts: L and K. They set the size of a random profile (default 7 and
+            4); for any other profile they are checked against its networks.
 
     Raises:
-      ValueError: an unknown specification, ``"random"`` without a seed, a bad L or K, or an L
-        or K that the profile's networks do not have.
+        ValueError: an unknown specification, ``"random"`` without a seed, a bad L or K, or an L
+            or K that the profile's networks do not have.
     """
     if n_levels is not None:
         validate_n_levels(n_levels)

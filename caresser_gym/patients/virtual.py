@@ -59,12 +59,12 @@ class VirtualPatient:
     """A simulated patient whose true network is known.
 
     Attributes:
-      model: the true patient network at session 0.
-      drift: change per session of the log-odds of a correct move after any level
-        (> 0 the patient improves, < 0 they tire or decline).
-      rule, digits: the patient's exercise.
-      group: ``"mci"`` or ``"mild_dementia"``.
-      name: an identifier.
+        model: the true patient network at session 0.
+        drift: change per session of the log-odds of a correct move after any level
+            (> 0 the patient improves, < 0 they tire or decline).
+        rule, digits: the patient's exercise.
+        group: ``"mci"`` or ``"mild_dementia"``.
+        name: an identifier.
     """
 
     model: PatientModel
@@ -115,9 +115,9 @@ class VirtualTherapist:
     """A simulated therapist with a hidden preference.
 
     Attributes:
-      model: the true therapist network; P(TAB | ES, ATT) is how they choose a level, and its
-        most likely level is their preference.
-      answer_noise: standard deviation (in score points) of their questionnaire answers.
+        model: the true therapist network; P(TAB | ES, ATT) is how they choose a level, and its
+            most likely level is their preference.
+        answer_noise: standard deviation (in score points) of their questionnaire answers.
     """
 
     model: TherapistModel
@@ -270,8 +270,8 @@ def cohort(
     """The study's cohort: each patient with the therapist's hidden preference for them.
 
     Args:
-      size: patients per group (default: 10 MCI and 12 mild dementia, as in Table 4b).
-      drift_sd: standard deviation of each patient's drift per session.
+        size: patients per group (default: 10 MCI and 12 mild dementia, as in Table 4b).
+        drift_sd: standard deviation of each patient's drift per session.
     """
     size = dict(STUDY_SIZE if size is None else size)
     unknown = sorted(set(size) - set(GROUPS))

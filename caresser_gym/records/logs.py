@@ -124,7 +124,7 @@ def validate_log(
     """Check a log against the schema and the exercise rules; return a typed copy.
 
     Raises:
-      ValueError: naming the column, the row and the offending value.
+        ValueError: naming the column, the row and the offending value.
     """
     if not isinstance(log, pd.DataFrame):
         raise TypeError(f"{source} must be a pandas DataFrame, got {type(log).__name__}")

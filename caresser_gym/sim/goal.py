@@ -60,9 +60,9 @@ def tracker_mode(mean_score: float, current_score: float, threshold: float) -> T
     """Sect. 5.2: compare the current score (attempts; fewer is better) with the average.
 
     Args:
-      mean_score: m_s, the patient's average attempts per exercise with the therapist.
-      current_score: c_s, the attempts in the latest session.
-      threshold: thr >= 0.
+        mean_score: m_s, the patient's average attempts per exercise with the therapist.
+        current_score: c_s, the attempts in the latest session.
+        threshold: thr >= 0.
     """
     check_number("threshold", threshold, low=0)
     check_number("mean_score", mean_score, unit="attempts")
@@ -83,10 +83,10 @@ def therapist_policy(
     moves it one level up (down) with probability epsilon, within 0..L-1.
 
     Args:
-      level_table: (3, K, L) P(TAB | ES, ATT) of the therapist network.
+        level_table: (3, K, L) P(TAB | ES, ATT) of the therapist network.
 
     Returns:
-      (S, L) action probabilities, one row per MDP state (the terminal row is lev_0).
+        (S, L) action probabilities, one row per MDP state (the terminal row is lev_0).
     """
     check_number("epsilon", epsilon, low=0, high=1)
     _, k, n_levels = level_table.shape
@@ -115,12 +115,12 @@ def rollout(
     ``outcome_probs[s, level]``; the exercise rules give the next state.
 
     Args:
-      outcome_probs: (S, L, 7) P(PA | s, a) (:func:`caresser_gym.task.mdp.outcome_probabilities`).
-      policy: (S, L) action probabilities, rows sum to 1 (a GOAL therapist, a learnt robot
-        policy, ...).
-      n_episodes: E.
-      rng: the source of randomness.
-      patient_argmax: take the most likely patient action instead of sampling it.
+        outcome_probs: (S, L, 7) P(PA | s, a) (:func:`caresser_gym.task.mdp.outcome_probabilities`).
+        policy: (S, L) action probabilities, rows sum to 1 (a GOAL therapist, a learnt robot
+            policy, ...).
+        n_episodes: E.
+        rng: the source of randomness.
+        patient_argmax: take the most likely patient action instead of sampling it.
     """
     n_states, n_levels, _ = outcome_probs.shape
     layout = StateLayout((n_states - 1) // (TASK_LENGTH * N_PREVIOUS))
@@ -185,13 +185,13 @@ def simulate(
     """Alg. 2 on compiled tables: the GOAL therapist (:func:`therapist_policy`) and patient.
 
     Args:
-      outcome_table: (L, 3, K, 7) P(PA | TAB, ES, ATT) of the patient.
-      level_table: (3, K, L) P(TAB | ES, ATT) of the therapist.
-      n_episodes: E, the number of exercises (N x M in Alg. 2).
-      rng: the source of randomness.
-      mode: the performance tracker's mode.
-      epsilon: probability of reshaping the level in help / challenge mode.
-      patient_argmax: take the most likely patient action instead of sampling it.
+        outcome_table: (L, 3, K, 7) P(PA | TAB, ES, ATT) of the patient.
+        level_table: (3, K, L) P(TAB | ES, ATT) of the therapist.
+        n_episodes: E, the number of exercises (N x M in Alg. 2).
+        rng: the source of randomness.
+        mode: the performance tracker's mode.
+        epsilon: probability of reshaping the level in help / challenge mode.
+        patient_argmax: take the most likely patient action instead of sampling it.
     """
     n_levels, _, k, _ = outcome_table.shape
     if level_table.shape != (3, k, n_levels):
@@ -206,10 +206,10 @@ class GoalConfig:
     """Settings of a GOAL run (the inputs of Alg. 2 besides the networks).
 
     Attributes:
-      epochs, runs: N and M; N x M exercises are simulated (defaults as the original code).
-      epsilon: reshaping probability in help / challenge mode.
-      mode: the performance tracker's mode (see :func:`tracker_mode`).
-      patient_argmax: Alg. 2's argmax patient instead of sampling.
+        epochs, runs: N and M; N x M exercises are simulated (defaults as the original code).
+        epsilon: reshaping probability in help / challenge mode.
+        mode: the performance tracker's mode (see :func:`tracker_mode`).
+        patient_argmax: Alg. 2's argmax patient instead of sampling.
     """
 
     epochs: int = 5
@@ -257,11 +257,11 @@ class ValidationReport:
     """What the validation loop tried and found.
 
     Attributes:
-      success: at least ``min_episodes`` episodes scored within ``threshold`` of the target.
-      epsilon: the epsilon of the returned episodes.
-      target: the expected score m_s.
-      tries: ``(epsilon, episodes meeting the target, mean score)`` of every run, in order.
-      message: a readable summary.
+        success: at least ``min_episodes`` episodes scored within ``threshold`` of the target.
+        epsilon: the epsilon of the returned episodes.
+        target: the expected score m_s.
+        tries: ``(epsilon, episodes meeting the target, mean score)`` of every run, in order.
+        message: a readable summary.
     """
 
     success: bool
@@ -295,8 +295,8 @@ def validated_goal(
     narrower than 1e-3.
 
     Returns:
-      The episodes of the successful run (or, failing that, of the run with the most
-      episodes meeting the target) and the report.
+        The episodes of the successful run (or, failing that, of the run with the most
+        episodes meeting the target) and the report.
     """
     check_int("min_episodes", min_episodes, maximum=config.n_episodes)
     check_number("threshold", threshold, low=0)

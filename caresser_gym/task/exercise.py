@@ -196,10 +196,10 @@ def exercise_state(tokens_placed: int | np.ndarray) -> np.ndarray:
     """ES index from the number of tokens placed: 0-1 beginning, 2-3 middle, 4 end.
 
     Args:
-      tokens_placed: int or int array with values in 0..4.
+        tokens_placed: int or int array with values in 0..4.
 
     Returns:
-      An int array of the same shape with values in 0..2.
+        An int array of the same shape with values in 0..2.
     """
     tokens = np.asarray(tokens_placed)
     if tokens.size and (tokens.min() < 0 or tokens.max() >= TASK_LENGTH):
@@ -317,9 +317,9 @@ class Board:
     """A dealt board.
 
     Attributes:
-      rule: name of the sorting rule.
-      digits: digit variant (2, 3 or 4).
-      tokens: (3, 5) int array, the numbers in rows 2-4 (row-major, as dealt).
+        rule: name of the sorting rule.
+        digits: digit variant (2, 3 or 4).
+        tokens: (3, 5) int array, the numbers in rows 2-4 (row-major, as dealt).
     """
 
     rule: str
@@ -403,9 +403,9 @@ def generate_board(
     (see :func:`is_unambiguous`) are redrawn, so the result is uniform over valid boards.
 
     Args:
-      rule: sorting rule name (see ``SORTING_RULES``).
-      digits: 2, 3 or 4.
-      rng: the source of randomness; the same seed deals the same board.
+        rule: sorting rule name (see ``SORTING_RULES``).
+        digits: 2, 3 or 4.
+        rng: the source of randomness; the same seed deals the same board.
     """
     sort_rule = get_rule(rule)
     low, high = DIGIT_POOLS[validate_digits(digits)]
@@ -450,14 +450,14 @@ def advance(
     placement the next token starts at attempt 1.
 
     Args:
-      tokens_placed: tokens already placed, in 0..4 (any shape).
-      attempt: the current attempt on the token, in 1..max_attempts (same shape).
-      outcome: collapsed outcome (0 correct, 1 wrong, 2 timeout) of the move (same shape).
-      max_attempts: the attempt limit.
+        tokens_placed: tokens already placed, in 0..4 (any shape).
+        attempt: the current attempt on the token, in 1..max_attempts (same shape).
+        outcome: collapsed outcome (0 correct, 1 wrong, 2 timeout) of the move (same shape).
+        max_attempts: the attempt limit.
 
     Returns:
-      A :class:`Step` with the new token count and attempt, whether the therapist placed the
-      token, and whether the exercise is over (five tokens placed).
+        A :class:`Step` with the new token count and attempt, whether the therapist placed the
+        token, and whether the exercise is over (five tokens placed).
     """
     tokens_placed = np.asarray(tokens_placed)
     attempt = np.asarray(attempt)
@@ -486,12 +486,12 @@ class Exercise:
     """A game on a real board: feed it the patient's moves, it applies the rules.
 
     Example:
-      >>> board = generate_board("sort_ascending", 2, np.random.default_rng(0))
-      >>> game = Exercise(board)
-      >>> game.move(int(board.solution[0]), reaction_time=3.0).action.name
-      'CORRECT_FAST'
-      >>> game.tokens_placed, game.attempt
-      (1, 1)
+        >>> board = generate_board("sort_ascending", 2, np.random.default_rng(0))
+        >>> game = Exercise(board)
+        >>> game.move(int(board.solution[0]), reaction_time=3.0).action.name
+        'CORRECT_FAST'
+        >>> game.tokens_placed, game.attempt
+        (1, 1)
     """
 
     def __init__(

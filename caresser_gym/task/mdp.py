@@ -196,12 +196,12 @@ def outcome_probabilities(layout: StateLayout, outcome_table: np.ndarray) -> np.
     """P(PA | state, action) for every state.
 
     Args:
-      layout: the state layout (K must match the table).
-      outcome_table: (L, 3, K, 7) compiled ``P(PA | TAB, ES, ATT)``.
+        layout: the state layout (K must match the table).
+        outcome_table: (L, 3, K, 7) compiled ``P(PA | TAB, ES, ATT)``.
 
     Returns:
-      (S, L, 7); the terminal state's rows put all mass on ``correct_fast`` (any action is
-      harmless there: it is absorbing).
+        (S, L, 7); the terminal state's rows put all mass on ``correct_fast`` (any action is
+        harmless there: it is absorbing).
     """
     k = outcome_table.shape[2]
     if k != layout.max_attempts:
@@ -277,9 +277,9 @@ def reward_table(reward, layout: StateLayout, n_levels: int) -> np.ndarray:
     """Resolve a reward specification to an (S, A, 7) table of per-move rewards.
 
     Args:
-      reward: None (the default :class:`RewardWeights`), a :class:`RewardWeights`, or a
-        user table R[s, a] of shape (S, A), e.g. a reward learnt by IRL; a state-action table
-        pays R[s, a] whatever the patient does.
+        reward: None (the default :class:`RewardWeights`), a :class:`RewardWeights`, or a
+            user table R[s, a] of shape (S, A), e.g. a reward learnt by IRL; a state-action table
+            pays R[s, a] whatever the patient does.
     """
     if reward is None:
         reward = RewardWeights()
@@ -306,9 +306,9 @@ class ExerciseMDP:
     """The exact tabular model of the exercise for one patient (seals-style attributes).
 
     Attributes:
-      layout: the state layout.
-      outcome_probs: (S, A, 7) P(PA | s, a).
-      move_reward: (S, A, 7) reward of each patient action in (s, a).
+        layout: the state layout.
+        outcome_probs: (S, A, 7) P(PA | s, a).
+        move_reward: (S, A, 7) reward of each patient action in (s, a).
     """
 
     layout: StateLayout
@@ -361,8 +361,8 @@ def build_mdp(profile: PatientProfile, reward: Any = None) -> ExerciseMDP:
     """The exact model of the exercise for one patient and a reward specification.
 
     Args:
-      profile: the patient (a :class:`caresser_gym.patients.profile.PatientProfile`; only its
-        compiled ``outcome_table``, (L, 3, K, 7) ``P(PA | TAB, ES, ATT)``, is read).
-      reward: None, a :class:`RewardWeights` or an (S, A) table (see :func:`reward_table`).
+        profile: the patient (a :class:`caresser_gym.patients.profile.PatientProfile`; only its
+            compiled ``outcome_table``, (L, 3, K, 7) ``P(PA | TAB, ES, ATT)``, is read).
+        reward: None, a :class:`RewardWeights` or an (S, A) table (see :func:`reward_table`).
     """
     return ExerciseMDP.from_outcome_table(profile.outcome_table, reward)

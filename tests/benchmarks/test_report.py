@@ -163,6 +163,7 @@ def tiny_results():
     return baselines.compare(config)
 
 
+@pytest.mark.slow
 def test_report_on_real_comparison_rows(tiny_results, tmp_path):
     rows = baselines.to_records(tiny_results)
     data = {"benchmarks": [_irl_vs_rl_entry("test_all", rows)]}

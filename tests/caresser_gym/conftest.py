@@ -1,5 +1,5 @@
-"""Shared fixtures: the Table 3 questionnaire, a hand-written session log, random models and a
-log simulator.
+"""Shared fixtures: JAX's precision, the Table 3 questionnaire, a hand-written session log,
+random models and a log simulator.
 
 The hand-written log (``HAND_LOG_ROWS``) is small enough to count by hand; the counts the
 tests expect are written out, with the rows they come from, in ``bn/test_learning.py``.
@@ -18,12 +18,21 @@ from caresser_gym.records.logs import LOG_COLUMNS, make_log
 from caresser_gym.task.exercise import DEFAULT_TIMEOUT, SORTING_RULES, Exercise, generate_board
 
 
+@pytest.fixture(scope="module", autouse=True)
+def default_precision():
+    """Every module runs in JAX's default precision (float32), alone or in the full suite,
+    whatever another conftest has switched on for the session (tests/irl's enables float64
+    globally when it is imported)."""
+    with jax.enable_x64(False):
+        yield
+
+
 @pytest.fixture(scope="module")
-def float64():
+def float64(default_precision):
     """JAX in float64 for the module that asks for it, restored afterwards.
 
-    Tests that compare :mod:`irl` results with float64 numpy references to 1e-9 need it; every
-    other test runs in JAX's default precision, whatever else the session has switched on.
+    Modules whose tests compare :mod:`irl` results with float64 numpy references to 1e-9
+    ask for it with ``pytestmark = pytest.mark.usefixtures("float64")``.
     """
     with jax.enable_x64(True):
         yield

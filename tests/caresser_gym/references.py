@@ -1,4 +1,4 @@
-"""Helpers shared by the GOAL / environment tests (imported explicitly, not a conftest).
+"""Helpers shared by test modules (imported by name: ``tests/caresser_gym`` is on the path).
 
 Everything here is written independently of the package's vectorised code: the exercise rules
 as plain if / else, the state index as the formula of the mdp docstring, and random patient
@@ -208,3 +208,19 @@ def scripted_log(moves: str, *, session: int = 0, level: str = "lev_2"):
         else:
             attempt += 1
     return pd.DataFrame(rows)
+
+
+def hand_results() -> dict:
+    """Two patients, six therapist and two robot sessions, eight levels (one beyond Table 1)."""
+    return {
+        "patients": ["a", "b"],
+        "therapist_attempts": [[10, 12, 11, 9, 13, 11], [8, 8, 9, 10, 7, 8]],
+        "robot_attempts": [[9, 11], [7, 9]],
+        "goal_attempts": [[10.5, 10.0], [8.0, 8.5]],
+        "ratings": [[4.0, 5.0], [3.0, 4.5]],
+        "therapist_sd": [1.4, 1.0],
+        "robot_sd": [1.2, 1.6],
+        "level_shares": [[0.125] * 8, [0.5, 0.5, 0, 0, 0, 0, 0, 0]],
+        "therapist_match": [[1.0, 0.5], [0.5, 1.0]],
+        "robot_match": [[1.0, 0.25], [0.25, 1.0]],
+    }

@@ -19,6 +19,7 @@ def test_every_command_has_help_that_mentions_seed(command, capsys):
     assert "--seed" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_run_prints_the_session_table_and_writes_artefacts_and_plots(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["run", "--out", str(out), "--sessions", "2", "--quiet", *FAST]) == 0

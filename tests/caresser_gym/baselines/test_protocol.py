@@ -111,6 +111,7 @@ def tiny_results(float64):
     return baselines.compare(TINY)
 
 
+@pytest.mark.slow
 def test_compare_returns_one_tidy_row_per_method_seed_and_budget(tiny_results):
     assert list(tiny_results.columns) == baselines.RESULT_COLUMNS
     counts = tiny_results.groupby("method").size().to_dict()
@@ -132,6 +133,7 @@ def test_compare_returns_one_tidy_row_per_method_seed_and_budget(tiny_results):
     assert set(rl_rows["budget"]) == set(SMALL_STEPS)
 
 
+@pytest.mark.slow
 def test_no_learner_beats_the_value_iteration_upper_bound(tiny_results):
     optimal = tiny_results.attrs["optimal_return"]
     assert (tiny_results["return"] <= optimal + 1e-9).all()
@@ -140,6 +142,7 @@ def test_no_learner_beats_the_value_iteration_upper_bound(tiny_results):
     np.testing.assert_allclose(reference["normalised_return"].to_numpy(), [1, 1, 0, 0], atol=1e-12)
 
 
+@pytest.mark.slow
 def test_compare_reproduces_its_results_under_fixed_seeds(tiny_results):
     again = baselines.compare(TINY)
     columns = [c for c in baselines.RESULT_COLUMNS if c != "wall_clock_s"]

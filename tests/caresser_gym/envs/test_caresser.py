@@ -11,11 +11,9 @@ other seed.
 
 from __future__ import annotations
 
-import ast
 import inspect
 import json
 import os
-import re
 import subprocess
 import sys
 import warnings
@@ -32,7 +30,6 @@ from caresser_gym.envs.caresser import MAX_EPISODE_STEPS, CaresserEnv
 from caresser_gym.envs.vector import CaresserVectorEnv
 from caresser_gym.patients.profile import default_patient, save_profile
 from caresser_gym.task.exercise import DEFAULT_TIMEOUT, DIGIT_POOLS
-from caresser_gym.task.mdp import RewardWeights
 
 PA_NAMES = [
     "correct_fast",
@@ -140,61 +137,49 @@ def test_stable_baselines3_check_env_passes():
     assert [str(w.message) for w in caught] == []
 
 
-# --- the documentation holds ----------------------------------------------------------------
+# --- what the class docstring promises -------------------------------------------------------
+
+RESET_INFO = {
+    "tokens_placed",
+    "exercise_state",
+    "attempt",
+    "previous_outcome",
+    "paper_state",
+    "terminal",
+    "board",
+}
+STEP_INFO = RESET_INFO | {
+    "patient_action",
+    "outcome",
+    "reaction_time_bin",
+    "therapist_placed",
+    "assistance",
+}
 
 
-def docstring_section(cls, title: str) -> str:
-    doc = inspect.getdoc(cls)
-    match = re.search(rf"^## {title}\n(.*?)(?=^## |\Z)", doc, flags=re.S | re.M)
-    assert match, f"no '## {title}' section"
-    return match.group(1)
+def test_reset_and_step_return_the_info_of_the_state_and_of_the_move(env):
+    _, info = env.reset(seed=0)
+    assert set(info) == RESET_INFO
+    for _ in range(50):
+        obs, _, terminated, _, info = env.step(2)
+        assert set(info) == STEP_INFO
+        action = info["patient_action"]
+        assert info["outcome"] == ("timeout" if action == "timeout" else action.split("_")[0])
+        assert info["reaction_time_bin"] == (
+            "timeout" if action == "timeout" else action.split("_")[1]
+        )
+        assert info["assistance"] == "rules_reminder"
+        assert info["terminal"] == terminated == (obs == 60)
+        if terminated:
+            env.reset()
 
 
-def test_docstring_sections_are_in_the_house_order():
-    doc = inspect.getdoc(CaresserEnv)
-    titles = re.findall(r"^## (.+)$", doc, flags=re.M)
-    assert titles == [
-        "Description",
-        "Action Space",
-        "Observation Space",
-        "Starting State",
-        "Rewards",
-        "Episode End",
-        "Information",
-        "Arguments",
-        "References",
-        "Version History",
-    ]
-
-
-def test_documented_info_keys_are_the_keys_returned(env):
-    section = docstring_section(CaresserEnv, "Information")
-    documented = set(re.findall(r"``([a-z_]+)``", section))
-    step_only = set(
-        re.findall(r"``([a-z_]+)``", section.split("after a step also")[1].split("; and")[0])
-    )
-    _, reset_info = env.reset(seed=0)
-    *_, step_info = env.step(0)
-    assert set(step_info) == documented
-    assert set(reset_info) == documented - step_only
-    assert step_only == {
-        "patient_action",
-        "outcome",
-        "reaction_time_bin",
-        "therapist_placed",
-        "assistance",
-    }
-
-
-def test_documented_state_count_and_worked_example_hold(env):
-    section = docstring_section(CaresserEnv, "Observation Space")
-    assert "``Discrete(15K + 1)`` (61 for K = 4)" in section
+def test_there_are_15k_plus_1_states_and_the_worked_example_is_state_32(env):
     assert env.observation_space == gym.spaces.Discrete(61)
     small = CaresserEnv("random", patient_seed=0, max_attempts=2)
     assert small.observation_space.n == 15 * 2 + 1
-    example = re.search(r"\(2 \* 4 \+ 2\) \* 3 \+ 2 = (\d+)", section)
-    assert int(example.group(1)) == (2 * 4 + 2) * 3 + 2 == 32
-    # Reach state 32 by a timeout at the second attempt on the third token.
+    # Two tokens placed, third attempt after a timeout: (2 * 4 + 2) * 3 + 2 = 32, reached by a
+    # timeout at the second attempt on the third token.
     env.reset(seed=1)
     for _ in range(1000):
         env.state = state_index(2, 2, 1)
@@ -205,50 +190,45 @@ def test_documented_state_count_and_worked_example_hold(env):
         raise AssertionError("no timeout in 1000 tries")
     assert obs == 32
     assert (info["tokens_placed"], info["attempt"], info["previous_outcome"]) == (2, 3, "timeout")
-    assert info["exercise_state"] == "middle"
+    assert (info["exercise_state"], info["paper_state"]) == ("middle", (1 * 4 + 2) * 3 + 2)
 
 
-def test_documented_arguments_and_defaults_match_the_signature():
-    section = docstring_section(CaresserEnv, "Arguments")
-    call = re.search(r'gym\.make\("Caresser-v0",(.*?)\)\n', section, flags=re.S).group(1)
-    documented = {
-        name: ast.literal_eval(value.strip()) for name, value in re.findall(r"(\w+)=([^,]+)", call)
-    }
+def test_the_defaults_of_gym_make_are_the_bundled_patient_and_its_exercise():
     parameters = inspect.signature(CaresserEnv.__init__).parameters
-    actual = {name: p.default for name, p in parameters.items() if name != "self"}
-    assert documented == actual
-    assert actual["timeout"] == DEFAULT_TIMEOUT
-    for name in actual:
-        assert f"``{name}``" in section, name
-
-
-def test_documented_rewards_are_the_default_weights():
-    section = docstring_section(CaresserEnv, "Rewards")
-    numbers = {
-        "correct": r"([+-][\d.]+) for a token the patient",
-        "wrong": r"([+-][\d.]+) for a wrong move",
-        "timeout": r"([+-][\d.]+) for a timeout",
-        "attempt_limit": r"([+-][\d.]+) when the therapist has to place",
-        "assistance": r"-([\d.]+) \* a / \(L - 1\)",
+    defaults = {name: p.default for name, p in parameters.items() if name != "self"}
+    assert defaults == {
+        "patient": "default",
+        "patient_seed": None,
+        "rule": None,
+        "digits": None,
+        "n_levels": None,
+        "max_attempts": None,
+        "reward": None,
+        "timeout": DEFAULT_TIMEOUT,
+        "render_mode": None,
     }
-    weights = RewardWeights()
-    for field, pattern in numbers.items():
-        assert float(re.search(pattern, section).group(1)) == getattr(weights, field), field
-
-
-def test_documented_time_limit_is_the_registered_one():
-    section = docstring_section(CaresserEnv, "Episode End")
-    assert "``max_episode_steps`` (100 when made with ``gym.make``)" in section
+    env = gym.make("Caresser-v0").unwrapped
+    explicit = CaresserEnv(default_patient(), rule="sort_descending_odd", digits=3, n_levels=7)
+    assert (env.rule, env.digits, env.timeout) == (explicit.rule, explicit.digits, 15.0)
+    np.testing.assert_array_equal(env.transition_matrix, explicit.transition_matrix)
+    np.testing.assert_array_equal(env.reward_matrix, explicit.reward_matrix)
     assert gym.make("Caresser-v0").spec.max_episode_steps == 100
 
 
-def test_documented_action_space_lists_every_level(env):
-    section = docstring_section(CaresserEnv, "Action Space")
-    levels = re.findall(r"(\d) ([a-z ]+?)(?:,|\.)", section)
-    assert [int(k) for k, _ in levels] == list(range(7)) == list(range(env.action_space.n))
-    env.reset(seed=0)
-    *_, info = env.step(5)
-    assert info["assistance"] == "suggest_token" == dict(levels)["5"].strip().replace(" ", "_")
+def test_every_action_is_the_level_of_table_1_with_its_name(env):
+    assert env.action_space == gym.spaces.Discrete(7)
+    names = [
+        "turn_taking",
+        "encouragement",
+        "rules_reminder",
+        "suggest_row",
+        "suggest_area",
+        "suggest_token",
+        "offer_token",
+    ]
+    for level, name in enumerate(names):
+        env.reset(seed=level)
+        assert env.step(level)[4]["assistance"] == name
 
 
 # --- the exact model ------------------------------------------------------------------------
@@ -633,12 +613,6 @@ def test_out_of_range_actions_are_rejected(env, action):
         env.step(action)
 
 
-def test_numpy_integer_actions_are_accepted(env):
-    env.reset(seed=0)
-    env.step(np.int64(3))
-    env.step(np.array(4))
-
-
 def test_irl_reads_the_exact_model_and_the_absorbing_terminal_state():
     import irl
 
@@ -650,3 +624,15 @@ def test_irl_reads_the_exact_model_and_the_absorbing_terminal_state():
     np.testing.assert_allclose(
         np.asarray(mdp.transition), env.unwrapped.transition_matrix, atol=1e-6
     )
+
+
+@pytest.mark.parametrize("action", [np.int64(3), np.array(3), np.uint8(3)])
+def test_numpy_integer_actions_step_like_the_python_int(action):
+    first, again = CaresserEnv(), CaresserEnv()
+    first.reset(seed=4)
+    again.reset(seed=4)
+    for _ in range(15):
+        got, expected = first.step(action), again.step(3)
+        assert got[:4] == expected[:4] and got[4]["patient_action"] == expected[4]["patient_action"]
+        if expected[2]:
+            break

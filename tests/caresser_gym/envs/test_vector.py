@@ -3,9 +3,6 @@ seeds, autoreset, time limits and bad arguments."""
 
 from __future__ import annotations
 
-import inspect
-import re
-
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -106,16 +103,6 @@ def test_vector_env_equals_single_envs_under_the_same_seeds(num_envs, max_episod
         assert ends["truncated"] > 0 and ends["both"] > 0 and ends["terminated"] > 0, ends
 
 
-def test_vector_env_info_keys_are_the_documented_ones():
-    doc = inspect.getdoc(CaresserVectorEnv)
-    documented = set(re.findall(r"``([a-z_]+)``", doc.split("``info`` holds arrays")[1]))
-    envs = CaresserVectorEnv(2)
-    envs.reset(seed=0)
-    info = envs.step(np.array([0, 1]))[4]
-    assert set(info) == documented == {"patient_action", "therapist_placed"}
-    assert info["patient_action"].shape == info["therapist_placed"].shape == (2,)
-
-
 def test_vector_env_autoresets_on_the_step_after_an_end():
     envs = CaresserVectorEnv(1)
     envs.reset(seed=0)
@@ -150,13 +137,6 @@ def test_vector_env_accepts_a_list_of_seeds():
     single = CaresserEnv()
     single.reset(seed=20)
     assert [int(g[1]) for g in got] == [single.step(3)[0] for _ in range(5)]
-
-
-def test_vector_env_shares_the_model_arrays():
-    envs = CaresserVectorEnv(3)
-    single = CaresserEnv()
-    np.testing.assert_array_equal(envs.model.transition_matrix, single.transition_matrix)
-    np.testing.assert_array_equal(envs.model.reward_matrix, single.reward_matrix)
 
 
 @pytest.mark.parametrize("dtype", [np.int8, np.int32, np.uint8, np.uint64])
@@ -210,3 +190,31 @@ def test_vector_env_rejects_a_seed_list_of_the_wrong_length_and_steps_before_res
         envs.step(np.zeros(3, dtype=int))
     with pytest.raises(ValueError, match="seed must be an int or a list of 3 ints, got 2 seeds"):
         envs.reset(seed=[1, 2])
+
+
+def test_vector_env_info_holds_the_patient_action_and_placement_of_every_sub_env():
+    envs = CaresserVectorEnv(2)
+    envs.reset(seed=0)
+    info = envs.step(np.array([0, 1]))[4]
+    assert set(info) == {"patient_action", "therapist_placed"}
+    assert info["patient_action"].shape == info["therapist_placed"].shape == (2,)
+    assert set(info["patient_action"].tolist()) <= set(range(7))
+
+
+def test_vector_env_samples_the_exact_model_of_its_patient_and_reward():
+    # A random patient and a user reward table: the next-state frequencies of 20,000
+    # sub-envs stepped once from the start state follow that patient's transition_matrix,
+    # and every sub-env is paid the table's entry.
+    from scipy.stats import chisquare
+
+    reward = np.random.default_rng(0).normal(size=(61, 7))
+    envs = CaresserVectorEnv(20_000, patient="random", patient_seed=3, reward=reward)
+    single = CaresserEnv("random", patient_seed=3, reward=reward)
+    envs.reset(seed=11)
+    obs, paid, *_ = envs.step(np.full(20_000, 4))
+    expected = single.transition_matrix[0, 4]
+    support = expected > 0
+    assert set(np.unique(obs)) <= set(np.flatnonzero(support))
+    counts = np.bincount(obs, minlength=61)[support]
+    assert chisquare(counts, expected[support] * 20_000).pvalue > 1e-4
+    np.testing.assert_array_equal(paid, np.full(20_000, reward[0, 4]))

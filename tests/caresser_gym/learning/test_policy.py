@@ -6,11 +6,14 @@ import numpy as np
 import pytest
 
 from caresser_gym.bn.inference import therapist_level_table
-from caresser_gym.learning.policy import LearningConfig, Policy, learn, plan
+from caresser_gym.learning.policy import LearningConfig, Policy, learn, plan, save_reward
 from caresser_gym.loop.metrics import action_match
 from caresser_gym.patients.profile import default_patient
 from caresser_gym.sim.goal import GoalConfig, run_goal, therapist_policy
 from caresser_gym.task.mdp import build_mdp
+
+# Planning is compared with float64 numpy backward induction.
+pytestmark = pytest.mark.usefixtures("float64")
 
 
 @pytest.fixture(scope="module")
@@ -19,7 +22,7 @@ def profile():
 
 
 @pytest.fixture(scope="module")
-def mdp(profile):
+def mdp(profile, float64):
     return build_mdp(profile)
 
 
@@ -70,7 +73,7 @@ def test_plan_equals_numpy_backward_induction(mdp):
     for _ in range(mdp.horizon):
         q_ref = reward + mdp.transition_matrix @ v
         v = q_ref.max(axis=1)
-    np.testing.assert_allclose(q, q_ref, atol=1e-4)
+    np.testing.assert_allclose(q, q_ref, atol=1e-9)
     live = np.arange(mdp.layout.n_live)
     assert np.array_equal(policy.levels[live], q_ref.argmax(axis=1)[live])
 
@@ -83,7 +86,7 @@ def test_plan_boltzmann_policy_is_a_softmax_of_q(mdp):
     expected = np.exp((q - q.max(axis=1, keepdims=True)) / 0.5)
     expected /= expected.sum(axis=1, keepdims=True)
     live = np.arange(mdp.layout.n_live)
-    np.testing.assert_allclose(policy.probabilities[live], expected[live], atol=1e-4)
+    np.testing.assert_allclose(policy.probabilities[live], expected[live], atol=1e-9)
 
 
 def test_learn_reproduces_the_goal_therapist_in_visited_states(profile, mdp):
@@ -96,6 +99,7 @@ def test_learn_reproduces_the_goal_therapist_in_visited_states(profile, mdp):
     assert learned.reward.shape == (61, 7) and np.all(learned.reward[mdp.layout.terminal] == 0)
 
 
+@pytest.mark.slow
 def test_learn_with_a_discounted_infinite_horizon(profile, mdp):
     episodes = run_goal(
         profile.patient, profile.therapist, GoalConfig(epochs=1), np.random.default_rng(0)
@@ -129,3 +133,17 @@ def test_learn_rejects_episodes_of_another_shape(mdp, profile):
 def test_learning_config_rejects_bad_values(kwargs, message):
     with pytest.raises(ValueError, match=message):
         LearningConfig(**kwargs)
+
+
+def test_save_reward_writes_a_state_column_and_one_column_per_level(tmp_path):
+    import pandas as pd
+
+    reward = np.random.default_rng(3).normal(size=(61, 7))
+    reward[5, 2] = 0.1 + 0.2  # needs 17 digits to round-trip
+    path = save_reward(reward, tmp_path / "out" / "reward.csv")
+    table = pd.read_csv(path)
+    assert list(table.columns) == ["state", *(f"lev_{a}" for a in range(7))]
+    assert table["state"].tolist() == list(range(61))
+    np.testing.assert_array_equal(table.drop(columns="state").to_numpy(), reward)
+    with pytest.raises(ValueError, match=r"reward must be an \(S, L\) table, got shape \(61,\)"):
+        save_reward(reward[:, 0], tmp_path / "bad.csv")

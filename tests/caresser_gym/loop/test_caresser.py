@@ -31,6 +31,7 @@ def truth():
     return load_virtual(default_patient_dir() / "truth")
 
 
+@pytest.mark.slow
 def test_offline_policy_agrees_with_the_therapist_clearly_more_than_a_uniform_random_policy(truth):
     therapist = truth[1]
     caresser = Caresser.from_folder(default_patient_dir())
@@ -49,6 +50,7 @@ def test_offline_policy_agrees_with_the_therapist_clearly_more_than_a_uniform_ra
     assert learned >= 3 * random_match
 
 
+@pytest.mark.slow
 def test_online_dirichlet_updates_move_the_patient_model_toward_the_true_patient(truth):
     patient = truth[0]
     patient = dataclasses.replace(patient, drift=0.0)  # a stationary truth to converge to

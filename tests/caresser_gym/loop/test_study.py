@@ -18,6 +18,8 @@ from caresser_gym.patients.profile import default_patient_dir
 from caresser_gym.records.logs import read_log
 from caresser_gym.sim.goal import GoalConfig
 
+pytestmark = pytest.mark.slow  # every test plays whole studies
+
 SMALL = CaresserConfig(
     goal=GoalConfig(epochs=2, runs=25),
     learning=LearningConfig(max_iterations=200),

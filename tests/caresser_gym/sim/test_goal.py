@@ -345,23 +345,23 @@ def unhelpful_patient():
     return questionnaire_cpds(questionnaire)
 
 
-def assert_bracketing_search(report, initial_epsilon):
-    """The loop's search: the configured epsilon, then the extremes 1 and 0 until the target
-    is bracketed, then midpoints of the bracket that keep the target inside it."""
+def assert_consistent_report(report, episodes=None, *, max_retries=8, n_episodes=250):
+    """What any run of the validation loop must report, whatever order it searches in: each
+    try's epsilon in [0, 1] (none twice), its meeting count and its mean score possible, no
+    more runs than allowed, the returned epsilon one that was tried, success exactly when some
+    run met the target, and the returned episodes those of the best run."""
     tries = list(report.tries)
-    assert tries[0][0] == initial_epsilon
-    above = {eps: mean > report.target for eps, _, mean in tries}
-    bracket = None
-    for eps, _, _ in tries[1:]:
-        if bracket is None:
-            assert eps in (1.0, 0.0), tries
-            if above[eps] != above[initial_epsilon]:
-                bracket = sorted((initial_epsilon, eps))
-            continue
-        assert bracket[0] < eps < bracket[1], tries
-        assert eps == pytest.approx((bracket[0] + bracket[1]) / 2)
-        bracket = [bracket[0], eps] if above[eps] != above[bracket[0]] else [eps, bracket[1]]
-        assert above[bracket[0]] != above[bracket[1]]
+    epsilons = [eps for eps, _, _ in tries]
+    assert 1 <= len(tries) <= max_retries + 1
+    assert len(set(epsilons)) == len(epsilons)
+    for eps, meeting, mean in tries:
+        assert 0.0 <= eps <= 1.0 and 0 <= meeting <= n_episodes and 5 <= mean <= 20
+    best = max(meeting for _, meeting, _ in tries)
+    assert report.success == (best >= report.min_episodes)
+    if episodes is not None:
+        meeting = int(np.sum(np.abs(episodes.attempts - report.target) <= report.threshold))
+        assert meeting == best
+        assert (report.epsilon, meeting) in {(e, m) for e, m, _ in tries}
 
 
 def test_validation_loop_reaches_a_reachable_target_in_challenge_mode():
@@ -380,9 +380,8 @@ def test_validation_loop_reaches_a_reachable_target_in_challenge_mode():
     assert report.success
     meeting = int(np.sum(np.abs(episodes.attempts - 13.0) <= 2.0))
     assert meeting >= 150
-    assert (report.epsilon, meeting) in {(e, m) for e, m, _ in report.tries}
     assert len(report.tries) > 1 and report.epsilon > report.tries[0][0]  # more challenge
-    assert_bracketing_search(report, 0.3)
+    assert_consistent_report(report, episodes)
     assert report.message.startswith("GOAL met the expected score 13 +/- 2 in")
     assert "needed 150" in report.message
 
@@ -402,7 +401,7 @@ def test_validation_loop_reaches_a_reachable_target_in_help_mode():
     assert report.success
     assert np.sum(np.abs(episodes.attempts - 7.0) <= 1.0) >= 110
     assert report.tries[0][2] > 7.0 and report.epsilon > 0.3
-    assert_bracketing_search(report, 0.3)
+    assert_consistent_report(report, episodes)
 
 
 def test_validation_loop_finds_the_target_when_help_raises_the_score():
@@ -431,7 +430,7 @@ def test_validation_loop_finds_the_target_when_help_raises_the_score():
     )
     assert report.success, report.message
     assert report.epsilon > 0.3
-    assert_bracketing_search(report, 0.3)
+    assert_consistent_report(report)
 
 
 def test_validation_loop_lowers_epsilon_when_help_overshoots():
@@ -447,7 +446,7 @@ def test_validation_loop_lowers_epsilon_when_help_overshoots():
     )
     assert report.tries[0][2] < 9.0  # too much help: the score is below the target
     assert report.epsilon < 0.9
-    assert_bracketing_search(report, 0.9)
+    assert_consistent_report(report)
 
 
 def test_validation_loop_reports_a_target_no_exercise_can_score():
@@ -463,11 +462,11 @@ def test_validation_loop_reports_a_target_no_exercise_can_score():
         max_retries=5,
     )
     assert not report.success
-    assert [eps for eps, _, _ in report.tries] == [0.3, 1.0, 0.0]  # never bracketed
+    # Before giving up it tried both extremes, the most and the least reshaping.
+    assert {1.0, 0.0} <= {eps for eps, _, _ in report.tries}
+    assert_consistent_report(report, episodes, max_retries=5)
     assert "could not reach the expected score 30 +/- 1" in report.message
     assert "takes 5 to 20 attempts" in report.message and "challenge mode" in report.message
-    best = max(meeting for _, meeting, _ in report.tries)
-    assert int(np.sum(np.abs(episodes.attempts - 30.0) <= 1.0)) == best
 
 
 def test_validation_loop_reports_a_target_that_reshaping_cannot_reach():
@@ -483,7 +482,8 @@ def test_validation_loop_reports_a_target_that_reshaping_cannot_reach():
         min_episodes=100,
     )
     assert not report.success
-    assert len(report.tries) == 3
+    assert {1.0, 0.0} <= {eps for eps, _, _ in report.tries}
+    assert_consistent_report(report)
     assert "in 100 of 250 episodes in challenge mode" in report.message
     assert "mean scores tried" in report.message and "cannot move" in report.message
 
@@ -502,7 +502,7 @@ def test_validation_loop_stops_when_the_bracket_closes():
     )
     assert not report.success
     assert len(report.tries) < 20  # the bracket is below 1e-3 long before 100 retries
-    assert_bracketing_search(report, 0.3)
+    assert_consistent_report(report, max_retries=100)
 
 
 def test_validation_loop_runs_neutral_mode_once():

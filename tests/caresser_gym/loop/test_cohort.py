@@ -1,0 +1,106 @@
+"""Tests of caresser_gym.loop.cohort: the cohort study on two virtual patients, Fig. 12a's
+therapist policies, and the paper's table."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from references import hand_results
+
+from caresser_gym.bn.inference import preferred_levels, therapist_level_table
+from caresser_gym.learning.policy import LearningConfig
+from caresser_gym.loop.caresser import Caresser, CaresserConfig
+from caresser_gym.loop.cohort import PAPER, cohort_table, run_cohort, therapist_policies
+from caresser_gym.sim.goal import GoalConfig
+from caresser_gym.task.mdp import StateLayout
+
+SMALL = CaresserConfig(
+    goal=GoalConfig(epochs=1, runs=20),
+    learning=LearningConfig(max_iterations=100),
+    sessions=2,
+)
+SIZE = {"mci": 1, "mild_dementia": 1}
+
+
+@pytest.fixture(scope="module")
+def cohort_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cohort")
+    return out, run_cohort(out, seed=3, config=SMALL, size=SIZE)
+
+
+@pytest.mark.slow
+def test_run_cohort_writes_each_patients_study_and_the_measures_of_the_figures(cohort_run):
+    out, results = cohort_run
+    assert results["patients"] == ["mci-01", "mild_dementia-01"]
+    assert np.shape(results["therapist_attempts"]) == (2, 6)
+    for key in ("robot_attempts", "goal_attempts", "ratings"):
+        assert np.shape(results[key]) == (2, 2), key
+    assert np.all((np.array(results["ratings"]) >= 1) & (np.array(results["ratings"]) <= 5))
+    assert np.all(np.array(results["therapist_attempts"]) >= 5)  # an exercise takes >= 5 moves
+    np.testing.assert_allclose(
+        results["therapist_sd"], np.std(results["therapist_attempts"], axis=1, ddof=1)
+    )
+    shares = np.array(results["level_shares"])
+    assert shares.shape == (2, 7)
+    np.testing.assert_allclose(shares.sum(axis=1), 1.0)
+    for key in ("therapist_match", "robot_match"):
+        match = np.array(results[key])
+        assert match.shape == (2, 2) and np.all(np.diag(match) == 1.0), key
+        assert match[0, 1] == match[1, 0] and 0 <= match[0, 1] <= 1, key
+    assert json.loads((out / "results.json").read_text()) == results
+    for name in results["patients"]:
+        folder = out / "patients" / name
+        assert (folder / "questionnaire.json").is_file()
+        assert len(list(folder.glob("therapist_session_*.csv"))) == 6
+        assert (folder / "truth" / "virtual.json").is_file()
+        assert (out / "runs" / name / "summary.csv").is_file()
+
+
+@pytest.mark.slow
+def test_run_cohort_resumes_to_the_same_results_without_rewriting_the_patients(cohort_run):
+    out, results = cohort_run
+    questionnaire = out / "patients" / "mci-01" / "questionnaire.json"
+    before = questionnaire.stat().st_mtime_ns
+    assert run_cohort(out, seed=3, config=SMALL, size=SIZE) == results
+    assert questionnaire.stat().st_mtime_ns == before
+
+
+@pytest.mark.slow
+def test_fig_12a_therapist_policies_are_those_of_the_offline_update(cohort_run):
+    # After the last therapist session the therapist's policy is the preferred level of the
+    # network the offline phase fits; after the first, that of the network fitted on it alone.
+    out, _ = cohort_run
+    caresser = Caresser.from_folder(out / "patients" / "mci-01", SMALL)
+    policies = therapist_policies(caresser)
+    layout = StateLayout()
+    assert policies.shape == (6, layout.n_states)
+    assert np.all(policies[:, layout.terminal] == 0)
+    offline = caresser.offline_profile().therapist
+    np.testing.assert_array_equal(
+        policies[-1], preferred_levels(therapist_level_table(offline), layout)
+    )
+    first = caresser.offline_profile(caresser.therapist_logs[:1]).therapist
+    np.testing.assert_array_equal(
+        policies[0], preferred_levels(therapist_level_table(first), layout)
+    )
+
+
+def test_cohort_table_sets_the_papers_measures_next_to_the_means_over_patients():
+    table = cohort_table(hand_results()).set_index("measure")
+    assert list(table.columns) == ["paper", "this run"]
+    assert (
+        table.loc["mean attempts, therapist sessions", "paper"] == PAPER["therapist_mean_attempts"]
+    )
+    assert table.loc["mean attempts, therapist sessions", "this run"] == pytest.approx(116 / 12)
+    assert table.loc["mean attempts, robot sessions", "this run"] == 9.0
+    assert table.loc["mean attempts, GOAL (simulated)", "this run"] == 9.25
+    assert table.loc["per-patient SD of attempts, robot", "this run"] == pytest.approx(1.4)
+    assert table.loc["therapist rating, S1", "this run"] == 3.5
+    assert table.loc["therapist rating, S2", "paper"] == PAPER["ratings"][1]
+    assert "therapist rating, S3" not in table.index  # only two robot sessions
+    assert table.loc["share of lev_0, robot", "this run"] == 0.5
+    assert table.loc["share of lev_6, therapist", "paper"] == PAPER["therapist_level_shares"][6]
+    assert np.isnan(table.loc["share of lev_7, robot", "paper"])  # beyond the paper's levels
+    assert len(table) == 5 + 2 + 2 * 8
