@@ -7,7 +7,10 @@ therapist would give them), and their exercise (rule and digit variant).
 The bundled default patient (``caresser_gym/data/default_patient``) is a fictitious patient of
 the study's mild-dementia group (Sect. 4.2: ``sort_descending_odd`` with 3-digit tokens): a
 questionnaire and six therapist-session logs, from which the networks are built as in the
-offline phase (questionnaire CPDs, then one Alg. 1 update per session).
+offline phase (questionnaire CPDs, then the sessions counted on them as a Dirichlet prior).
+
+:func:`load_profile` is the one place where a patient specification (``patient=...`` of the
+env, the CLI and the baselines) becomes a profile.
 """
 
 from __future__ import annotations

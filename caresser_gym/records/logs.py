@@ -22,6 +22,10 @@ attempt 1, after a failure the attempt goes up, and after the last allowed failu
 therapist places the token. A session may stop early (an interrupted exercise) but never runs
 past the fifth token. Errors name the file, the row (0-based, as pandas counts) and its CSV
 line.
+
+A log is validated once: :func:`session_log` turns a DataFrame or a CSV file into a
+:class:`SessionLog` (the typed table and its index arrays), which every consumer takes as it
+is.
 """
 
 from __future__ import annotations

@@ -38,6 +38,15 @@ def float64(default_precision):
         yield
 
 
+@pytest.fixture(scope="module")
+def mdp():
+    """The exact model of the bundled default patient under the default reward."""
+    from caresser_gym.patients.profile import default_patient
+    from caresser_gym.task.mdp import build_mdp
+
+    return build_mdp(default_patient())
+
+
 # --- the questionnaire of Table 3 ----------------------------------------------------------
 
 # Table 3 of the paper shows q(correct | att_k) = 0.2, 0.6, 0.6, 0.8 and

@@ -13,6 +13,16 @@ from caresser_gym.bn.models import PatientModel, TherapistModel
 from caresser_gym.records.episodes import Episodes
 
 CORRECT, WRONG, TIMEOUT = 0, 1, 2
+# The PA states of Table 2 in index order, written out.
+PA_STATES = (
+    "correct_fast",
+    "correct_medium",
+    "correct_slow",
+    "wrong_fast",
+    "wrong_medium",
+    "wrong_slow",
+    "timeout",
+)
 # PA index -> collapsed outcome, written out from Table 2: three correct bins, three wrong
 # bins, then the timeout.
 OUTCOME_OF_PA = (CORRECT, CORRECT, CORRECT, WRONG, WRONG, WRONG, TIMEOUT)
@@ -186,7 +196,6 @@ def scripted_log(moves: str, *, session: int = 0, level: str = "lev_2"):
     import pandas as pd
 
     code = {"C": 0, "W": 3, "T": 6}  # correct_fast, wrong_fast, timeout
-    names = ("correct_fast", "", "", "wrong_fast", "", "", "timeout")
     rows, tokens, attempt = [], 0, 1
     for step, letter in enumerate(moves):
         pa = code[letter]
@@ -198,7 +207,7 @@ def scripted_log(moves: str, *, session: int = 0, level: str = "lev_2"):
                 "exercise_state": ("beginning", "middle", "end")[ES_OF_TOKENS[tokens]],
                 "attempt": attempt,
                 "assistance": level,
-                "outcome": names[pa],
+                "outcome": PA_STATES[pa],
                 "reaction_time": 15.0 if letter == "T" else 2.0,
                 "elapsed_time": 0.0 if letter == "T" else 1.0,
             }
@@ -224,3 +233,8 @@ def hand_results() -> dict:
         "therapist_match": [[1.0, 0.5], [0.5, 1.0]],
         "robot_match": [[1.0, 0.25], [0.25, 1.0]],
     }
+
+
+def uniform_policy(mdp) -> np.ndarray:
+    """(S, A) every level equally likely in every state."""
+    return np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)

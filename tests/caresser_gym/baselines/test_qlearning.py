@@ -4,22 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from references import uniform_policy
 
 from caresser_gym import baselines
 from caresser_gym.learning import evaluation
-from caresser_gym.patients.profile import load_profile
-from caresser_gym.task.mdp import build_mdp
 
 pytestmark = pytest.mark.usefixtures("float64")
-
-
-@pytest.fixture(scope="module")
-def mdp(float64):
-    return build_mdp(load_profile("default"))
-
-
-def uniform(mdp) -> np.ndarray:
-    return np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
 
 
 def test_q_learning_trains_and_evaluates_on_caresser(mdp):
@@ -29,7 +19,7 @@ def test_q_learning_trains_and_evaluates_on_caresser(mdp):
     for point, budget in zip(run.checkpoints, (1_000, 50_000), strict=True):
         assert budget <= point.env_steps < budget + baselines.QLearningConfig().num_envs
     best = evaluation.optimal_policy(mdp).value
-    random_return = evaluation.policy_return(mdp, uniform(mdp))
+    random_return = evaluation.policy_return(mdp, uniform_policy(mdp))
     final = evaluation.policy_return(mdp, run.checkpoints[-1].policy)
     assert final <= best + 1e-9
     assert (final - random_return) / (best - random_return) > 0.5  # well above random

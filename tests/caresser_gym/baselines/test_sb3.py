@@ -11,23 +11,12 @@ import pytest
 
 from caresser_gym import baselines
 from caresser_gym.learning import evaluation
-from caresser_gym.patients.profile import load_profile
-from caresser_gym.task.mdp import build_mdp
 
 pytestmark = pytest.mark.usefixtures("float64")
 
 
 # One SB3 budget for the trainer tests: two checkpoints in one short run.
 SMALL_STEPS = (1_000, 2_000)
-
-
-@pytest.fixture(scope="module")
-def mdp(float64):
-    return build_mdp(load_profile("default"))
-
-
-def uniform(mdp) -> np.ndarray:
-    return np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
 
 
 @pytest.mark.parametrize("method", baselines.SB3_METHODS)

@@ -23,23 +23,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from references import state_index
+from references import PA_STATES, state_index
 
 import caresser_gym
 from caresser_gym.envs.caresser import MAX_EPISODE_STEPS, CaresserEnv
 from caresser_gym.envs.vector import CaresserVectorEnv
 from caresser_gym.patients.profile import default_patient, save_profile
 from caresser_gym.task.exercise import DEFAULT_TIMEOUT, DIGIT_POOLS
-
-PA_NAMES = [
-    "correct_fast",
-    "correct_medium",
-    "correct_slow",
-    "wrong_fast",
-    "wrong_medium",
-    "wrong_slow",
-    "timeout",
-]
 
 
 @pytest.fixture(scope="module")
@@ -285,7 +275,7 @@ def sampled_pairs(env):
             env.state = s
             nxt, *_, info = env.step(a)
             next_counts[nxt] += 1
-            pa_counts[PA_NAMES.index(info["patient_action"])] += 1
+            pa_counts[PA_STATES.index(info["patient_action"])] += 1
         samples[s, a] = next_counts, pa_counts
     return samples
 

@@ -6,20 +6,11 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from references import PA_STATES
 
 import caresser_gym  # noqa: F401  (registers Caresser-v0)
 from caresser_gym.envs.caresser import CaresserEnv
 from caresser_gym.envs.vector import CaresserVectorEnv
-
-PA_NAMES = [
-    "correct_fast",
-    "correct_medium",
-    "correct_slow",
-    "wrong_fast",
-    "wrong_medium",
-    "wrong_slow",
-    "timeout",
-]
 
 
 def test_make_vec_returns_the_native_vector_env():
@@ -87,7 +78,7 @@ def test_vector_env_equals_single_envs_under_the_same_seeds(num_envs, max_episod
             else:
                 o, r, term, trunc, single_info = single.step(int(actions[i]))
                 expected = (o, r, term, trunc)
-                expected_pa = PA_NAMES.index(single_info["patient_action"])
+                expected_pa = PA_STATES.index(single_info["patient_action"])
                 expected_placed = single_info["therapist_placed"]
                 episodes[i] += term or trunc
                 if term or trunc:

@@ -6,23 +6,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from references import SCRIPT, attempt_policy, scripted_outcome_probs
+from references import SCRIPT, attempt_policy, scripted_outcome_probs, uniform_policy
 
 from caresser_gym import baselines
 from caresser_gym.learning import evaluation
-from caresser_gym.patients.profile import load_profile
-from caresser_gym.task.mdp import ExerciseMDP, RewardWeights, StateLayout, build_mdp
+from caresser_gym.task.mdp import ExerciseMDP, RewardWeights, StateLayout
 
 pytestmark = pytest.mark.usefixtures("float64")
-
-
-@pytest.fixture(scope="module")
-def mdp(float64):
-    return build_mdp(load_profile("default"))
-
-
-def uniform(mdp) -> np.ndarray:
-    return np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
 
 
 def bellman_optimum(mdp, reward) -> float:
@@ -88,7 +78,9 @@ def test_policy_return_takes_a_policy_object(mdp):
     from caresser_gym.learning.policy import Policy
 
     policy = Policy.uniform()
-    assert evaluation.policy_return(mdp, policy) == evaluation.policy_return(mdp, uniform(mdp))
+    assert evaluation.policy_return(mdp, policy) == evaluation.policy_return(
+        mdp, uniform_policy(mdp)
+    )
 
 
 def test_the_optimal_policy_earns_the_value_of_optimal_bellman_backups(mdp):
@@ -109,7 +101,7 @@ def test_no_policy_beats_the_optimal_value(mdp):
 
 @pytest.mark.parametrize("which", ["uniform", "optimal"])
 def test_exact_evaluation_equals_monte_carlo_within_statistical_error(mdp, which):
-    policy = uniform(mdp) if which == "uniform" else evaluation.optimal_policy(mdp).policy
+    policy = uniform_policy(mdp) if which == "uniform" else evaluation.optimal_policy(mdp).policy
     exact = evaluation.policy_return(mdp, policy)
     estimate = evaluation.monte_carlo_return(policy, 40_000, np.random.default_rng(1))
     assert estimate.n_episodes == 40_000
@@ -130,7 +122,7 @@ def test_policy_return_ignores_the_terminal_states_reward(mdp):
     reward = np.array(mdp.reward_matrix)
     shifted = reward.copy()
     shifted[mdp.layout.terminal] = 100.0
-    policy = uniform(mdp)
+    policy = uniform_policy(mdp)
     assert evaluation.policy_return(mdp, policy, shifted) == evaluation.policy_return(
         mdp, policy, reward
     )
@@ -154,7 +146,7 @@ def test_policy_return_ignores_the_terminal_states_reward(mdp):
             r"policy must have shape \(S, A\) = \(61, 7\) or \(H, S, A\) with H >= 20",
         ),
         (
-            lambda m: evaluation.policy_return(m, uniform(m), np.full((61, 7), np.nan)),
+            lambda m: evaluation.policy_return(m, uniform_policy(m), np.full((61, 7), np.nan)),
             r"reward must be finite",
         ),
         (

@@ -10,7 +10,6 @@ from caresser_gym.learning.policy import LearningConfig, Policy, learn, plan, sa
 from caresser_gym.loop.metrics import action_match
 from caresser_gym.patients.profile import default_patient
 from caresser_gym.sim.goal import GoalConfig, run_goal, therapist_policy
-from caresser_gym.task.mdp import build_mdp
 
 # Planning is compared with float64 numpy backward induction.
 pytestmark = pytest.mark.usefixtures("float64")
@@ -19,11 +18,6 @@ pytestmark = pytest.mark.usefixtures("float64")
 @pytest.fixture(scope="module")
 def profile():
     return default_patient()
-
-
-@pytest.fixture(scope="module")
-def mdp(profile, float64):
-    return build_mdp(profile)
 
 
 def test_policy_json_round_trip_keeps_probabilities_exactly(tmp_path):

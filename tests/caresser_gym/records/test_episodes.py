@@ -5,7 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from references import SCRIPT, attempt_policy, scripted_episodes_by_hand, scripted_outcome_probs
+from references import (
+    PA_STATES,
+    SCRIPT,
+    attempt_policy,
+    scripted_episodes_by_hand,
+    scripted_outcome_probs,
+)
 
 from caresser_gym.patients.profile import default_patient
 from caresser_gym.records.episodes import Episodes
@@ -76,16 +82,7 @@ def test_episodes_to_log_validates_and_records_every_move():
     np.testing.assert_array_equal(log["token"], layout.tokens[ep.states[e, t]])
     np.testing.assert_array_equal(log["attempt"], layout.attempt[ep.states[e, t]])
     np.testing.assert_array_equal(log["assistance"], [f"lev_{a}" for a in ep.actions[e, t]])
-    pa_names = [
-        "correct_fast",
-        "correct_medium",
-        "correct_slow",
-        "wrong_fast",
-        "wrong_medium",
-        "wrong_slow",
-        "timeout",
-    ]
-    np.testing.assert_array_equal(log["outcome"], [pa_names[p] for p in ep.patient_actions[e, t]])
+    np.testing.assert_array_equal(log["outcome"], [PA_STATES[p] for p in ep.patient_actions[e, t]])
 
 
 @pytest.mark.parametrize("timeout", [15.0, 9.0])

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from references import PA_STATES
 
 from caresser_gym.task.exercise import (
     DEFAULT_MAX_ATTEMPTS,
@@ -411,15 +412,7 @@ def test_assistance_levels_follow_table_1():
 
 
 def test_patient_actions_follow_table_2_and_collapse_to_three_outcomes():
-    assert PA_NAMES == (
-        "correct_fast",
-        "correct_medium",
-        "correct_slow",
-        "wrong_fast",
-        "wrong_medium",
-        "wrong_slow",
-        "timeout",
-    )
+    assert PA_NAMES == PA_STATES
     assert PA_TO_OUTCOME.tolist() == [0, 0, 0, 1, 1, 1, 2]
     assert [pa.outcome for pa in PatientAction] == [Outcome.CORRECT] * 3 + [Outcome.WRONG] * 3 + [
         Outcome.TIMEOUT

@@ -3,19 +3,12 @@
 import numpy as np
 import pytest
 
-from caresser_gym.patients.profile import default_patient
 from caresser_gym.task.features import (
     caresser_features,
     feature_names,
     level_feature_names,
     state_features,
 )
-from caresser_gym.task.mdp import build_mdp
-
-
-@pytest.fixture(scope="module")
-def mdp():
-    return build_mdp(default_patient())
 
 
 def test_features_have_one_block_per_level(mdp):
