@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 import caresser_gym  # noqa: F401  (registers Caresser-v0)
-from caresser_gym.envs.caresser import CaresserEnv, CaresserVectorEnv
+from caresser_gym.envs.caresser import CaresserEnv
+from caresser_gym.envs.vector import CaresserVectorEnv
 
 SINGLE_STEPS = 100_000
 SINGLE_SYNC_STEPS = 20_000

@@ -30,6 +30,7 @@ import pandas as pd  # noqa: E402
 import pytest  # noqa: E402
 
 from caresser_gym import baselines  # noqa: E402
+from caresser_gym.learning.evaluation import optimal_policy  # noqa: E402
 
 SEEDS = (0, 1, 2)
 N_DEMONSTRATIONS = (3, 10, 30, 100, 300)
@@ -83,7 +84,7 @@ def _frame(rows: list[dict]) -> pd.DataFrame:
 @pytest.mark.benchmark(group=SUITE)
 def test_value_iteration_upper_bound(benchmark, setup):
     plan = benchmark.pedantic(
-        baselines.optimal_policy, args=(setup.mdp, setup.reward), rounds=20, warmup_rounds=1
+        optimal_policy, args=(setup.mdp, setup.reward), rounds=20, warmup_rounds=1
     )
     rows = [row for seed in SEEDS for row in baselines.run_references(setup, seed)]
     record(benchmark, setup, "optimal", rows)
