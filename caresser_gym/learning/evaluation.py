@@ -25,26 +25,33 @@ from caresser_gym.learning.policy import LearningConfig, irl_mdp, plan
 from caresser_gym.task.mdp import ExerciseMDP
 
 
-def _policy_array(policy: Any, n_states: int, n_actions: int, horizon: int) -> np.ndarray:
-    """(H, S, A) float64 probabilities from a (S, A) / (H', S, A) array or a ``Policy``."""
+def _policy_array(policy: Any, mdp: ExerciseMDP) -> np.ndarray:
+    """A checked float64 policy, (S, A) stationary or (H, S, A) time-indexed over the horizon.
+
+    Args:
+        policy: (S, A) or (H', S, A) with H' >= H action probabilities (a longer policy is cut
+            to the horizon), or a :class:`caresser_gym.learning.policy.Policy`.
+        mdp: the model whose S, A and H the policy must fit.
+    """
     probs = np.asarray(getattr(policy, "probabilities", policy), dtype=np.float64)
-    if probs.shape == (n_states, n_actions):
-        probs = np.broadcast_to(probs, (horizon, n_states, n_actions))
-    elif probs.ndim != 3 or probs.shape[1:] != (n_states, n_actions) or probs.shape[0] < horizon:
+    stationary = (mdp.n_states, mdp.n_actions)
+    if probs.ndim == 3 and probs.shape[1:] == stationary and probs.shape[0] >= mdp.horizon:
+        probs = probs[: mdp.horizon]
+    elif probs.shape != stationary:
         raise ValueError(
-            f"policy must have shape (S, A) = {(n_states, n_actions)} or (H, S, A) with "
-            f"H >= {horizon}, got {probs.shape}"
+            f"policy must have shape (S, A) = {stationary} or (H, S, A) with "
+            f"H >= {mdp.horizon}, got {probs.shape}"
         )
     if not np.all(np.isfinite(probs)) or np.any(probs < 0):
         raise ValueError("policy probabilities must be finite and non-negative")
-    sums = probs[:horizon].sum(axis=-1)
+    sums = np.broadcast_to(probs, (mdp.horizon, *stationary)).sum(axis=-1)  # (H, S)
     worst = np.unravel_index(np.argmax(np.abs(sums - 1)), sums.shape)
     if abs(sums[worst] - 1) > 1e-6:
         raise ValueError(
             f"policy rows must sum to 1; (t, s) = {tuple(int(i) for i in worst)} sums to "
             f"{float(sums[worst])!r}"
         )
-    return probs[:horizon]
+    return probs
 
 
 def evaluation_reward(mdp: ExerciseMDP, reward: Any = None) -> np.ndarray:
@@ -94,7 +101,7 @@ def policy_return(mdp: ExerciseMDP, policy: Any, reward: Any = None) -> float:
     """
     import irl
 
-    probs = _policy_array(policy, mdp.n_states, mdp.n_actions, mdp.horizon)
+    probs = _policy_array(policy, mdp)
     value = irl.expected_return(irl_mdp(mdp), probs, evaluation_reward(mdp, reward))
     return float(value)
 
@@ -168,8 +175,8 @@ def monte_carlo_return(
         envs = CaresserVectorEnv(count, max_episode_steps=None, **env_kwargs)
         model = envs.model
         if probs is None:
-            probs = _policy_array(policy, model.n_states, model.n_actions, model.horizon)
-            cdf = sampling_cdf(probs)
+            probs = _policy_array(policy, model)
+            cdf = sampling_cdf(np.broadcast_to(probs, (model.horizon, *probs.shape[-2:])))
         state, _ = envs.reset(seed=int(rng.integers(2**31)))
         total = np.zeros(count)
         live = np.ones(count, dtype=bool)

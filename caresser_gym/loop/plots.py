@@ -38,8 +38,7 @@ def plot_run(summary: pd.DataFrame, path: str | os.PathLike) -> Path:
     therapist = summary[summary["phase"] == "therapist"]
     robot = summary[summary["phase"] == "robot"]
     ax = axes[0, 0]
-    ax.plot(therapist["session"], therapist["attempts"], "o-", label="therapist sessions")
-    ax.plot(robot["session"], robot["attempts"], "s-", label="robot sessions")
+    _by_phase(ax, therapist, robot, "attempts", " sessions")
     if "goal_mean_attempts" in robot:
         ax.plot(robot["session"], robot["goal_mean_attempts"], "^--", label="GOAL (simulated)")
     ax.set(xlabel="session", ylabel="attempts", title="Performance (fewer is better)")
@@ -54,8 +53,7 @@ def plot_run(summary: pd.DataFrame, path: str | os.PathLike) -> Path:
         title="Therapist's rating of the robot (H1)",
     )
     ax = axes[1, 0]
-    ax.plot(therapist["session"], therapist["mean_level"], "o-", label="therapist")
-    ax.plot(robot["session"], robot["mean_level"], "s-", label="robot")
+    _by_phase(ax, therapist, robot, "mean_level")
     ax.set(xlabel="session", ylabel="mean assistance level", title="Assistance given")
     ax.legend()
     ax = axes[1, 1]
@@ -63,6 +61,12 @@ def plot_run(summary: pd.DataFrame, path: str | os.PathLike) -> Path:
         ax.plot(robot["session"], robot["model_distance_to_truth"], "s-", color="tab:green")
     ax.set(xlabel="session", ylabel="mean TV distance", title="Patient model vs. the true patient")
     return save_png(figure, path)
+
+
+def _by_phase(ax, therapist: pd.DataFrame, robot: pd.DataFrame, column: str, suffix: str = ""):
+    """One column against the session number, therapist sessions then robot sessions."""
+    ax.plot(therapist["session"], therapist[column], "o-", label=f"therapist{suffix}")
+    ax.plot(robot["session"], robot[column], "s-", label=f"robot{suffix}")
 
 
 def plot_cohort(results: dict, folder: str | os.PathLike) -> list[Path]:
