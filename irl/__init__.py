@@ -3,20 +3,23 @@
 The pieces, one concept per module:
 
 * :mod:`irl.mdp`: ``TabularMDP`` (dense or sparse transitions, finite horizon or discounted,
-  absorbing states) and its constructors; ``stack_mdps`` for batches.
-* :mod:`irl.planning`: ``soft_value_iteration`` (Eqs. 8-10), ``value_iteration`` (hard max,
-  greedy or Boltzmann policy) and ``log_partition``.
+  absorbing states that end the episode) and its constructors; ``stack_mdps`` for batches.
+* :mod:`irl.planning`: ``soft_value_iteration`` (Eqs. 8-10; Newton's method for discounted
+  problems), ``value_iteration`` (hard max, greedy or Boltzmann policy) and ``log_partition``.
 * :mod:`irl.occupancy`: ``occupancy_measures`` and ``expected_return``.
 * :mod:`irl.features`: reward and feature normalisation, ``linear_reward`` (Eq. 11),
-  ``one_hot_features``.
-* :mod:`irl.demonstrations`: ``Demonstrations`` and their feature expectation (Eq. 5),
-  ``sample_demonstrations``.
-* :mod:`irl.mce`: ``mce_irl`` and ``mce_irl_batch`` (Eq. 12), ``mce_gradient``.
+  ``one_hot_features``, the feature layouts of MCE-IRL (tabular rewards included).
+* :mod:`irl.demonstrations`: ``Demonstrations``, their loaders (trajectory lists, rollouts,
+  Minari) and feature expectation (Eq. 5), ``sample_demonstrations``.
+* :mod:`irl.mce`: ``mce_solve`` (pure: jit / vmap / grad), ``mce_irl`` and ``mce_irl_batch``
+  (Eq. 12), ``mce_gradient``.
 
 float64 needs ``jax.config.update("jax_enable_x64", True)`` before arrays are created; every
-function follows the dtype of its inputs and also works in float32.
+function follows the dtype of its inputs (or an explicit ``dtype=``) and also works in float32.
+float64 input with x64 off is truncated to float32 with an ``irl.PrecisionWarning``.
 """
 
+from irl._checks import ConvergenceWarning, PrecisionWarning
 from irl.demonstrations import (
     Demonstrations,
     check_demonstrations,
@@ -30,7 +33,14 @@ from irl.features import (
     state_action_features,
     state_action_reward,
 )
-from irl.mce import DualEvaluation, MCEIRLResult, mce_gradient, mce_irl, mce_irl_batch
+from irl.mce import (
+    DualEvaluation,
+    MCEIRLResult,
+    mce_gradient,
+    mce_irl,
+    mce_irl_batch,
+    mce_solve,
+)
 from irl.mdp import TabularMDP, stack_mdps
 from irl.occupancy import Occupancy, expected_return, occupancy_measures
 from irl.planning import (
@@ -42,11 +52,13 @@ from irl.planning import (
 )
 
 __all__ = [
+    "ConvergenceWarning",
     "Demonstrations",
     "DualEvaluation",
     "MCEIRLResult",
     "Occupancy",
     "Plan",
+    "PrecisionWarning",
     "SolverInfo",
     "TabularMDP",
     "check_demonstrations",
@@ -58,6 +70,7 @@ __all__ = [
     "mce_gradient",
     "mce_irl",
     "mce_irl_batch",
+    "mce_solve",
     "occupancy_measures",
     "one_hot_features",
     "sample_demonstrations",

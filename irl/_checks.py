@@ -7,6 +7,7 @@ kind of input) with the field name, the expectation and the value received.
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import jax
@@ -27,15 +28,70 @@ def float_dtype(*values: Any) -> jnp.dtype:
 
     Integer and boolean inputs promote to JAX's default float (float32, or float64 when
     ``jax_enable_x64`` is on), so ``TabularMDP(np.eye(2)[:, None], ...)`` still works.
+    Python floats and lists of them are weakly typed: they follow the other inputs.
     """
     dtypes = []
     for value in values:
+        if value is None:
+            continue
+        if isinstance(value, float | int) or not hasattr(value, "dtype"):
+            value = np.asarray(value)
+            if value.dtype == np.float64:
+                continue  # weakly typed Python floats
         dtype = jnp.result_type(value)
         if jnp.issubdtype(dtype, jnp.floating):
             dtypes.append(dtype)
     if not dtypes:
         return jnp.dtype(jax.dtypes.canonicalize_dtype(jnp.float64))
     return jnp.dtype(jax.dtypes.canonicalize_dtype(jnp.result_type(*dtypes)))
+
+
+class PrecisionWarning(UserWarning):
+    """Float64 data is computed in float32 because ``jax_enable_x64`` is off."""
+
+
+class ConvergenceWarning(UserWarning):
+    """An iterative solve stopped before meeting its tolerance, or diverged."""
+
+
+def _explicit_float64(value: Any) -> bool:
+    dtype = getattr(value, "dtype", None)
+    return dtype is not None and np.dtype(dtype) == np.float64
+
+
+def resolve_dtype(requested: Any, *values: Any, name: str = "dtype") -> jnp.dtype:
+    """The floating dtype to compute in, warning when float64 must be truncated to float32.
+
+    Args:
+        requested: an explicit dtype, or None to follow the promoted floating dtype of
+            ``values`` (integers and Python numbers promote to JAX's default float).
+        *values: the inputs (arrays, lists, scalars).
+        name: what to call the dtype in the warning.
+
+    Returns:
+        The canonical JAX dtype (float32 when x64 is off).
+
+    Raises:
+        TypeError: ``requested`` is not a floating dtype.
+    """
+    if requested is not None:
+        wanted = np.dtype(requested)
+        if not np.issubdtype(wanted, np.floating):
+            raise TypeError(f"{name} must be a floating dtype, got {wanted}")
+        explicit = wanted == np.float64
+    else:
+        wanted = float_dtype(*values)
+        explicit = any(_explicit_float64(value) for value in values)
+    result = jnp.dtype(jax.dtypes.canonicalize_dtype(wanted))
+    if explicit and result != np.float64:
+        warnings.warn(
+            f"float64 input is computed in {result} because jax_enable_x64 is off; enable x64 "
+            f'(jax.config.update("jax_enable_x64", True)) before creating arrays, or pass '
+            f"{name}=numpy.float32 to choose float32 explicitly",
+            PrecisionWarning,
+            stacklevel=3,
+        )
+    return result
 
 
 def as_float_array(value: Any, dtype: jnp.dtype) -> jax.Array:
@@ -89,3 +145,47 @@ def check_non_negative(name: str, value: Any) -> float:
     if not np.isfinite(number) or number < 0:
         raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
     return number
+
+
+def check_probability_rows(name: str, array: Any, *, axis_names: tuple[str, ...]) -> None:
+    """Raises ``ValueError`` unless every row (last axis) of ``array`` is a distribution.
+
+    Args:
+        name: the argument's name.
+        array: (..., K) rows over the last axis.
+        axis_names: names of the leading axes, for the message (e.g. ``("t", "s")``).
+    """
+    host = np.asarray(array, dtype=np.float64)
+    check_finite(name, host)
+    if (host < 0).any():
+        index = tuple(int(i) for i in np.argwhere(host < 0)[0])
+        raise ValueError(
+            f"{name} must be non-negative; got {float(host[index])!r} at index {index}"
+        )
+    sums = host.sum(axis=-1)
+    error = np.abs(sums - 1.0)
+    if error.size and error.max() > PROBABILITY_ATOL:
+        worst = np.unravel_index(int(np.argmax(error)), error.shape)
+        where = ", ".join(f"{axis}={int(i)}" for axis, i in zip(axis_names, worst, strict=True))
+        raise ValueError(
+            f"{name} rows must sum to 1 (tolerance {PROBABILITY_ATOL:g}); worst row ({where}) "
+            f"sums to {float(sums[worst])!r}"
+        )
+
+
+def check_magnitude(name: str, array: Any, terms: float, dtype: Any) -> None:
+    """Raises ``ValueError`` when ``terms`` times the largest ``|array|`` overflows ``dtype``.
+
+    Soft values add up to ``terms`` rewards (the horizon, or ``1 / (1 - gamma)``); beyond
+    about a quarter of the largest float they would overflow to inf and the policy to NaN.
+    """
+    host = np.asarray(array, dtype=np.float64)
+    if host.size == 0:
+        return
+    peak = float(np.max(np.abs(host)))
+    limit = float(jnp.finfo(dtype).max) / 4
+    if peak * terms > limit:
+        raise ValueError(
+            f"{name} is too large: max |{name}| = {peak:.3g} accumulated over {terms:.3g} steps "
+            f"overflows {jnp.dtype(dtype).name} (limit {limit:.3g})"
+        )

@@ -17,6 +17,12 @@ planner's time indexing (t = 0 is the first step, discounted by ``gamma ** t``):
 A demonstration must either last the whole horizon or end in an absorbing state (the padded
 steps are then the model's zero-feature absorbing steps); a demonstration cut short in a live
 state biases the estimate.
+
+Loaders build ``Demonstrations`` from the usual formats: a list of trajectories of ragged
+lengths (:meth:`Demonstrations.from_trajectories`; imitation's ``Trajectory`` and Minari's
+``EpisodeData`` included), Gymnasium / stable-baselines3 rollouts, time-major with episode
+boundaries (:meth:`Demonstrations.from_rollouts`), and a Minari dataset
+(:meth:`Demonstrations.from_minari`; ``minari`` is imported only there).
 """
 
 from __future__ import annotations
@@ -48,21 +54,218 @@ class Demonstrations(NamedTuple):
     mask: Any = None
     lengths: Any = None
 
+    @classmethod
+    def from_trajectories(cls, trajectories: Any) -> Demonstrations:
+        """Pads a list of trajectories of ragged lengths.
+
+        Each trajectory is a ``(states, actions)`` pair, a mapping with keys ``states`` (or
+        ``observations`` / ``obs``) and ``actions`` (or ``acts``), or an object with those
+        attributes (imitation's ``Trajectory``, Minari's ``EpisodeData``). Observation
+        sequences one longer than the actions (they include the final observation) are cut to
+        the actions' length. States must be integer indices (or integral floats, or one-hot
+        rows).
+
+        Returns:
+            ``Demonstrations(states, actions, mask)`` of NumPy arrays (N, T_max), padded with 0.
+
+        Raises:
+            TypeError: ``trajectories`` is not a sequence, or an entry has no states/actions.
+            ValueError: an entry's states and actions have different lengths, or are not
+                discrete.
+        """
+        if isinstance(trajectories, np.ndarray | str | bytes) or not hasattr(
+            trajectories, "__iter__"
+        ):
+            raise TypeError(
+                f"trajectories must be a sequence of trajectories, got {type(trajectories).__name__}"
+            )
+        pairs = [_trajectory_arrays(item, i) for i, item in enumerate(trajectories)]
+        return _pad(pairs)
+
+    @classmethod
+    def from_rollouts(
+        cls,
+        observations: Any,
+        actions: Any,
+        *,
+        episode_starts: Any = None,
+        dones: Any = None,
+        keep_incomplete: bool = False,
+    ) -> Demonstrations:
+        """Splits time-major rollouts (Gymnasium loops, SB3 buffers) into episodes.
+
+        Args:
+            observations: (T,) or (T, n_envs) integer states (or (T, n_envs, 1) as SB3 stores
+                Discrete observations, or one-hot rows).
+            actions: the same leading shape.
+            episode_starts: SB3's convention: True at the first step of an episode.
+            dones: Gymnasium's convention: ``terminated | truncated`` True at the last step of
+                an episode. Give exactly one of ``episode_starts`` and ``dones``.
+            keep_incomplete: keep the segment cut by the end of the rollout (``dones``) or by
+                its start (``episode_starts``, when the first step is not a start). Cut episodes
+                bias the feature expectation, so they are dropped by default.
+
+        Returns:
+            ``Demonstrations(states, actions, mask)``, one row per episode, in order of
+            environment then time.
+
+        Raises:
+            ValueError: mismatched shapes, both or neither boundary arrays, no complete
+                episode.
+        """
+        if (episode_starts is None) == (dones is None):
+            raise ValueError("from_rollouts needs exactly one of episode_starts and dones")
+        actions = np.asarray(actions)
+        observations = _discrete("observations", observations, leading=actions.shape)
+        flags = np.asarray(episode_starts if dones is None else dones).astype(bool)
+        if actions.ndim == 1:
+            observations, actions, flags = observations[:, None], actions[:, None], flags[:, None]
+        if flags.shape != actions.shape[:2] or observations.shape != actions.shape[:2]:
+            raise ValueError(
+                f"observations, actions and the episode flags must share the time-major shape "
+                f"(T, n_envs); got {observations.shape}, {actions.shape}, {flags.shape}"
+            )
+        pairs = []
+        n_steps = actions.shape[0]
+        for env in range(actions.shape[1]):
+            if dones is not None:
+                ends = np.flatnonzero(flags[:, env]) + 1
+                starts = np.concatenate([[0], ends])
+                ends = np.concatenate([ends, [n_steps]])
+                complete = np.concatenate([np.ones(ends.size - 1, bool), [False]])
+            else:
+                starts = np.flatnonzero(flags[:, env])
+                if starts.size == 0 or starts[0] != 0:
+                    starts = np.concatenate([[0], starts])
+                    complete = np.concatenate([[False], np.ones(starts.size - 1, bool)])
+                else:
+                    complete = np.ones(starts.size, bool)
+                ends = np.concatenate([starts[1:], [n_steps]])
+            for start, end, whole in zip(starts, ends, complete, strict=True):
+                if end > start and (whole or keep_incomplete):
+                    pairs.append((observations[start:end, env], actions[start:end, env]))
+        if not pairs:
+            raise ValueError("the rollouts hold no complete episode (pass keep_incomplete=True)")
+        return _pad(pairs)
+
+    @classmethod
+    def from_minari(cls, dataset: Any, *, episode_indices: Any = None) -> Demonstrations:
+        """Reads the episodes of a Minari dataset (discrete observations and actions).
+
+        Args:
+            dataset: a ``minari.MinariDataset``, or a dataset id in the local Minari datasets
+                path (``MINARI_DATASETS_PATH``); nothing is downloaded.
+            episode_indices: optional subset of episode indices.
+
+        Returns:
+            ``Demonstrations(states, actions, mask)``: each episode's observations before each
+            action (the final observation is dropped), padded.
+
+        Raises:
+            ImportError: minari is not installed.
+            ValueError: the dataset is not local, or its observations are not discrete.
+        """
+        try:
+            import minari
+        except ImportError as error:  # pragma: no cover - minari is a test dependency
+            raise ImportError("Demonstrations.from_minari needs minari (pip install minari)") from error
+        if isinstance(dataset, str):
+            local = minari.list_local_datasets()
+            if dataset not in local:
+                raise ValueError(
+                    f"Minari dataset {dataset!r} is not in the local datasets path; local "
+                    f"datasets: {sorted(local)}"
+                )
+            dataset = minari.load_dataset(dataset)
+        episodes = dataset.iterate_episodes(episode_indices)
+        return cls.from_trajectories(list(episodes))
+
 
 def as_demonstrations(value: Any) -> Demonstrations:
-    """Coerces ``Demonstrations``, ``(states, actions)`` or ``(states, actions, mask)``.
+    """Coerces ``Demonstrations``, a ``(states, actions[, mask])`` tuple of padded arrays, or a
+    list of trajectories (see ``Demonstrations.from_trajectories``).
 
     Raises:
         TypeError: ``value`` is none of these.
     """
     if isinstance(value, Demonstrations):
         return value
-    if isinstance(value, tuple | list) and len(value) in (2, 3):
+    if isinstance(value, tuple) and len(value) in (2, 3):
         return Demonstrations(*value)
+    if isinstance(value, list):
+        return Demonstrations.from_trajectories(value)
     raise TypeError(
-        "demonstrations must be a Demonstrations, a (states, actions[, mask]) tuple, an (S, A) "
-        f"occupancy or an (F,) feature expectation; got {type(value).__name__}"
+        "demonstrations must be a Demonstrations, a (states, actions[, mask]) tuple, a list of "
+        f"trajectories, an (S, A) occupancy or an (F,) feature expectation; got "
+        f"{type(value).__name__}"
     )
+
+
+def _field(item: Any, names: tuple[str, ...]) -> Any:
+    for name in names:
+        if isinstance(item, dict) and name in item:
+            return item[name]
+        if not isinstance(item, dict) and getattr(item, name, None) is not None:
+            return getattr(item, name)
+    return None
+
+
+def _discrete(name: str, values: Any, *, leading: tuple[int, ...]) -> np.ndarray:
+    """Integer indices from integer, integral-float, (..., 1) or one-hot observations."""
+    array = np.asarray(values)
+    if array.ndim == len(leading) + 1 and array.shape[:-1] == tuple(leading):
+        if array.shape[-1] == 1:
+            array = array[..., 0]
+        elif np.isin(array, (0, 1)).all() and (array.sum(-1) == 1).all():
+            array = array.argmax(-1)
+    if array.dtype == np.bool_ or not (
+        np.issubdtype(array.dtype, np.integer) or np.issubdtype(array.dtype, np.floating)
+    ):
+        raise ValueError(f"{name} must be discrete state indices, got dtype {array.dtype}")
+    if np.issubdtype(array.dtype, np.floating):
+        if not np.all(np.isfinite(array)) or not np.all(array == np.round(array)):
+            raise ValueError(f"{name} must be discrete state indices, got non-integral values")
+        array = array.astype(np.int64)
+    return array
+
+
+def _trajectory_arrays(item: Any, index: int) -> tuple[np.ndarray, np.ndarray]:
+    if isinstance(item, tuple | list) and len(item) == 2:
+        states, actions = item
+    else:
+        states = _field(item, ("states", "observations", "obs"))
+        actions = _field(item, ("actions", "acts"))
+        if states is None or actions is None:
+            raise TypeError(
+                f"trajectory {index} must be a (states, actions) pair, or have states/"
+                f"observations and actions; got {type(item).__name__}"
+            )
+    actions = np.asarray(actions)
+    if actions.ndim == 2 and actions.shape[1] == 1:
+        actions = actions[:, 0]
+    if actions.ndim != 1:
+        raise ValueError(f"trajectory {index}: actions must be 1-D, got shape {actions.shape}")
+    observations = np.asarray(states)
+    if observations.shape[:1] == (actions.shape[0] + 1,):
+        observations = observations[:-1]  # the final observation has no action
+    states = _discrete(f"trajectory {index} states", observations, leading=actions.shape)
+    actions = _discrete(f"trajectory {index} actions", actions, leading=actions.shape)
+    if states.shape != actions.shape:
+        raise ValueError(
+            f"trajectory {index}: states and actions must have one entry per step, got "
+            f"{states.shape} and {actions.shape}"
+        )
+    return states, actions
+
+
+def _pad(pairs: list[tuple[np.ndarray, np.ndarray]]) -> Demonstrations:
+    longest = max((len(a) for _, a in pairs), default=0)
+    states = np.zeros((len(pairs), longest), np.int64)
+    actions = np.zeros((len(pairs), longest), np.int64)
+    mask = np.zeros((len(pairs), longest), bool)
+    for row, (s, a) in enumerate(pairs):
+        states[row, : len(s)], actions[row, : len(a)], mask[row, : len(a)] = s, a, True
+    return Demonstrations(states, actions, mask)
 
 
 def check_demonstrations(
@@ -241,8 +444,12 @@ def sample_demonstrations(
             f"policy must have shape (S, A) = {(n_states, n_actions)} or (H, S, A) with "
             f"H >= length = {length}, got {policy.shape}"
         )
-    if (policy < 0).any() or (np.abs(policy.sum(-1) - 1) > _checks.PROBABILITY_ATOL).any():
-        raise ValueError("policy rows must be non-negative and sum to 1")
+    if (
+        not np.all(np.isfinite(policy))
+        or (policy < 0).any()
+        or (np.abs(policy.sum(-1) - 1) > _checks.PROBABILITY_ATOL).any()
+    ):
+        raise ValueError("policy rows must be finite, non-negative and sum to 1")
     transition = np.asarray(mdp.transition, dtype=np.float64)
     successors = None if mdp.successors is None else np.asarray(mdp.successors)
     absorbing = np.asarray(mdp.absorbing)

@@ -16,14 +16,22 @@ Other forms are reduced to these:
 
 In absorbing states the normalised reward and features are zero for every action (see
 :mod:`irl.mdp`).
+
+MCE-IRL keeps each kind of feature in its cheapest form (:class:`FeatureModel`): state features
+stay (S, F) and meet the *state* occupancy, state-action features are one flat (A S, F) matrix,
+and one-hot (indicator) features, including the tabular rewards ``features="state"`` (theta is
+R(s), (S,)) and ``features="state_action"`` (theta is R(s, a), (S, A)), are stored as indices:
+the reward is a gather and the feature expectation a segment sum, with no feature matrix.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from irl import _checks
 from irl.mdp import TabularMDP
@@ -148,3 +156,126 @@ def _expect_over_next(mdp: TabularMDP, values: jax.Array) -> jax.Array:
     rows = jnp.arange(n_states)[:, None, None]
     cols = jnp.arange(n_actions)[None, :, None]
     return jnp.sum(mdp.transition * values[rows, cols, mdp.successors], axis=-1)
+
+
+# ------------------------------------------------------------------------------ feature models
+#: Tabular rewards: ``features="state"`` (theta is R(s)) or ``"state_action"`` (theta is R(s, a)).
+TABULAR = ("state", "state_action")
+
+
+@dataclasses.dataclass(frozen=True)
+class FeatureModel:
+    """Features in the cheapest form for MCE-IRL's inner loop (a pytree; ``kind`` is static).
+
+    Attributes:
+        kind: "state" (``matrix`` (S, F)), "state_action" (``matrix`` (A S, F), row
+            ``a S + s``), "state_index" (``index`` (S,)) or "state_action_index" (``index``
+            (A S,)); an index in [0, F), or F for "no feature" (absorbing states).
+        matrix: the dense features (zero rows in absorbing states), or None.
+        index: int32 feature index per row, or None.
+        n_features: static F.
+        theta_shape: static shape of theta as the user sees it ((F,), or (S,) / (S, A) for
+            tabular rewards).
+    """
+
+    kind: str
+    matrix: jax.Array | None
+    index: jax.Array | None
+    n_features: int
+    theta_shape: tuple[int, ...]
+
+    def reward(self, theta: jax.Array, n_actions: int) -> jax.Array:
+        """The linear reward of Eq. 11 in action-major layout, (A, S), for flat theta (F,)."""
+        if self.kind == "state":
+            values = self.matrix @ theta
+            return jnp.broadcast_to(values[None, :], (n_actions, values.shape[0]))
+        if self.kind == "state_action":
+            return (self.matrix @ theta).reshape(n_actions, -1)
+        padded = jnp.concatenate([theta, jnp.zeros((1,), theta.dtype)])
+        values = padded[self.index]
+        if self.kind == "state_index":
+            return jnp.broadcast_to(values[None, :], (n_actions, values.shape[0]))
+        return values.reshape(n_actions, -1)
+
+    def expectation(self, state_action: jax.Array) -> jax.Array:
+        """``sum_{s,a} D(s, a) phi(s, a)``, (F,), for an action-major (A, S) measure."""
+        if self.kind == "state":
+            return state_action.sum(0) @ self.matrix
+        if self.kind == "state_action":
+            return state_action.reshape(-1) @ self.matrix
+        measure = state_action.sum(0) if self.kind == "state_index" else state_action.reshape(-1)
+        sums = jax.ops.segment_sum(measure, self.index, num_segments=self.n_features + 1)
+        return sums[: self.n_features]
+
+    def astype(self, dtype: Any) -> FeatureModel:
+        matrix = None if self.matrix is None else self.matrix.astype(dtype)
+        return dataclasses.replace(self, matrix=matrix)
+
+
+jax.tree_util.register_dataclass(
+    FeatureModel,
+    data_fields=["matrix", "index"],
+    meta_fields=["kind", "n_features", "theta_shape"],
+)
+
+
+def feature_model(mdp: TabularMDP, features: Any, dtype: Any, *, detect: bool = True) -> FeatureModel:
+    """Builds the ``FeatureModel`` of ``features`` for one MDP.
+
+    Args:
+        mdp: the MDP (unbatched).
+        features: "state" / "state_action" (tabular rewards), or phi(s) (S, F), phi(s, a)
+            (S, A, F) or phi(s, a, s') (S, A, S, F).
+        dtype: the floating dtype to compute in.
+        detect: with concrete features, store one-hot (indicator) rows as indices.
+
+    Raises:
+        ValueError: an unsupported shape or name.
+    """
+    n_states, n_actions = mdp.n_states, mdp.n_actions
+    live = ~np.asarray(mdp.absorbing) if _checks.is_concrete(mdp.absorbing) else None
+    if isinstance(features, str):
+        if features not in TABULAR:
+            raise ValueError(
+                f"features must be an array or one of {TABULAR} (tabular rewards), got "
+                f"{features!r}"
+            )
+        absorbing = mdp.absorbing
+        if features == "state":
+            index = jnp.where(absorbing, n_states, jnp.arange(n_states, dtype=jnp.int32))
+            return FeatureModel("state_index", None, index, n_states, (n_states,))
+        n_features = n_states * n_actions
+        flat = jnp.arange(n_states, dtype=jnp.int32)[None, :] * n_actions + jnp.arange(
+            n_actions, dtype=jnp.int32
+        )[:, None]  # (A, S): feature s A + a, as in one_hot_features(S, A)
+        index = jnp.where(absorbing[None, :], n_features, flat).reshape(-1)
+        return FeatureModel("state_action_index", None, index, n_features, (n_states, n_actions))
+    features = jnp.asarray(features)
+    shape = features.shape
+    if features.ndim == 2 and shape[0] == n_states:
+        kind, matrix = "state", features.astype(dtype) * _live(mdp, dtype)[:, None]
+    else:
+        phi = state_action_features(mdp, features).astype(dtype)  # checks the shape
+        kind = "state_action"
+        matrix = jnp.swapaxes(phi, 0, 1).reshape(n_actions * n_states, phi.shape[-1])
+    n_features = int(matrix.shape[-1])
+    if detect and live is not None and _checks.is_concrete(matrix):
+        index = _one_hot_index(np.asarray(matrix))
+        if index is not None:
+            kind = "state_index" if kind == "state" else "state_action_index"
+            return FeatureModel(kind, None, jnp.asarray(index), n_features, (n_features,))
+    return FeatureModel(kind, matrix, None, n_features, (n_features,))
+
+
+def _one_hot_index(matrix: np.ndarray) -> np.ndarray | None:
+    """The column of the single 1 in each row (F for an all-zero row), or None if not one-hot."""
+    if matrix.size == 0 or matrix.shape[1] < 2:
+        return None
+    ones = matrix == 1
+    if not np.all(ones | (matrix == 0)):
+        return None
+    counts = ones.sum(axis=1)
+    if (counts > 1).any():
+        return None
+    index = np.where(counts == 1, np.argmax(ones, axis=1), matrix.shape[1])
+    return index.astype(np.int32)

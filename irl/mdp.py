@@ -12,14 +12,21 @@ Layouts
     Unused slots have probability 0 (their index is any valid state). One backup costs
     O(S A B); use it when ``B << S`` (grid worlds, the windy cliff: B = 2).
 
-Absorbing states
-    An absorbing state loops to itself with probability 1 under every action and earns zero
-    reward (and has zero features) under every action. Planners, occupancy-based feature
-    expectations and the empirical feature expectations of demonstrations all use the same
-    masked reward ``r(s, a) * (1 - absorbing[s])``, so the padded steps of a demonstration that
-    ended early in a terminal state contribute nothing to the gradient. The constructor
-    *replaces* the transition rows of absorbing states by self-loops, so their given rows do not
-    matter (they may even be all zero).
+Absorbing (terminal) states
+    Entering an absorbing state ends the episode (Ziebart 2010, ch. 9; ``terminal="end"``, the
+    default): from then on there is no reward, no entropy and no choice, so its soft value is 0
+    at every step. Planners, occupancy-based feature expectations and the empirical feature
+    expectations of demonstrations all use the same masked reward ``r(s, a) * (1 - absorbing[s])``,
+    so the padded steps of a demonstration that ended early in a terminal state contribute nothing
+    to the gradient. The constructor *replaces* the transition rows of absorbing states by
+    self-loops (where the occupancy keeps the ended episodes' probability mass), so their given
+    rows do not matter (they may even be all zero).
+
+    ``terminal="loop"`` keeps the behaviour of irl before 0.2: the absorbing state is an ordinary
+    zero-reward self-loop in which the soft planner keeps choosing among its A actions, so it
+    earns ``log A`` of entropy per remaining step, ``V_t = (H - t) log A``. That equals "the
+    episode ends" plus a reward of ``-log A`` on every live step: use it only to reproduce old
+    results, or for problems in which the agent really keeps acting after absorption.
 
 Horizon and discount
     ``horizon=H`` (finite): time steps t = 0..H-1 earn rewards, ``V[H] = 0``, and rewards at time
@@ -59,6 +66,14 @@ _UNROLL_MAX_SUCCESSORS = 16
 
 _UNSET: Any = object()
 
+#: What entering an absorbing state means to the soft planner (see the module docstring).
+TERMINAL_SEMANTICS = ("end", "loop")
+
+#: ``layout="auto"`` picks the sparse layout when the densest (s, a) row has at most this
+#: fraction of S successors (and S is not tiny): a sparse backup costs O(S A B), a dense O(S^2 A).
+SPARSE_MAX_FILL = 0.25
+SPARSE_MIN_STATES = 16
+
 
 @dataclasses.dataclass(frozen=True, init=False, eq=False, repr=False)
 class TabularMDP:
@@ -72,8 +87,12 @@ class TabularMDP:
         absorbing: (S,) bool mask of absorbing states (self-loops with zero reward).
         successors: None (dense layout) or (S, A, B) int32 successor indices (sparse layout).
         horizon: static; a finite horizon H >= 1, or None for the infinite discounted problem.
+        terminal: static; what entering an absorbing state means to the soft planner: "end"
+            (the episode is over: soft value 0) or "loop" (zero-reward self-loop that keeps
+            earning entropy; see the module docstring).
 
-    ``horizon`` is static pytree metadata and the layout is part of the tree structure
+    ``horizon`` and ``terminal`` are static pytree metadata and the layout is part of the tree
+    structure
     (``successors`` is None or an array), so ``jax.jit`` specialises on both; everything else
     is data and can be traced, batched with ``jax.vmap`` (see :func:`stack_mdps`) and
     differentiated. Use ``mdp.replace(...)`` to change fields; it validates again.
@@ -85,6 +104,7 @@ class TabularMDP:
     absorbing: jax.Array
     successors: jax.Array | None
     horizon: int | None
+    terminal: str
 
     def __init__(
         self,
@@ -95,6 +115,8 @@ class TabularMDP:
         absorbing: Any = None,
         successors: Any = None,
         *,
+        terminal: str = "end",
+        dtype: Any = None,
         validate: bool = True,
     ) -> None:
         """Builds and validates an MDP.
@@ -108,6 +130,11 @@ class TabularMDP:
             absorbing: None, a (S,) bool mask, or a sequence of state indices. The rows of these
                 states are replaced by self-loops; they earn zero reward.
             successors: None (dense layout) or (S, A, B) integer successor indices.
+            terminal: "end" (default: entering an absorbing state ends the episode) or "loop"
+                (the behaviour before irl 0.2; see the module docstring).
+            dtype: floating dtype of the arrays; default: that of ``transition`` (float64 input
+                with ``jax_enable_x64`` off warns with ``irl.PrecisionWarning`` and uses
+                float32).
             validate: check probabilities (finite, non-negative, rows summing to 1 within 1e-6),
                 the initial distribution and the discount value. Shapes and the horizon are
                 always checked. Value checks are skipped for traced inputs.
@@ -120,7 +147,9 @@ class TabularMDP:
             TypeError: a non-integer horizon, or non-integer successor indices.
         """
         horizon = _check_horizon(horizon)
-        dtype = _checks.float_dtype(transition)
+        if terminal not in TERMINAL_SEMANTICS:
+            raise ValueError(f"terminal must be one of {TERMINAL_SEMANTICS}, got {terminal!r}")
+        dtype = _checks.resolve_dtype(dtype, transition)
         transition = _checks.as_float_array(transition, dtype)
         initial = _checks.as_float_array(initial, dtype)
         discount = _checks.as_float_array(discount, dtype)
@@ -175,6 +204,7 @@ class TabularMDP:
         object.__setattr__(self, "absorbing", absorbing_mask)
         object.__setattr__(self, "successors", successors)
         object.__setattr__(self, "horizon", horizon)
+        object.__setattr__(self, "terminal", terminal)
 
     # ----------------------------------------------------------------------------- properties
     @property
@@ -212,7 +242,8 @@ class TabularMDP:
         return (
             f"TabularMDP(n_states={self.n_states}, n_actions={self.n_actions}, "
             f"horizon={self.horizon}, discount={discount}, layout={layout!r}, "
-            f"n_absorbing={n_absorbing})"
+            f"n_absorbing={n_absorbing}" + ("" if self.terminal == "end" else ", terminal='loop'")
+            + ")"
         )
 
     # ---------------------------------------------------------------------------- conversions
@@ -221,7 +252,7 @@ class TabularMDP:
 
         Args:
             **changes: any of ``transition``, ``initial``, ``horizon``, ``discount``,
-                ``absorbing``, ``successors``.
+                ``absorbing``, ``successors``, ``terminal``.
 
         Returns:
             A new ``TabularMDP``.
@@ -233,6 +264,7 @@ class TabularMDP:
             "discount": self.discount,
             "absorbing": self.absorbing,
             "successors": self.successors,
+            "terminal": self.terminal,
         }
         unknown = set(changes) - set(fields)
         if unknown:
@@ -294,6 +326,23 @@ class TabularMDP:
             successors=jnp.asarray(order, jnp.int32),
         )
 
+    def with_layout(self, layout: str) -> TabularMDP:
+        """This MDP in the layout ``"dense"``, ``"sparse"`` or ``"auto"`` (host-side).
+
+        ``"auto"`` picks the sparse successor-list layout when the densest (s, a) row has at
+        most ``SPARSE_MAX_FILL * S`` successors and ``S >= SPARSE_MIN_STATES``, else dense.
+        """
+        if layout not in ("auto", "dense", "sparse"):
+            raise ValueError(f"layout must be 'auto', 'dense' or 'sparse', got {layout!r}")
+        if layout == "dense":
+            return self.to_dense()
+        if layout == "sparse":
+            return self.to_sparse()
+        dense = np.asarray(self.to_dense().transition)
+        widest = int((dense > 0).sum(axis=-1).max())
+        sparse = self.n_states >= SPARSE_MIN_STATES and widest <= SPARSE_MAX_FILL * self.n_states
+        return self.to_sparse() if sparse else self.to_dense()
+
     # ---------------------------------------------------------------------------- constructors
     @classmethod
     def from_toy_text(
@@ -304,17 +353,20 @@ class TabularMDP:
         discount: float = 1.0,
         return_reward: bool = False,
         dtype: Any = None,
+        layout: str = "dense",
+        terminal: str = "end",
     ) -> TabularMDP | tuple[TabularMDP, jax.Array]:
         """Builds the MDP of a Gymnasium toy-text env (FrozenLake, CliffWalking, Taxi).
 
-        Reads ``env.unwrapped.P[s][a] = [(prob, next_state, reward, terminated), ...]`` and
-        ``env.unwrapped.initial_state_distrib``. Probabilities of repeated outcomes are summed.
+        Reads ``env.unwrapped.P[s][a] = [(prob, next_state, reward, terminated), ...]`` and the
+        initial distribution ``initial_state_distrib`` (Gymnasium's name) or
+        ``initial_state_dist`` (seals' name). Probabilities of repeated outcomes are summed.
 
         Terminal handling: every state entered by a transition with ``terminated=True`` becomes
-        absorbing (a self-loop with zero reward). The reward of the terminating transition is
-        kept on the (s, a) that takes it, so returns match the env's episodes. A state that is
-        entered both by terminating and by non-terminating transitions (from live states) cannot
-        be represented this way and raises ``ValueError``.
+        absorbing (the episode ends there). The reward of the terminating transition is kept on
+        the (s, a) that takes it, so returns match the env's episodes. A state that is entered
+        both by terminating and by non-terminating transitions (from live states) cannot be
+        represented this way and raises ``ValueError``.
 
         Args:
             env: a toy-text env (wrapped or not).
@@ -323,12 +375,14 @@ class TabularMDP:
             return_reward: also return the expected reward r(s, a) = sum p * reward, (S, A),
                 zero in absorbing states.
             dtype: floating dtype (default: JAX's default float).
+            layout: "dense", "sparse" or "auto" (sparse when rows are sparse; see ``from_env``).
+            terminal: see ``TabularMDP``.
 
         Returns:
             The ``TabularMDP``, or ``(mdp, reward)`` when ``return_reward``.
 
         Raises:
-            TypeError: ``env`` has no toy-text model ``P``.
+            TypeError: ``env`` has no toy-text model ``P`` or no initial distribution.
             ValueError: inconsistent terminal flags, or any constructor check.
         """
         base = getattr(env, "unwrapped", env)
@@ -338,36 +392,39 @@ class TabularMDP:
                 f"env must expose a toy-text model env.unwrapped.P (dict), got "
                 f"{type(model).__name__}"
             )
+        initial = _first_attribute(base, ("initial_state_distrib", "initial_state_dist"))
         n_states = len(model)
         n_actions = len(model[0])
         transition = np.zeros((n_states, n_actions, n_states))
         reward = np.zeros((n_states, n_actions))
-        terminal = np.zeros(n_states, dtype=bool)
+        terminal_states = np.zeros(n_states, dtype=bool)
         for s in range(n_states):
             for a in range(n_actions):
                 for prob, next_state, rew, terminated in model[s][a]:
                     transition[s, a, next_state] += prob
                     reward[s, a] += prob * rew
                     if terminated and prob > 0:
-                        terminal[next_state] = True
-        for s in np.flatnonzero(~terminal):
+                        terminal_states[next_state] = True
+        for s in np.flatnonzero(~terminal_states):
             for a in range(n_actions):
                 for prob, next_state, _, terminated in model[s][a]:
-                    if prob > 0 and terminal[next_state] and not terminated:
+                    if prob > 0 and terminal_states[next_state] and not terminated:
                         raise ValueError(
                             f"state {next_state} is entered with terminated=True elsewhere but "
                             f"with terminated=False from (s={s}, a={a}); toy-text terminal "
                             f"states must be terminal on every entry"
                         )
-        reward[terminal] = 0.0
+        reward[terminal_states] = 0.0
         dtype = dtype if dtype is not None else _checks.float_dtype(np.float64)
         mdp = cls(
             np.asarray(transition, dtype),
-            np.asarray(base.initial_state_distrib, dtype),
+            np.asarray(initial, dtype),
             horizon=horizon,
             discount=discount,
-            absorbing=terminal,
+            absorbing=terminal_states,
+            terminal=terminal,
         )
+        mdp = mdp.with_layout(layout)
         if return_reward:
             return mdp, jnp.asarray(reward, mdp.dtype)
         return mdp
@@ -381,14 +438,20 @@ class TabularMDP:
         discount: float = 1.0,
         absorbing: Any = _UNSET,
         return_reward: bool = False,
+        dtype: Any = None,
+        layout: str = "auto",
+        terminal: str = "end",
     ) -> TabularMDP | tuple[TabularMDP, jax.Array]:
-        """Builds the MDP of an env that exposes its tabular model as arrays.
+        """Builds the MDP of an env that exposes its tabular model.
 
         Reads seals-style attributes ``transition_matrix`` (S, A, S), ``initial_state_dist``
-        (S,), ``horizon`` and optionally ``reward_matrix`` ((S,), (S, A) or (S, A, S)), or the
-        project's names ``transition``, ``initial`` and ``reward``, from ``env.unwrapped`` (or
-        ``env``). An ``absorbing`` attribute is used when present. seals marks no states
-        absorbing (its cliff and goal states are rewarding self-loops) and neither does this.
+        (or Gymnasium's ``initial_state_distrib``) (S,), ``horizon`` and optionally
+        ``reward_matrix`` ((S,), (S, A) or (S, A, S)), or the project's names ``transition``,
+        ``initial`` and ``reward``, from ``env.unwrapped`` (or ``env``). An ``absorbing``
+        attribute is used when present. seals marks no states absorbing (its cliff and goal
+        states are rewarding self-loops) and neither does this. An env with no transition array
+        but a toy-text model ``P`` (FrozenLake-v1, CliffWalking-v1, Taxi) is read by
+        ``from_toy_text`` (its ``terminated`` flags give the absorbing states).
 
         Args:
             env: the env.
@@ -396,29 +459,53 @@ class TabularMDP:
             discount: discount factor.
             absorbing: overrides the env's ``absorbing`` attribute (default: read it, or None).
             return_reward: also return the env's reward array (as given: (S,), (S, A) or
-                (S, A, S)).
+                (S, A, S); toy-text: the expected (S, A) reward).
+            dtype: floating dtype (default: that of the env's arrays; float64 with x64 off
+                warns, see ``TabularMDP``).
+            layout: "auto" (default: sparse successor lists when the densest (s, a) row has at
+                most a quarter of S successors and S >= 16, else dense), "dense" or "sparse".
+            terminal: see ``TabularMDP``.
 
         Returns:
             The ``TabularMDP``, or ``(mdp, reward)`` when ``return_reward``.
 
         Raises:
             TypeError: a required attribute is missing.
+            ValueError: an unknown ``layout``, or any constructor check.
         """
         base = getattr(env, "unwrapped", env)
+        has_array = any(
+            getattr(base, name, None) is not None for name in ("transition_matrix", "transition")
+        )
+        if not has_array and isinstance(getattr(base, "P", None), dict):
+            return cls.from_toy_text(
+                env,
+                horizon=None if horizon is _UNSET else horizon,
+                discount=discount,
+                return_reward=return_reward,
+                dtype=dtype,
+                layout=layout,
+                terminal=terminal,
+            )
         transition = _first_attribute(base, ("transition_matrix", "transition"))
-        initial = _first_attribute(base, ("initial_state_dist", "initial"))
+        initial = _first_attribute(
+            base, ("initial_state_dist", "initial_state_distrib", "initial")
+        )
         if horizon is _UNSET:
             horizon = getattr(base, "horizon", None)
             horizon = None if horizon is None else int(horizon)
         if absorbing is _UNSET:
             absorbing = getattr(base, "absorbing", None)
+        transition = np.asarray(transition)
+        dtype = _checks.resolve_dtype(dtype, transition)
         mdp = cls(
-            np.asarray(transition),
-            np.asarray(initial),
+            np.asarray(transition, dtype),
+            np.asarray(initial, dtype),
             horizon=horizon,
             discount=discount,
             absorbing=absorbing,
-        )
+            terminal=terminal,
+        ).with_layout(layout)
         if return_reward:
             reward = _first_attribute(base, ("reward_matrix", "reward"))
             return mdp, jnp.asarray(np.asarray(reward), mdp.dtype)
@@ -552,21 +639,22 @@ def _flatten_with_keys(mdp: TabularMDP):
         (jax.tree_util.GetAttrKey(name), getattr(mdp, name))
         for name in ("transition", "initial", "discount", "absorbing", "successors")
     )
-    return children, (mdp.horizon,)
+    return children, (mdp.horizon, mdp.terminal)
 
 
 def _flatten(mdp: TabularMDP):
     children = (mdp.transition, mdp.initial, mdp.discount, mdp.absorbing, mdp.successors)
-    return children, (mdp.horizon,)
+    return children, (mdp.horizon, mdp.terminal)
 
 
-def _unflatten(aux: tuple[int | None], children: Sequence[Any]) -> TabularMDP:
+def _unflatten(aux: tuple[int | None, str], children: Sequence[Any]) -> TabularMDP:
     # Bypasses __init__: pytree operations rebuild nodes from tracers or placeholders.
     mdp = object.__new__(TabularMDP)
     names = ("transition", "initial", "discount", "absorbing", "successors")
     for name, value in zip(names, children, strict=True):
         object.__setattr__(mdp, name, value)
     object.__setattr__(mdp, "horizon", aux[0])
+    object.__setattr__(mdp, "terminal", aux[1])
     return mdp
 
 
@@ -606,7 +694,7 @@ def stack_mdps(mdps: Sequence[TabularMDP]) -> TabularMDP:
             raise TypeError(f"mdps[{index}] must be a TabularMDP, got {type(mdp).__name__}")
     first = mdps[0]
     for index, mdp in enumerate(mdps[1:], start=1):
-        for name in ("horizon", "is_sparse", "dtype"):
+        for name in ("horizon", "terminal", "is_sparse", "dtype"):
             if getattr(mdp, name) != getattr(first, name):
                 raise ValueError(
                     f"mdps must share {name}: mdps[0].{name} = {getattr(first, name)!r}, "
@@ -709,26 +797,75 @@ class ActionMajor(NamedTuple):
     """The transition in action-major layout, for the planners' inner loops.
 
     XLA:CPU reduces over a short *major* axis much faster than over a short minor one, so the
-    scans work with Q (A, S) and policies (A, S) and convert at their boundaries.
+    scans work with Q (A, S) and policies (A, S) and convert at their boundaries. Build it once
+    per solve (``action_major``), outside every loop.
 
     Attributes:
         flat: dense layout: (A * S, S), row ``a * S + s`` is P(. | s, a); else None.
         successors: sparse layout: (A, S, B) successor indices; else None.
         probabilities: sparse layout: (A, S, B) probabilities; else None.
+        sources: sparse layout with predecessor lists: (S, K) flat (A * S) indices of the
+            (a, s) pairs that can lead to each state (padded); else None. Pushing a measure
+            forward is then a gather instead of a scatter (much faster on XLA:CPU).
+        source_weights: (S, K) the matching probabilities (0 on padding); else None.
     """
 
     flat: jax.Array | None
     successors: jax.Array | None
     probabilities: jax.Array | None
+    sources: jax.Array | None = None
+    source_weights: jax.Array | None = None
 
 
-def action_major(mdp: TabularMDP) -> ActionMajor:
+class Predecessors(NamedTuple):
+    """Host-built predecessor lists of a sparse MDP (see ``predecessors``).
+
+    Attributes:
+        slots: (S, K) int32 flat indices into the action-major (A, S, B) slot array.
+        valid: (S, K) bool, False on padding.
+    """
+
+    slots: jax.Array
+    valid: jax.Array
+
+
+def predecessors(mdp: TabularMDP) -> Predecessors | None:
+    """Predecessor lists of a sparse MDP with concrete successors (None otherwise).
+
+    For every state s', the slots (a, s, b) with ``successors[s, a, b] == s'``, padded to the
+    largest in-degree K. Computed on the host once per solve; only the index structure is
+    stored, so the probabilities stay differentiable.
+    """
+    if mdp.successors is None or not _checks.is_concrete(mdp.successors):
+        return None
+    if mdp.successors.ndim != 3:
+        return None  # a stacked batch: built per member by the batched solvers
+    successors = np.swapaxes(np.asarray(mdp.successors), 0, 1).reshape(-1)  # (A * S * B,)
+    order = np.argsort(successors, kind="stable")
+    counts = np.bincount(successors, minlength=mdp.n_states)
+    width = max(int(counts.max()), 1)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    rank = np.arange(successors.size) - starts[successors[order]]
+    slots = np.zeros((mdp.n_states, width), np.int32)
+    valid = np.zeros((mdp.n_states, width), bool)
+    slots[successors[order], rank] = order
+    valid[successors[order], rank] = True
+    return Predecessors(jnp.asarray(slots), jnp.asarray(valid))
+
+
+def action_major(mdp: TabularMDP, preds: Predecessors | None = None) -> ActionMajor:
     """The action-major view of ``mdp``'s transition (one transpose; hoist it out of loops)."""
     if mdp.successors is None:
         n_states, n_actions, _ = mdp.transition.shape
         flat = jnp.swapaxes(mdp.transition, 0, 1).reshape(n_actions * n_states, n_states)
         return ActionMajor(flat, None, None)
-    return ActionMajor(None, jnp.swapaxes(mdp.successors, 0, 1), jnp.swapaxes(mdp.transition, 0, 1))
+    successors = jnp.swapaxes(mdp.successors, 0, 1)
+    probabilities = jnp.swapaxes(mdp.transition, 0, 1)
+    if preds is None:
+        return ActionMajor(None, successors, probabilities)
+    n_slots = probabilities.shape[-1]
+    weights = jnp.where(preds.valid, probabilities.reshape(-1)[preds.slots], 0)
+    return ActionMajor(None, successors, probabilities, preds.slots // n_slots, weights)
 
 
 def expect_action_major(op: ActionMajor, values: jax.Array) -> jax.Array:
@@ -742,7 +879,20 @@ def push_action_major(op: ActionMajor, measure: jax.Array) -> jax.Array:
     """``sum_{s,a} d(a, s) P(s' | s, a)`` for an (A, S) measure (see ``next_state_distribution``)."""
     if op.flat is not None:
         return measure.reshape(-1) @ op.flat
+    if op.sources is not None:
+        return _gather_sum(op.sources, op.source_weights, measure.reshape(-1))
     return _scatter_sum(op.successors, op.probabilities, measure, measure.shape[-1])
+
+
+def policy_matrix_action_major(op: ActionMajor, policy: jax.Array) -> jax.Array:
+    """(S, S) ``M[s, s'] = sum_a pi(a | s) P(s' | s, a)`` for an (A, S) policy."""
+    if op.flat is not None:
+        n_actions, n_states = policy.shape
+        return jnp.einsum("as,asx->sx", policy, op.flat.reshape(n_actions, n_states, n_states))
+    n_states = policy.shape[1]
+    weights = policy[..., None] * op.probabilities  # (A, S, B)
+    rows = jnp.broadcast_to(jnp.arange(n_states)[None, :, None], op.successors.shape)
+    return jnp.zeros((n_states, n_states), weights.dtype).at[rows, op.successors].add(weights)
 
 
 # --------------------------------------------------------------------------------- validation

@@ -40,24 +40,30 @@ import jax.numpy as jnp
 from irl import _checks
 from irl.features import state_action_reward
 from irl.mdp import (
+    ActionMajor,
     TabularMDP,
     action_major,
-    next_state_distribution,
-    policy_transition_matrix,
+    predecessors,
     push_action_major,
 )
-from irl.planning import DEFAULT_MAX_ITERATIONS, SolverInfo, default_tolerance
+from irl.planning import (
+    DEFAULT_MAX_ITERATIONS,
+    NEWTON_MAX_STATES,
+    SolverInfo,
+    default_tolerance,
+    policy_evaluation_solve,
+)
 
 _METHODS = ("auto", "solve", "iterate")
 
-#: Dense MDPs up to this many states solve the discounted occupancy exactly by default.
-SOLVE_MAX_STATES = 1024
+#: MDPs up to this many states solve the discounted occupancy exactly by default.
+SOLVE_MAX_STATES = NEWTON_MAX_STATES
 
 
 def auto_method(mdp: TabularMDP) -> str:
-    """The default discounted-occupancy method: "solve" for dense MDPs with S <= 1024 states
+    """The default discounted-occupancy method: "solve" for MDPs with S <= 1024 states
     (an exact O(S^3) linear solve), "iterate" otherwise (O(S A B) per sweep)."""
-    return "iterate" if mdp.is_sparse or mdp.n_states > SOLVE_MAX_STATES else "solve"
+    return "iterate" if mdp.n_states > SOLVE_MAX_STATES else "solve"
 
 
 class Occupancy(NamedTuple):
@@ -73,68 +79,82 @@ class Occupancy(NamedTuple):
     state_action: jax.Array
 
 
-def _check_policy(mdp: TabularMDP, policy: jax.Array) -> None:
+def _check_policy(mdp: TabularMDP, policy: Any, validate: bool) -> None:
     n_states, n_actions = mdp.n_states, mdp.n_actions
     stationary = (n_states, n_actions)
+    shape = tuple(jnp.shape(policy))
     if mdp.horizon is None:
-        if policy.shape != stationary:
+        if shape != stationary:
             raise ValueError(
-                f"policy must have shape (S, A) = {stationary} for a discounted MDP, got "
-                f"{policy.shape}"
+                f"policy must have shape (S, A) = {stationary} for a discounted MDP, got {shape}"
             )
-    elif policy.shape not in (stationary, (mdp.horizon, *stationary)):
+    elif shape not in (stationary, (mdp.horizon, *stationary)):
         raise ValueError(
             f"policy must have shape (H, S, A) = {(mdp.horizon, *stationary)} or (S, A) = "
-            f"{stationary}, got {policy.shape}"
+            f"{stationary}, got {shape}"
         )
+    if validate and _checks.is_concrete(policy):
+        axes = ("t", "s") if len(shape) == 3 else ("s",)
+        _checks.check_probability_rows("policy", policy, axis_names=axes)
 
 
-def _finite(
-    mdp: TabularMDP, policy: jax.Array, per_step: bool, *, action_major_policy: bool = False
-) -> Occupancy:
-    """Forward pass over t = 0..H-1; ``policy`` is (H, S, A), (S, A), or (H, A, S) when
-    ``action_major_policy`` (the planners' internal layout)."""
-    horizon = mdp.horizon
-    if not action_major_policy:
-        policy = jnp.swapaxes(policy, -1, -2)  # (..., A, S)
-    if policy.ndim == 2:
-        policy = jnp.broadcast_to(policy, (horizon, *policy.shape))
-    op = action_major(mdp)
-    discount = mdp.discount.astype(policy.dtype)
-    d0 = mdp.initial.astype(policy.dtype)
-    sa_0 = d0[None, :] * policy[0]  # (A, S)
+def finite_forward(
+    op: ActionMajor,
+    policy: jax.Array,
+    initial: jax.Array,
+    discount: jax.Array,
+    *,
+    per_step: bool = False,
+) -> jax.Array:
+    """Forward pass over t = 0..H-1 in action-major layout.
 
+    Args:
+        op: the action-major transition.
+        policy: (H, A, S) time-indexed policy.
+        initial: (S,) mu_0.
+        discount: () gamma.
+        per_step: return the per-step D_t (H, A, S) instead of their discounted sum.
+
+    Returns:
+        (A, S) ``sum_t gamma^t D_t``, or (H, A, S).
+    """
+    dtype = policy.dtype
+    discount = discount.astype(dtype)
+    d0 = initial.astype(dtype)
     if per_step:
 
-        def step(sa_t, pi_tp1):
-            sa_tp1 = push_action_major(op, sa_t)[None, :] * pi_tp1
-            return sa_tp1, sa_tp1
+        def step(d_t, pi_t):
+            sa_t = d_t[None, :] * pi_t
+            return push_action_major(op, sa_t), sa_t
 
-        _, rest = jax.lax.scan(step, sa_0, policy[1:])
-        state_action = jnp.swapaxes(jnp.concatenate([sa_0[None], rest]), 1, 2)
-        return Occupancy(state_action.sum(-1), state_action)
+        return jax.lax.scan(step, d0, policy)[1]
 
-    def accumulate(carry, pi_tp1):
-        sa_t, weight_t, total = carry
-        sa_tp1 = push_action_major(op, sa_t)[None, :] * pi_tp1
-        weight_tp1 = weight_t * discount
-        return (sa_tp1, weight_tp1, total + weight_tp1 * sa_tp1), None
+    def accumulate(carry, pi_t):
+        # Scanning the whole policy (no policy[1:] copy) costs one unused push at the end.
+        d_t, weight_t, total = carry
+        sa_t = d_t[None, :] * pi_t
+        return (push_action_major(op, sa_t), weight_t * discount, total + weight_t * sa_t), None
 
-    one = jnp.ones((), policy.dtype)
-    (_, _, state_action), _ = jax.lax.scan(accumulate, (sa_0, one, sa_0), policy[1:])
-    return Occupancy(state_action.sum(0), state_action.T)
+    init = (d0, jnp.ones((), dtype), jnp.zeros(policy.shape[1:], dtype))
+    (_, _, total), _ = jax.lax.scan(accumulate, init, policy)
+    return total
 
 
-def _discounted_iterate(
-    mdp: TabularMDP,
+def discounted_iterate(
+    op: ActionMajor,
     policy: jax.Array,
+    initial: jax.Array,
+    discount: jax.Array,
     tol: jax.Array,
     max_iterations: Any,
     d0: jax.Array | None = None,
 ) -> tuple[jax.Array, SolverInfo]:
-    """Iterates d <- mu_0 + gamma M_pi^T d from ``d0`` (default mu_0) to the L1 tolerance."""
-    discount = mdp.discount.astype(policy.dtype)
-    initial = mdp.initial.astype(policy.dtype)
+    """Iterates d <- mu_0 + gamma M_pi^T d from ``d0`` (default mu_0) to the L1 tolerance.
+
+    ``policy`` is (A, S); returns the state occupancy (S,) and its info.
+    """
+    discount = discount.astype(policy.dtype)
+    initial = initial.astype(policy.dtype)
     d0 = initial if d0 is None else d0.astype(policy.dtype)
     factor = discount / (1 - discount)
 
@@ -144,7 +164,7 @@ def _discounted_iterate(
 
     def body(state):
         iteration, d, _, _ = state
-        d_new = initial + discount * next_state_distribution(mdp, d[:, None] * policy)
+        d_new = initial + discount * push_action_major(op, d[None, :] * policy)
         bound = factor * jnp.sum(jnp.abs(d_new - d))
         return iteration + 1, d_new, bound, bound <= tol * jnp.sum(d_new)
 
@@ -154,14 +174,20 @@ def _discounted_iterate(
     return d, SolverInfo(done, iterations, bound)
 
 
-def _discounted_solve(mdp: TabularMDP, policy: jax.Array) -> jax.Array:
-    matrix = policy_transition_matrix(mdp, policy)
-    eye = jnp.eye(mdp.n_states, dtype=policy.dtype)
-    system = eye - mdp.discount.astype(policy.dtype) * matrix.T
-    return jnp.linalg.solve(system, mdp.initial.astype(policy.dtype))
+def discounted_solve_occupancy(
+    op: ActionMajor,
+    policy: jax.Array,
+    initial: jax.Array,
+    discount: jax.Array,
+    lu: Any = None,
+) -> jax.Array:
+    """The exact state occupancy (S,) solving ``(I - gamma M_pi^T) d = mu_0`` (reuses ``lu``)."""
+    return policy_evaluation_solve(
+        op, policy, discount.astype(policy.dtype), initial.astype(policy.dtype), lu,
+        transpose=True,
+    )
 
 
-@functools.partial(jax.jit, static_argnames=("per_step", "method", "max_iterations", "with_info"))
 def occupancy_measures(
     mdp: TabularMDP,
     policy: Any,
@@ -171,6 +197,7 @@ def occupancy_measures(
     tol: Any = None,
     max_iterations: int = DEFAULT_MAX_ITERATIONS,
     with_info: bool = False,
+    validate: bool = True,
 ) -> Occupancy | tuple[Occupancy, SolverInfo]:
     """State and state-action occupancy of a policy, indexed like the planner.
 
@@ -180,21 +207,22 @@ def occupancy_measures(
             (S, A) for a discounted MDP.
         per_step: finite horizon only: return the per-step marginals d_t (H, S) and D_t
             (H, S, A) instead of their discounted sums.
-        method: discounted only: "solve" (exact dense linear solve, O(S^3)), "iterate" (to
-            ``tol``), or "auto" ("solve" for dense MDPs with at most 1024 states, "iterate"
-            otherwise).
+        method: discounted only: "solve" (exact linear solve, O(S^3)), "iterate" (to ``tol``),
+            or "auto" ("solve" for MDPs with at most 1024 states, "iterate" otherwise).
         tol: "iterate" only: relative tolerance on the L1 error; default 1e-12 in float64,
             1e-5 in float32.
         max_iterations: "iterate" only: cap on sweeps (non-convergence is in the info).
         with_info: also return a ``SolverInfo``.
+        validate: check (on concrete inputs) that the policy is finite, non-negative and that
+            its rows sum to 1.
 
     Returns:
         ``Occupancy(state, state_action)``: (S,) and (S, A) discounted sums (or per-step
         (H, S) and (H, S, A)); with ``with_info``, ``(occupancy, info)``.
 
     Raises:
-        ValueError: bad ``policy`` shape, an unknown ``method``, or ``per_step`` with a
-            discounted MDP.
+        ValueError: bad ``policy`` shape or values, an unknown ``method``, or ``per_step`` with
+            a discounted MDP.
 
     Example:
         >>> import numpy as np, irl
@@ -204,33 +232,61 @@ def occupancy_measures(
     """
     if method not in _METHODS:
         raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
+    _check_policy(mdp, policy, validate)
+    if per_step and mdp.horizon is None:
+        raise ValueError("per_step=True needs a finite horizon; this MDP has horizon=None")
+    if method == "auto" and mdp.horizon is None:
+        method = auto_method(mdp)
+    return _occupancy_measures(
+        mdp, policy, predecessors(mdp), per_step=per_step, method=method, tol=tol,
+        max_iterations=max_iterations, with_info=with_info,
+    )
+
+
+@functools.partial(jax.jit, static_argnames=("per_step", "method", "with_info"))
+def _occupancy_measures(mdp, policy, preds, *, per_step, method, tol, max_iterations, with_info):
     policy = jnp.asarray(policy)
-    _check_policy(mdp, policy)
     policy = policy.astype(_checks.float_dtype(policy, mdp.transition))
     zero = jnp.zeros((), policy.dtype)
+    op = action_major(mdp, preds)
     if mdp.horizon is not None:
-        occupancy = _finite(mdp, policy, per_step)
+        policy_as = jnp.swapaxes(policy, -1, -2)
+        if policy_as.ndim == 2:
+            policy_as = jnp.broadcast_to(policy_as, (mdp.horizon, *policy_as.shape))
+        result = finite_forward(op, policy_as, mdp.initial, mdp.discount, per_step=per_step)
+        state_action = jnp.swapaxes(result, -1, -2)
+        occupancy = Occupancy(state_action.sum(-1), state_action)
         info = SolverInfo(jnp.asarray(True), jnp.asarray(mdp.horizon, jnp.int32), zero)
         return (occupancy, info) if with_info else occupancy
-    if per_step:
-        raise ValueError("per_step=True needs a finite horizon; this MDP has horizon=None")
-    if method == "auto":
-        method = auto_method(mdp)
+    policy_as = policy.T
     if method == "solve":
-        state = _discounted_solve(mdp, policy)
+        state = discounted_solve_occupancy(op, policy_as, mdp.initial, mdp.discount)
         info = SolverInfo(jnp.asarray(True), jnp.asarray(1, jnp.int32), zero)
     else:
         tol = default_tolerance(policy.dtype) if tol is None else tol
-        state, info = _discounted_iterate(
-            mdp, policy, jnp.asarray(tol, policy.dtype), max_iterations
+        tol = jnp.asarray(tol, policy.dtype)
+        state, info = discounted_iterate(
+            op, policy_as, mdp.initial, mdp.discount, tol, max_iterations
+        )
+        # Exact derivatives: one correction step of the linear system (value unchanged).
+        state = jax.lax.stop_gradient(state)
+        initial = mdp.initial.astype(policy.dtype)
+        discount = mdp.discount.astype(policy.dtype)
+        residual = initial + discount * push_action_major(op, state[None, :] * policy_as) - state
+        state = state + policy_evaluation_solve(
+            jax.lax.stop_gradient(op),
+            jax.lax.stop_gradient(policy_as),
+            jax.lax.stop_gradient(discount),
+            residual,
+            transpose=True,
+            iterative=True,
         )
     occupancy = Occupancy(state, state[:, None] * policy)
     return (occupancy, info) if with_info else occupancy
 
 
-@functools.partial(jax.jit, static_argnames=("method",))
 def expected_return(
-    mdp: TabularMDP, policy: Any, reward: Any, *, method: str = "auto"
+    mdp: TabularMDP, policy: Any, reward: Any, *, method: str = "auto", validate: bool = True
 ) -> jax.Array:
     """Expected (discounted) return of a policy, ``sum_{s,a} D(s, a) r(s, a)``.
 
@@ -239,10 +295,13 @@ def expected_return(
         policy: (H, S, A) or (S, A) policy (see ``occupancy_measures``).
         reward: r(s) (S,), r(s, a) (S, A) or r(s, a, s') (S, A, S); zero in absorbing states.
         method: discounted only, see ``occupancy_measures``.
+        validate: check the policy (see ``occupancy_measures``) and that the reward is finite.
 
     Returns:
         () the expected return ``E[sum_{t<H} gamma^t r(s_t, a_t)]``.
     """
-    occupancy = occupancy_measures(mdp, policy, method=method)
+    if validate and _checks.is_concrete(reward):
+        _checks.check_finite("reward", reward)
+    occupancy = occupancy_measures(mdp, policy, method=method, validate=validate)
     reward = state_action_reward(mdp, reward)
     return jnp.sum(occupancy.state_action * reward)

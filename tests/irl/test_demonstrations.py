@@ -120,7 +120,7 @@ def test_sampling_checks_its_arguments(make_random_mdp):
         irl.sample_demonstrations(mdp, policy, 3, 0)
     with pytest.raises(ValueError, match=r"length must be given for a discounted MDP"):
         irl.sample_demonstrations(mdp, policy, 3, np.random.default_rng(0))
-    with pytest.raises(ValueError, match=r"policy rows must be non-negative and sum to 1"):
+    with pytest.raises(ValueError, match=r"policy rows must be finite, non-negative and sum to 1"):
         irl.sample_demonstrations(mdp, policy * 2, 3, np.random.default_rng(0), length=4)
     short = irl.sample_demonstrations(mdp, policy, 3, np.random.default_rng(0), length=4)
     assert short.states.shape == (3, 4)

@@ -52,8 +52,11 @@ def test_lbfgs_reaches_the_same_optimum_in_fewer_iterations(make_random_mdp):
     mdp, features, _, _, demos = _recovery_problem(
         make_random_mdp, horizon=10, discount=1.0, seed=61
     )
-    adam = irl.mce_irl(mdp, features, demos, grad_tol=1e-7, gap_tol=None, max_iterations=3000)
-    lbfgs = irl.mce_irl(mdp, features, demos, optimizer="lbfgs", grad_tol=1e-7, gap_tol=None)
+    adam = irl.mce_irl(
+        mdp, features, demos, optimizer="adam", l2=0, grad_tol=1e-7, gap_tol=None,
+        max_iterations=3000,
+    )
+    lbfgs = irl.mce_irl(mdp, features, demos, l2=0, grad_tol=1e-7, gap_tol=None)
     assert bool(adam.converged) and bool(lbfgs.converged)
     assert int(lbfgs.iterations) < int(adam.iterations)
     np.testing.assert_allclose(lbfgs.theta, adam.theta, atol=1e-5)

@@ -19,41 +19,51 @@ def _logsumexp(values):
     return peak + math.log(sum(math.exp(v - peak) for v in values))
 
 
-def _backup(transition, reward, values, discount, aggregate):
-    """One Bellman backup written as plain loops over s, a, s'."""
+def _backup(transition, reward, values, discount, aggregate, absorbing=()):
+    """One episode-ends Bellman backup written as plain loops over live s, a and live s'.
+
+    Entering an absorbing state ends the episode: it contributes nothing to the expectation,
+    and its own value is 0 (its Q row is left at NaN: there is no choice there).
+    """
     n_states, n_actions = reward.shape
-    q = np.zeros((n_states, n_actions))
+    live = [s for s in range(n_states) if s not in absorbing]
+    q = np.full((n_states, n_actions), np.nan)
     v = np.zeros(n_states)
-    for s in range(n_states):
+    for s in live:
         for a in range(n_actions):
-            future = sum(transition[s, a, s2] * values[s2] for s2 in range(n_states))
+            future = sum(transition[s, a, s2] * values[s2] for s2 in live)
             q[s, a] = reward[s, a] + discount * future
         v[s] = aggregate(list(q[s]))
     return q, v
 
 
-def reference_finite(transition, reward, horizon, discount, aggregate=_logsumexp):
-    """Backward induction: Q (H, S, A), V (H + 1, S) with V[H] = 0."""
+def reference_finite(transition, reward, horizon, discount, aggregate=_logsumexp, absorbing=()):
+    """Episode-ends backward induction: Q (H, S, A), V (H + 1, S) with V[H] = 0."""
     n_states, n_actions = reward.shape
     q = np.zeros((horizon, n_states, n_actions))
     v = np.zeros((horizon + 1, n_states))
     for t in reversed(range(horizon)):
-        q[t], v[t] = _backup(transition, reward, v[t + 1], discount, aggregate)
+        q[t], v[t] = _backup(transition, reward, v[t + 1], discount, aggregate, absorbing)
     return q, v
 
 
-def reference_discounted(transition, reward, discount, aggregate=_logsumexp, sweeps=None):
-    """Plain value iteration from zero, run long enough for float64 convergence."""
+def reference_discounted(
+    transition, reward, discount, aggregate=_logsumexp, sweeps=None, absorbing=()
+):
+    """Plain episode-ends value iteration from zero, run long enough for float64 convergence."""
     sweeps = sweeps or int(math.log(1e-17) / math.log(discount)) + 50
     v = np.zeros(reward.shape[0])
     for _ in range(sweeps):
-        q, v = _backup(transition, reward, v, discount, aggregate)
+        q, v = _backup(transition, reward, v, discount, aggregate, absorbing)
     return q, v
 
 
-def _masked(mdp, reward):
-    """The documented semantics: zero reward in absorbing states."""
-    return np.asarray(reward) * (1 - np.asarray(mdp.absorbing))[:, None]
+def _absorbing(mdp):
+    return tuple(int(s) for s in np.flatnonzero(np.asarray(mdp.absorbing)))
+
+
+def _live(mdp):
+    return np.flatnonzero(~np.asarray(mdp.absorbing))
 
 
 # ---------------------------------------------------------------------------------- soft VI
@@ -66,25 +76,87 @@ def test_finite_horizon_soft_value_iteration_matches_a_loop(make_random_mdp, dis
     reward = np.random.default_rng(10).normal(size=(6, 3)) * 3
     layout = mdp.to_sparse() if sparse else mdp
     plan = irl.soft_value_iteration(layout, reward)
-    q, v = reference_finite(np.asarray(mdp.transition), _masked(mdp, reward), 5, discount)
+    q, v = reference_finite(
+        np.asarray(mdp.transition), reward, 5, discount, absorbing=_absorbing(mdp)
+    )
+    live = _live(mdp)
     assert plan.q.shape == (5, 6, 3) and plan.v.shape == (6, 6) and plan.policy.shape == (5, 6, 3)
-    np.testing.assert_allclose(plan.q, q, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(plan.q[:, live], q[:, live], rtol=0, atol=1e-10)
     np.testing.assert_allclose(plan.v, v, rtol=0, atol=1e-10)
-    np.testing.assert_allclose(plan.policy, np.exp(q - v[:5, :, None]), rtol=0, atol=1e-10)
+    want = np.exp(q - v[:5, :, None])
+    np.testing.assert_allclose(plan.policy[:, live], want[:, live], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(plan.v[:, 4], 0.0, atol=1e-12)  # the episode is over
 
 
+@pytest.mark.parametrize("method", ["newton", "value_iteration"])
 @pytest.mark.parametrize("sparse", [False, True])
-def test_discounted_soft_value_iteration_matches_a_loop(make_random_mdp, sparse):
+def test_discounted_soft_value_iteration_matches_a_loop(make_random_mdp, sparse, method):
     mdp = make_random_mdp(11, horizon=None, discount=0.9, n_successors=3, absorbing=[2])
     reward = np.random.default_rng(11).normal(size=(6, 3))
     layout = mdp.to_sparse() if sparse else mdp
-    plan, info = irl.soft_value_iteration(layout, reward, with_info=True)
-    q, v = reference_discounted(np.asarray(mdp.transition), _masked(mdp, reward), 0.9)
+    plan, info = irl.soft_value_iteration(layout, reward, with_info=True, method=method)
+    q, v = reference_discounted(np.asarray(mdp.transition), reward, 0.9, absorbing=(2,))
+    live = _live(mdp)
     assert plan.q.shape == (6, 3) and plan.v.shape == (6,) and plan.policy.shape == (6, 3)
     assert bool(info.converged) and float(info.error_bound) < 1e-10
-    np.testing.assert_allclose(plan.q, q, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(plan.q[live], q[live], rtol=0, atol=1e-10)
     np.testing.assert_allclose(plan.v, v, rtol=0, atol=1e-10)
-    np.testing.assert_allclose(plan.policy, np.exp(q - v[:, None]), rtol=0, atol=1e-10)
+    np.testing.assert_allclose(plan.policy[live], np.exp(q - v[:, None])[live], atol=1e-10)
+
+
+def test_newton_needs_a_handful_of_steps_where_value_iteration_needs_thousands(make_random_mdp):
+    mdp = make_random_mdp(21, 12, 3, horizon=None, discount=0.99, absorbing=[0])
+    reward = np.random.default_rng(21).normal(size=(12, 3))
+    newton, newton_info = irl.soft_value_iteration(mdp, reward, method="newton", with_info=True)
+    sweeps, sweeps_info = irl.soft_value_iteration(
+        mdp, reward, method="value_iteration", with_info=True
+    )
+    assert bool(newton_info.converged) and bool(sweeps_info.converged)
+    assert int(newton_info.iterations) <= 12 < 300 < int(sweeps_info.iterations)
+    np.testing.assert_allclose(newton.v, sweeps.v, atol=1e-8)
+    np.testing.assert_allclose(newton.policy, sweeps.policy, atol=1e-10)
+    with pytest.raises(ValueError, match=r"method must be one of"):
+        irl.soft_value_iteration(mdp, reward, method="magic")
+
+
+@pytest.mark.parametrize("horizon", [8, None])
+def test_random_absorbing_mdps_follow_the_episode_ends_recursion(make_random_mdp, horizon):
+    discount = 1.0 if horizon else 0.9
+    worst_loop = 0.0
+    for seed in range(5):
+        rng = np.random.default_rng(100 + seed)
+        absorbing = sorted(rng.choice(7, size=2, replace=False).tolist())
+        mdp = make_random_mdp(
+            100 + seed, 7, 3, horizon=horizon, discount=discount, absorbing=absorbing
+        )
+        reward = rng.normal(size=(7, 3))
+        transition = np.asarray(mdp.transition)
+        if horizon:
+            q, v = reference_finite(transition, reward, horizon, discount, absorbing=absorbing)
+            want = np.exp(q - v[:horizon, :, None])[:, _live(mdp)]
+            got = irl.soft_value_iteration(mdp, reward).policy[:, _live(mdp)]
+            loop = irl.soft_value_iteration(mdp.replace(terminal="loop"), reward).policy
+            loop = loop[:, _live(mdp)]
+        else:
+            q, v = reference_discounted(transition, reward, discount, absorbing=absorbing)
+            want = np.exp(q - v[:, None])[_live(mdp)]
+            got = irl.soft_value_iteration(mdp, reward).policy[_live(mdp)]
+            loop = irl.soft_value_iteration(mdp.replace(terminal="loop"), reward).policy
+            loop = loop[_live(mdp)]
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-10)
+        worst_loop = max(worst_loop, float(np.max(np.abs(np.asarray(loop) - want))))
+    # The behaviour before irl 0.2 (absorbing states earn entropy) is measurably different.
+    assert worst_loop > 0.05
+
+
+def test_loop_terminal_keeps_the_old_self_loop_semantics(two_state_mdp):
+    loop = two_state_mdp.replace(terminal="loop")
+    assert loop.terminal == "loop" and "terminal='loop'" in repr(loop)
+    plan = irl.soft_value_iteration(loop, np.array([[1.0, 0.0], [5.0, 5.0]]))
+    # The absorbing state keeps choosing between two zero-reward actions: V_t = (H - t) log 2.
+    np.testing.assert_allclose(plan.v[:, 1], [2 * math.log(2), math.log(2), 0.0], atol=1e-14)
+    with pytest.raises(ValueError, match=r"terminal must be one of \('end', 'loop'\)"):
+        two_state_mdp.replace(terminal="stay")
 
 
 def test_policy_rows_sum_to_one_and_the_last_value_is_zero(make_random_mdp):
@@ -100,11 +172,12 @@ def test_hand_built_two_state_mdp_has_the_hand_computed_soft_values(two_state_md
     reward = np.array([[1.0, 0.0], [5.0, 5.0]])
     plan = irl.soft_value_iteration(two_state_mdp, reward)
     e = math.e
-    # t = 1: Q(0) = [1, 0] -> V = log(e + 1); the absorbing state has Q = [0, 0] -> V = log 2.
-    np.testing.assert_allclose(plan.v[1], [math.log(e + 1), math.log(2)], atol=1e-14)
-    # t = 0: Q(0) = [1 + log(e + 1), log 2] -> V = log(e (e + 1) + 2).
-    np.testing.assert_allclose(plan.q[0, 0], [1 + math.log(e + 1), math.log(2)], atol=1e-14)
-    assert float(plan.v[0, 0]) == pytest.approx(math.log(e * (e + 1) + 2), abs=1e-14)
+    # Entering state 1 ends the episode: its value is 0 at every step (no reward, no entropy).
+    # t = 1: Q(0) = [1, 0] -> V = log(e + 1).
+    np.testing.assert_allclose(plan.v[1], [math.log(e + 1), 0.0], atol=1e-14)
+    # t = 0: Q(0) = [1 + log(e + 1), 0] -> V = log(e (e + 1) + 1).
+    np.testing.assert_allclose(plan.q[0, 0], [1 + math.log(e + 1), 0.0], atol=1e-14)
+    assert float(plan.v[0, 0]) == pytest.approx(math.log(e * (e + 1) + 1), abs=1e-14)
     assert float(plan.policy[1, 0, 0]) == pytest.approx(e / (e + 1), abs=1e-14)
     np.testing.assert_allclose(plan.policy[:, 1], 0.5, atol=1e-14)
 
@@ -222,20 +295,23 @@ def test_hard_value_iteration_matches_a_loop(make_random_mdp, horizon):
     )
     reward = np.random.default_rng(20).normal(size=(6, 3))
     transition = np.asarray(mdp.transition)
+    absorbing = _absorbing(mdp)
     if horizon is None:
-        q, v = reference_discounted(transition, _masked(mdp, reward), 0.9, aggregate=max)
+        q, v = reference_discounted(transition, reward, 0.9, aggregate=max, absorbing=absorbing)
     else:
-        q, v = reference_finite(transition, _masked(mdp, reward), horizon, 1.0, aggregate=max)
+        q, v = reference_finite(transition, reward, horizon, 1.0, aggregate=max, absorbing=absorbing)
+    live = _live(mdp)
     for layout in (mdp, mdp.to_sparse()):
         plan = irl.value_iteration(layout, reward)
-        np.testing.assert_allclose(plan.q, q, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(plan.q[..., live, :], q[..., live, :], rtol=0, atol=1e-10)
         np.testing.assert_allclose(plan.v, v, rtol=0, atol=1e-10)
-        greedy = np.eye(3)[np.argmax(q, axis=-1)]
-        np.testing.assert_array_equal(plan.policy, greedy)
+        greedy = np.eye(3)[np.argmax(np.nan_to_num(q), axis=-1)]
+        np.testing.assert_array_equal(plan.policy[..., live, :], greedy[..., live, :])
         boltzmann = irl.value_iteration(layout, reward, temperature=0.5).policy
         expected = np.exp(q / 0.5 - (q / 0.5).max(-1, keepdims=True))
+        expected = expected / expected.sum(-1, keepdims=True)
         np.testing.assert_allclose(
-            boltzmann, expected / expected.sum(-1, keepdims=True), atol=1e-10
+            boltzmann[..., live, :], expected[..., live, :], atol=1e-10
         )
 
 
@@ -245,3 +321,60 @@ def test_hand_built_two_state_mdp_has_the_hand_computed_hard_values(two_state_md
     np.testing.assert_array_equal(plan.policy[:, 0], [[1, 0], [1, 0]])
     # Ties go to the lowest action index (the absorbing state's actions are all worth 0).
     np.testing.assert_array_equal(plan.policy[:, 1], [[1, 0], [1, 0]])
+
+
+# ------------------------------------------------------------------------------- validation
+
+
+@pytest.mark.parametrize("planner", ["soft", "hard", "log_partition"])
+@pytest.mark.parametrize(
+    ("bad", "match"),
+    [
+        (np.nan, r"reward must be finite; got nan at index \(1, 2\)"),
+        (np.inf, r"reward must be finite; got inf at index \(1, 2\)"),
+        (5e307, r"reward is too large: max \|reward\| = 5e\+307 accumulated over 4 steps"),
+    ],
+)
+def test_non_finite_or_overflowing_rewards_raise(make_random_mdp, planner, bad, match):
+    mdp = make_random_mdp(22, horizon=4)
+    reward = np.zeros((6, 3))
+    reward[1, 2] = bad
+    function = {
+        "soft": irl.soft_value_iteration,
+        "hard": irl.value_iteration,
+        "log_partition": irl.log_partition,
+    }[planner]
+    with pytest.raises(ValueError, match=match):
+        function(mdp, reward)
+
+
+def test_validation_is_skipped_inside_a_callers_jit_and_with_validate_false(make_random_mdp):
+    mdp = make_random_mdp(23, horizon=3)
+    reward = np.zeros((6, 3))
+    reward[0, 0] = np.nan
+    traced = jax.jit(lambda r: irl.soft_value_iteration(mdp, r).v)(reward)
+    assert bool(jnp.isnan(traced).any())  # the caller asked for no checks: garbage in, out
+    assert bool(jnp.isnan(irl.soft_value_iteration(mdp, reward, validate=False).v).any())
+
+
+@pytest.mark.parametrize("temperature", [0.0, -1.0, np.inf, np.nan])
+def test_bad_temperatures_raise(make_random_mdp, temperature):
+    mdp = make_random_mdp(24, horizon=3)
+    with pytest.raises(ValueError, match=r"temperature must be a finite number > 0 or None"):
+        irl.value_iteration(mdp, np.zeros((6, 3)), temperature=temperature)
+
+
+def test_discounted_values_are_differentiable_in_both_modes(make_random_mdp):
+    mdp = make_random_mdp(25, horizon=None, discount=0.95, absorbing=[3])
+    reward = jnp.asarray(np.random.default_rng(25).normal(size=(6, 3)))
+    direction = jnp.asarray(np.random.default_rng(26).normal(size=(6, 3)))
+
+    def value(r):
+        return irl.soft_value_iteration(mdp, r).v.sum()
+
+    step = 1e-6
+    numeric = (value(reward + step * direction) - value(reward - step * direction)) / (2 * step)
+    _, forward = jax.jvp(value, (reward,), (direction,))
+    backward = jnp.sum(jax.grad(value)(reward) * direction)
+    assert float(forward) == pytest.approx(float(numeric), rel=1e-6)
+    assert float(backward) == pytest.approx(float(numeric), rel=1e-6)
