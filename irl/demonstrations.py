@@ -351,11 +351,33 @@ def check_demonstrations(
             f"demonstrations have a real step at t = {index[-1]} (index {list(index)}) beyond "
             f"the horizon H = {mdp.horizon}"
         )
+    # device_put, not jnp.asarray: no compiled copy per new (N, T).
     return Demonstrations(
-        jnp.asarray(np.where(mask, states, 0), jnp.int32),
-        jnp.asarray(np.where(mask, actions, 0), jnp.int32),
-        jnp.asarray(mask),
+        jax.device_put(np.where(mask, states, 0).astype(np.int32)),
+        jax.device_put(np.where(mask, actions, 0).astype(np.int32)),
+        jax.device_put(mask),
     )
+
+
+def host_occupancy(mdp: TabularMDP, demonstrations: Demonstrations, batch_ndim: int = 0) -> np.ndarray:
+    """``demonstration_occupancy`` in NumPy, (..., S, A), for validated demonstrations.
+
+    The host computes it in O(N T) with no compilation, whatever the number of trajectories.
+    """
+    states = np.asarray(demonstrations.states)
+    actions = np.asarray(demonstrations.actions)
+    mask = np.asarray(demonstrations.mask)
+    lead = states.shape[:batch_ndim]
+    n_trajectories, n_steps = states.shape[batch_ndim:]
+    discount = np.asarray(mdp.discount, np.float64).reshape(*lead, 1, 1)
+    weights = mask * discount ** np.arange(n_steps)
+    occupancy = np.zeros((int(np.prod(lead, dtype=int)), mdp.n_states, mdp.n_actions))
+    flat = int(np.prod(lead, dtype=int))
+    problem = np.broadcast_to(
+        np.arange(flat).reshape(*lead, 1, 1) if lead else np.zeros((1, 1), int), states.shape
+    )
+    np.add.at(occupancy, (problem.reshape(-1), states.reshape(-1), actions.reshape(-1)), weights.reshape(-1))
+    return occupancy.reshape(*lead, mdp.n_states, mdp.n_actions) / n_trajectories
 
 
 @jax.jit

@@ -53,7 +53,12 @@ import numpy as np
 import optax
 
 from irl import _checks
-from irl.demonstrations import Demonstrations, check_demonstrations, demonstration_occupancy
+from irl.demonstrations import (
+    Demonstrations,
+    check_demonstrations,
+    demonstration_occupancy,
+    host_occupancy,
+)
 from irl.features import TABULAR, FeatureModel, feature_model
 from irl.mdp import (
     ActionMajor,
@@ -599,10 +604,13 @@ def mce_solve(
     def gradient(theta):
         return _evaluate(problem, theta, controls, state0.warm, differentiable=True).grad
 
+    # The loop runs outside custom_root (its integer diagnostics cannot ride as custom_root's
+    # auxiliary outputs); custom_root only attaches the implicit derivatives to its theta.
+    state, gaps, norms = _run_all(problem, state0, controls, settings)
+
     def solve(_, theta_init):
-        start = state0._replace(theta=theta_init, previous_theta=theta_init)
-        state, gaps, norms = _run_all(problem, start, controls, settings)
-        return state.theta, (state, gaps, norms)
+        del theta_init
+        return jax.lax.stop_gradient(state.theta)
 
     def tangent_solve(linear, rhs):
         if n_features <= 64:
@@ -610,9 +618,7 @@ def mce_solve(
             return jnp.linalg.solve(hessian, rhs)
         return jax.scipy.sparse.linalg.cg(linear, rhs, tol=1e-10)[0]
 
-    theta, (state, gaps, norms) = jax.lax.custom_root(
-        gradient, theta0, solve, tangent_solve, has_aux=True
-    )
+    theta = jax.lax.custom_root(gradient, theta0, solve, tangent_solve)
     state = state._replace(theta=theta)
     evaluation, policy, reward = _finish(problem, state, controls, differentiable=True)
     return _result(problem, state, evaluation, policy, reward, gaps, norms)
@@ -717,14 +723,21 @@ def _target_kind(demonstrations: Any, model: FeatureModel) -> str:
 
 
 def _target(
-    mdp: TabularMDP, demonstrations: Any, model: FeatureModel, batch_ndim: int, absorbing=None
+    mdp: TabularMDP,
+    demonstrations: Any,
+    model: FeatureModel,
+    batch_ndim: int,
+    absorbing=None,
+    discount=None,
 ):
     """Classifies and validates the demonstrations; returns (kind, array or Demonstrations)."""
     absorbing = np.asarray(mdp.absorbing if absorbing is None else absorbing)
+    discount_source = mdp if discount is None else discount
     if isinstance(demonstrations, Demonstrations | tuple | list):
         checked = check_demonstrations(mdp, demonstrations, batch_ndim=batch_ndim)
         _require_real_steps(absorbing, checked, batch_ndim)
-        return "trajectories", checked
+        # On the host: one (S, A) occupancy whatever N and T, so new data never recompiles.
+        return "occupancy", host_occupancy(discount_source, checked, batch_ndim)
     array = np.asarray(demonstrations)
     if not (np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)):
         raise TypeError(
@@ -739,7 +752,7 @@ def _target(
         model.kind == "state_action_index" and len(model.theta_shape) == 2
     ):
         _checks.check_finite("demonstration feature expectation", array)
-        return "features", jnp.asarray(array)
+        return "features", jax.device_put(array)
     if array.shape == occupancy_shape:
         _checks.check_finite("demonstration occupancy", array)
         if (array < 0).any():
@@ -755,7 +768,7 @@ def _target(
                 "the demonstration occupancy has no mass on live states: there is no real step "
                 "to learn from"
             )
-        return "occupancy", jnp.asarray(array)
+        return "occupancy", jax.device_put(array)
     if array.ndim == batch_ndim + 2:
         raise ValueError(
             f"a demonstration occupancy must have shape (S, A) = {occupancy_shape}, got "
@@ -843,7 +856,7 @@ def _theta0(theta0: Any, lead: tuple[int, ...], model: FeatureModel, dtype: Any)
         theta0 = np.broadcast_to(theta0, (*lead, *shape))
     if theta0.shape != (*lead, *shape):
         raise ValueError(f"theta0 must have shape {(*lead, *shape)}, got {theta0.shape}")
-    return jnp.asarray(theta0.reshape(*lead, n_features), dtype)
+    return jax.device_put(theta0.reshape(*lead, n_features).astype(dtype))
 
 
 def _warn(result: MCEIRLResult, diverged: np.ndarray, l2: float, max_iterations: int) -> None:
@@ -992,7 +1005,8 @@ def mce_irl(
     count = int(state.iteration) + 1
     result = _result(
         problem, state, evaluation, policy, reward,
-        jnp.asarray(history_gap[:count]), jnp.asarray(history_norm[:count]),
+        # device_put, not jnp.asarray: the latter compiles a copy for every new length.
+        jax.device_put(history_gap[:count]), jax.device_put(history_norm[:count]),
     )
     _warn(result, np.asarray(state.diverged), float(controls.l2), max_iterations)
     return result
@@ -1065,7 +1079,9 @@ def mce_irl_batch(
     dtype = _resolve_dtype(first, features if isinstance(features, str) else features[0], dtype)
     model = _batch_feature_model(mdps, first, features, dtype)
     one_model = jax.tree.map(lambda x: x[0], model)
-    kind, target = _target(first, demonstrations, one_model, batch_ndim=1, absorbing=mdps.absorbing)
+    kind, target = _target(
+        first, demonstrations, one_model, batch_ndim=1, absorbing=mdps.absorbing, discount=mdps
+    )
     leaves = jax.tree.leaves(target)
     if any(leaf.shape[0] != n_batch for leaf in leaves):
         raise ValueError(
@@ -1095,7 +1111,8 @@ def mce_irl_batch(
             members = active[start : start + group]
             index = np.resize(members, group)  # pads by repeating members (identical work)
             states, gaps, norms, count, iteration, done = _run_group(
-                problems, states, jnp.asarray(index, jnp.int32), controls, settings=settings
+                problems, states, jax.device_put(index.astype(np.int32)), controls,
+                settings=settings,
             )
             gaps, norms, count, iteration, done = jax.device_get(
                 (gaps, norms, count, iteration, done)
@@ -1113,7 +1130,7 @@ def mce_irl_batch(
     evaluation, policy, reward = _finish_batch(problems, states, controls)
     result = _result(
         problems, states, evaluation, policy, reward,
-        jnp.asarray(gap_history, dtype), jnp.asarray(norm_history, dtype),
+        jax.device_put(gap_history.astype(dtype)), jax.device_put(norm_history.astype(dtype)),
     )
     result = result._replace(
         theta=_shaped(one_model, states.theta),

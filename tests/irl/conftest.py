@@ -1,19 +1,54 @@
-"""Shared fixtures for the irl tests: float64, random MDPs and hand-built MDPs.
+"""Shared fixtures for the irl tests: float64, compile counting, random and hand-built MDPs.
 
-x64 is enabled here, before any test module creates arrays, so numpy float64 references can be
-matched to 1e-10.
+float64 is enabled per test by the ``float64`` fixture (test modules that compare against
+float64 NumPy references to 1e-10 request it with ``pytestmark``), and restored afterwards, so
+nothing here changes the precision of other test modules in the same session.
 """
 
 from __future__ import annotations
 
 import jax
+import numpy as np
+import pytest
 
-jax.config.update("jax_enable_x64", True)
+import irl
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
 
-import irl  # noqa: E402
+@pytest.fixture
+def float64():
+    """Runs the test with ``jax_enable_x64`` on, restoring the previous setting after it."""
+    with jax.enable_x64(True):
+        yield
+
+
+class CompileCounter:
+    """Counts XLA backend compilations while active (``jax.monitoring`` events)."""
+
+    EVENT = "/jax/core/compile/backend_compile_duration"
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.active = False
+
+    def __call__(self, name: str, duration: float, **kwargs) -> None:
+        if self.active and name == self.EVENT:
+            self.count += 1
+
+    def __enter__(self) -> CompileCounter:
+        self.count, self.active = 0, True
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.active = False
+
+
+@pytest.fixture
+def compile_counter():
+    """A ``CompileCounter``: ``with compile_counter as counted: ...; counted.count``."""
+    counter = CompileCounter()
+    jax.monitoring.register_event_duration_secs_listener(counter)
+    yield counter
+    jax.monitoring.unregister_event_duration_listener(counter)
 
 
 def random_transition(
@@ -62,7 +97,7 @@ def make_random_transition():
 
 
 @pytest.fixture
-def two_state_mdp() -> irl.TabularMDP:
+def two_state_mdp(float64) -> irl.TabularMDP:
     """A hand-built chain: state 0 --a0--> 0 (stay), --a1--> 1 (absorbing); start in 0.
 
     Rows (s, a) -> next-state distribution:

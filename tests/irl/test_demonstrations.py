@@ -7,6 +7,8 @@ import pytest
 
 import irl
 
+pytestmark = pytest.mark.usefixtures("float64")
+
 
 def _demos(states, actions, **kwargs):
     return irl.Demonstrations(np.asarray(states), np.asarray(actions), **kwargs)

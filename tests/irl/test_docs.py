@@ -10,6 +10,8 @@ import pytest
 import irl
 from irl import demonstrations, features, mce, mdp, occupancy, planning
 
+pytestmark = pytest.mark.usefixtures("float64")
+
 MODULES = [irl, mdp, planning, occupancy, features, demonstrations, mce]
 
 

@@ -7,6 +7,8 @@ import pytest
 
 import irl
 
+pytestmark = pytest.mark.usefixtures("float64")
+
 
 def test_state_features_are_repeated_over_actions(make_random_mdp):
     mdp = make_random_mdp(40, horizon=3, absorbing=[2])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -9,6 +11,8 @@ import optax
 import pytest
 
 import irl
+
+pytestmark = pytest.mark.usefixtures("float64")
 
 N_DEMOS = 20_000
 
@@ -185,9 +189,12 @@ def test_jit_and_no_jit_training_agree(make_random_mdp):
     mdp = make_random_mdp(68, 3, 2, horizon=3)
     features = irl.one_hot_features(3, 2)
     demos = irl.Demonstrations(np.array([[0, 1, 2]]), np.array([[1, 0, 1]]))
-    jitted = irl.mce_irl(mdp, features, demos, max_iterations=3)
-    with jax.disable_jit():
-        eager = irl.mce_irl(mdp, features, demos, max_iterations=3)
+    options = {"max_iterations": 3, "optimizer": "adam"}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", irl.ConvergenceWarning)
+        jitted = irl.mce_irl(mdp, features, demos, **options)
+        with jax.disable_jit():
+            eager = irl.mce_irl(mdp, features, demos, **options)
     np.testing.assert_allclose(eager.theta, jitted.theta, atol=1e-12)
 
 

@@ -11,6 +11,8 @@ import pytest
 import irl
 from irl.mdp import expected_next, next_state_distribution, policy_transition_matrix
 
+pytestmark = pytest.mark.usefixtures("float64")
+
 # --------------------------------------------------------------------------------- construction
 
 

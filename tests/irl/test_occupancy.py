@@ -9,6 +9,8 @@ import pytest
 
 import irl
 
+pytestmark = pytest.mark.usefixtures("float64")
+
 
 def reference_occupancy(transition, initial, policy, discount, n_steps):
     """Forward loop over t, s, a, s': sum_{t < n_steps} gamma^t D_t(s, a), and D_t itself."""

@@ -11,6 +11,8 @@ import pytest
 
 import irl
 
+pytestmark = pytest.mark.usefixtures("float64")
+
 # ------------------------------------------------------------------------ slow references
 
 

@@ -1,0 +1,171 @@
+"""Tests for the pure solve (jit / vmap / grad), recompilation and dtype behaviour of irl.mce."""
+
+from __future__ import annotations
+
+import warnings
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import irl
+
+
+def _problem(make_random_mdp, seed, *, horizon=6, discount=1.0, n_states=6):
+    mdp = make_random_mdp(seed, n_states, 3, horizon=horizon, discount=discount, absorbing=[0])
+    rng = np.random.default_rng(seed)
+    features = rng.normal(size=(n_states, 3, 3))
+    expert = irl.soft_value_iteration(mdp, features @ np.array([0.8, -0.4, 0.3])).policy
+    occupancy = irl.occupancy_measures(mdp, expert).state_action
+    demo_features = np.einsum("sa,saf->f", np.asarray(occupancy), features * (np.arange(n_states) != 0)[:, None, None])
+    return mdp, features, demo_features
+
+
+# --------------------------------------------------------------------------- the pure solve
+
+
+@pytest.mark.parametrize(("horizon", "discount"), [(6, 1.0), (None, 0.9)])
+def test_mce_solve_under_jit_equals_mce_irl(float64, make_random_mdp, horizon, discount):
+    mdp, features, demo_features = _problem(make_random_mdp, 80, horizon=horizon, discount=discount)
+    options = {"l2": 0.01, "grad_tol": 1e-10, "gap_tol": None, "max_iterations": 200}
+    host = irl.mce_irl(mdp, features, demo_features, **options)
+    solve = jax.jit(lambda f: irl.mce_solve(mdp, features, f, history_size=8, **options))
+    pure = solve(jnp.asarray(demo_features))
+    assert bool(pure.converged) and bool(host.converged)
+    assert int(pure.iterations) == int(host.iterations)
+    np.testing.assert_allclose(pure.theta, host.theta, atol=1e-9)
+    np.testing.assert_allclose(pure.policy, host.policy, atol=1e-9)
+    np.testing.assert_allclose(pure.gap_history[:1], host.gap_history[:1], atol=1e-12)
+
+
+def test_mce_solve_vmaps_over_demonstrations(float64, make_random_mdp):
+    mdp, features, demo_features = _problem(make_random_mdp, 81)
+    targets = np.stack([demo_features, 0.9 * demo_features, 1.1 * demo_features])
+    batched = jax.vmap(lambda f: irl.mce_solve(mdp, features, f, l2=0.01).theta)(targets)
+    for row, target in zip(batched, targets, strict=True):
+        one = irl.mce_irl(mdp, features, target, l2=0.01)
+        np.testing.assert_allclose(row, one.theta, atol=1e-6)
+
+
+@pytest.mark.parametrize(("horizon", "discount"), [(6, 1.0), (None, 0.9)])
+def test_grad_of_the_solution_matches_finite_differences(
+    float64, make_random_mdp, horizon, discount
+):
+    mdp, features, demo_features = _problem(make_random_mdp, 82, horizon=horizon, discount=discount)
+    options = {"l2": 0.05, "grad_tol": 1e-11, "gap_tol": None, "max_iterations": 500}
+    weights = jnp.asarray([0.3, -1.0, 0.7])
+
+    @jax.jit
+    def objective(target, l2):
+        result = irl.mce_solve(mdp, features, target, **{**options, "l2": l2})
+        return result.theta @ weights + result.loss
+
+    target = jnp.asarray(demo_features)
+    gradient, l2_gradient = jax.jit(jax.grad(objective, argnums=(0, 1)))(target, 0.05)
+    step = 1e-5
+    for k in range(3):
+        e = jnp.zeros(3).at[k].set(step)
+        numeric = (objective(target + e, 0.05) - objective(target - e, 0.05)) / (2 * step)
+        assert float(gradient[k]) == pytest.approx(float(numeric), rel=1e-4, abs=1e-6)
+    numeric = (objective(target, 0.05 + step) - objective(target, 0.05 - step)) / (2 * step)
+    assert float(l2_gradient) == pytest.approx(float(numeric), rel=1e-4, abs=1e-6)
+    # At the optimum the feature gap balances the penalty, so theta* = -(f_theta - f_D) / l2.
+    result = jax.jit(lambda t: irl.mce_solve(mdp, features, t, **options))(target)
+    np.testing.assert_allclose(result.feature_gap, -0.05 * result.theta, atol=1e-9)
+
+
+def test_grad_with_respect_to_the_transition_matches_finite_differences(float64, make_random_mdp):
+    mdp, features, demo_features = _problem(make_random_mdp, 83)
+    direction = np.random.default_rng(83).normal(size=mdp.transition.shape)
+    direction -= direction.mean(-1, keepdims=True)  # rows keep summing to 1
+
+    @jax.jit
+    def objective(transition):
+        moved = irl.TabularMDP(transition, mdp.initial, horizon=6, absorbing=[0])
+        return irl.mce_solve(moved, features, demo_features, l2=0.05, grad_tol=1e-11).theta.sum()
+
+    _, forward = jax.jit(lambda t, d: jax.jvp(objective, (t,), (d,)))(
+        mdp.transition, jnp.asarray(direction)
+    )
+    step = 1e-6
+    numeric = (objective(mdp.transition + step * direction) - objective(mdp.transition - step * direction)) / (2 * step)
+    assert float(forward) == pytest.approx(float(numeric), rel=1e-4, abs=1e-6)
+
+
+# ------------------------------------------------------------------------------ recompilation
+
+
+def test_warm_calls_that_differ_in_data_caps_tolerances_or_rates_do_not_recompile(
+    float64, make_random_mdp, compile_counter
+):
+    problems = [_problem(make_random_mdp, seed) for seed in (84, 85, 86)]
+    calls = [
+        {"max_iterations": 7},
+        {"max_iterations": 300, "grad_tol": 1e-6},
+        {"max_iterations": 2000, "gap_tol": 1e-5, "l2": 0.1},
+        {"optimizer": "adam", "learning_rate": 0.01, "max_iterations": 40},
+        {"optimizer": "adam", "learning_rate": 0.2, "max_iterations": 700, "grad_tol": None},
+    ]
+    mdp, features, target = problems[0]
+    for options in calls:  # warm up: one compilation per optimiser
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", irl.ConvergenceWarning)
+            irl.mce_irl(mdp, features, target, **options)
+    with compile_counter as counted:
+        for mdp, features, target in problems:
+            for options in calls:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", irl.ConvergenceWarning)
+                    result = irl.mce_irl(mdp, features, target, **options)
+                assert result.gap_history.shape == (int(result.iterations) + 1,)
+    assert counted.count == 0
+
+
+def test_warm_batches_of_the_same_size_do_not_recompile(float64, make_random_mdp, compile_counter):
+    def batch(seed):
+        items = [_problem(make_random_mdp, seed + i) for i in range(5)]
+        return (
+            irl.stack_mdps([m for m, _, _ in items]),
+            np.stack([f for _, f, _ in items]),
+            np.stack([t for _, _, t in items]),
+        )
+
+    first, second = batch(90), batch(95)
+    irl.mce_irl_batch(*first, group_size=2, round_iterations=4)
+    with compile_counter as counted:
+        irl.mce_irl_batch(*second, group_size=2, round_iterations=4, max_iterations=50, l2=0.2)
+    assert counted.count == 0
+
+
+# ------------------------------------------------------------------------------------- dtypes
+
+
+def test_float64_input_with_x64_off_warns_and_computes_in_float32(make_random_transition):
+    transition = make_random_transition(np.random.default_rng(0), 4, 2)
+    with jax.enable_x64(False):
+        with pytest.warns(irl.PrecisionWarning, match=r"float64 input is computed in float32"):
+            mdp = irl.TabularMDP(transition, np.full(4, 0.25), horizon=3)
+        assert mdp.dtype == jnp.float32
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", irl.PrecisionWarning)
+            # An explicit float32 choice is silent, and so are Python lists.
+            quiet = irl.TabularMDP(transition, np.full(4, 0.25), horizon=3, dtype=np.float32)
+            irl.TabularMDP(transition.tolist(), [0.25] * 4, horizon=3)
+        assert quiet.dtype == jnp.float32
+        features = np.random.default_rng(0).normal(size=(4, 2, 2))
+        demos = irl.Demonstrations(np.zeros((2, 3), int), np.zeros((2, 3), int))
+        with pytest.warns(irl.PrecisionWarning):
+            result = irl.mce_irl(quiet, features, demos)
+        assert result.theta.dtype == jnp.float32
+
+
+def test_an_explicit_dtype_is_used_throughout(float64, make_random_mdp):
+    mdp, features, demo_features = _problem(make_random_mdp, 87)
+    result = irl.mce_irl(mdp, features, demo_features, dtype=np.float32, l2=0.01)
+    assert result.theta.dtype == jnp.float32 and result.policy.dtype == jnp.float32
+    precise = irl.mce_irl(mdp, features, demo_features, l2=0.01)
+    assert precise.theta.dtype == jnp.float64
+    np.testing.assert_allclose(result.theta, precise.theta, atol=1e-3)
+    with pytest.raises(TypeError, match=r"dtype must be a floating dtype, got int32"):
+        irl.mce_irl(mdp, features, demo_features, dtype=np.int32)
