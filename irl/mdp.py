@@ -72,7 +72,7 @@ TERMINAL_SEMANTICS = ("end", "loop")
 #: ``layout="auto"`` picks the sparse layout when the densest (s, a) row has at most this
 #: fraction of S successors (and S is not tiny): a sparse backup costs O(S A B), a dense O(S^2 A).
 SPARSE_MAX_FILL = 0.25
-SPARSE_MIN_STATES = 16
+SPARSE_MIN_STATES = 32
 
 
 @dataclasses.dataclass(frozen=True, init=False, eq=False, repr=False)
@@ -463,7 +463,7 @@ class TabularMDP:
             dtype: floating dtype (default: that of the env's arrays; float64 with x64 off
                 warns, see ``TabularMDP``).
             layout: "auto" (default: sparse successor lists when the densest (s, a) row has at
-                most a quarter of S successors and S >= 16, else dense), "dense" or "sparse".
+                most a quarter of S successors and S >= 32, else dense), "dense" or "sparse".
             terminal: see ``TabularMDP``.
 
         Returns:

@@ -126,3 +126,93 @@ def test_sampling_checks_its_arguments(make_random_mdp):
         irl.sample_demonstrations(mdp, policy * 2, 3, np.random.default_rng(0), length=4)
     short = irl.sample_demonstrations(mdp, policy, 3, np.random.default_rng(0), length=4)
     assert short.states.shape == (3, 4)
+
+
+# ------------------------------------------------------------------------------------ loaders
+
+
+def test_from_trajectories_pads_ragged_pairs_mappings_and_objects():
+    class Trajectory:  # imitation's layout: one more observation than actions
+        def __init__(self, obs, acts):
+            self.obs, self.acts = np.asarray(obs), np.asarray(acts)
+
+    demos = irl.Demonstrations.from_trajectories(
+        [
+            ([0, 1, 2], [1, 1, 0]),
+            {"observations": np.array([[3], [4]]), "actions": [2, 0]},
+            Trajectory([5, 4, 3, 2], [0, 1, 2]),
+            (np.eye(6)[[1]], np.array([1.0])),  # one-hot states, integral float actions
+        ]
+    )
+    np.testing.assert_array_equal(demos.states, [[0, 1, 2], [3, 4, 0], [5, 4, 3], [1, 0, 0]])
+    np.testing.assert_array_equal(demos.actions, [[1, 1, 0], [2, 0, 0], [0, 1, 2], [1, 0, 0]])
+    np.testing.assert_array_equal(demos.mask.sum(1), [3, 2, 3, 1])
+
+
+@pytest.mark.parametrize(
+    ("trajectories", "error", "match"),
+    [
+        ("abc", TypeError, r"trajectories must be a sequence"),
+        ([{"states": [0]}], TypeError, r"trajectory 0 must be a \(states, actions\) pair"),
+        ([([0, 1, 2], [0])], ValueError, r"trajectory 0: states and actions must have one entry"),
+        ([([0.5, 1.0], [0, 1])], ValueError, r"trajectory 0 states must be discrete"),
+    ],
+)
+def test_from_trajectories_rejects_malformed_entries(trajectories, error, match):
+    with pytest.raises(error, match=match):
+        irl.Demonstrations.from_trajectories(trajectories)
+
+
+def test_from_rollouts_splits_gymnasium_and_sb3_layouts():
+    observations = np.array([[0, 5], [1, 4], [2, 3], [3, 2], [4, 1]])  # (T, n_envs)
+    actions = observations % 3
+    dones = np.array([[0, 0], [1, 0], [0, 0], [0, 1], [0, 0]], bool)
+    by_dones = irl.Demonstrations.from_rollouts(observations, actions, dones=dones)
+    # env 0: [0, 1] done, [2, 3, 4] cut; env 1: [5, 4, 3, 2] done, [1] cut.
+    np.testing.assert_array_equal(by_dones.states, [[0, 1, 0, 0], [5, 4, 3, 2]])
+    kept = irl.Demonstrations.from_rollouts(observations, actions, dones=dones, keep_incomplete=True)
+    assert kept.states.shape == (4, 4)
+    starts = np.array([[1, 1], [0, 0], [1, 0], [0, 0], [0, 1]], bool)
+    by_starts = irl.Demonstrations.from_rollouts(
+        observations[..., None].astype(np.float32), actions, episode_starts=starts
+    )  # SB3 stores Discrete observations as (T, n_envs, 1) floats
+    np.testing.assert_array_equal(by_starts.mask.sum(1), [2, 3, 4, 1])
+    with pytest.raises(ValueError, match=r"exactly one of episode_starts and dones"):
+        irl.Demonstrations.from_rollouts(observations, actions)
+    with pytest.raises(ValueError, match=r"no complete episode"):
+        irl.Demonstrations.from_rollouts(observations, actions, dones=np.zeros((5, 2), bool))
+
+
+def test_from_minari_reads_a_locally_built_dataset(tmp_path, monkeypatch):
+    import gymnasium as gym
+    import minari
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    env = minari.DataCollector(gym.make("FrozenLake-v1", is_slippery=False))
+    rng = np.random.default_rng(0)
+    expected = []
+    for episode in range(3):
+        observation, _ = env.reset(seed=episode)
+        states, actions = [], []
+        for _ in range(6):
+            action = int(rng.integers(4))
+            states.append(int(observation))
+            actions.append(action)
+            observation, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                break
+        expected.append((states, actions))
+    dataset = env.create_dataset(dataset_id="irltest/frozenlake-v0", algorithm_name="random")
+    env.close()
+    demos = irl.Demonstrations.from_minari(dataset)
+    again = irl.Demonstrations.from_minari("irltest/frozenlake-v0")
+    for row, (states, actions) in enumerate(expected):
+        n = len(actions)
+        np.testing.assert_array_equal(demos.states[row, :n], states)
+        np.testing.assert_array_equal(demos.actions[row, :n], actions)
+        assert demos.mask[row].sum() == n
+    np.testing.assert_array_equal(again.states, demos.states)
+    with pytest.raises(ValueError, match=r"not in the local datasets path"):
+        irl.Demonstrations.from_minari("irltest/absent-v0")
+    mdp = irl.TabularMDP.from_env(gym.make("FrozenLake-v1", is_slippery=False), horizon=6)
+    assert int(irl.check_demonstrations(mdp, demos).mask.sum()) == sum(len(a) for _, a in expected)

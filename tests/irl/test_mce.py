@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -265,3 +266,123 @@ def test_wrong_kinds_of_arguments_raise_type_errors(small_problem, make_random_m
         irl.mce_irl_batch(stacked, features, demos)
     with pytest.raises(ValueError, match=r"mdps must be stacked"):
         irl.mce_irl_batch(mdp, features, demos)
+
+
+# ---------------------------------------------------------------- terminal states and defaults
+
+
+def _episode_ends_expert(transition, reward, horizon, absorbing):
+    """The soft expert of an episode-ends MDP, written independently of irl: (H, S, A)."""
+    n_states, n_actions = reward.shape
+    live = [s for s in range(n_states) if s not in absorbing]
+    values = np.zeros(n_states)
+    policy = np.full((horizon, n_states, n_actions), 1.0 / n_actions)
+    for t in reversed(range(horizon)):
+        new = np.zeros(n_states)
+        for s in live:
+            q = reward[s] + transition[s][:, live] @ values[live]
+            new[s] = np.log(np.exp(q - q.max()).sum()) + q.max()
+            policy[t, s] = np.exp(q - new[s])
+        values = new
+    return policy
+
+
+def test_an_episode_ends_expert_is_recovered_without_a_live_state_constant(make_random_mdp):
+    mdp = make_random_mdp(73, 7, 3, horizon=6, absorbing=[5, 6])
+    rng = np.random.default_rng(73)
+    features = rng.normal(size=(7, 3, 3))  # no constant feature on live states
+    reward = features @ np.array([0.7, -0.5, 0.4])
+    expert = _episode_ends_expert(np.asarray(mdp.transition), reward, 6, (5, 6))
+    occupancy = irl.occupancy_measures(mdp, expert).state_action
+    result = irl.mce_irl(mdp, features, occupancy, l2=0, grad_tol=1e-10, gap_tol=None)
+    assert bool(result.converged)
+    live = np.arange(5)
+    np.testing.assert_allclose(result.policy[:, live], expert[:, live], atol=1e-6)
+    # Under the old semantics (absorbing states earn entropy) the same fit misses the expert.
+    old = irl.mce_irl(
+        mdp.replace(terminal="loop"), features, occupancy, l2=0, grad_tol=1e-10, gap_tol=None
+    )
+    assert float(np.max(np.abs(np.asarray(old.policy)[:, live] - expert[:, live]))) > 0.01
+
+
+def test_defaults_converge_on_goal_demonstrations_of_the_bundled_patient():
+    data = np.load(Path(__file__).with_name("data") / "caresser_default.npz")
+    mdp = irl.TabularMDP(
+        data["transition"], data["initial"], horizon=int(data["horizon"]),
+        absorbing=[int(data["terminal"])],
+    )
+    demos = irl.Demonstrations(data["states"], data["actions"], data["mask"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", irl.ConvergenceWarning)
+        result = irl.mce_irl(mdp, data["features"], demos)
+    assert bool(result.converged) and int(result.iterations) < 1000
+    greedy = np.asarray(irl.value_iteration(mdp, result.reward).policy[0]).argmax(-1)
+    visited = np.unique(data["states"][data["mask"]])
+    assert np.mean(greedy[visited] == data["therapist"][visited]) >= 0.95
+    # Without the penalty, the deterministic therapist's dual has no finite optimum: it warns.
+    with pytest.warns(irl.ConvergenceWarning, match=r"did not converge .* give l2 > 0"):
+        irl.mce_irl(mdp, data["features"], demos, l2=0, max_iterations=50)
+
+
+def test_state_features_tabular_rewards_and_one_hot_matrices_agree(make_random_mdp):
+    mdp = make_random_mdp(74, 6, 3, horizon=5, absorbing=[2])
+    rng = np.random.default_rng(74)
+    expert = irl.soft_value_iteration(mdp, rng.normal(size=6)).policy
+    demos = irl.sample_demonstrations(mdp, expert, 400, rng)
+    options = {"l2": 0.01, "grad_tol": 1e-9, "gap_tol": None}
+    state_features = rng.normal(size=(6, 2))
+    small = irl.mce_irl(mdp, state_features, demos, **options)
+    broadcast = irl.mce_irl(mdp, np.repeat(state_features[:, None], 3, axis=1), demos, **options)
+    np.testing.assert_allclose(small.theta, broadcast.theta, atol=1e-8)
+    tabular = irl.mce_irl(mdp, "state", demos, **options)
+    one_hot = irl.mce_irl(mdp, np.eye(6), demos, **options)
+    assert tabular.theta.shape == (6,) and tabular.feature_gap.shape == (6,)
+    np.testing.assert_allclose(tabular.theta, one_hot.theta, atol=1e-8)
+    # theta is R(s): the reward repeats it over actions (zero in the absorbing state).
+    np.testing.assert_allclose(tabular.reward[:, 0], tabular.theta * (np.arange(6) != 2))
+    state_action = irl.mce_irl(mdp, "state_action", demos, **options)
+    assert state_action.theta.shape == (6, 3)
+    dense = irl.mce_irl(mdp, irl.one_hot_features(6, 3), demos, **options)
+    np.testing.assert_allclose(state_action.theta.reshape(-1), dense.theta, atol=1e-8)
+    # The tabular gradient is the occupancy gap itself.
+    demo = irl.demonstration_occupancy(mdp, irl.check_demonstrations(mdp, demos))
+    model = irl.occupancy_measures(mdp, state_action.policy).state_action
+    live = (np.arange(6) != 2)[:, None]
+    np.testing.assert_allclose(
+        state_action.feature_gap, (np.asarray(model) - np.asarray(demo)) * live, atol=1e-10
+    )
+
+
+def test_demonstrations_without_a_real_step_are_refused(small_problem):
+    mdp, features, _ = small_problem
+    empty = irl.Demonstrations(np.zeros((0, 4), int), np.zeros((0, 4), int))
+    with pytest.raises(ValueError, match=r"no trajectory \(N = 0\)"):
+        irl.mce_irl(mdp, features, empty)
+    padding = irl.Demonstrations(np.zeros((3, 4), int), np.zeros((3, 4), int), lengths=[0, 0, 0])
+    with pytest.raises(ValueError, match=r"no real step: every step is padding"):
+        irl.mce_irl(mdp, features, padding)
+    with pytest.raises(ValueError, match=r"no mass on live states"):
+        irl.mce_irl(mdp, features, np.zeros((6, 3)))
+
+
+def test_a_list_of_ragged_trajectories_is_accepted(small_problem):
+    mdp, features, _ = small_problem
+    trajectories = [([0, 1, 2, 3], [1, 0, 2, 1]), ([4, 5], [0, 0])]
+    listed = irl.mce_irl(mdp, features, trajectories, max_iterations=20)
+    padded = irl.Demonstrations(
+        np.array([[0, 1, 2, 3], [4, 5, 0, 0]]),
+        np.array([[1, 0, 2, 1], [0, 0, 0, 0]]),
+        lengths=[4, 2],
+    )
+    np.testing.assert_allclose(
+        listed.theta, irl.mce_irl(mdp, features, padded, max_iterations=20).theta, atol=1e-12
+    )
+
+
+def test_a_diverging_dual_warns_and_keeps_finite_weights(make_random_mdp):
+    mdp = make_random_mdp(75, horizon=4)
+    features = np.random.default_rng(75).normal(size=(6, 3, 2)) * 1e150
+    demos = irl.Demonstrations(np.zeros((2, 4), int), np.zeros((2, 4), int))
+    with pytest.warns(irl.ConvergenceWarning):
+        result = irl.mce_irl(mdp, features, demos, optimizer="adam", learning_rate=1e10, l2=0)
+    assert bool(jnp.all(jnp.isfinite(result.theta)))

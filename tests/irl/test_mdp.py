@@ -433,3 +433,41 @@ def test_from_episodes_rejects_bad_indices_and_empty_rows():
         irl.TabularMDP.from_episodes(
             states, np.zeros((1, 3), int), states, n_states=2, n_actions=2, horizon=2
         )
+
+
+def test_from_env_reads_toy_text_models_and_picks_the_layout():
+    lake = irl.TabularMDP.from_env(gym.make("FrozenLake-v1"), horizon=10)
+    direct = irl.TabularMDP.from_toy_text(gym.make("FrozenLake-v1"), horizon=10)
+    assert not lake.is_sparse  # 16 states with up to 3 successors: dense is cheaper
+    np.testing.assert_array_equal(lake.transition, direct.transition)
+    np.testing.assert_array_equal(lake.absorbing, direct.absorbing)
+    cliff, reward = irl.TabularMDP.from_env(
+        gym.make("CliffWalking-v1"), horizon=20, return_reward=True
+    )
+    assert cliff.is_sparse and cliff.n_successors == 1  # deterministic moves
+    np.testing.assert_array_equal(cliff.to_dense().transition, irl.TabularMDP.from_toy_text(
+        gym.make("CliffWalking-v1"), horizon=20).transition)
+    assert float(irl.value_iteration(cliff, reward).v[0, 36]) == pytest.approx(-13.0)
+    dense = irl.TabularMDP.from_env(gym.make("CliffWalking-v1"), horizon=20, layout="dense")
+    assert not dense.is_sparse
+    with pytest.raises(ValueError, match=r"layout must be 'auto', 'dense' or 'sparse'"):
+        irl.TabularMDP.from_env(gym.make("CliffWalking-v1"), horizon=20, layout="csr")
+
+
+def test_both_initial_distribution_names_are_read(make_random_transition):
+    transition = make_random_transition(np.random.default_rng(1), 3, 2)
+
+    class GymnasiumNames:
+        transition_matrix = transition
+        initial_state_distrib = np.array([0.2, 0.3, 0.5])
+
+    class SealsToyText:
+        P = {s: {a: [(1.0, (s + a) % 3, 0.0, False)] for a in range(2)} for s in range(3)}  # noqa: RUF012
+        initial_state_dist = np.array([1.0, 0.0, 0.0])
+
+    np.testing.assert_array_equal(
+        irl.TabularMDP.from_env(GymnasiumNames(), horizon=2).initial, [0.2, 0.3, 0.5]
+    )
+    np.testing.assert_array_equal(
+        irl.TabularMDP.from_toy_text(SealsToyText(), horizon=2).initial, [1.0, 0.0, 0.0]
+    )

@@ -185,3 +185,22 @@ def test_expected_return_is_occupancy_weighted_reward(make_random_mdp):
     assert float(irl.expected_return(mdp, policy, reward)) == pytest.approx(
         float((want * masked).sum()), abs=1e-12
     )
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        (lambda p: p * 5, r"policy rows must sum to 1 .* worst row \(t=0, s=0\) sums to 5\.0"),
+        (lambda p: np.where(np.arange(3) == 1, np.nan, p), r"policy must be finite; got nan"),
+        (lambda p: p - 0.5, r"policy must be non-negative; got -0\.\d+"),
+    ],
+)
+def test_policies_that_are_not_distributions_raise(make_random_mdp, change, match):
+    mdp = make_random_mdp(41, horizon=3)
+    policy = change(np.full((3, 6, 3), 1 / 3))
+    with pytest.raises(ValueError, match=match):
+        irl.occupancy_measures(mdp, policy)
+    with pytest.raises(ValueError, match=match):
+        irl.expected_return(mdp, policy, np.zeros((6, 3)))
+    # validate=False (or a caller's jit) skips the check.
+    irl.occupancy_measures(mdp, np.full((3, 6, 3), 1 / 3) * 5, validate=False)
