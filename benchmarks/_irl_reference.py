@@ -136,3 +136,43 @@ def windy_cliff(width, height, fail_p=0.3):
     initial = np.zeros(n_states)
     initial[0] = 1.0
     return transition, initial, features, reward
+
+
+# --------------------------------------------------------------- imitation's own structure
+def imitation_soft_value_iteration(transition, state_reward, horizon):
+    """imitation 1.0.1's ``mce_partition_fh``: state reward (S,), scipy's logsumexp, undiscounted
+    planning (imitation plans without the discount during training)."""
+    import scipy.special
+
+    n_states, n_actions, _ = transition.shape
+    values = np.full((horizon, n_states), -np.inf)
+    q = np.zeros((horizon, n_states, n_actions))
+    q[horizon - 1] = state_reward[:, None]
+    values[horizon - 1] = scipy.special.logsumexp(q[horizon - 1], axis=1)
+    for t in reversed(range(horizon - 1)):
+        q[t] = state_reward[:, None] + transition @ values[t + 1]
+        values[t] = scipy.special.logsumexp(q[t], axis=1)
+    return np.exp(q - values[:, :, None])
+
+
+def imitation_occupancy(transition, initial, policy, horizon):
+    """imitation's ``mce_occupancy_measures`` loop, summed over t < H (irl's indexing)."""
+    n_states, n_actions, _ = transition.shape
+    state = np.zeros((horizon + 1, n_states))
+    state[0] = initial
+    for t in range(horizon):
+        for a in range(n_actions):
+            visits = state[t] * policy[t, :, a]
+            state[t + 1] += visits @ transition[:, a, :]
+    return state[:horizon].sum(0)
+
+
+def imitation_step(problem, theta, adam_state, learning_rate=0.05):
+    """One ``MCEIRL._train_step`` with a linear reward on the observation matrix (S, F)."""
+    transition, initial, observations, demo_state, horizon = problem
+    state_reward = observations @ theta
+    policy = imitation_soft_value_iteration(transition, state_reward, horizon)
+    visits = imitation_occupancy(transition, initial, policy, horizon)
+    grad = (visits - demo_state) @ observations
+    update, adam_state = adam_update(grad, adam_state, learning_rate)
+    return theta + update, adam_state, grad

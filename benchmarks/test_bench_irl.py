@@ -36,6 +36,10 @@ import optax  # noqa: E402
 import pytest  # noqa: E402
 
 import irl  # noqa: E402
+from irl import features as irl_features  # noqa: E402
+from irl import mce as irl_mce  # noqa: E402
+from irl.mdp import predecessors  # noqa: E402
+from irl.planning import resolve_method  # noqa: E402
 
 
 def _load_reference():
@@ -55,6 +59,7 @@ SOLVE_2000_ITERATIONS = 5  # the NumPy reference needs seconds per iteration at 
 BATCH_SIZE = 1000
 BATCH_ITERATIONS = 100
 
+_REFERENCES = ("numpy", "imitation")
 _MEDIANS: dict[str, dict[str, float]] = {}
 _ITERATIONS: dict[str, dict[str, int]] = {}
 _MINIMA: dict[str, dict[str, float]] = {}
@@ -119,19 +124,28 @@ def _rounds(name: str, impl: str) -> dict:
     return {"rounds": 3 if slow else 20, "iterations": 20 if fast else 1, "warmup_rounds": 1}
 
 
+def _median(benchmark) -> float | None:
+    """The median time, or None when timing is off (``--benchmark-disable`` smoke runs)."""
+    return None if benchmark.stats is None else benchmark.stats.stats.median
+
+
 def _record(benchmark, group: str, impl: str, **extra) -> None:
     """Stores the median and, next to a reference, the speed-up in extra_info."""
+    benchmark.extra_info.update(extra)
+    if benchmark.stats is None:  # --benchmark-disable: a smoke run, nothing to record
+        return
     median = benchmark.stats.stats.median
     _MEDIANS.setdefault(group, {})[impl] = median
     _MINIMA.setdefault(group, {})[impl] = benchmark.stats.stats.min
-    benchmark.extra_info.update(extra)
     benchmark.extra_info["median_s"] = median
     if "iterations" in extra and not group.startswith("batch"):
         _ITERATIONS.setdefault(group, {})[impl] = extra["iterations"]
-    reference = _MEDIANS[group].get("numpy")
-    if reference is not None and impl != "numpy":
-        benchmark.extra_info["speedup"] = reference / median
-        benchmark.extra_info["speedup_of_minima"] = _MINIMA[group]["numpy"] / _MINIMA[group][impl]
+    for name in _REFERENCES:
+        reference = _MEDIANS[group].get(name)
+        if reference is not None and impl not in _REFERENCES:
+            key = "speedup" if name == "numpy" else f"speedup_vs_{name}"
+            benchmark.extra_info[key] = reference / median
+            benchmark.extra_info[key + "_of_minima"] = _MINIMA[group][name] / _MINIMA[group][impl]
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -154,31 +168,56 @@ def _write_table(reporter) -> None:
         if iterations:
             cells += " (iterations: " + ", ".join(f"{k} {v}" for k, v in iterations.items()) + ")"
         line = f"  {group}: {cells}"
-        if "numpy" in times:
-            minima = _MINIMA[group]
+        minima = _MINIMA[group]
+        for reference in _REFERENCES:
+            if reference not in times:
+                continue
             ratios = [
-                f"{impl} {times['numpy'] / seconds:.1f}x (of minima "
-                f"{minima['numpy'] / minima[impl]:.1f}x)"
+                f"{impl} {times[reference] / seconds:.1f}x (of minima "
+                f"{minima[reference] / minima[impl]:.1f}x)"
                 for impl, seconds in times.items()
-                if impl != "numpy"
+                if impl not in _REFERENCES
             ]
-            line += " -> speed-up " + ", ".join(ratios)
+            line += f" -> speed-up vs {reference}: " + ", ".join(ratios)
+        if "value_iteration" in times and "newton" in times:
+            line += f" -> newton / value_iteration = {times['value_iteration'] / times['newton']:.1f}x faster"
         if "batch" in times and "one" in times:
             line += f" -> batch / one = {times['batch'] / times['one']:.1f}"
-            if "loop" in times:
-                line += f", loop / batch = {times['loop'] / times['batch']:.1f}"
+        if "batch" in times and "loop" in times:
+            line += f", loop / batch = {times['loop'] / times['batch']:.1f}"
         reporter.write_line(line)
 
 
 _ADAM = optax.adam(LEARNING_RATE)
 
 
+def _prepared(mdp, features, target):
+    """The solver's prepared problem (feature layout, transposes, predecessor lists), as
+    ``mce_irl`` builds it once per solve."""
+    dtype = mdp.dtype
+    model = irl_features.feature_model(mdp, features, dtype)
+    target = jnp.asarray(target, dtype)
+    kind = "features" if target.shape == model.theta_shape else "occupancy"
+    return irl_mce._prepare(
+        mdp,
+        model,
+        target,
+        predecessors(mdp),
+        kind=kind,
+        method=resolve_method("auto", mdp.n_states),
+        dtype=dtype,
+    )
+
+
 @jax.jit
-def _jax_iteration(mdp, phi, target, theta, opt_state):
-    """One MCE-IRL iteration: soft VI, occupancy, Eq. 12 gradient and an Adam update."""
-    evaluation = irl.mce_gradient(mdp, phi, target, theta)
+def _jax_iteration(problem, theta, opt_state):
+    """One MCE-IRL iteration, the body of ``mce_irl``'s loop: soft VI, occupancy, the Eq. 12
+    gradient and an Adam update."""
+    controls = irl_mce._controls(None, None, None, 1, 100_000, LEARNING_RATE, 0.0, theta.dtype)
+    warm = irl_mce._Warm(jnp.zeros_like(problem.initial), problem.initial)
+    evaluation = irl_mce._evaluate(problem, theta, controls, warm)
     updates, opt_state = _ADAM.update(evaluation.grad, opt_state, theta)
-    return theta + updates, opt_state, evaluation.feature_gap
+    return theta + updates, opt_state, evaluation.gap
 
 
 # ------------------------------------------------------------------------------ one iteration
@@ -201,11 +240,10 @@ def test_one_iteration(benchmark, name, impl):
     else:
         theta_j = jnp.asarray(theta)
         opt_state = _ADAM.init(theta_j)
+        prepared = _prepared(problem.mdp, problem.phi, problem.target)
 
         def run():
-            return jax.block_until_ready(
-                _jax_iteration(problem.mdp, problem.phi, problem.target, theta_j, opt_state)
-            )[2]
+            return jax.block_until_ready(_jax_iteration(prepared, theta_j, opt_state))[2]
 
         run()  # compile
         gap = benchmark.pedantic(run, **_rounds(name, impl))
@@ -245,6 +283,8 @@ def test_full_solve(benchmark, name, impl):
                 problem.mdp,
                 problem.phi,
                 problem.target,
+                optimizer="adam",
+                l2=0.0,
                 max_iterations=cap,
                 grad_tol=None,
                 gap_tol=None if fixed else GAP_TOL,
@@ -254,13 +294,9 @@ def test_full_solve(benchmark, name, impl):
 
         run()  # compile
         theta, iterations = benchmark.pedantic(run, **rounds)
-    _record(
-        benchmark,
-        group,
-        impl,
-        iterations=int(iterations),
-        per_iteration_s=benchmark.stats.stats.median / max(int(iterations), 1),
-    )
+    median = _median(benchmark)
+    per_iteration = None if median is None else median / max(int(iterations), 1)
+    _record(benchmark, group, impl, iterations=int(iterations), per_iteration_s=per_iteration)
     assert np.all(np.isfinite(np.asarray(theta)))
 
 
@@ -274,6 +310,8 @@ def test_full_solve_cliff2000_to_convergence(benchmark):
             problem.mdp,
             problem.phi,
             problem.target,
+            optimizer="adam",
+            l2=0.0,
             max_iterations=5000,
             grad_tol=None,
             gap_tol=GAP_TOL,
@@ -305,7 +343,13 @@ def batch_problem(request):
     return size, mdps, irl.stack_mdps(mdps), features, targets
 
 
-_BATCH_OPTIONS = {"max_iterations": BATCH_ITERATIONS, "grad_tol": None, "gap_tol": None}
+_BATCH_OPTIONS = {
+    "max_iterations": BATCH_ITERATIONS,
+    "grad_tol": None,
+    "gap_tol": None,
+    "optimizer": "adam",
+    "l2": 0.0,
+}
 
 
 def _one(mdp, features, target):
@@ -338,3 +382,165 @@ def test_batch_of_1000(benchmark, batch_problem, impl):
 
         benchmark.pedantic(loop, rounds=1, iterations=1)
     _record(benchmark, group, impl, batch_size=BATCH_SIZE, iterations=BATCH_ITERATIONS)
+
+
+# ------------------------------------------- issue 11: one-hot state features, imitation-style
+CLIFF_WORLDS = {"7x4": (7, 4, 9), "100x20": (100, 20, 110)}
+_CLIFF_ONE_HOT: dict[str, tuple] = {}
+
+
+def _cliff_one_hot(name):
+    """seals' CliffWorld with one-hot state features (imitation's tabular setting)."""
+    if name not in _CLIFF_ONE_HOT:
+        width, height, horizon = CLIFF_WORLDS[name]
+        transition, initial, _, _ = ref.windy_cliff(width, height)
+        n_states = width * height
+        observations = np.eye(n_states)
+        mdp = irl.TabularMDP(transition, initial, horizon=horizon).with_layout("auto")
+        rng = np.random.default_rng(width)
+        expert = irl.soft_value_iteration(mdp, rng.normal(size=n_states)).policy
+        demo_state = np.asarray(irl.occupancy_measures(mdp, expert).state)
+        _CLIFF_ONE_HOT[name] = (transition, initial, observations, demo_state, horizon, mdp)
+    return _CLIFF_ONE_HOT[name]
+
+
+@pytest.mark.parametrize("impl", ["imitation", "numpy", "jax-one-hot", "jax-tabular"])
+@pytest.mark.parametrize("name", list(CLIFF_WORLDS))
+def test_one_iteration_one_hot_state_features(benchmark, name, impl):
+    """One MCE-IRL iteration on CliffWorld with one-hot state features: imitation's structure
+    (scipy logsumexp, (S, F) observation matrix, state occupancy), the lean NumPy reference
+    (numpy logsumexp, (S, A, F) features), irl with the one-hot matrix and with
+    ``features="state"``."""
+    transition, initial, observations, demo_state, horizon, mdp = _cliff_one_hot(name)
+    n_states = observations.shape[0]
+    group = f"iteration-one-hot-cliff{name}"
+    benchmark.group = group
+    large = n_states > 1000
+    rounds = {"rounds": 3 if large else 20, "iterations": 1, "warmup_rounds": 1}
+    theta = np.zeros(n_states)
+    if impl == "imitation":
+        problem = (transition, initial, observations, demo_state, horizon)
+        state = ref.adam_init(theta)
+        grad = benchmark.pedantic(
+            lambda: ref.imitation_step(problem, theta, state, LEARNING_RATE)[2], **rounds
+        )
+    elif impl == "numpy":
+        if large:
+            pytest.skip("the lean reference's (S, A, F) features take 128 MB at 2,000 states")
+        features = np.repeat(observations[:, None, :], 4, axis=1)
+        problem = (transition, initial, features, demo_state, horizon, 1.0)
+        state = ref.adam_init(theta)
+        grad = benchmark.pedantic(
+            lambda: ref.mce_step(problem, theta, state, LEARNING_RATE)[2], **rounds
+        )
+    else:
+        features = observations if impl == "jax-one-hot" else "state"
+        prepared = _prepared(mdp, features, demo_state)
+        theta_j = jnp.asarray(theta)
+        opt_state = _ADAM.init(theta_j)
+
+        def run():
+            return jax.block_until_ready(_jax_iteration(prepared, theta_j, opt_state))[2]
+
+        run()
+        rounds = {**rounds, "iterations": 5 if large else 50}
+        grad = benchmark.pedantic(run, **rounds)
+    _record(benchmark, group, impl, n_states=n_states)
+    assert np.all(np.isfinite(np.asarray(grad)))
+
+
+# ------------------------------------------------ issue 11: discounted cliff 90, Newton vs VI
+@pytest.mark.parametrize("impl", ["value_iteration", "newton"])
+def test_discounted_cliff90_full_solve(benchmark, impl):
+    """The windy cliff 15 x 6 at gamma = 0.99, solved to the gap tolerance with Adam: today's
+    inner solver (soft value iteration with MacQueen bounds, warm-started) against Newton."""
+    problem = _problem("cliff90")
+    mdp = problem.mdp.replace(horizon=None, discount=0.99)
+    group = "solve-discounted-cliff90-gamma0.99"
+    benchmark.group = group
+
+    def run():
+        result = irl.mce_irl(
+            mdp,
+            problem.phi,
+            problem.target,
+            optimizer="adam",
+            l2=0.0,
+            grad_tol=None,
+            gap_tol=GAP_TOL,
+            max_iterations=5000,
+            method=impl,
+        )
+        return jax.block_until_ready(result.theta), int(result.iterations)
+
+    run()
+    theta, iterations = benchmark.pedantic(run, rounds=3, iterations=1, warmup_rounds=0)
+    _record(benchmark, group, impl, iterations=iterations)
+    benchmark.extra_info["theta"] = np.asarray(theta).tolist()
+    assert np.all(np.isfinite(np.asarray(theta)))
+
+
+# -------------------------------------------- issue 11: a batch of 1,000 with tolerances
+@pytest.fixture(scope="module")
+def converging_batch():
+    """1,000 random 16 x 3 x H20 MDPs whose targets are feature expectations of soft experts."""
+    rng = np.random.default_rng(2000)
+    n_states, n_actions, horizon = 16, 3, 20
+    mdps, features, targets = [], [], []
+    for _ in range(BATCH_SIZE):
+        mdp = irl.TabularMDP(
+            ref.random_transition(rng, n_states, n_actions),
+            rng.dirichlet(np.ones(n_states)),
+            horizon=horizon,
+        )
+        phi = rng.normal(size=(n_states, n_actions, 3))
+        expert = irl.soft_value_iteration(mdp, phi @ rng.normal(size=3), validate=False).policy
+        visits = np.asarray(irl.occupancy_measures(mdp, expert, validate=False).state_action)
+        mdps.append(mdp)
+        features.append(phi)
+        targets.append(np.einsum("sa,saf->f", visits, phi))
+    return mdps, irl.stack_mdps(mdps), np.stack(features), np.stack(targets)
+
+
+@pytest.mark.parametrize("optimizer", ["lbfgs", "adam"])
+@pytest.mark.parametrize("impl", ["batch", "loop"])
+def test_batch_of_1000_with_tolerances(benchmark, converging_batch, impl, optimizer):
+    """1,000 MDPs solved to the default tolerances: one mce_irl_batch call vs a Python loop."""
+    mdps, stacked, features, targets = converging_batch
+    group = f"batch-{BATCH_SIZE}-16x3-H20-tolerances-{optimizer}"
+    benchmark.group = group
+    options = {"optimizer": optimizer, "l2": 0.0, "max_iterations": 1000}
+    if impl == "batch":
+
+        def run():
+            result = irl.mce_irl_batch(stacked, features, targets, **options)
+            return jax.block_until_ready(result.theta), np.asarray(result.iterations)
+
+    else:
+
+        def run():
+            out = [
+                irl.mce_irl(m, f, t, **options)
+                for m, f, t in zip(mdps, features, targets, strict=True)
+            ]
+            return np.stack([np.asarray(r.theta) for r in out]), np.array(
+                [int(r.iterations) for r in out]
+            )
+
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", irl.ConvergenceWarning)
+        if impl == "batch":  # compile outside the timing
+            irl.mce_irl_batch(stacked, features, targets, **options)
+        else:
+            irl.mce_irl(mdps[0], features[0], targets[0], **options)
+        _, iterations = benchmark.pedantic(run, rounds=1, iterations=1, warmup_rounds=0)
+    _record(
+        benchmark,
+        group,
+        impl,
+        batch_size=BATCH_SIZE,
+        total_iterations=int(np.sum(iterations)),
+        max_iterations=int(np.max(iterations)),
+    )

@@ -168,7 +168,9 @@ class Demonstrations(NamedTuple):
         try:
             import minari
         except ImportError as error:  # pragma: no cover - minari is a test dependency
-            raise ImportError("Demonstrations.from_minari needs minari (pip install minari)") from error
+            raise ImportError(
+                "Demonstrations.from_minari needs minari (pip install minari)"
+            ) from error
         if isinstance(dataset, str):
             local = minari.list_local_datasets()
             if dataset not in local:
@@ -359,7 +361,9 @@ def check_demonstrations(
     )
 
 
-def host_occupancy(mdp: TabularMDP, demonstrations: Demonstrations, batch_ndim: int = 0) -> np.ndarray:
+def host_occupancy(
+    mdp: TabularMDP, demonstrations: Demonstrations, batch_ndim: int = 0
+) -> np.ndarray:
     """``demonstration_occupancy`` in NumPy, (..., S, A), for validated demonstrations.
 
     The host computes it in O(N T) with no compilation, whatever the number of trajectories.
@@ -376,7 +380,11 @@ def host_occupancy(mdp: TabularMDP, demonstrations: Demonstrations, batch_ndim: 
     problem = np.broadcast_to(
         np.arange(flat).reshape(*lead, 1, 1) if lead else np.zeros((1, 1), int), states.shape
     )
-    np.add.at(occupancy, (problem.reshape(-1), states.reshape(-1), actions.reshape(-1)), weights.reshape(-1))
+    np.add.at(
+        occupancy,
+        (problem.reshape(-1), states.reshape(-1), actions.reshape(-1)),
+        weights.reshape(-1),
+    )
     return occupancy.reshape(*lead, mdp.n_states, mdp.n_actions) / n_trajectories
 
 

@@ -219,7 +219,9 @@ jax.tree_util.register_dataclass(
 )
 
 
-def feature_model(mdp: TabularMDP, features: Any, dtype: Any, *, detect: bool = True) -> FeatureModel:
+def feature_model(
+    mdp: TabularMDP, features: Any, dtype: Any, *, detect: bool = True
+) -> FeatureModel:
     """Builds the ``FeatureModel`` of ``features`` for one MDP.
 
     Args:
@@ -237,17 +239,17 @@ def feature_model(mdp: TabularMDP, features: Any, dtype: Any, *, detect: bool = 
     if isinstance(features, str):
         if features not in TABULAR:
             raise ValueError(
-                f"features must be an array or one of {TABULAR} (tabular rewards), got "
-                f"{features!r}"
+                f"features must be an array or one of {TABULAR} (tabular rewards), got {features!r}"
             )
         absorbing = mdp.absorbing
         if features == "state":
             index = jnp.where(absorbing, n_states, jnp.arange(n_states, dtype=jnp.int32))
             return FeatureModel("state_index", None, index, n_states, (n_states,))
         n_features = n_states * n_actions
-        flat = jnp.arange(n_states, dtype=jnp.int32)[None, :] * n_actions + jnp.arange(
-            n_actions, dtype=jnp.int32
-        )[:, None]  # (A, S): feature s A + a, as in one_hot_features(S, A)
+        flat = (
+            jnp.arange(n_states, dtype=jnp.int32)[None, :] * n_actions
+            + jnp.arange(n_actions, dtype=jnp.int32)[:, None]
+        )  # (A, S): feature s A + a, as in one_hot_features(S, A)
         index = jnp.where(absorbing[None, :], n_features, flat).reshape(-1)
         return FeatureModel("state_action_index", None, index, n_features, (n_states, n_actions))
     features = jnp.asarray(features)

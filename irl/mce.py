@@ -395,7 +395,9 @@ def _loop(problem: _Problem, state: _State, controls: _Controls, settings: _Sett
                 updates = jax.tree.map(lambda u: -controls.learning_rate * u, updates)
             return optax.apply_updates(state.theta, updates), opt_state
 
-        theta, opt_state = jax.lax.cond(done, lambda _: (state.theta, state.opt_state), update, None)
+        theta, opt_state = jax.lax.cond(
+            done, lambda _: (state.theta, state.opt_state), update, None
+        )
 
         def pick(new, old):
             return jnp.where(finite, new, old)
@@ -431,9 +433,7 @@ def _public_policy(problem: _Problem, policy: jax.Array) -> jax.Array:
 
 def _finish(problem: _Problem, state: _State, controls: _Controls, *, differentiable=False):
     """The result fields at the final theta (one more evaluation; the loop kept no policy)."""
-    evaluation, policy = _evaluate_full(
-        problem, state.theta, controls, state.warm, differentiable
-    )
+    evaluation, policy = _evaluate_full(problem, state.theta, controls, state.warm, differentiable)
     reward = problem.features.reward(state.theta, problem.n_actions).T
     return evaluation, _public_policy(problem, policy), reward
 
@@ -503,7 +503,13 @@ def _prepare_batch(mdps, model, target, preds, *, kind, method, dtype):
 
 
 def _controls(
-    grad_tol, gap_tol, planner_tol, max_iterations, planner_max_iterations, learning_rate, l2,
+    grad_tol,
+    gap_tol,
+    planner_tol,
+    max_iterations,
+    planner_max_iterations,
+    learning_rate,
+    l2,
     dtype,
 ) -> _Controls:
     """Traced controls; ``None`` tolerances disable their criterion."""
@@ -591,13 +597,21 @@ def mce_solve(
         mdp, model, target, kind, None, resolve_method(method, mdp.n_states), dtype
     )
     controls = _controls(
-        grad_tol, gap_tol, planner_tol, max_iterations, planner_max_iterations, learning_rate,
-        l2, dtype,
+        grad_tol,
+        gap_tol,
+        planner_tol,
+        max_iterations,
+        planner_max_iterations,
+        learning_rate,
+        l2,
+        dtype,
     )
     settings = _Settings(_resolve_optimizer(optimizer, learning_rate), max(int(history_size), 1))
     n_features = model.n_features
     theta0 = (
-        jnp.zeros((n_features,), dtype) if theta0 is None else jnp.asarray(theta0, dtype).reshape(-1)
+        jnp.zeros((n_features,), dtype)
+        if theta0 is None
+        else jnp.asarray(theta0, dtype).reshape(-1)
     )
     state0 = _init_state(problem, theta0, settings)
 
@@ -789,7 +803,9 @@ def _require_real_steps(absorbing: np.ndarray, demos: Demonstrations, batch_ndim
     """Raises unless every problem has at least one unmasked step in a live state."""
     states, mask = np.asarray(demos.states), np.asarray(demos.mask)
     if states.shape[batch_ndim] == 0:
-        raise ValueError("demonstrations hold no trajectory (N = 0): there is nothing to learn from")
+        raise ValueError(
+            "demonstrations hold no trajectory (N = 0): there is nothing to learn from"
+        )
     if absorbing.ndim == 1:
         in_absorbing = absorbing[states]
     else:  # (N, S) per problem
@@ -821,8 +837,16 @@ def _check_features(features: Any, name: str = "features") -> Any:
 
 
 def _common_arguments(
-    optimizer, learning_rate, max_iterations, grad_tol, gap_tol, l2, planner_tol,
-    planner_max_iterations, dtype, history_size,
+    optimizer,
+    learning_rate,
+    max_iterations,
+    grad_tol,
+    gap_tol,
+    l2,
+    planner_tol,
+    planner_max_iterations,
+    dtype,
+    history_size,
 ):
     max_iterations = _checks.check_positive_int("max_iterations", max_iterations)
     planner_max_iterations = _checks.check_positive_int(
@@ -839,8 +863,14 @@ def _common_arguments(
     learning_rate = _checks.check_non_negative("learning_rate", learning_rate)
     l2 = _checks.check_non_negative("l2", l2)
     controls = _controls(
-        values["grad_tol"], values["gap_tol"], values["planner_tol"], max_iterations,
-        planner_max_iterations, learning_rate, l2, dtype,
+        values["grad_tol"],
+        values["gap_tol"],
+        values["planner_tol"],
+        max_iterations,
+        planner_max_iterations,
+        learning_rate,
+        l2,
+        dtype,
     )
     return settings, controls, max_iterations
 
@@ -986,8 +1016,16 @@ def mce_irl(
     kind, target = _target(mdp, demonstrations, model, batch_ndim=0)
     method = resolve_method(method, mdp.n_states)
     settings, controls, max_iterations = _common_arguments(
-        optimizer, learning_rate, max_iterations, grad_tol, gap_tol, l2, planner_tol,
-        planner_max_iterations, dtype, CHUNK_ITERATIONS,
+        optimizer,
+        learning_rate,
+        max_iterations,
+        grad_tol,
+        gap_tol,
+        l2,
+        planner_tol,
+        planner_max_iterations,
+        dtype,
+        CHUNK_ITERATIONS,
     )
     theta0 = _theta0(theta0, (), model, dtype)
     problem = _prepare(mdp, model, target, predecessors(mdp), kind=kind, method=method, dtype=dtype)
@@ -1004,9 +1042,14 @@ def mce_irl(
     history_gap, history_norm = np.concatenate(gaps), np.concatenate(norms)
     count = int(state.iteration) + 1
     result = _result(
-        problem, state, evaluation, policy, reward,
+        problem,
+        state,
+        evaluation,
+        policy,
+        reward,
         # device_put, not jnp.asarray: the latter compiles a copy for every new length.
-        jax.device_put(history_gap[:count]), jax.device_put(history_norm[:count]),
+        jax.device_put(history_gap[:count]),
+        jax.device_put(history_norm[:count]),
     )
     _warn(result, np.asarray(state.diverged), float(controls.l2), max_iterations)
     return result
@@ -1073,8 +1116,7 @@ def mce_irl_batch(
         shape = np.shape(features)
         if len(shape) < 3 or shape[0] != n_batch:
             raise ValueError(
-                f"features must have a leading batch axis of size N = {n_batch}, got shape "
-                f"{shape}"
+                f"features must have a leading batch axis of size N = {n_batch}, got shape {shape}"
             )
     dtype = _resolve_dtype(first, features if isinstance(features, str) else features[0], dtype)
     model = _batch_feature_model(mdps, first, features, dtype)
@@ -1090,8 +1132,16 @@ def mce_irl_batch(
         )
     method = resolve_method(method, first.n_states)
     settings, controls, max_iterations = _common_arguments(
-        optimizer, learning_rate, max_iterations, grad_tol, gap_tol, l2, planner_tol,
-        planner_max_iterations, dtype, round_iterations,
+        optimizer,
+        learning_rate,
+        max_iterations,
+        grad_tol,
+        gap_tol,
+        l2,
+        planner_tol,
+        planner_max_iterations,
+        dtype,
+        round_iterations,
     )
     theta0 = _theta0(theta0, (n_batch,), one_model, dtype)
     problems = _prepare_batch(
@@ -1111,7 +1161,10 @@ def mce_irl_batch(
             members = active[start : start + group]
             index = np.resize(members, group)  # pads by repeating members (identical work)
             states, gaps, norms, count, iteration, done = _run_group(
-                problems, states, jax.device_put(index.astype(np.int32)), controls,
+                problems,
+                states,
+                jax.device_put(index.astype(np.int32)),
+                controls,
                 settings=settings,
             )
             gaps, norms, count, iteration, done = jax.device_get(
@@ -1129,8 +1182,13 @@ def mce_irl_batch(
         active = np.setdiff1d(active, np.concatenate(finished), assume_unique=True)
     evaluation, policy, reward = _finish_batch(problems, states, controls)
     result = _result(
-        problems, states, evaluation, policy, reward,
-        jax.device_put(gap_history.astype(dtype)), jax.device_put(norm_history.astype(dtype)),
+        problems,
+        states,
+        evaluation,
+        policy,
+        reward,
+        jax.device_put(gap_history.astype(dtype)),
+        jax.device_put(norm_history.astype(dtype)),
     )
     result = result._replace(
         theta=_shaped(one_model, states.theta),
@@ -1151,7 +1209,9 @@ def _batch_feature_model(mdps, first, features, dtype) -> FeatureModel:
         models = [feature_model(m, features[i], dtype) for i, m in enumerate(members)]
         kinds = {m.kind for m in models}
         if len(kinds) > 1:  # mixed one-hot and dense members: keep them all dense
-            models = [feature_model(m, features[i], dtype, detect=False) for i, m in enumerate(members)]
+            models = [
+                feature_model(m, features[i], dtype, detect=False) for i, m in enumerate(members)
+            ]
     return jax.tree.map(lambda *leaves: jnp.stack(leaves), *models)
 
 
@@ -1175,7 +1235,15 @@ def _batch_predecessors(mdps: TabularMDP):
 @jax.jit
 def _mce_gradient(mdp, model, demo_features, theta, l2, preds):
     dtype = theta.dtype
-    problem = _build_problem(mdp, model, demo_features, "features", preds, "newton" if mdp.n_states <= 1024 else "value_iteration", dtype)
+    problem = _build_problem(
+        mdp,
+        model,
+        demo_features,
+        "features",
+        preds,
+        "newton" if mdp.n_states <= 1024 else "value_iteration",
+        dtype,
+    )
     controls = _controls(None, None, None, 1, DEFAULT_MAX_ITERATIONS, 0.0, l2, dtype)
     warm = _Warm(jnp.zeros((mdp.n_states,), dtype), mdp.initial.astype(dtype))
     evaluation, policy = _evaluate_full(problem, theta, controls, warm, False)
@@ -1215,6 +1283,10 @@ def mce_gradient(
     model = feature_model(mdp, features, dtype)
     theta = jnp.asarray(theta, dtype).reshape(-1)
     return _mce_gradient(
-        mdp, model, jnp.asarray(demo_features, dtype).reshape(-1), theta,
-        jnp.asarray(l2, dtype), predecessors(mdp),
+        mdp,
+        model,
+        jnp.asarray(demo_features, dtype).reshape(-1),
+        theta,
+        jnp.asarray(l2, dtype),
+        predecessors(mdp),
     )

@@ -242,7 +242,8 @@ class TabularMDP:
         return (
             f"TabularMDP(n_states={self.n_states}, n_actions={self.n_actions}, "
             f"horizon={self.horizon}, discount={discount}, layout={layout!r}, "
-            f"n_absorbing={n_absorbing}" + ("" if self.terminal == "end" else ", terminal='loop'")
+            f"n_absorbing={n_absorbing}"
+            + ("" if self.terminal == "end" else ", terminal='loop'")
             + ")"
         )
 
@@ -488,9 +489,7 @@ class TabularMDP:
                 terminal=terminal,
             )
         transition = _first_attribute(base, ("transition_matrix", "transition"))
-        initial = _first_attribute(
-            base, ("initial_state_dist", "initial_state_distrib", "initial")
-        )
+        initial = _first_attribute(base, ("initial_state_dist", "initial_state_distrib", "initial"))
         if horizon is _UNSET:
             horizon = getattr(base, "horizon", None)
             horizon = None if horizon is None else int(horizon)

@@ -183,7 +183,11 @@ def discounted_solve_occupancy(
 ) -> jax.Array:
     """The exact state occupancy (S,) solving ``(I - gamma M_pi^T) d = mu_0`` (reuses ``lu``)."""
     return policy_evaluation_solve(
-        op, policy, discount.astype(policy.dtype), initial.astype(policy.dtype), lu,
+        op,
+        policy,
+        discount.astype(policy.dtype),
+        initial.astype(policy.dtype),
+        lu,
         transpose=True,
     )
 
@@ -238,8 +242,14 @@ def occupancy_measures(
     if method == "auto" and mdp.horizon is None:
         method = auto_method(mdp)
     return _occupancy_measures(
-        mdp, policy, predecessors(mdp), per_step=per_step, method=method, tol=tol,
-        max_iterations=max_iterations, with_info=with_info,
+        mdp,
+        policy,
+        predecessors(mdp),
+        per_step=per_step,
+        method=method,
+        tol=tol,
+        max_iterations=max_iterations,
+        with_info=with_info,
     )
 
 

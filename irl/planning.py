@@ -425,7 +425,9 @@ def _validated_reward(mdp: TabularMDP, reward: Any, validate: bool) -> jax.Array
         terms = mdp.horizon if mdp.horizon is not None else None
         if terms is None and _checks.is_concrete(mdp.discount) and mdp.discount.ndim == 0:
             terms = 1.0 / (1.0 - float(mdp.discount))
-        _checks.check_magnitude("reward", reward, terms or 1.0, _checks.float_dtype(reward, mdp.transition))
+        _checks.check_magnitude(
+            "reward", reward, terms or 1.0, _checks.float_dtype(reward, mdp.transition)
+        )
     return reward
 
 
@@ -477,7 +479,12 @@ def soft_value_iteration(
     reward = _validated_reward(mdp, reward, validate)
     method = _check_method(mdp, method)
     return _soft_value_iteration(
-        mdp, reward, tol=tol, max_iterations=max_iterations, v0=v0, with_info=with_info,
+        mdp,
+        reward,
+        tol=tol,
+        max_iterations=max_iterations,
+        v0=v0,
+        with_info=with_info,
         method=method,
     )
 
@@ -561,9 +568,15 @@ def value_iteration(
     if validate and temperature is not None and _checks.is_concrete(temperature):
         value = float(temperature)
         if not (value > 0 and value < float("inf")):
-            raise ValueError(f"temperature must be a finite number > 0 or None, got {temperature!r}")
+            raise ValueError(
+                f"temperature must be a finite number > 0 or None, got {temperature!r}"
+            )
     return _value_iteration(
-        mdp, reward, temperature=temperature, tol=tol, max_iterations=max_iterations,
+        mdp,
+        reward,
+        temperature=temperature,
+        tol=tol,
+        max_iterations=max_iterations,
         with_info=with_info,
     )
 

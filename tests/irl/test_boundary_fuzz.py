@@ -43,7 +43,11 @@ def _mdp(horizon=3, discount=1.0):
 
 @FUZZ
 @given(
-    transition=hnp.arrays(np.float64, st.tuples(st.integers(1, 3), st.integers(1, 2), st.integers(1, 3)), elements=PROBABILITY),
+    transition=hnp.arrays(
+        np.float64,
+        st.tuples(st.integers(1, 3), st.integers(1, 2), st.integers(1, 3)),
+        elements=PROBABILITY,
+    ),
     initial=hnp.arrays(np.float64, st.integers(1, 3), elements=PROBABILITY),
     horizon=st.one_of(st.none(), st.integers(-1, 4)),
     discount=ANY_FLOAT,
@@ -60,7 +64,9 @@ def test_any_mdp_is_valid_or_names_the_bad_field(transition, initial, horizon, d
 
 @FUZZ
 @given(
-    reward=hnp.arrays(np.float64, st.sampled_from([(4,), (4, 2), (4, 2, 4), (3, 2)]), elements=ANY_FLOAT),
+    reward=hnp.arrays(
+        np.float64, st.sampled_from([(4,), (4, 2), (4, 2, 4), (3, 2)]), elements=ANY_FLOAT
+    ),
     discounted=st.booleans(),
     hard=st.booleans(),
 )
@@ -77,7 +83,11 @@ def test_any_reward_plans_finitely_or_names_the_reward(reward, discounted, hard)
 
 
 @FUZZ
-@given(policy=hnp.arrays(np.float64, st.sampled_from([(3, 4, 2), (4, 2), (2, 4, 2)]), elements=ANY_FLOAT))
+@given(
+    policy=hnp.arrays(
+        np.float64, st.sampled_from([(3, 4, 2), (4, 2), (2, 4, 2)]), elements=ANY_FLOAT
+    )
+)
 def test_any_policy_gives_a_finite_occupancy_or_names_the_policy(policy):
     try:
         occupancy = irl.occupancy_measures(_mdp(), policy)
@@ -95,7 +105,9 @@ def test_any_policy_gives_a_finite_occupancy_or_names_the_policy(policy):
     actions=hnp.arrays(np.int64, (2, 3), elements=st.integers(-1, 2)),
     mask=hnp.arrays(np.bool_, (2, 3)),
 )
-def test_any_mce_irl_input_gives_a_finite_result_or_names_the_field(features, states, actions, mask):
+def test_any_mce_irl_input_gives_a_finite_result_or_names_the_field(
+    features, states, actions, mask
+):
     demos = irl.Demonstrations(states, actions, mask)
     try:
         with warnings.catch_warnings():
@@ -104,6 +116,4 @@ def test_any_mce_irl_input_gives_a_finite_result_or_names_the_field(features, st
     except (ValueError, TypeError) as error:
         assert _fields_named(error, ("features", "demonstrations")), error
         return
-    assert _finite(
-        (result.theta, result.reward, result.policy, result.loss, result.feature_gap)
-    )
+    assert _finite((result.theta, result.reward, result.policy, result.loss, result.feature_gap))

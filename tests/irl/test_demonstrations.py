@@ -170,7 +170,9 @@ def test_from_rollouts_splits_gymnasium_and_sb3_layouts():
     by_dones = irl.Demonstrations.from_rollouts(observations, actions, dones=dones)
     # env 0: [0, 1] done, [2, 3, 4] cut; env 1: [5, 4, 3, 2] done, [1] cut.
     np.testing.assert_array_equal(by_dones.states, [[0, 1, 0, 0], [5, 4, 3, 2]])
-    kept = irl.Demonstrations.from_rollouts(observations, actions, dones=dones, keep_incomplete=True)
+    kept = irl.Demonstrations.from_rollouts(
+        observations, actions, dones=dones, keep_incomplete=True
+    )
     assert kept.states.shape == (4, 4)
     starts = np.array([[1, 1], [0, 0], [1, 0], [0, 0], [0, 1]], bool)
     by_starts = irl.Demonstrations.from_rollouts(

@@ -58,7 +58,13 @@ def test_lbfgs_reaches_the_same_optimum_in_fewer_iterations(make_random_mdp):
         make_random_mdp, horizon=10, discount=1.0, seed=61
     )
     adam = irl.mce_irl(
-        mdp, features, demos, optimizer="adam", l2=0, grad_tol=1e-7, gap_tol=None,
+        mdp,
+        features,
+        demos,
+        optimizer="adam",
+        l2=0,
+        grad_tol=1e-7,
+        gap_tol=None,
         max_iterations=3000,
     )
     lbfgs = irl.mce_irl(mdp, features, demos, l2=0, grad_tol=1e-7, gap_tol=None)
@@ -308,7 +314,9 @@ def test_an_episode_ends_expert_is_recovered_without_a_live_state_constant(make_
 def test_defaults_converge_on_goal_demonstrations_of_the_bundled_patient():
     data = np.load(Path(__file__).with_name("data") / "caresser_default.npz")
     mdp = irl.TabularMDP(
-        data["transition"], data["initial"], horizon=int(data["horizon"]),
+        data["transition"],
+        data["initial"],
+        horizon=int(data["horizon"]),
         absorbing=[int(data["terminal"])],
     )
     demos = irl.Demonstrations(data["states"], data["actions"], data["mask"])

@@ -18,7 +18,9 @@ def _problem(make_random_mdp, seed, *, horizon=6, discount=1.0, n_states=6):
     features = rng.normal(size=(n_states, 3, 3))
     expert = irl.soft_value_iteration(mdp, features @ np.array([0.8, -0.4, 0.3])).policy
     occupancy = irl.occupancy_measures(mdp, expert).state_action
-    demo_features = np.einsum("sa,saf->f", np.asarray(occupancy), features * (np.arange(n_states) != 0)[:, None, None])
+    demo_features = np.einsum(
+        "sa,saf->f", np.asarray(occupancy), features * (np.arange(n_states) != 0)[:, None, None]
+    )
     return mdp, features, demo_features
 
 
@@ -89,7 +91,9 @@ def test_grad_with_respect_to_the_transition_matches_finite_differences(float64,
         mdp.transition, jnp.asarray(direction)
     )
     step = 1e-6
-    numeric = (objective(mdp.transition + step * direction) - objective(mdp.transition - step * direction)) / (2 * step)
+    numeric = (
+        objective(mdp.transition + step * direction) - objective(mdp.transition - step * direction)
+    ) / (2 * step)
     assert float(forward) == pytest.approx(float(numeric), rel=1e-4, abs=1e-6)
 
 

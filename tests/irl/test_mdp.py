@@ -445,8 +445,10 @@ def test_from_env_reads_toy_text_models_and_picks_the_layout():
         gym.make("CliffWalking-v1"), horizon=20, return_reward=True
     )
     assert cliff.is_sparse and cliff.n_successors == 1  # deterministic moves
-    np.testing.assert_array_equal(cliff.to_dense().transition, irl.TabularMDP.from_toy_text(
-        gym.make("CliffWalking-v1"), horizon=20).transition)
+    np.testing.assert_array_equal(
+        cliff.to_dense().transition,
+        irl.TabularMDP.from_toy_text(gym.make("CliffWalking-v1"), horizon=20).transition,
+    )
     assert float(irl.value_iteration(cliff, reward).v[0, 36]) == pytest.approx(-13.0)
     dense = irl.TabularMDP.from_env(gym.make("CliffWalking-v1"), horizon=20, layout="dense")
     assert not dense.is_sparse

@@ -301,7 +301,9 @@ def test_hard_value_iteration_matches_a_loop(make_random_mdp, horizon):
     if horizon is None:
         q, v = reference_discounted(transition, reward, 0.9, aggregate=max, absorbing=absorbing)
     else:
-        q, v = reference_finite(transition, reward, horizon, 1.0, aggregate=max, absorbing=absorbing)
+        q, v = reference_finite(
+            transition, reward, horizon, 1.0, aggregate=max, absorbing=absorbing
+        )
     live = _live(mdp)
     for layout in (mdp, mdp.to_sparse()):
         plan = irl.value_iteration(layout, reward)
@@ -312,9 +314,7 @@ def test_hard_value_iteration_matches_a_loop(make_random_mdp, horizon):
         boltzmann = irl.value_iteration(layout, reward, temperature=0.5).policy
         expected = np.exp(q / 0.5 - (q / 0.5).max(-1, keepdims=True))
         expected = expected / expected.sum(-1, keepdims=True)
-        np.testing.assert_allclose(
-            boltzmann[..., live, :], expected[..., live, :], atol=1e-10
-        )
+        np.testing.assert_allclose(boltzmann[..., live, :], expected[..., live, :], atol=1e-10)
 
 
 def test_hand_built_two_state_mdp_has_the_hand_computed_hard_values(two_state_mdp):
