@@ -440,7 +440,7 @@ class TabularMDP:
         absorbing: Any = _UNSET,
         return_reward: bool = False,
         dtype: Any = None,
-        layout: str = "auto",
+        layout: str = "dense",
         terminal: str = "end",
     ) -> TabularMDP | tuple[TabularMDP, jax.Array]:
         """Builds the MDP of an env that exposes its tabular model.
@@ -463,8 +463,10 @@ class TabularMDP:
                 (S, A, S); toy-text: the expected (S, A) reward).
             dtype: floating dtype (default: that of the env's arrays; float64 with x64 off
                 warns, see ``TabularMDP``).
-            layout: "auto" (default: sparse successor lists when the densest (s, a) row has at
-                most a quarter of S successors and S >= 32, else dense), "dense" or "sparse".
+            layout: "dense" (for now the default, which callers that read ``transition``
+                as (S, A, S) rely on), "sparse", or "auto" (sparse successor lists when the
+                densest (s, a) row has at most a quarter of S successors and S >= 32, else
+                dense; Caresser-v0's 61 states with at most 3 successors go sparse).
             terminal: see ``TabularMDP``.
 
         Returns:

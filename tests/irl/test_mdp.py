@@ -436,13 +436,13 @@ def test_from_episodes_rejects_bad_indices_and_empty_rows():
 
 
 def test_from_env_reads_toy_text_models_and_picks_the_layout():
-    lake = irl.TabularMDP.from_env(gym.make("FrozenLake-v1"), horizon=10)
+    lake = irl.TabularMDP.from_env(gym.make("FrozenLake-v1"), horizon=10, layout="auto")
     direct = irl.TabularMDP.from_toy_text(gym.make("FrozenLake-v1"), horizon=10)
     assert not lake.is_sparse  # 16 states with up to 3 successors: dense is cheaper
     np.testing.assert_array_equal(lake.transition, direct.transition)
     np.testing.assert_array_equal(lake.absorbing, direct.absorbing)
     cliff, reward = irl.TabularMDP.from_env(
-        gym.make("CliffWalking-v1"), horizon=20, return_reward=True
+        gym.make("CliffWalking-v1"), horizon=20, return_reward=True, layout="auto"
     )
     assert cliff.is_sparse and cliff.n_successors == 1  # deterministic moves
     np.testing.assert_array_equal(
@@ -450,7 +450,7 @@ def test_from_env_reads_toy_text_models_and_picks_the_layout():
         irl.TabularMDP.from_toy_text(gym.make("CliffWalking-v1"), horizon=20).transition,
     )
     assert float(irl.value_iteration(cliff, reward).v[0, 36]) == pytest.approx(-13.0)
-    dense = irl.TabularMDP.from_env(gym.make("CliffWalking-v1"), horizon=20, layout="dense")
+    dense = irl.TabularMDP.from_env(gym.make("CliffWalking-v1"), horizon=20)
     assert not dense.is_sparse
     with pytest.raises(ValueError, match=r"layout must be 'auto', 'dense' or 'sparse'"):
         irl.TabularMDP.from_env(gym.make("CliffWalking-v1"), horizon=20, layout="csr")
