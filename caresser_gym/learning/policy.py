@@ -207,8 +207,22 @@ class LearnedPolicy(NamedTuple):
     """Final max |expected - demonstrated| feature expectation."""
 
 
+def jax_float():
+    """The dtype the learning component computes in: JAX's default float (float64 when
+    ``jax_enable_x64`` is on, float32 otherwise).
+
+    The exact model is float64 numpy; asking :mod:`irl` for this dtype explicitly says that
+    following the session's precision is intended (irl warns when float64 input is truncated
+    without being asked).
+    """
+    import jax
+
+    return jax.dtypes.canonicalize_dtype(np.float64)
+
+
 def irl_mdp(mdp: ExerciseMDP, config: LearningConfig = LearningConfig()):
-    """The exercise MDP as an :class:`irl.TabularMDP` (terminal state absorbing)."""
+    """The exercise MDP as an :class:`irl.TabularMDP` (terminal state absorbing), in
+    :func:`jax_float`."""
     import irl
 
     horizon = None if config.infinite else (config.horizon or mdp.horizon)
@@ -218,6 +232,7 @@ def irl_mdp(mdp: ExerciseMDP, config: LearningConfig = LearningConfig()):
         horizon=horizon,
         discount=config.discount,
         absorbing=[mdp.layout.terminal],
+        dtype=jax_float(),
     )
 
 
@@ -257,6 +272,7 @@ def fit_reward(mdp: ExerciseMDP, demonstrations, config: LearningConfig = Learni
         max_iterations=config.max_iterations,
         learning_rate=config.learning_rate,
         l2=config.l2,
+        dtype=jax_float(),
     )
     return np.asarray(result.reward, dtype=np.float64), result
 

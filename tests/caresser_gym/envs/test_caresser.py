@@ -607,7 +607,7 @@ def test_irl_reads_the_exact_model_and_the_absorbing_terminal_state():
     import irl
 
     env = gym.make("Caresser-v0")
-    mdp = irl.TabularMDP.from_env(env)
+    mdp = irl.TabularMDP.from_env(env, dtype=np.float32)  # this module runs in float32
     assert mdp.horizon == 20 and mdp.n_states == 61
     absorbing = np.asarray(mdp.absorbing)
     assert absorbing.sum() == 1 and absorbing[60]
