@@ -12,11 +12,11 @@ Group ``irl-vs-rl``, one benchmark per method, each timing one round over all se
 Every return is exact (finite-horizon policy evaluation on the model). ``extra_info`` holds the
 tidy result rows (``rows``: method, seed, env_steps, n_demonstrations, return, normalised
 return, action match, wall-clock), the curve means and 95% CIs (``curve``) and the final-budget
-summary; ``caresser bench`` renders them. Run everything with::
+summary; ``benchmarks/report.py`` renders them. Run everything with::
 
     mkdir -p bench-results  # pytest-benchmark does not create the folder
     python -m pytest benchmarks --benchmark-only --benchmark-json=bench-results/benchmarks.json
-    caresser bench --json bench-results/benchmarks.json --out bench-results
+    python benchmarks/report.py --json bench-results/benchmarks.json --out bench-results
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ import pandas as pd  # noqa: E402
 import pytest  # noqa: E402
 
 from caresser_gym import baselines  # noqa: E402
+from caresser_gym.learning.evaluation import optimal_policy  # noqa: E402
 
 SEEDS = (0, 1, 2)
 N_DEMONSTRATIONS = (3, 10, 30, 100, 300)
@@ -83,7 +84,7 @@ def _frame(rows: list[dict]) -> pd.DataFrame:
 @pytest.mark.benchmark(group=SUITE)
 def test_value_iteration_upper_bound(benchmark, setup):
     plan = benchmark.pedantic(
-        baselines.optimal_policy, args=(setup.mdp, setup.reward), rounds=20, warmup_rounds=1
+        optimal_policy, args=(setup.mdp, setup.reward), rounds=20, warmup_rounds=1
     )
     rows = [row for seed in SEEDS for row in baselines.run_references(setup, seed)]
     record(benchmark, setup, "optimal", rows)

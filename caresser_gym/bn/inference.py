@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from caresser_gym.bn.models import ATT, ES, PA, TAB, PatientModel, TherapistModel
+from caresser_gym.task.mdp import StateLayout
 
 
 class ImpossibleEvidenceError(ValueError):
@@ -27,11 +28,11 @@ def patient_outcome_table(model: PatientModel) -> np.ndarray:
     """Compile ``P(PA | TAB, ES, ATT)``.
 
     Returns:
-      (L, 3, K, 7) array ``table[tab, es, att, pa]``; each ``table[tab, es, att]`` sums to 1.
+        (L, 3, K, 7) array ``table[tab, es, att, pa]``; each ``table[tab, es, att]`` sums to 1.
 
     Raises:
-      ValueError: when the network gives some evidence combination probability zero, so
-        that the conditional is undefined; the message lists the combinations.
+        ValueError: when the network gives some evidence combination probability zero, so
+            that the conditional is undefined; the message lists the combinations.
     """
     joint = (
         model.pa_given_tab.T[:, None, None, :]
@@ -62,22 +63,41 @@ def therapist_level_table(model: TherapistModel) -> np.ndarray:
     """Compile ``P(TAB | ES, ATT)``.
 
     Returns:
-      (3, K, L) array ``table[es, att, tab]``; each ``table[es, att]`` sums to 1.
+        (3, K, L) array ``table[es, att, tab]``; each ``table[es, att]`` sums to 1.
     """
     table = np.ascontiguousarray(np.moveaxis(model.tab_given_es_att, 0, -1))
     table.flags.writeable = False
     return table
 
 
+def preferred_levels(level_table: np.ndarray, layout: StateLayout) -> np.ndarray:
+    """The therapist's preferred level in every MDP state.
+
+    The preferred level at (ES, ATT) is the most likely level of ``P(TAB | ES, ATT)`` (the
+    lowest on ties); GOAL's neutral therapist gives it (Alg. 2), a virtual therapist rates the
+    robot by it, and Fig. 12a compares therapists by it.
+
+    Args:
+        level_table: (3, K, L) compiled ``P(TAB | ES, ATT)`` (:func:`therapist_level_table`).
+        layout: the MDP's state layout (K must match the table).
+
+    Returns:
+        (S,) level indices, lev_0 in the terminal state (no assistance is given there).
+    """
+    levels = layout.at_es_att(np.asarray(level_table).argmax(axis=-1))
+    levels[layout.terminal] = 0
+    return levels
+
+
 def query_patient(network, tab: str, es: str, att: str) -> np.ndarray:
     """``P(PA | TAB=tab, ES=es, ATT=att)`` by pgmpy variable elimination.
 
     Args:
-      network: the pgmpy ``DiscreteBayesianNetwork`` of a patient
-        (:func:`caresser_gym.bn.network.patient_network`).
+        network: the pgmpy ``DiscreteBayesianNetwork`` of a patient
+            (:func:`caresser_gym.bn.network.patient_network`).
 
     Returns:
-      (7,) probabilities in ``PA_NAMES`` order.
+        (7,) probabilities in ``PA_NAMES`` order.
     """
     return _query(network, PA, {TAB: tab, ES: es, ATT: att})
 

@@ -60,11 +60,12 @@ from typing import Any
 
 import numpy as np
 
-from caresser_gym._io import read_json, write_json_atomic
+from caresser_gym._checks import check_number
 from caresser_gym.bn.cpd import smooth
 from caresser_gym.bn.inference import ImpossibleEvidenceError, patient_outcome_table
 from caresser_gym.bn.models import PatientModel, TherapistModel
-from caresser_gym.exercise import (
+from caresser_gym.records.io import read_json, write_json_atomic
+from caresser_gym.task.exercise import (
     ES_NAMES,
     PA_TO_OUTCOME,
     Outcome,
@@ -84,13 +85,13 @@ class Questionnaire:
     """One therapist's answers about one patient (scores 0..5).
 
     Attributes:
-      correct_at_attempt: (K,) score of a correct move at attempt k.
-      correct_at_state: (3,) score of a correct move at the beginning, middle, end.
-      correct_after_level: (L,) score of a correct move after assistance level l.
-      offer_level: (K, L) score of offering level l at attempt k.
-      rule: the patient's exercise (a sorting rule name).
-      digits: the digit variant of the tokens (2, 3 or 4).
-      patient: an identifier, free text.
+        correct_at_attempt: (K,) score of a correct move at attempt k.
+        correct_at_state: (3,) score of a correct move at the beginning, middle, end.
+        correct_after_level: (L,) score of a correct move after assistance level l.
+        offer_level: (K, L) score of offering level l at attempt k.
+        rule: the patient's exercise (a sorting rule name).
+        digits: the digit variant of the tokens (2, 3 or 4).
+        patient: an identifier, free text.
     """
 
     correct_at_attempt: np.ndarray
@@ -230,8 +231,7 @@ class Questionnaire:
         levels = np.linspace(0.0, 1.0, n_levels)
         if ability is None:
             ability = float(rng.uniform(0.15, 0.85))
-        if not 0.0 <= ability <= 1.0:
-            raise ValueError(f"ability must be in [0, 1], got {ability!r}")
+        check_number("ability", ability, low=0, high=1)
         boost = levels ** rng.uniform(0.5, 2.0)
         after = np.sort(
             np.round(5 * (ability + (1 - ability) * boost) + rng.normal(0, 0.5, n_levels))
@@ -260,11 +260,11 @@ def questionnaire_cpds(
     """The patient and therapist CPDs that a questionnaire encodes (module docstring).
 
     Args:
-      questionnaire: the answers.
-      floor: weight of the uniform distribution mixed into every CPD column (0 = none).
+        questionnaire: the answers.
+        floor: weight of the uniform distribution mixed into every CPD column (0 = none).
 
     Raises:
-      ValueError: when the answers are contradictory (some evidence gets probability 0).
+        ValueError: when the answers are contradictory (some evidence gets probability 0).
     """
     q = questionnaire
     n_levels, max_attempts = q.n_levels, q.max_attempts
