@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 
 from caresser_gym.bn.inference import therapist_level_table
-from caresser_gym.env import build_mdp
-from caresser_gym.features import caresser_features
-from caresser_gym.goal import GoalConfig, run_goal, therapist_policy
-from caresser_gym.patients import default_patient
+from caresser_gym.patients.profile import default_patient
+from caresser_gym.sim.goal import GoalConfig, run_goal, therapist_policy
+from caresser_gym.task.features import caresser_features
+from caresser_gym.task.mdp import build_mdp
 
 profile = default_patient()
 mdp = build_mdp(profile)
