@@ -6,6 +6,7 @@ Commands:
   simulate  GOAL episodes for a patient, to a CSV file (session-log schema)
   learn     MCE-IRL + value iteration from an episodes or session-log CSV, to reward and policy
   bench     render the benchmark table and plots from pytest-benchmark JSON
+  sweep     a grid of study replications or benchmark cells, on a process pool or Ray
 """
 
 from __future__ import annotations
@@ -271,6 +272,103 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from caresser_gym.sweep import job_kinds, run_sweep
+    from caresser_gym.sweep.engines import WorkerDied
+
+    if args.kinds:
+        for kind in job_kinds().values():
+            print(f"{kind.name}: {kind.description}")
+            for name, p in kind.parameters.items():
+                default = "(required)" if p.required else f"= {p.default!r}"
+                types = "|".join(t.__name__ for t in p.types)
+                print(f"    {name} ({types}) {default}  {p.help}")
+        return 0
+    if args.spec is None:
+        raise ValueError("name a SPEC file (or --kinds to list the job kinds)")
+    out = args.out or str(Path("runs") / "sweeps" / Path(args.spec).stem)
+    try:
+        report = run_sweep(
+            args.spec,
+            out,
+            engine=args.engine,
+            workers=args.workers,
+            address=args.address,
+            fresh=args.fresh,
+            progress=not args.quiet,
+        )
+    except KeyboardInterrupt:
+        print("interrupted; rerun the same command to resume", file=sys.stderr)
+        return 130
+    except WorkerDied as err:
+        print(f"caresser sweep: error: {err}", file=sys.stderr)
+        return 1
+    print(
+        f"sweep {args.spec} -> {out}: {report.cells} cells ({report.ran} run now, "
+        f"{report.skipped} done before, {report.failed} failed) in {report.seconds:.1f} s "
+        f"on {report.engine} ({report.workers} workers)"
+    )
+    with pd.option_context(
+        "display.width", 200, "display.max_columns", 30, "display.max_rows", 500
+    ):
+        print(report.summary.to_string(index=False, float_format="{:.4g}".format))
+    print(f"results: {out}/results.csv; summary: {out}/summary.csv, {out}/summary.md")
+    if report.failed:
+        print(
+            f"{report.failed} cells failed (errors in results.csv, tracebacks in {out}/errors/); "
+            "rerun the same command to retry them",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
+def _add_sweep_parser(commands) -> None:
+    sweep = commands.add_parser(
+        "sweep",
+        help="a grid of study replications or benchmark cells, locally or on Ray",
+        description="Run every cell (setting x seed) of a TOML spec, each a pure function of its "
+        "parameters and seed, on a process pool or Ray; rows go to OUT/results.csv as cells "
+        "finish (ordered by cell_id), a rerun resumes, and the end prints the mean and 95% CI "
+        "per group (OUT/summary.csv, summary.md). Specs: examples/sweeps/.",
+    )
+    sweep.add_argument("spec", nargs="?", metavar="SPEC", help="the sweep's TOML spec")
+    sweep.add_argument(
+        "--out", default=None, help="sweep directory (default runs/sweeps/<SPEC name>)"
+    )
+    sweep.add_argument(
+        "--engine",
+        choices=["local", "ray"],
+        default="local",
+        help="local process pool, or Ray (the 'distributed' extra) (default local)",
+    )
+    sweep.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="worker processes / Ray CPUs (default: the CPUs available; with --address, the "
+        "cluster's CPUs)",
+    )
+    sweep.add_argument(
+        "--address",
+        default=None,
+        help="join this Ray cluster (e.g. 'auto' or HOST:6379, from 'ray start --head'); "
+        "default: a local Ray for the sweep",
+    )
+    sweep.add_argument(
+        "--fresh",
+        action="store_true",
+        help="discard the results already in OUT (only in a directory caresser sweep created)",
+    )
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.add_argument(
+        "--kinds", action="store_true", help="list the job kinds and their parameters, and exit"
+    )
+    sweep.set_defaults(func=cmd_sweep)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="caresser",
@@ -396,6 +494,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("--seed", type=int, default=0, help="unused; accepted for uniformity")
     bench.set_defaults(func=cmd_bench)
+    _add_sweep_parser(commands)
     return parser
 
 

@@ -1,0 +1,233 @@
+"""Job kinds: what one cell of a sweep computes, and how a worker runs it.
+
+A job kind is a named pure function ``run(params, seed) -> {column: value}``: the same
+parameters and seed always give the same result columns, whichever process, engine or machine
+runs it. It declares its parameters (name, accepted types, default, one line of help) so that a
+spec is checked before any cell runs, and it may declare
+
+* ``check(params)``: cheap validation of a cell's values (raise ``ValueError`` naming the field
+  and the value); the runner calls it on every cell before the sweep starts;
+* ``timing_columns``: result columns that measure time (they differ between runs); the runner
+  moves them to ``timings.csv`` so that ``results.csv`` is identical whatever the engine.
+
+The built-in kinds live in :mod:`caresser_gym.sweep.jobs` and register themselves when it is
+imported. A spec may also name a kind by import path, ``"package.module:ATTRIBUTE"`` (a
+:class:`JobKind` object), which every worker imports by itself: that is how a kind defined
+outside this package runs in spawned processes and on a Ray cluster.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import os
+import resource
+import socket
+import sys
+import time
+import traceback
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+
+REQUIRED = object()
+"""The default of a parameter that every spec must set."""
+
+RESERVED_COLUMNS = ("cell_id", "job", "seed", "status", "error_type", "error_message")
+"""Columns the runner writes into every row of ``results.csv``; results may not redefine them
+(except ``seed``, which a result may repeat with the cell's own value)."""
+
+Scalar = bool | int | float | str | None
+
+
+@dataclasses.dataclass(frozen=True)
+class Parameter:
+    """One parameter of a job kind.
+
+    Attributes:
+      types: the accepted Python types of a value (an int is also accepted where float is, and
+        converted); a TOML spec can give bool, int, float and str.
+      default: the value a cell gets when the spec does not set it (:data:`REQUIRED`: none).
+      help: one line for ``caresser sweep --kinds``.
+    """
+
+    types: tuple[type, ...]
+    default: Any = REQUIRED
+    help: str = ""
+
+    def __post_init__(self) -> None:
+        unknown = [t for t in self.types if t not in (bool, int, float, str)]
+        if not self.types or unknown:
+            raise TypeError(f"parameter types must be from bool, int, float, str; got {self.types}")
+
+    @property
+    def required(self) -> bool:
+        return self.default is REQUIRED
+
+    def coerce(self, value: Any, where: str) -> Scalar:
+        """``value`` as one of ``types`` (int -> float where only float is accepted).
+
+        Raises:
+          ValueError: the value has another type; the message names ``where`` and the value.
+        """
+        if isinstance(value, bool):  # bool is an int in Python; keep them apart
+            if bool in self.types:
+                return value
+        elif isinstance(value, int) and int in self.types:
+            return value
+        elif isinstance(value, int | float) and float in self.types:
+            return float(value)
+        elif isinstance(value, str) and str in self.types:
+            return value
+        names = " or ".join(t.__name__ for t in self.types)
+        raise ValueError(f"{where} must be {names}, got {value!r} ({type(value).__name__})")
+
+
+@dataclasses.dataclass(frozen=True)
+class JobKind:
+    """A kind of cell: a pure function of its parameters and its seed.
+
+    Attributes:
+      name: the ``kind`` of a spec.
+      run: ``run(params, seed) -> {column: scalar}``; ``params`` holds every parameter (the
+        defaults filled in). Values must be bool, int, float, str or None (numpy scalars are
+        converted); a cell that raises is recorded as failed, with the error's type and message.
+      parameters: name -> :class:`Parameter`.
+      description: one paragraph for ``caresser sweep --kinds``.
+      check: ``check(params)`` raises ``ValueError`` for values the job would refuse; cheap.
+      timing_columns: result columns that measure time (moved to ``timings.csv``).
+    """
+
+    name: str
+    run: Callable[[dict[str, Any], int], Mapping[str, Any]]
+    parameters: Mapping[str, Parameter]
+    description: str = ""
+    check: Callable[[dict[str, Any]], None] | None = None
+    timing_columns: tuple[str, ...] = ()
+
+    def defaults(self) -> dict[str, Any]:
+        """The parameters' defaults (required ones left out)."""
+        return {k: p.default for k, p in self.parameters.items() if not p.required}
+
+
+_REGISTRY: dict[str, JobKind] = {}
+
+
+def register(kind: JobKind) -> JobKind:
+    """Add a job kind to the registry (by its name); returns it.
+
+    Raises:
+      ValueError: another kind already has that name.
+    """
+    if not isinstance(kind, JobKind):
+        raise TypeError(f"register takes a JobKind, got {type(kind).__name__}")
+    existing = _REGISTRY.get(kind.name)
+    if existing is not None and existing is not kind:
+        raise ValueError(f"a job kind named {kind.name!r} is already registered")
+    _REGISTRY[kind.name] = kind
+    return kind
+
+
+def job_kinds() -> dict[str, JobKind]:
+    """Every registered job kind by name (the built-ins of :mod:`caresser_gym.sweep.jobs`
+    register on import)."""
+    importlib.import_module("caresser_gym.sweep.jobs")
+    return dict(_REGISTRY)
+
+
+def get_kind(name: str) -> JobKind:
+    """The job kind called ``name``, or imported from ``"package.module:ATTRIBUTE"``.
+
+    Raises:
+      ValueError: no such kind (the message lists the known ones).
+    """
+    if not isinstance(name, str):
+        raise ValueError(f"kind must be a string, got {name!r}")
+    kinds = job_kinds()
+    if name in kinds:
+        return kinds[name]
+    if ":" in name:
+        module_name, _, attribute = name.partition(":")
+        try:
+            kind = getattr(importlib.import_module(module_name), attribute)
+        except (ImportError, AttributeError) as err:
+            raise ValueError(f"kind {name!r} cannot be imported: {err}") from None
+        if not isinstance(kind, JobKind):
+            raise ValueError(f"kind {name!r} is a {type(kind).__name__}, not a JobKind")
+        return kind
+    raise ValueError(
+        f"kind {name!r} is unknown; known kinds: {sorted(kinds)} (or 'package.module:ATTRIBUTE')"
+    )
+
+
+# --- running one cell (in a worker process) ----------------------------------------------------
+
+
+def _scalar(column: str, value: Any) -> Scalar:
+    if isinstance(value, np.generic):
+        value = value.item()
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    raise TypeError(
+        f"result column {column!r} is a {type(value).__name__}; results must be bool, int, "
+        "float, str or None (flatten arrays into columns, or encode them as a JSON string)"
+    )
+
+
+def _clean_result(result: Any, seed: int) -> dict[str, Scalar]:
+    if not isinstance(result, Mapping):
+        raise TypeError(f"a job must return a mapping of columns, got {type(result).__name__}")
+    clean = {}
+    for column, value in result.items():
+        if not isinstance(column, str) or not column:
+            raise TypeError(f"result columns must be non-empty strings, got {column!r}")
+        if column in RESERVED_COLUMNS and not (column == "seed" and value == seed):
+            raise ValueError(f"result column {column!r} is reserved for the runner")
+        clean[column] = _scalar(column, value)
+    return clean
+
+
+def _peak_rss_mb() -> float:
+    """The worker process's peak resident memory so far, in MiB (Linux: ru_maxrss is KiB)."""
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / (1024 * 1024) if sys.platform == "darwin" else peak / 1024
+
+
+def run_cell(kind_name: str, params: dict[str, Any], seed: int) -> dict[str, Any]:
+    """Run one cell and report its outcome; never raises for an error of the job itself.
+
+    Returns:
+      ``status`` ("ok" or "error"), ``result`` (columns, for "ok"), ``error_type``,
+      ``error_message`` and ``traceback`` (for "error"), ``seconds`` (wall clock),
+      ``worker_peak_rss_mb`` (the worker's high-water mark so far: an upper bound on the
+      cell's memory), ``host`` and ``pid``.
+    """
+    began = time.perf_counter()
+    outcome: dict[str, Any] = {"host": socket.gethostname(), "pid": os.getpid()}
+    try:
+        kind = get_kind(kind_name)
+        outcome["result"] = _clean_result(kind.run(dict(params), int(seed)), seed)
+        outcome["status"] = "ok"
+    except Exception as err:  # a failing cell is a result, not a crash of the sweep
+        outcome |= {
+            "status": "error",
+            "error_type": type(err).__name__,
+            "error_message": " ".join(str(err).split()),
+            "traceback": traceback.format_exc(),
+        }
+    outcome["seconds"] = time.perf_counter() - began
+    outcome["worker_peak_rss_mb"] = _peak_rss_mb()
+    return outcome
+
+
+__all__ = [
+    "REQUIRED",
+    "RESERVED_COLUMNS",
+    "JobKind",
+    "Parameter",
+    "get_kind",
+    "job_kinds",
+    "register",
+    "run_cell",
+]

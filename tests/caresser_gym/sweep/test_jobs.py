@@ -1,0 +1,175 @@
+"""Tests of the job kinds: the registry, one tiny real cell of each kind checked against the
+library run by itself (``run_cohort`` as ``caresser cohort`` calls it, ``baselines.compare``),
+and the Ray engine against the local one on those cells."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import numpy as np
+import pytest
+
+from caresser_gym.baselines import RESULT_COLUMNS, ComparisonConfig, compare
+from caresser_gym.goal import GoalConfig
+from caresser_gym.pipeline import CaresserConfig, run_cohort
+from caresser_gym.policy import LearningConfig
+from caresser_gym.sweep import get_kind, job_kinds, load_results, run_sweep
+from caresser_gym.sweep.kinds import Parameter, run_cell
+
+# One tiny cell of each real kind (and two more benchmark methods), and selftest cells of which
+# one fails: run on the local pool by a fixture, and on Ray by the Ray test.
+TINY_SPEC = """
+seeds = [0]
+
+[[grid]]
+kind = "selftest"
+fail = [false, true]
+seeds = [0, 1]
+
+[[grid]]
+kind = "study-replication"
+[grid.params]
+mci = 2
+mild_dementia = 0
+sessions = 2
+epochs = 1
+runs = 10
+max_iterations = 100
+
+[[grid]]
+kind = "benchmark-cell"
+method = ["mce_irl"]
+budget = [5]
+
+[[grid]]
+kind = "benchmark-cell"
+method = ["q_learning"]
+budget = [1000]
+
+[[grid]]
+kind = "benchmark-cell"
+method = ["optimal"]
+budget = [0]
+"""
+
+
+def test_the_registry_has_the_three_built_in_kinds_with_valid_defaults():
+    kinds = job_kinds()
+    assert {"selftest", "study-replication", "benchmark-cell"} <= set(kinds)
+    for kind in kinds.values():
+        assert kind.description
+        for name, parameter in kind.parameters.items():
+            assert isinstance(parameter, Parameter), name
+            if not parameter.required and parameter.default is not None:
+                assert parameter.coerce(parameter.default, name) == parameter.default
+
+
+def test_every_scalar_setting_of_the_loop_is_a_study_parameter():
+    parameters = get_kind("study-replication").parameters
+    for config, skip in (
+        (CaresserConfig, {"goal", "learning"}),
+        (GoalConfig, {"mode"}),
+        (LearningConfig, set()),
+    ):
+        for field in dataclasses.fields(config):
+            if field.name not in skip:
+                assert field.name in parameters, f"{config.__name__}.{field.name}"
+                assert parameters[field.name].default == getattr(config(), field.name)
+
+
+def test_a_selftest_cell_is_arithmetic_on_its_parameters_and_seed():
+    outcome = run_cell(
+        "selftest", {"x": 1.5, "y": 4, "sleep": 0.0, "work": 3, "fail": False, "crash": False}, 2
+    )
+    assert outcome["status"] == "ok"
+    assert outcome["result"]["value"] == 1.5 * 4 + 2
+    assert outcome["result"]["draw"] == np.random.default_rng(2).normal()
+    assert outcome["seconds"] >= 0 and outcome["worker_peak_rss_mb"] > 0
+
+
+def test_a_failing_cell_reports_the_errors_type_and_message_and_does_not_raise():
+    outcome = run_cell(
+        "selftest", {"x": 1.0, "y": 1, "sleep": 0.0, "work": 0, "fail": True, "crash": False}, 0
+    )
+    assert (outcome["status"], outcome["error_type"]) == ("error", "RuntimeError")
+    assert outcome["error_message"] == "selftest cell failed on purpose (x=1.0, y=1, seed=0)"
+    assert "Traceback" in outcome["traceback"]
+
+
+def test_a_cell_that_returns_arrays_fails_saying_how_to_flatten_them(monkeypatch):
+    from caresser_gym.sweep import jobs, kinds
+
+    broken = dataclasses.replace(jobs.SELFTEST, run=lambda params, seed: {"v": np.arange(2)})
+    monkeypatch.setitem(kinds._REGISTRY, "selftest", broken)
+    outcome = run_cell("selftest", {}, 0)
+    assert outcome["error_type"] == "TypeError"
+    assert "result column 'v' is a ndarray" in outcome["error_message"]
+
+
+@pytest.fixture(scope="module")
+def tiny_real_sweep(tmp_path_factory):
+    """The tiny real spec through the local engine: (results table, sweep directory)."""
+    folder = tmp_path_factory.mktemp("tiny")
+    (folder / "tiny.toml").write_text(TINY_SPEC)
+    out = folder / "sweep"
+    report = run_sweep(folder / "tiny.toml", out, workers=2, progress=False)
+    table = load_results(out)
+    assert report.failed == 2, table[["job", "error_message"]]  # the selftest cells that fail
+    return table, out
+
+
+def test_a_study_replication_is_the_cohort_study_of_caresser_cohort(tiny_real_sweep, tmp_path):
+    table, _ = tiny_real_sweep
+    row = table[table["job"] == "study-replication"].iloc[0]
+    # What `caresser cohort --mci 2 --mild-dementia 0 --sessions 2 --epochs 1 --runs 10
+    # --irl-iterations 100` computes, here in the test's own process (JAX in float32, as there).
+    config = CaresserConfig(
+        goal=GoalConfig(epochs=1, runs=10), learning=LearningConfig(max_iterations=100), sessions=2
+    )
+    with jax.enable_x64(False):
+        results = run_cohort(tmp_path, seed=0, config=config, size={"mci": 2, "mild_dementia": 0})
+    assert row["n_patients"] == 2
+    assert row["mean_attempts_therapist_sessions"] == np.mean(results["therapist_attempts"])
+    assert row["mean_attempts_robot_sessions"] == np.mean(results["robot_attempts"])
+    assert row["mean_attempts_goal_simulated"] == np.mean(results["goal_attempts"])
+    assert row["per_patient_sd_of_attempts_robot"] == np.mean(results["robot_sd"])
+    ratings = np.mean(results["ratings"], axis=0)
+    assert [row["therapist_rating_s1"], row["therapist_rating_s2"]] == ratings.tolist()
+    shares = [row[f"share_of_lev_{level}_robot"] for level in range(7)]
+    assert shares == results["level_shares"][1]
+    assert row["robot_match"] == results["robot_match"][0][1]
+
+
+def test_benchmark_cells_are_the_rows_of_the_comparison_protocol(tiny_real_sweep):
+    table, out = tiny_real_sweep
+    cells = table[table["job"] == "benchmark-cell"].set_index("method")
+    # The comparison protocol run by itself, in float64 as examples/irl_vs_rl.py runs it.
+    config = ComparisonConfig(
+        seeds=(0,), n_demonstrations=(5,), env_steps=(1000,), methods=("q_learning",)
+    )
+    with jax.enable_x64(True):
+        expected = compare(config).set_index("method")
+    for method in ("mce_irl", "q_learning", "optimal"):
+        for column in RESULT_COLUMNS:
+            if column in ("method", "wall_clock_s"):
+                continue
+            assert cells.loc[method, column] == expected.loc[method, column], (method, column)
+    timings = load_results(out, timings=True).set_index("cell_id")
+    assert timings.loc[cells["cell_id"], "wall_clock_s"].notna().all()
+
+
+@pytest.mark.ray
+def test_the_ray_engine_gives_the_same_results_file_as_the_local_one(
+    tiny_real_sweep, tmp_path, cli, write_spec
+):
+    _, local = tiny_real_sweep
+    spec = write_spec(TINY_SPEC)
+    result = cli.run(
+        "sweep", spec, "--out", tmp_path / "ray", "--engine", "ray", "--workers", "2", "--quiet"
+    )
+    assert result.returncode == 1, result.stderr  # two selftest cells fail on purpose
+    assert "on ray (2 workers)" in result.stdout
+    assert (tmp_path / "ray" / "results.csv").read_bytes() == (local / "results.csv").read_bytes()
+    engines = load_results(tmp_path / "ray", timings=True)["engine"]
+    assert set(engines) == {"ray"}
