@@ -204,7 +204,8 @@ class RayEngine:
         None starts a local instance for the sweep and stops it at the end. A Ray already
         initialised in this process is used as it is.
       init_kwargs: more ``ray.init`` arguments (e.g. ``runtime_env={"py_modules": [...]}``
-        to ship a source checkout to a cluster).
+        to ship a source checkout to a cluster); a ``runtime_env``'s ``env_vars`` are added to
+        :data:`WORKER_ENVIRONMENT`.
     """
 
     name = "ray"
@@ -226,17 +227,19 @@ class RayEngine:
     def __enter__(self) -> RayEngine:
         ray = self._ray
         if not ray.is_initialized():
+            extra = dict(self.init_kwargs)
+            runtime_env = dict(extra.pop("runtime_env", None) or {})
+            runtime_env["env_vars"] = worker_environment() | runtime_env.get("env_vars", {})
             kwargs: dict[str, Any] = {
                 "include_dashboard": False,
                 "logging_level": "ERROR",
-                "log_to_driver": True,
-                "runtime_env": {"env_vars": worker_environment()},
+                "runtime_env": runtime_env,
             }
             if self.address is None:
                 kwargs |= {"address": "local", "num_cpus": self.workers or available_cpus()}
             else:
                 kwargs["address"] = self.address
-            ray.init(**(kwargs | self.init_kwargs))
+            ray.init(**(kwargs | extra))
             self._started = True
         if self.workers is None:
             self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
@@ -284,6 +287,7 @@ class RayEngine:
                         "error_message": _one_line(err),
                         "traceback": str(err),
                         "seconds": 0.0,
+                        "cpu_seconds": None,
                         "worker_peak_rss_mb": 0.0,
                     }
                 yield cell, outcome

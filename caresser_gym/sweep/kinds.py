@@ -200,10 +200,11 @@ def run_cell(kind_name: str, params: dict[str, Any], seed: int) -> dict[str, Any
     Returns:
       ``status`` ("ok" or "error"), ``result`` (columns, for "ok"), ``error_type``,
       ``error_message`` and ``traceback`` (for "error"), ``seconds`` (wall clock),
-      ``worker_peak_rss_mb`` (the worker's high-water mark so far: an upper bound on the
+      ``cpu_seconds`` (the worker's CPU time, all its threads: what the cell costs whatever
+      else runs on the machine), ``worker_peak_rss_mb`` (the worker's high-water mark so far: an upper bound on the
       cell's memory), ``host`` and ``pid``.
     """
-    began = time.perf_counter()
+    began, cpu_began = time.perf_counter(), time.process_time()
     outcome: dict[str, Any] = {"host": socket.gethostname(), "pid": os.getpid()}
     try:
         kind = get_kind(kind_name)
@@ -217,6 +218,7 @@ def run_cell(kind_name: str, params: dict[str, Any], seed: int) -> dict[str, Any
             "traceback": traceback.format_exc(),
         }
     outcome["seconds"] = time.perf_counter() - began
+    outcome["cpu_seconds"] = time.process_time() - cpu_began
     outcome["worker_peak_rss_mb"] = _peak_rss_mb()
     return outcome
 

@@ -5,8 +5,9 @@ Layout::
     sweep.json      the marker: format, the package that wrote it, the spec and its hash
     spec.toml       the spec file as given (for the record)
     results.csv     one row per finished cell, ordered by cell_id
-    timings.csv     per cell: seconds, the worker's peak memory, host, pid, and the kind's
-                    timing columns (kept apart so that results.csv does not depend on the run)
+    timings.csv     per cell: wall and CPU seconds, the worker's peak memory, host, pid, engine, the time
+                    it finished, and the kind's timing columns (kept apart so that
+                    results.csv does not depend on the run)
     errors/cell-<id>.txt   the traceback of a failed cell
     summary.csv, summary.md   mean and 95% CI per group (written at the end)
     .lock           held (flock) while a sweep writes the directory
@@ -33,6 +34,7 @@ import os
 import shutil
 import socket
 import sys
+import time
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
@@ -54,7 +56,20 @@ LOCK = ".lock"
 OWNED_FILES = (MARKER, SPEC_COPY, RESULTS, TIMINGS, SUMMARY_CSV, SUMMARY_MD)
 """The files a sweep writes (``--fresh`` deletes these, ``errors/`` and nothing else)."""
 
-TIMING_COLUMNS = ("cell_id", "status", "seconds", "worker_peak_rss_mb", "host", "pid", "engine")
+TIMING_COLUMNS = (
+    "cell_id",
+    "status",
+    "seconds",
+    "cpu_seconds",
+    "worker_peak_rss_mb",
+    "host",
+    "pid",
+    "engine",
+    "finished_at",
+)
+"""``timings.csv``'s columns (then the kinds' timing columns): the cell's wall-clock and CPU
+seconds in its worker, the worker's peak resident memory so far (MiB), where it ran, and when
+the driver recorded it (Unix time)."""
 
 
 def format_value(value: Any) -> str:
@@ -272,10 +287,12 @@ class SweepStore:
         timing = {
             "cell_id": str(cell.id),
             "seconds": format_value(float(outcome["seconds"])),
+            "cpu_seconds": format_value(outcome.get("cpu_seconds")),
             "worker_peak_rss_mb": format_value(round(float(outcome["worker_peak_rss_mb"]), 1)),
             "host": str(outcome.get("host", "")),
             "pid": str(outcome.get("pid", "")),
             "engine": engine,
+            "finished_at": format_value(time.time()),
         }
         status, error = outcome["status"], None
         values: dict[str, str] = {}

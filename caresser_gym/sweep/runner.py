@@ -151,7 +151,7 @@ def run_sweep(
         failed=failed,
         seconds=seconds,
         engine=runner.name,
-        workers=int(runner.workers),
+        workers=int(runner.workers or 0),
         summary=summary,
     )
 

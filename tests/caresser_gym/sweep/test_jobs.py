@@ -85,7 +85,8 @@ def test_a_selftest_cell_is_arithmetic_on_its_parameters_and_seed():
     assert outcome["status"] == "ok"
     assert outcome["result"]["value"] == 1.5 * 4 + 2
     assert outcome["result"]["draw"] == np.random.default_rng(2).normal()
-    assert outcome["seconds"] >= 0 and outcome["worker_peak_rss_mb"] > 0
+    assert outcome["seconds"] >= 0 and outcome["cpu_seconds"] >= 0
+    assert outcome["worker_peak_rss_mb"] > 0
 
 
 def test_a_failing_cell_reports_the_errors_type_and_message_and_does_not_raise():

@@ -31,6 +31,15 @@ def _outcome(cell, *, status="ok", **result):
     return outcome
 
 
+def _filled(folder, spec, cells, engine="local"):
+    """A store in ``folder`` that has recorded ``cells`` in that order."""
+    store = SweepStore(folder, spec)
+    store.open(fresh=False)
+    for cell in cells:
+        store.record(cell, _outcome(cell), engine)
+    return store
+
+
 @pytest.fixture
 def spec():
     return parse_spec({"kind": "selftest", "seeds": [0, 1, 2], "grid": {"x": [1.0, 2.0]}})
@@ -39,24 +48,15 @@ def spec():
 def test_rows_are_ordered_by_cell_id_whatever_order_the_cells_finish_in(tmp_path, spec):
     cells = spec.cells()
     in_order, shuffled = tmp_path / "a", tmp_path / "b"
-    store = SweepStore(in_order, spec)
-    store.open(fresh=False)
-    for cell in cells:
-        store.record(cell, _outcome(cell), "local")
-    store = SweepStore(shuffled, spec)
-    store.open(fresh=False)
-    for cell in random.Random(0).sample(cells, len(cells)):
-        store.record(cell, _outcome(cell), "ray")
+    _filled(in_order, spec, cells)
+    _filled(shuffled, spec, random.Random(0).sample(cells, len(cells)), "ray")
     assert (in_order / RESULTS).read_bytes() == (shuffled / RESULTS).read_bytes()
     ids = [row["cell_id"] for row in csv.DictReader(open(in_order / RESULTS))]
     assert ids == [str(c.id) for c in cells]
 
 
 def test_floats_round_trip_exactly_through_results_csv(tmp_path, spec):
-    store = SweepStore(tmp_path, spec)
-    store.open(fresh=False)
-    for cell in spec.cells():
-        store.record(cell, _outcome(cell), "local")
+    _filled(tmp_path, spec, spec.cells())
     table = load_results(tmp_path)
     assert table["value"].tolist() == [c.params["x"] / 3 for c in spec.cells()]
     assert format_value(0.1) == "0.1" and format_value(None) == "" and format_value(True) == "True"
@@ -65,14 +65,8 @@ def test_floats_round_trip_exactly_through_results_csv(tmp_path, spec):
 def test_a_reopened_store_resumes_and_writes_the_bytes_of_an_uninterrupted_one(tmp_path, spec):
     cells = spec.cells()
     whole, resumed = tmp_path / "whole", tmp_path / "resumed"
-    store = SweepStore(whole, spec)
-    store.open(fresh=False)
-    for cell in cells:
-        store.record(cell, _outcome(cell), "local")
-    first = SweepStore(resumed, spec)
-    first.open(fresh=False)
-    for cell in cells[::2]:
-        first.record(cell, _outcome(cell), "local")
+    _filled(whole, spec, cells)
+    _filled(resumed, spec, cells[::2])
     second = SweepStore(resumed, spec)
     second.open(fresh=False)
     assert second.finished == {c.id for c in cells[::2]}

@@ -43,6 +43,19 @@ sleep = [0.2, 0.0, 0.1]
 """
 
 
+def _start(cli, spec, out, **popen):
+    """``caresser sweep SPEC --out OUT --workers 2 --quiet`` in the background, once it has
+    written its first rows."""
+    process = cli.popen("sweep", spec, "--out", out, "--workers", "2", "--quiet", **popen)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if (out / "results.csv").is_file() and len(_rows(out / "results.csv")) > 3:
+            return process
+        time.sleep(0.05)
+    process.kill()
+    raise AssertionError("the sweep wrote no rows in 2 minutes")
+
+
 def _rows(path):
     with open(path, newline="") as f:
         return list(csv.reader(f))
@@ -105,22 +118,7 @@ def test_a_killed_sweep_resumes_to_the_results_of_an_uninterrupted_one(tmp_path,
         )
     )
     out = tmp_path / "killed"
-    process = cli.popen(
-        "sweep",
-        spec,
-        "--out",
-        out,
-        "--workers",
-        "2",
-        "--quiet",
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        if (out / "results.csv").is_file() and len(_rows(out / "results.csv")) > 3:
-            break
-        time.sleep(0.05)
+    process = _start(cli, spec, out, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     process.send_signal(signal.SIGKILL)
     process.wait()
     rows = _rows(out / "results.csv")
@@ -145,27 +143,13 @@ def test_ctrl_c_exits_130_saying_how_to_resume_and_stops_the_workers(tmp_path, w
     spec = write_spec(
         """
         kind = "selftest"
-        replications = 8
+        replications = 12
         [params]
         sleep = 1.0
         """
     )
     out = tmp_path / "out"
-    process = cli.popen(
-        "sweep",
-        spec,
-        "--out",
-        out,
-        "--workers",
-        "2",
-        "--quiet",
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    deadline = time.monotonic() + 120
-    while not (out / "results.csv").is_file() and time.monotonic() < deadline:
-        time.sleep(0.05)
+    process = _start(cli, spec, out, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     process.send_signal(signal.SIGINT)
     _, stderr = process.communicate(timeout=60)
     assert process.returncode == 130
