@@ -12,8 +12,8 @@ Layout::
     summary.csv, summary.md   mean and 95% CI per group (written at the end)
     .lock           held (flock) while a sweep writes the directory
 
-Writes are atomic: each finished cell rewrites ``results.csv`` (then ``timings.csv``) into a
-temporary file in the directory, flushed to disk, then renamed over the old one. A process
+Writes are atomic: each finished cell rewrites ``timings.csv`` then ``results.csv``, each into
+a temporary file in the directory, flushed to disk, then renamed over the old one. A process
 killed at any moment (even ``kill -9`` mid-write) leaves the previous complete file; the
 temporary file it may leave is deleted by the next run. Rows are kept as the text written, so a
 resumed sweep writes the same bytes as an uninterrupted one.
@@ -318,8 +318,10 @@ class SweepStore:
         row |= values
         self.rows[cell.id] = {k: v for k, v in row.items() if v != ""}
         self.timings[cell.id] = {k: v for k, v in timing.items() if v != ""}
-        self._write_rows(RESULTS, self.rows, self._result_columns())
+        # Timings first: a kill between the two renames then leaves a timing of a cell that
+        # reruns, never a result row without its timing.
         self._write_rows(TIMINGS, self.timings, self._timing_columns())
+        self._write_rows(RESULTS, self.rows, self._result_columns())
         self._record_traceback(cell.id, outcome.get("traceback") if status == "error" else None)
         return self.rows[cell.id]
 

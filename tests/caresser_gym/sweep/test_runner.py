@@ -14,6 +14,7 @@ import sys
 import time
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from caresser_gym.sweep import load_results, parse_spec, run_sweep
@@ -126,7 +127,7 @@ def test_a_killed_sweep_resumes_to_the_results_of_an_uninterrupted_one(tmp_path,
     assert len({len(row) for row in rows}) == 1  # a complete file, no torn row
     # A write that a kill interrupted leaves a temporary file; the next run removes it.
     (out / ".results.csv.killed.tmp").write_text("cell_id,job,se")
-    workers = {int(row[5]) for row in _rows(out / "timings.csv")[1:]}
+    workers = set(pd.read_csv(out / "timings.csv")["pid"])
     resumed = cli.run("sweep", spec, "--out", out, "--workers", "2", "--quiet")
     assert resumed.returncode == 0, resumed.stderr
     assert f"{len(rows) - 1} done before" in resumed.stdout
@@ -155,7 +156,7 @@ def test_ctrl_c_exits_130_saying_how_to_resume_and_stops_the_workers(tmp_path, w
     assert process.returncode == 130
     assert stderr.strip().splitlines()[-1] == "interrupted; rerun the same command to resume"
     assert "Traceback" not in stderr
-    workers = {int(row[5]) for row in _rows(out / "timings.csv")[1:]}
+    workers = set(pd.read_csv(out / "timings.csv")["pid"])
     for pid in workers:
         with pytest.raises(ProcessLookupError):
             os.kill(pid, 0)
