@@ -26,6 +26,7 @@ from caresser_gym.baselines.configs import (
 )
 from caresser_gym.baselines.protocol import (
     IRL_METHOD,
+    REFERENCE_METHODS,
     RESULT_COLUMNS,
     ComparisonConfig,
     ComparisonSetup,
@@ -48,6 +49,7 @@ __all__ = [
     "DEFAULT_CONFIGS",
     "INSTALL_HINT",
     "IRL_METHOD",
+    "REFERENCE_METHODS",
     "RESULT_COLUMNS",
     "RL_METHODS",
     "SB3_METHODS",
