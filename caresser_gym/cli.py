@@ -6,6 +6,7 @@ Commands:
   simulate  GOAL episodes for a patient, to a CSV file (session-log schema)
   learn     MCE-IRL + value iteration from an episodes or session-log CSV, to reward and policy
   sweep     a grid of study replications or benchmark cells, on a process pool or Ray
+  study     the study replicated N times with counterfactual variants: study.json, tables, figures
 """
 
 from __future__ import annotations
@@ -339,6 +340,114 @@ def _add_sweep_parser(commands) -> None:
     sweep.set_defaults(func=cmd_sweep)
 
 
+def cmd_study(args: argparse.Namespace) -> int:
+    from caresser_gym.sweep.engines import WorkerDied
+    from caresser_gym.sweep.study import run_study
+
+    start = time.perf_counter()
+    variants = [name.strip() for name in args.variants.split(",") if name.strip()]
+    try:
+        report = run_study(
+            args.out,
+            replications=args.replications,
+            world=args.world,
+            variants=variants,
+            quick=args.quick,
+            engine=args.engine,
+            workers=args.workers,
+            address=args.address,
+            fresh=args.fresh,
+            progress=not args.quiet,
+            plots=not args.no_plots,
+            command="caresser " + " ".join(sys.argv[1:]),
+        )
+    except KeyboardInterrupt:
+        print("interrupted; rerun the same command to resume", file=sys.stderr)
+        return 130
+    except WorkerDied as err:
+        print(f"caresser study: error: {err}", file=sys.stderr)
+        return 1
+    study = report.study
+    print(
+        f"caresser study: {study['replications']} replications ({report.ran} run now, "
+        f"{report.skipped} done before) in the {study['world']} world -> {args.out}/study.json"
+    )
+    rows = []
+    for name in ("robot_sd", "therapist_sd", "rating_S1", "rating_S6", "agreement_S6"):
+        m = study["measures"][name]
+        rows.append(f"  {name:16s} {m['mean']:.3f} [{m['ci_low']:.3f}, {m['ci_high']:.3f}]")
+    print(f"{study['main_variant']} (mean, 95% CI over replications):")
+    print("\n".join(rows))
+    for name, h in study["hypotheses"].items():
+        print(
+            f"  {name}: significant in the paper's direction in "
+            f"{h['fraction_significant']:.0%} of replications -> reproduced: {h['reproduced']}"
+        )
+    print(f"done in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+def _add_study_parser(commands) -> None:
+    from caresser_gym.loop.replication import DEFAULT_VARIANTS, VARIANTS, WORLDS
+
+    study = commands.add_parser(
+        "study",
+        help="the study replicated N times with counterfactual variants",
+        description="Replicate the paper's study in simulation: each replication draws a "
+        "cohort of virtual patients (10 MCI + 12 mild dementia; --quick: 4 + 4), their "
+        "therapist sessions, then the robot sessions of every variant on the same people. "
+        "Writes OUT/study.json (every measure as the mean and 95% CI over replications, the "
+        "paper's tests of H1, H3, H4, H5 with the fraction of replications that reproduce "
+        "them), sessions.csv, therapist.csv, policies.npz and figures/. Runs on the sweep "
+        "runner: resumable, local or Ray. Variants: "
+        + "; ".join(f"{v.name}: {v.description}" for v in VARIANTS.values()),
+    )
+    study.add_argument(
+        "--replications", type=int, default=20, help="replications, seeds 0..N-1 (default 20)"
+    )
+    study.add_argument("--out", default="runs/study", help="study directory (default runs/study)")
+    study.add_argument(
+        "--quick",
+        action="store_true",
+        help="a reduced cohort (4 MCI + 4 mild dementia) for smoke runs",
+    )
+    study.add_argument(
+        "--world",
+        choices=list(WORLDS),
+        default=WORLDS[0],
+        help=f"virtual world (default {WORLDS[0]})",
+    )
+    study.add_argument(
+        "--variants",
+        default=",".join(DEFAULT_VARIANTS),
+        help=f"comma-separated variants (default {','.join(DEFAULT_VARIANTS)}; known: "
+        f"{', '.join(VARIANTS)})",
+    )
+    study.add_argument(
+        "--engine",
+        choices=["local", "ray"],
+        default="local",
+        help="local process pool, or Ray (the 'distributed' extra) (default local)",
+    )
+    study.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="worker processes / Ray CPUs (default: the CPUs available)",
+    )
+    study.add_argument(
+        "--address", default=None, help="join this Ray cluster (default: a local Ray)"
+    )
+    study.add_argument(
+        "--fresh",
+        action="store_true",
+        help="discard the replications already in OUT (e.g. after changing the settings)",
+    )
+    study.add_argument("--no-plots", action="store_true", help="skip the figures")
+    study.add_argument("--quiet", action="store_true", help="no progress bar")
+    study.set_defaults(func=cmd_study)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="caresser",
@@ -449,6 +558,7 @@ def build_parser() -> argparse.ArgumentParser:
     learn.set_defaults(func=cmd_learn)
 
     _add_sweep_parser(commands)
+    _add_study_parser(commands)
     return parser
 
 

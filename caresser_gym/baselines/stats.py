@@ -12,17 +12,12 @@ import pandas as pd
 
 from caresser_gym.baselines.protocol import RESULT_COLUMNS
 from caresser_gym.records.io import write_atomic, write_json_atomic
-
-
-def t_quantile_975(dof: int) -> float:
-    """The 97.5% quantile of Student's t with ``dof`` degrees of freedom (scipy)."""
-    from scipy.stats import t
-
-    return float(t.ppf(0.975, dof))
+from caresser_gym.stats import t_interval
 
 
 def confidence_interval(values: Sequence[float]) -> tuple[float, float]:
-    """Mean and 95% t-interval half-width of a sample (half-width NaN for one value).
+    """Mean and 95% t-interval half-width of a sample (half-width NaN for one value), by
+    :func:`caresser_gym.stats.t_interval`.
 
     Args:
         values: (N,) the per-seed results.
@@ -30,10 +25,9 @@ def confidence_interval(values: Sequence[float]) -> tuple[float, float]:
     data = np.asarray(values, dtype=np.float64)
     if data.ndim != 1 or data.size == 0:
         raise ValueError(f"values must be a non-empty 1-D sequence, got shape {data.shape}")
-    if data.size == 1:
-        return float(data[0]), float("nan")
-    half = t_quantile_975(data.size - 1) * data.std(ddof=1) / np.sqrt(data.size)
-    return float(data.mean()), float(half)
+    _, high = t_interval(data)
+    mean = float(data.mean())
+    return mean, float(high - mean)
 
 
 SUMMARY_KEYS = ["method", "kind", "budget"]

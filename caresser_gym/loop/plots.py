@@ -123,3 +123,228 @@ def plot_cohort(results: dict, folder: str | os.PathLike) -> list[Path]:
         figure.colorbar(image, ax=ax, shrink=0.8)
     paths.append(save_png(figure, folder / "fig12_action_match.png"))
     return paths
+
+
+# --- the replicated study (caresser study) ------------------------------------------------------
+
+
+def _measure(study: dict, variant: str, name: str) -> tuple[float, float, float]:
+    """(mean, lower error, upper error) of one measure of a variant, for error bars."""
+    m = study["variants"][variant]["measures"][name]
+    mean = np.nan if m["mean"] is None else m["mean"]
+    low = mean if m["ci_low"] is None else m["ci_low"]
+    high = mean if m["ci_high"] is None else m["ci_high"]
+    return mean, mean - low, high - mean
+
+
+def _study_title(study: dict) -> str:
+    size = study["patients"]["mci"] + study["patients"]["mild_dementia"]
+    return (
+        f"{study['replications']} replications x {size} patients ({study['world']} world); "
+        "bars: 95% CI over replications"
+    )
+
+
+def plot_study(
+    study: dict,
+    therapist: pd.DataFrame,
+    sessions: pd.DataFrame,
+    policies: dict[str, np.ndarray],
+    folder: str | os.PathLike,
+) -> list[Path]:
+    """The replicated study's figures (Figs. 8, 9a, 9b, 11, 12), the paper's values beside.
+
+    Args:
+        study: ``study.json``'s content (:func:`caresser_gym.loop.replication.study_result`).
+        therapist, sessions: the study's ``therapist.csv`` and ``sessions.csv`` (with a
+            ``replication`` column).
+        policies: ``policies.npz``: ``therapist_levels``, ``<variant>_levels`` and their
+            ``_visits``, each (R, P, N, S).
+        folder: where the PNG files go.
+
+    Returns:
+        The paths of ``fig8_ratings.png``, ``fig9a_performance.png``, ``fig9b_levels.png``,
+        ``fig11_sd.png`` and ``fig12_action_match.png``.
+    """
+    from caresser_gym.loop.metrics import action_match_matrix, paper_policy, paper_states
+    from caresser_gym.task.mdp import StateLayout
+
+    folder = Path(folder)
+    variants = list(study["variants"])
+    colours = {v: f"C{i + 1}" for i, v in enumerate(variants)}
+    subtitle = _study_title(study)
+    paths = []
+
+    # Fig. 8: the therapist's rating per robot session.
+    n_sessions = int(sessions["session"].max())
+    figure, axes = new_figure(1, 1, (8, 4.8))
+    ax = axes[0, 0]
+    x = np.arange(1, n_sessions + 1)
+    for i, v in enumerate(variants):
+        rows = [_measure(study, v, f"rating_S{k}") for k in x]
+        mean, low, high = np.array(rows).T
+        ax.errorbar(
+            x + 0.06 * (i - len(variants) / 2),
+            mean,
+            [low, high],
+            fmt="o-",
+            capsize=3,
+            color=colours[v],
+            label=v,
+        )
+    paper = [study["measures"].get(f"rating_S{k}", {}).get("paper") for k in x]
+    ax.plot(x, [np.nan if p is None else p for p in paper], "k--s", label="paper (22 patients)")
+    ax.set(
+        xticks=x,
+        xticklabels=[f"S{k}" for k in x],
+        xlabel="robot session",
+        ylabel="therapist's mean rating (1-5)",
+        ylim=(1, 5.2),
+    )
+    ax.set_title(f"Fig. 8: the therapist's rating of the robot (H1)\n{subtitle}", fontsize=9)
+    ax.legend(fontsize=8, loc="lower right")
+    paths.append(save_png(figure, folder / "fig8_ratings.png"))
+
+    # Fig. 9a: performance by who assists.
+    figure, axes = new_figure(1, 1, (8, 4.8))
+    ax = axes[0, 0]
+    labels = ["therapist", "GOAL"] + [f"robot: {v}" for v in variants]
+    keys = [("therapist_mean_attempts", variants[0]), ("goal_mean_attempts", study["main_variant"])]
+    keys += [("robot_mean_attempts", v) for v in variants]
+    for i, (key, v) in enumerate(keys):
+        mean, low, high = _measure(study, v, key)
+        colour = "C0" if i == 0 else "0.5" if i == 1 else colours[v]
+        ax.errorbar([i], [mean], [[low], [high]], fmt="o", capsize=4, color=colour)
+        paper = study["variants"][v]["measures"][key]["paper"]
+        if paper is not None and (i < 2 or v == study["main_variant"]):
+            ax.plot([i], [paper], "k_", markersize=22, mew=2)
+    ax.plot([], [], "k_", markersize=12, mew=2, label="paper")
+    ax.set(xticks=range(len(labels)), ylabel="mean attempts per exercise (lower is better)")
+    ax.set_xticklabels(labels, rotation=20, ha="right")
+    ax.set_title(f"Fig. 9a: performance by who assists (lower is better)\n{subtitle}", fontsize=9)
+    ax.legend(fontsize=8)
+    paths.append(save_png(figure, folder / "fig9a_performance.png"))
+
+    # Fig. 9b: the share of each assistance level.
+    n_levels = len([k for k in study["measures"] if k.startswith("robot_share_lev_")])
+    figure, axes = new_figure(1, 1, (9, 4.8))
+    ax = axes[0, 0]
+    groups = [("therapist", variants[0], "therapist_share_lev_")]
+    groups += [(f"robot: {v}", v, "robot_share_lev_") for v in variants]
+    width = 0.8 / len(groups)
+    levels = np.arange(n_levels)
+    for i, (label, v, prefix) in enumerate(groups):
+        rows = np.array([_measure(study, v, f"{prefix}{k}") for k in levels])
+        # a share's interval is cut to [0, 1]
+        rows[:, 1] = np.minimum(rows[:, 1], rows[:, 0])
+        rows[:, 2] = np.minimum(rows[:, 2], 1 - rows[:, 0])
+        ax.bar(
+            levels + (i - (len(groups) - 1) / 2) * width,
+            100 * rows[:, 0],
+            width,
+            yerr=100 * rows[:, 1:].T,
+            capsize=2,
+            color="C0" if i == 0 else colours[v],
+            label=label,
+        )
+    for prefix, marker, who in (
+        ("therapist_share_lev_", "kx", "therapist"),
+        ("robot_share_lev_", "k+", "robot"),
+    ):
+        paper = [study["measures"][f"{prefix}{k}"]["paper"] for k in levels]
+        ax.plot(
+            levels,
+            [np.nan if p is None else 100 * p for p in paper],
+            marker,
+            markersize=9,
+            label=f"paper, {who}",
+        )
+    ax.set(
+        xticks=levels,
+        xticklabels=[f"lev_{k}" for k in levels],
+        xlabel="assistance level",
+        ylabel="% of actions",
+    )
+    ax.set_title(f"Fig. 9b: assistance levels given\n{subtitle}", fontsize=9)
+    ax.legend(fontsize=7, ncol=2)
+    paths.append(save_png(figure, folder / "fig9b_levels.png"))
+
+    # Fig. 11: each patient's SD of attempts over the sessions.
+    figure, axes = new_figure(1, 1, (8, 4.8))
+    ax = axes[0, 0]
+    sd_t = therapist.groupby(["replication", "patient"])["attempts"].std()
+    sd_r = [
+        sessions[sessions["variant"] == v].groupby(["replication", "patient"])["attempts"].std()
+        for v in variants
+    ]
+    ax.boxplot(
+        [sd_t.to_numpy(), *[s.to_numpy() for s in sd_r]],
+        tick_labels=["therapist", *[f"robot: {v}" for v in variants]],
+    )
+    for i, (key, v) in enumerate(
+        [("therapist_sd", variants[0])] + [("robot_sd", v) for v in variants], start=1
+    ):
+        mean, low, high = _measure(study, v, key)
+        ax.errorbar([i + 0.25], [mean], [[low], [high]], fmt="D", capsize=3, color="C3")
+        paper = study["variants"][v]["measures"][key]["paper"]
+        if paper is not None and (i == 1 or v == study["main_variant"]):
+            ax.plot([i], [paper], "k_", markersize=22, mew=2)
+    ax.plot([], [], "D", color="C3", label="mean over patients (95% CI over replications)")
+    ax.plot([], [], "k_", markersize=12, mew=2, label="paper")
+    ax.set(ylabel="SD of attempts over the six sessions (lower is steadier)")
+    ax.tick_params(axis="x", labelrotation=20)
+    n = len(sd_t)
+    ax.set_title(
+        f"Fig. 11: keeping performance constant (H5); boxes: {n} patients pooled\n{subtitle}",
+        fontsize=9,
+    )
+    ax.legend(fontsize=8)
+    paths.append(save_png(figure, folder / "fig11_sd.png"))
+
+    # Fig. 12: action match between patients (replication 0, the paper's 27-state layout).
+    main = study["main_variant"]
+    t_levels, r_levels = policies["therapist_levels"][0], policies[f"{main}_levels"][0]
+    t_visits, r_visits = policies["therapist_visits"][0], policies[f"{main}_visits"][0]
+    layout = StateLayout((t_levels.shape[-1] - 1) // 15)
+    n_levels_policy = int(max(t_levels.max(), r_levels.max())) + 1
+    reachable = paper_states(layout)
+
+    def on_paper(levels, visits):
+        return [
+            np.stack(
+                [
+                    paper_policy(lv, vs, layout, max(n_levels_policy, n_levels))[reachable]
+                    for lv, vs in zip(lp, vp, strict=True)
+                ]
+            )
+            for lp, vp in zip(levels, visits, strict=True)
+        ]
+
+    first = therapist[therapist["replication"] == therapist["replication"].min()]
+    people = first.groupby("patient")[["name", "group"]].first()
+    short = people["name"].str.replace("mild_dementia", "MD").str.replace("mci", "MCI")
+    figure, axes = new_figure(1, 2, (14, 6.5))
+    for ax, levels, visits, title in (
+        (axes[0, 0], t_levels, t_visits, "(a) therapist"),
+        (axes[0, 1], r_levels, r_visits, f"(b) robot: {main}"),
+    ):
+        matrix = action_match_matrix(on_paper(levels, visits))
+        image = ax.imshow(matrix, vmin=0, vmax=1, cmap="viridis")
+        ticks = np.arange(len(people))
+        ax.set_xticks(ticks, short, rotation=90, fontsize=7)
+        ax.set_yticks(ticks, short, fontsize=7)
+        boundary = int((people["group"] == people["group"].iloc[0]).sum()) - 0.5
+        for line in (ax.axhline, ax.axvline):
+            line(boundary, color="white", linewidth=1.5)
+        off = matrix[~np.eye(len(matrix), dtype=bool)].mean()
+        ax.set(xlabel="patient", ylabel="patient")
+        ax.set_title(f"{title}: mean match between patients {off:.2f}", fontsize=10)
+        figure.colorbar(image, ax=ax, shrink=0.75, label="share of matching actions (Eq. 2)")
+    figure.suptitle(
+        "Fig. 12: action match between patients' policies over the six sessions, on the "
+        "paper's 27 reachable states\n(replication 0; MCI | MD = mild dementia, split by the white "
+        "lines; lower = more personalised)",
+        fontsize=10,
+    )
+    paths.append(save_png(figure, folder / "fig12_action_match.png"))
+    return paths

@@ -1,26 +1,30 @@
 """The built-in job kinds, and the sweep's only link to the rest of caresser_gym.
 
 Every import of another caresser_gym module by the sweep runner is in this file: the adapters
-of the two real job kinds, and the two utilities the runner borrows (atomic writes and the
-Markdown table writer). When modules move or a job is redefined, this is the file to repoint.
+of the two real job kinds, and the three utilities the runner borrows (atomic writes, the
+Markdown table writer and the t-interval of :mod:`caresser_gym.stats`). When modules move or a job is redefined, this is the file to repoint.
 
 Kinds (``caresser sweep --kinds`` lists their parameters and defaults):
 
 * ``selftest``: pure arithmetic on ``x``, ``y`` and the seed, with options to sleep, to spend a
   fixed CPU cost (``work`` rounds of SHA-256), to fail or to kill its worker; for tests and
   throughput benchmarks.
-* ``study-replication``: one replication of the cohort study in simulation
-  (:func:`caresser_gym.loop.cohort.run_cohort`), the seed being the replication's seed. Its
-  parameters are the group sizes (``mci``, ``mild_dementia``) and every scalar field of
-  :class:`~caresser_gym.loop.caresser.CaresserConfig`, :class:`~caresser_gym.sim.goal.GoalConfig` and
-  :class:`~caresser_gym.learning.policy.LearningConfig` under its own name (derived from the dataclasses,
-  so a new setting there is a new parameter here). One row per replication: the measures of
-  :func:`~caresser_gym.loop.cohort.cohort_table` under snake-case names
-  (``mean_attempts_therapist_sessions``, ``per_patient_sd_of_attempts_robot``,
-  ``therapist_rating_s1``, ``share_of_lev_0_robot``...), ``n_patients``, and the mean
-  between-patient policy agreement of Fig. 12 (``therapist_match``, ``robot_match``; lower is
-  more personalised). The cohort's files go to a temporary directory that is deleted. JAX runs
-  in float32, as ``caresser cohort`` does (``float64 = true`` to change it).
+* ``study-replication``: one replication of the study in simulation
+  (:func:`caresser_gym.loop.replication.run_replication`), the seed being the replication's
+  seed: a cohort of virtual people (``mci`` + ``mild_dementia``) in a virtual ``world``, their
+  therapist phase, then the robot sessions of every one of ``variants`` on the same people. Its
+  other parameters are every scalar field of :class:`~caresser_gym.loop.caresser.CaresserConfig`,
+  :class:`~caresser_gym.sim.goal.GoalConfig` and :class:`~caresser_gym.learning.policy.
+  LearningConfig` under its own name (derived from the dataclasses, so a new setting there is a
+  new parameter here): the base settings over which each variant sets its own. One row per
+  replication (:func:`caresser_gym.loop.replication.replication_row`): ``<variant>.<measure>``
+  and ``<variant>.<H>.<field>`` (the paper's tests), ``n_patients``; ``seconds_<variant>`` go
+  to ``timings.csv``. With ``tables`` set, the replication's raw tables go to
+  ``<tables>/rep_<seed>/`` (``therapist.csv``, ``sessions.csv``, ``policies.npz``; on a cluster
+  that folder must be shared). JAX runs in float64 by default: in float32, MCE-IRL on these
+  cells misses its tolerance in about a third of the fits and runs to ``max_iterations``
+  (measured: 4 of 12 fits, 220 iterations on average and 0.93 CPU-s per fit, against 0 of 12,
+  30 iterations and 0.03 CPU-s in float64). ``caresser study`` runs these cells.
 * ``benchmark-cell``: one cell (method x seed x budget) of the IRL-versus-RL comparison of
   :mod:`caresser_gym.baselines`; its row has the columns of
   :data:`~caresser_gym.baselines.RESULT_COLUMNS` (``wall_clock_s`` in ``timings.csv``).
@@ -41,9 +45,9 @@ import dataclasses
 import functools
 import hashlib
 import os
-import re
-import tempfile
 import time
+import warnings
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -59,6 +63,7 @@ from caresser_gym.learning.policy import LearningConfig
 from caresser_gym.loop.caresser import CaresserConfig
 from caresser_gym.records.io import atomic_path, markdown_table
 from caresser_gym.sim.goal import GoalConfig
+from caresser_gym.stats import t_interval
 from caresser_gym.sweep.kinds import JobKind, Parameter, register
 
 PACKAGE_VERSION = __version__
@@ -71,6 +76,7 @@ __all__ = [
     "STUDY_REPLICATION",
     "atomic_path",
     "markdown_table",
+    "t_interval",
 ]
 
 
@@ -160,27 +166,30 @@ def _study_config(params: dict[str, Any]) -> CaresserConfig:
 
 
 def _check_study(params: dict[str, Any]) -> None:
+    from caresser_gym.loop.replication import WORLDS, variants_named
+
     for group in ("mci", "mild_dementia"):
         if params[group] < 0:
             raise ValueError(f"{group} must be >= 0 patients, got {params[group]!r}")
-    if params["mci"] + params["mild_dementia"] < 1:
-        raise ValueError("the cohort needs at least one patient (mci + mild_dementia >= 1)")
-    if params["sessions"] < 2:
+    if params["mci"] + params["mild_dementia"] < 2:
         raise ValueError(
-            f"sessions must be >= 2 (the per-patient SD needs two), got {params['sessions']!r}"
+            "the cohort needs at least two patients (mci + mild_dementia >= 2), got "
+            f"mci={params['mci']!r}, mild_dementia={params['mild_dementia']!r}"
         )
+    if params["sessions"] < 3:
+        raise ValueError(
+            "sessions must be >= 3 (Friedman's test of H1 compares three or more sessions), "
+            f"got {params['sessions']!r}"
+        )
+    if params["world"] not in WORLDS:
+        raise ValueError(f"world must be one of {list(WORLDS)}, got {params['world']!r}")
+    variants_named(variant_names(params["variants"]))
     _study_config(params)
 
 
-def _snake(text: str) -> str:
-    return re.sub(r"[^0-9a-z]+", "_", text.lower()).strip("_")
-
-
-def _mean_off_diagonal(matrix: Any) -> float:
-    matrix = np.asarray(matrix, dtype=np.float64)
-    if len(matrix) < 2:
-        return float("nan")
-    return float(matrix[~np.eye(len(matrix), dtype=bool)].mean())
+def variant_names(text: str) -> list[str]:
+    """The variants of a ``variants`` parameter: comma-separated names."""
+    return [name.strip() for name in text.split(",") if name.strip()]
 
 
 def _precision(float64: bool):
@@ -190,21 +199,47 @@ def _precision(float64: bool):
     return jax.enable_x64(float64)
 
 
-def _study_replication(params: dict[str, Any], seed: int) -> dict[str, Any]:
-    from caresser_gym.loop.cohort import cohort_table, run_cohort
+def replication_folder(tables_dir: str | os.PathLike, seed: int) -> Path:
+    """Where the ``study-replication`` cell of ``seed`` writes its raw tables."""
+    return Path(tables_dir) / f"rep_{int(seed):05d}"
 
-    size = {"mci": params["mci"], "mild_dementia": params["mild_dementia"]}
-    with (
-        _precision(params["float64"]),
-        tempfile.TemporaryDirectory(prefix="caresser-sweep-") as folder,
-    ):
-        results = run_cohort(folder, seed=seed, config=_study_config(params), size=size)
-    table = cohort_table(results)
-    row: dict[str, Any] = {"n_patients": len(results["patients"])}
-    row |= {_snake(m): float(v) for m, v in zip(table["measure"], table["this run"], strict=True)}
-    row["therapist_match"] = _mean_off_diagonal(results["therapist_match"])
-    row["robot_match"] = _mean_off_diagonal(results["robot_match"])
-    return row
+
+def _write_tables(folder: Path, tables: Any) -> None:
+    """One replication's raw tables, each file written atomically."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in ("therapist", "sessions"):
+        with atomic_path(folder / f"{name}.csv") as tmp:
+            getattr(tables, name).to_csv(tmp, index=False)
+    with atomic_path(folder / "policies.npz") as tmp, open(tmp, "wb") as handle:
+        np.savez_compressed(handle, **tables.policies)
+
+
+def _study_replication(params: dict[str, Any], seed: int) -> dict[str, Any]:
+    import irl
+    from caresser_gym.loop.replication import replication_row, run_replication
+
+    variants = variant_names(params["variants"])
+    # Unconverged fits are counted in the measures (irl_convergence_rate), not printed.
+    with _precision(params["float64"]), warnings.catch_warnings():
+        warnings.simplefilter("ignore", irl.ConvergenceWarning)
+        tables = run_replication(
+            seed,
+            world=params["world"],
+            variants=variants,
+            config=_study_config(params),
+            n_mci=params["mci"],
+            n_mild_dementia=params["mild_dementia"],
+        )
+    if params["tables"]:
+        _write_tables(replication_folder(params["tables"], seed), tables)
+    row = replication_row(tables)
+    return row | {f"seconds_{name}": tables.seconds[name] for name in variants}
+
+
+def _study_variants() -> tuple[str, ...]:
+    from caresser_gym.loop.replication import VARIANTS
+
+    return tuple(VARIANTS)
 
 
 STUDY_REPLICATION = register(
@@ -212,16 +247,33 @@ STUDY_REPLICATION = register(
         name="study-replication",
         run=_study_replication,
         parameters={
+            "world": Parameter((str,), "legacy", "the virtual world"),
+            "variants": Parameter(
+                (str,),
+                "caresser,frozen,literal,dirichlet",
+                "comma-separated variants, all played on the same people",
+            ),
             "mci": Parameter((int,), 10, "patients with mild cognitive impairment"),
             "mild_dementia": Parameter((int,), 12, "patients with mild dementia"),
-            "float64": Parameter((bool,), False, "JAX in float64 (caresser cohort: float32)"),
+            "tables": Parameter(
+                (str,), "", "folder for each replication's raw tables ('' = not written)"
+            ),
+            "float64": Parameter(
+                (bool,),
+                True,
+                "JAX in float64 (in float32 MCE-IRL misses its tolerance in about a third of "
+                "the fits and runs to max_iterations)",
+            ),
             **_LOOP_FIELDS,
             **_GOAL_FIELDS,
             **_LEARNING_FIELDS,
         },
-        description="One replication of the cohort study in simulation (run_cohort with the "
-        "seed); one row of cohort_table's measures.",
+        description="One replication of the study in simulation "
+        "(caresser_gym.loop.replication.run_replication): a cohort drawn from the seed, its "
+        "therapist phase, then every variant's robot sessions on the same people; one row of "
+        "measures and tests per variant ('<variant>.<measure>', '<variant>.<H>.<field>').",
         check=_check_study,
+        timing_columns=tuple(f"seconds_{name}" for name in _study_variants()),
     )
 )
 

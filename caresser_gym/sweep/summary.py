@@ -5,7 +5,8 @@ and a numeric result column x, the interval is Student's t::
 
     mean +- t_{0.975, n-1} * sd / sqrt(n),    sd with ddof = 1,
 
-from ``scipy.stats.t.interval``; it is NaN for n = 1 and collapses to the mean when sd = 0.
+(:func:`caresser_gym.stats.t_interval`, the project's one t-interval); it is NaN for n = 1 and
+collapses to the mean when sd = 0.
 Failed cells are left out of the statistics and counted in ``n_failed``.
 """
 
@@ -14,31 +15,14 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-import numpy as np
 import pandas as pd
 
-from caresser_gym.sweep.jobs import markdown_table
+from caresser_gym.sweep.jobs import markdown_table, t_interval
 
 SUMMARY_COLUMNS = ["metric", "n", "n_failed", "mean", "sd", "ci_low", "ci_high"]
 """After the group columns; ``ci_low``/``ci_high`` bound the 95% t-interval of the mean."""
 
 _NOT_METRICS = ("cell_id", "job", "seed", "status", "error_type", "error_message")
-
-
-def t_interval(values: Sequence[float], confidence: float = 0.95) -> tuple[float, float]:
-    """The t-interval of the mean of ``values`` (n,): ``(low, high)``; NaN for n < 2."""
-    from scipy import stats
-
-    data = np.asarray(values, dtype=np.float64)
-    if data.size < 2:
-        return math.nan, math.nan
-    mean, sd = float(data.mean()), float(data.std(ddof=1))
-    if sd == 0.0:
-        return mean, mean
-    low, high = stats.t.interval(
-        confidence, data.size - 1, loc=mean, scale=sd / math.sqrt(data.size)
-    )
-    return float(low), float(high)
 
 
 def metric_columns(results: pd.DataFrame, exclude: Sequence[str]) -> list[str]:
@@ -93,7 +77,8 @@ def summarise(
                 f"summary.metrics {unknown} are not numeric result columns; they are {numeric}"
             )
         per_job = {job: [m for m in metrics if m in columns] for job, columns in per_job.items()}
-    frame = results.assign(_ok=ok, _job=jobs)
+    # one concat (a wide results table read from CSV is made of many blocks)
+    frame = pd.concat([results, pd.DataFrame({"_ok": ok, "_job": jobs})], axis=1)
     groups = frame.groupby(group_by, sort=False, dropna=False) if group_by else [((), frame)]
     rows = []
     for key, group in groups:

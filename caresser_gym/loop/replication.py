@@ -1,0 +1,552 @@
+"""Replications of the study in simulation (Sect. 7-8), with counterfactual variants.
+
+A replication is a pure function of ``(seed, world, variants)``: the seed draws a cohort of
+virtual people (10 MCI and 12 mild-dementia patients by default, each with the therapist's
+view of them), their questionnaires and their six therapist sessions; then every variant of
+the robot plays its six robot sessions with the *same* people, the same therapist sessions and
+the same random streams (common random numbers), so that variants are paired within a
+replication. :func:`run_replication` returns the raw tables; :func:`replication_row` reduces
+them to one row of measures and tests per variant (what a sweep cell records);
+:func:`study_result` turns the rows of N replications into ``study.json``: each measure as the
+mean and 95% t-interval over replications, each hypothesis as the fraction of replications in
+which the paper's direction is significant.
+
+Variants (:data:`VARIANTS`): ``caresser`` is the paper's loop as this package runs it
+(:class:`~caresser_gym.loop.caresser.CaresserConfig` defaults); ``frozen`` plays the offline
+policy in every session (what the online phase adds is ``caresser - frozen``, paired);
+``literal`` is Alg. 1 as printed (no pseudo-observations in its line 5); ``dirichlet`` counts
+every session on the questionnaire prior instead of blending.
+
+Random streams: person i's data (questionnaire, therapist sessions) from
+``SeedSequence([seed, 1, i])`` and its robot sessions from ``SeedSequence([seed, 2, i,
+session, stream])`` (stream 0 learning, 1 playing, 3 rating), the same for every variant.
+``legacy_streams=True`` uses :func:`caresser_gym.loop.study.session_rng` instead, which gives
+every patient the same robot-session streams, as :func:`caresser_gym.loop.cohort.run_cohort`
+does: with it, the ``caresser`` variant in the legacy world reproduces ``run_cohort``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+import pandas as pd
+
+from caresser_gym import stats
+from caresser_gym.bn.inference import patient_outcome_table
+from caresser_gym.loop.caresser import Caresser, CaresserConfig, SessionResult
+from caresser_gym.loop.cohort import therapist_policies
+from caresser_gym.loop.metrics import (
+    PAPER_MEASURES,
+    action_match,
+    expected_visits,
+    hypothesis_tables,
+    model_distance,
+    paper_policy,
+    paper_states,
+    study_measures,
+    visit_agreement,
+)
+from caresser_gym.loop.study import session_rng
+from caresser_gym.patients.virtual import STUDY_SIZE, cohort
+from caresser_gym.records.episodes import Episodes
+from caresser_gym.sim.goal import Tracker
+from caresser_gym.task.mdp import StateLayout
+
+# --- variants -----------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Variant:
+    """One way of running the robot sessions, compared on the same people.
+
+    Attributes:
+        name: its name in tables and ``study.json``.
+        description: one line.
+        online: relearn after every robot session (False: the offline policy throughout).
+        settings: :class:`CaresserConfig` fields set over the study's base configuration.
+    """
+
+    name: str
+    description: str
+    online: bool = True
+    settings: tuple[tuple[str, Any], ...] = ()
+
+    def config(self, base: CaresserConfig) -> CaresserConfig:
+        """The loop's settings for this variant: ``base`` with :attr:`settings` applied."""
+        return dataclasses.replace(base, **dict(self.settings))
+
+
+VARIANTS: dict[str, Variant] = {
+    v.name: v
+    for v in (
+        Variant("caresser", "the paper's loop (Alg. 3) with this package's defaults"),
+        Variant("frozen", "the offline policy in every robot session", online=False),
+        Variant(
+            "literal",
+            "Alg. 1 as printed: raw session frequencies in its line 5 (no pseudo-observations)",
+            settings=(("log_prior_weight", 0.0),),
+        ),
+        Variant(
+            "dirichlet",
+            "every session counted on the questionnaire prior (Dirichlet) instead of Alg. 1",
+            settings=(("update", "dirichlet"),),
+        ),
+    )
+}
+"""The variants a study can run, by name."""
+
+DEFAULT_VARIANTS = ("caresser", "frozen", "literal", "dirichlet")
+
+
+def variants_named(names: Sequence[str]) -> dict[str, Variant]:
+    """The variants called ``names``, in that order.
+
+    Raises:
+        ValueError: an unknown or repeated name, or no name at all.
+    """
+    names = list(names)
+    unknown = [n for n in names if n not in VARIANTS]
+    if unknown:
+        raise ValueError(f"unknown variant(s) {unknown}; known: {sorted(VARIANTS)}")
+    if not names or len(set(names)) != len(names):
+        raise ValueError(f"variants must be one or more distinct names, got {names}")
+    return {n: VARIANTS[n] for n in names}
+
+
+# --- the virtual world --------------------------------------------------------------------------
+
+WORLDS = ("legacy",)
+"""The virtual worlds a study can run in (``legacy``: :mod:`caresser_gym.patients.virtual`)."""
+
+PHASES = ("therapist", "robot")
+
+
+class _LegacyPerson:
+    """One person of the legacy world: a :class:`~caresser_gym.patients.virtual.
+    VirtualPatient` and their :class:`~caresser_gym.patients.virtual.VirtualTherapist`.
+
+    The therapist's preference is a fixed table; the patient drifts over all twelve sessions
+    (robot session k is study session 6 + k); the therapist's sessions are draws from his
+    network and his ratings 5 - |level - preference|.
+    """
+
+    def __init__(self, index: int, patient, therapist, sessions: int) -> None:
+        self.index, self.patient, self.therapist = index, patient, therapist
+        self.name, self.group = patient.name, patient.group
+        self.layout = StateLayout(patient.model.max_attempts)
+        self.n_levels = patient.model.n_levels
+        self.n_therapist_sessions = sessions
+        self.morning = None  # the legacy world has no time of day
+
+    def _study_session(self, phase: str, session: int) -> int:
+        if phase not in PHASES:
+            raise ValueError(f"phase must be one of {PHASES}, got {phase!r}")
+        return session + (self.n_therapist_sessions if phase == "robot" else 0)
+
+    def questionnaire(self, rng: np.random.Generator):
+        return self.therapist.answer(self.patient, rng)
+
+    def truth(self, phase: str, session: int):
+        return self.patient.at_session(self._study_session(phase, session))
+
+    def preference(self, phase: str, session: int) -> np.ndarray:
+        self._study_session(phase, session)
+        return self.therapist.preferred_levels(self.layout)
+
+    def therapist_session(self, session: int, rng: np.random.Generator) -> pd.DataFrame:
+        return self.play("therapist", session, self.therapist.policy(self.layout), rng)[1]
+
+    def play(self, phase: str, session: int, policy: np.ndarray, rng: np.random.Generator):
+        return self.patient.play(policy, rng, session=self._study_session(phase, session))
+
+    def rate(self, phase: str, session: int, episodes: Episodes, rng: np.random.Generator):
+        real = episodes.mask[0]
+        return self.therapist.rate(self.layout, episodes.states[0, real], episodes.actions[0, real])
+
+
+def make_people(world: str, seed: int, n_mci: int, n_mild_dementia: int) -> list[_LegacyPerson]:
+    """The cohort of one replication: ``n_mci + n_mild_dementia`` people of ``world``."""
+    if world not in WORLDS:
+        raise ValueError(f"world must be one of {list(WORLDS)}, got {world!r}")
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0]))
+    drawn = cohort(rng, size={"mci": n_mci, "mild_dementia": n_mild_dementia})
+    return [_LegacyPerson(i, p, t, STUDY_SESSIONS) for i, (p, t) in enumerate(drawn)]
+
+
+STUDY_SESSIONS = 6
+"""Therapist sessions per person (Sect. 6.7)."""
+
+
+# --- one replication ----------------------------------------------------------------------------
+
+
+class ReplicationTables(NamedTuple):
+    """The raw tables of one replication.
+
+    Attributes:
+        therapist: one row per patient x therapist session.
+        sessions: one row per variant x patient x robot session.
+        policies: ``therapist_levels`` / ``therapist_visits`` (P, N, S): Fig. 12a's policies
+            (the therapist network's preferred level after each therapist session) and their
+            expected visits on the true patient; ``<variant>_levels`` / ``<variant>_visits``
+            (P, R, S): the robot's greedy policy in each robot session and its expected visits.
+        seconds: wall-clock seconds per variant (the only part that is not reproducible).
+        layout: the people's state layout; n_levels: L.
+    """
+
+    therapist: pd.DataFrame
+    sessions: pd.DataFrame
+    policies: dict[str, np.ndarray]
+    seconds: dict[str, float]
+    layout: StateLayout
+    n_levels: int
+
+
+def _streams(seed: int, person: int, legacy: bool):
+    def rng(session: int, stream: int) -> np.random.Generator:
+        if legacy:
+            return session_rng(seed, session, stream)
+        key = [int(seed), 2, int(person), int(session), int(stream)]
+        return np.random.default_rng(np.random.SeedSequence(key))
+
+    return rng
+
+
+def _level_columns(counts: np.ndarray) -> dict[str, int]:
+    return {f"lev_{k}": int(c) for k, c in enumerate(counts)}
+
+
+def _validated(result: SessionResult, caresser: Caresser) -> bool:
+    """Whether GOAL's validation loop met its criterion for a reshaping session's episodes
+    (Sect. 5.2: at least n episodes within thr of m_s)."""
+    c = caresser.config
+    met = np.abs(result.episodes.attempts - caresser.expected_score) <= c.threshold
+    return bool(met.sum() >= c.min_episodes)
+
+
+def _therapist_phase(person, data_rng: np.random.Generator, sessions: int):
+    questionnaire = person.questionnaire(data_rng)
+    logs = [person.therapist_session(k, data_rng) for k in range(1, sessions + 1)]
+    rows = []
+    for k, log in enumerate(logs, start=1):
+        played = Episodes.from_log(
+            log, n_levels=person.n_levels, max_attempts=person.layout.max_attempts
+        )
+        real = played.mask[0]
+        states, levels = played.states[0, real], played.actions[0, real]
+        row = {
+            "patient": person.index,
+            "name": person.name,
+            "group": person.group,
+            "session": k,
+            "attempts": int(played.attempts[0]),
+            "mistakes": int(played.mistakes[0]),
+            "timeouts": int(played.timeouts[0]),
+            "mean_level": float(levels.mean()),
+            "demo_agreement": float(np.mean(levels == person.preference("therapist", k)[states])),
+            **_level_columns(played.level_counts[0]),
+        }
+        if person.morning is not None:
+            row["morning"] = bool(person.morning)
+        rows.append(row)
+    return questionnaire, logs, rows
+
+
+def _robot_phase(person, variant: Variant, caresser: Caresser, rng, sessions: int):
+    layout = person.layout
+    live, paper = np.flatnonzero(layout.reachable), paper_states(layout)
+    rows, levels, visits = [], [], []
+    result = caresser.offline(rng(0, 0))
+    for k in range(1, sessions + 1):
+        policy = result.learned.policy
+        truth = patient_outcome_table(person.truth("robot", k))
+        preferred = person.preference("robot", k)
+        played, log = person.play("robot", k, policy.probabilities, rng(k, 1))
+        ratings = person.rate("robot", k, played, rng(k, 3))
+        seen = expected_visits(truth, policy.probabilities)
+        on_paper = paper_policy(policy.levels, seen, layout, person.n_levels)
+        preferred_paper = paper_policy(preferred, seen, layout, person.n_levels)
+        reshaping = result.mode is not Tracker.NEUTRAL
+        real = played.mask[0]
+        rows.append(
+            {
+                "variant": variant.name,
+                "patient": person.index,
+                "name": person.name,
+                "group": person.group,
+                "session": k,
+                "attempts": int(played.attempts[0]),
+                "mistakes": int(played.mistakes[0]),
+                "timeouts": int(played.timeouts[0]),
+                "mean_level": float(played.actions[0, real].mean()),
+                "rating": float(np.mean(ratings)),
+                "agreement": action_match(policy.levels, preferred, live),
+                "agreement_paper": float(np.mean(on_paper[paper] == preferred_paper[paper])),
+                "agreement_visit": visit_agreement(policy.probabilities, preferred, seen),
+                "distance": model_distance(patient_outcome_table(result.profile.patient), truth),
+                "goal_mean": float(result.episodes.attempts.mean()),
+                "mode": result.mode.value,
+                "epsilon": float(result.epsilon) if reshaping else 0.0,
+                "validated": _validated(result, caresser) if reshaping else True,
+                "irl_converged": bool(result.learned.converged),
+                **_level_columns(played.level_counts[0]),
+            }
+        )
+        levels.append(policy.levels)
+        visits.append(seen)
+        if variant.online and k < sessions:
+            result = caresser.update(log, rng(k, 0))
+    return rows, np.stack(levels), np.stack(visits)
+
+
+def run_replication(
+    seed: int,
+    *,
+    world: str = "legacy",
+    variants: Sequence[str] = DEFAULT_VARIANTS,
+    config: CaresserConfig = CaresserConfig(),
+    n_mci: int = STUDY_SIZE["mci"],
+    n_mild_dementia: int = STUDY_SIZE["mild_dementia"],
+    legacy_streams: bool = False,
+) -> ReplicationTables:
+    """One replication of the study: the cohort, its therapist phase, every variant's robot
+    sessions on the same people.
+
+    Args:
+        seed: the replication's seed; the same arguments give identical tables.
+        world: the virtual world (:data:`WORLDS`).
+        variants: names from :data:`VARIANTS`.
+        config: the base loop settings (each variant sets its own fields over them);
+            ``config.sessions`` robot sessions are played.
+        n_mci, n_mild_dementia: patients per group.
+        legacy_streams: draw the robot sessions from ``run_cohort``'s streams (module
+            docstring).
+
+    Returns:
+        The :class:`ReplicationTables`.
+    """
+    chosen = variants_named(variants)
+    if n_mci < 0 or n_mild_dementia < 0 or n_mci + n_mild_dementia < 2:
+        raise ValueError(
+            "a replication needs at least two patients (n_mci + n_mild_dementia >= 2), got "
+            f"n_mci={n_mci!r}, n_mild_dementia={n_mild_dementia!r}"
+        )
+    if config.sessions < 3:
+        raise ValueError(f"config.sessions must be >= 3 (Friedman's test), got {config.sessions}")
+    people = make_people(world, seed, n_mci, n_mild_dementia)
+    therapist_rows, session_rows = [], []
+    policies: dict[str, list[np.ndarray]] = {"therapist_levels": [], "therapist_visits": []}
+    seconds = dict.fromkeys(chosen, 0.0)
+    for person in people:
+        data_rng = np.random.default_rng(np.random.SeedSequence([int(seed), 1, person.index]))
+        questionnaire, logs, rows = _therapist_phase(person, data_rng, STUDY_SESSIONS)
+        therapist_rows += rows
+        fitted = therapist_policies(Caresser(questionnaire, logs, config))
+        policies["therapist_levels"].append(fitted)
+        policies["therapist_visits"].append(
+            np.stack(
+                [
+                    expected_visits(
+                        patient_outcome_table(person.truth("therapist", k)),
+                        np.eye(person.n_levels)[fitted[k - 1]],
+                    )
+                    for k in range(1, STUDY_SESSIONS + 1)
+                ]
+            )
+        )
+        rng = _streams(seed, person.index, legacy_streams)
+        for variant in chosen.values():
+            began = time.perf_counter()
+            caresser = Caresser(questionnaire, logs, variant.config(config))
+            rows, levels, visits = _robot_phase(person, variant, caresser, rng, config.sessions)
+            session_rows += rows
+            policies.setdefault(f"{variant.name}_levels", []).append(levels)
+            policies.setdefault(f"{variant.name}_visits", []).append(visits)
+            seconds[variant.name] += time.perf_counter() - began
+    return ReplicationTables(
+        pd.DataFrame(therapist_rows),
+        pd.DataFrame(session_rows),
+        {name: np.stack(arrays) for name, arrays in policies.items()},
+        seconds,
+        people[0].layout,
+        people[0].n_levels,
+    )
+
+
+# --- one row per replication --------------------------------------------------------------------
+
+_LIST_FIELDS = ("df", "beta_ci", "consecutive_p")
+"""Hypothesis fields that are lists; a row keeps them as JSON strings."""
+
+
+def replication_row(tables: ReplicationTables) -> dict[str, Any]:
+    """The measures and tests of one replication, one flat row (a sweep cell's result).
+
+    Columns: ``<variant>.<measure>`` (:func:`caresser_gym.loop.metrics.study_measures`) and
+    ``<variant>.<H>.<field>`` (:func:`caresser_gym.loop.metrics.hypothesis_tables`; list
+    fields as JSON strings), plus ``n_patients``.
+    """
+    t = tables.therapist
+    row: dict[str, Any] = {"n_patients": int(t["patient"].nunique())}
+    p = tables.policies
+    for name, s in tables.sessions.groupby("variant", sort=False):
+        measures = study_measures(
+            t,
+            s,
+            p["therapist_levels"],
+            p["therapist_visits"],
+            p[f"{name}_levels"],
+            p[f"{name}_visits"],
+            tables.layout,
+            tables.n_levels,
+        )
+        row |= {f"{name}.{k}": v for k, v in measures.items()}
+        for hypothesis, fields in hypothesis_tables(t, s).items():
+            for key, value in fields.items():
+                value = json.dumps(value) if key in _LIST_FIELDS else value
+                row[f"{name}.{hypothesis}.{key}"] = value
+    return row
+
+
+# --- the study over replications -----------------------------------------------------------------
+
+NOT_SIMULATED = {
+    "H2": "workload (NASA-TLX, Sect. 8.3.3): nothing in the virtual world produces a "
+    "workload, so the simulation cannot speak to it",
+    "time_of_day": "the therapist's morning / afternoon effect (Sect. 8.3.2) exists in a "
+    "virtual world only if it is put there by assumption; the legacy world has none, so H3 is "
+    "tested without the time-of-day term",
+}
+"""What the simulation cannot test, and why (``study.json``'s ``not_simulated``)."""
+
+STUDY_FORMAT = "caresser-study/1"
+
+
+def _interval(values: Any, paper: float | None = None) -> dict[str, float | None]:
+    i = stats.mean_interval(np.asarray(values, dtype=np.float64))
+
+    def clean(x: float) -> float | None:
+        return None if not math.isfinite(x) else float(x)
+
+    return {"mean": clean(i.mean), "ci_low": clean(i.low), "ci_high": clean(i.high), "paper": paper}
+
+
+def _hypotheses(rows: pd.DataFrame, variant: str) -> dict[str, Any]:
+    out = {}
+    for hypothesis in ("H1", "H3", "H4", "H5"):
+        prefix = f"{variant}.{hypothesis}."
+        columns = [c for c in rows.columns if c.startswith(prefix)]
+        per_replication = []
+        for _, r in rows[columns].iterrows():
+            fields = {c[len(prefix) :]: r[c] for c in columns if not pd.isna(r[c])}
+            for key in _LIST_FIELDS:
+                if key in fields and isinstance(fields[key], str):
+                    fields[key] = json.loads(fields[key])
+            per_replication.append(fields)
+        summary = stats.summarise_hypothesis(per_replication)
+        out[hypothesis] = _json_safe(summary | {"paper": stats.PAPER_TESTS[hypothesis]})
+    return out
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def study_result(
+    rows: pd.DataFrame,
+    *,
+    variants: Sequence[str],
+    world: str,
+    config: CaresserConfig,
+    n_mci: int,
+    n_mild_dementia: int,
+    main_variant: str = "caresser",
+    extra: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """``study.json`` from the rows of N replications (:func:`replication_row`, one per row).
+
+    Every measure becomes ``{mean, ci_low, ci_high, paper}`` over the replications (``paper``
+    null where the paper gives none); every hypothesis :func:`caresser_gym.stats.
+    summarise_hypothesis`'s summary with the paper's reported test; every variant other than
+    ``frozen`` also has ``difference_from_frozen``, the paired difference of each measure
+    (same people, same streams) with its interval.
+
+    Args:
+        rows: one row per replication.
+        variants: the variants the rows hold.
+        world, config, n_mci, n_mild_dementia: the study's settings, recorded.
+        main_variant: the variant whose measures and hypotheses are the top-level ones (the
+            first variant when it is absent).
+        extra: more top-level fields (the command, timings).
+    """
+    variants = list(variants)
+    if rows.empty:
+        raise ValueError("study_result needs at least one replication row")
+    main = main_variant if main_variant in variants else variants[0]
+    per_variant = {}
+    for name in variants:
+        prefix = f"{name}."
+        names = [
+            c[len(prefix) :]
+            for c in rows.columns
+            if c.startswith(prefix) and not c[len(prefix) :].startswith("H")
+        ]
+        entry: dict[str, Any] = {
+            "description": VARIANTS[name].description,
+            "measures": {m: _interval(rows[prefix + m], PAPER_MEASURES.get(m)) for m in names},
+            "hypotheses": _hypotheses(rows, name),
+        }
+        if name != "frozen" and "frozen" in variants:
+            entry["difference_from_frozen"] = {
+                m: {
+                    k: v
+                    for k, v in _interval(rows[prefix + m] - rows[f"frozen.{m}"]).items()
+                    if k != "paper"
+                }
+                for m in names
+                if f"frozen.{m}" in rows
+            }
+        per_variant[name] = entry
+    result = {
+        "format": STUDY_FORMAT,
+        "replications": len(rows),
+        "world": world,
+        "patients": {"mci": int(n_mci), "mild_dementia": int(n_mild_dementia)},
+        "config": config.to_dict(),
+        "main_variant": main,
+        "measures": per_variant[main]["measures"],
+        "hypotheses": per_variant[main]["hypotheses"],
+        "variants": per_variant,
+        "not_simulated": NOT_SIMULATED,
+    }
+    return _json_safe(result | dict(extra or {}))
+
+
+__all__ = [
+    "DEFAULT_VARIANTS",
+    "NOT_SIMULATED",
+    "STUDY_FORMAT",
+    "VARIANTS",
+    "WORLDS",
+    "ReplicationTables",
+    "Variant",
+    "make_people",
+    "replication_row",
+    "run_replication",
+    "study_result",
+    "variants_named",
+]

@@ -1,0 +1,238 @@
+"""``caresser study``: the replicated study in simulation, run by the sweep runner.
+
+:func:`run_study` makes one ``study-replication`` cell per replication (seeds ``0..N-1``, each a
+pure function of its seed, the world and the variants), runs them on the local process pool or
+Ray (:func:`caresser_gym.sweep.runner.run_sweep`: resumable, a progress bar) and then writes::
+
+    DIR/study.json          measures (mean, 95% CI over replications, the paper's value),
+                            the paper's tests per hypothesis, every variant (schema:
+                            caresser_gym/data/study.schema.json)
+    DIR/sessions.csv        replication x variant x patient x robot session
+    DIR/therapist.csv       replication x patient x therapist session
+    DIR/policies.npz        (R, P, N, S) greedy levels and expected visits: Fig. 12's policies
+    DIR/figures/*.png       Figs. 8, 9a, 9b, 11 and 12
+    DIR/sweep/              the sweep directory (results.csv: one row per replication)
+    DIR/replications/       each replication's raw tables, as its cell wrote them
+
+With :mod:`caresser_gym.sweep.jobs`, this is the sweep package's link to the rest of
+caresser_gym.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from caresser_gym.loop.caresser import CaresserConfig
+from caresser_gym.loop.replication import (
+    DEFAULT_VARIANTS,
+    WORLDS,
+    study_result,
+    variants_named,
+)
+from caresser_gym.records.io import atomic_path, write_json_atomic
+from caresser_gym.sweep.jobs import _GOAL_FIELDS, _LEARNING_FIELDS, _LOOP_FIELDS, replication_folder
+from caresser_gym.sweep.results import load_results
+from caresser_gym.sweep.runner import run_sweep
+from caresser_gym.sweep.spec import parse_spec
+
+QUICK_SIZE = {"mci": 4, "mild_dementia": 4}
+"""``--quick``: a reduced cohort for smoke runs (every session and test still runs)."""
+FULL_SIZE = {"mci": 10, "mild_dementia": 12}
+
+
+@dataclasses.dataclass(frozen=True)
+class StudyReport:
+    """What :func:`run_study` did.
+
+    Attributes:
+        folder: the study directory; study: ``study.json``'s content.
+        ran, skipped, failed: replications run now, finished before, failed.
+        seconds: wall-clock seconds of this call's replications.
+    """
+
+    folder: Path
+    study: dict[str, Any]
+    ran: int
+    skipped: int
+    failed: int
+    seconds: float
+
+
+def _config_params(config: CaresserConfig) -> dict[str, Any]:
+    """The fields of ``config`` that differ from the defaults, as study-replication
+    parameters."""
+    values = {
+        **{k: getattr(config, k) for k in _LOOP_FIELDS},
+        **{k: getattr(config.goal, k) for k in _GOAL_FIELDS},
+        **{k: getattr(config.learning, k) for k in _LEARNING_FIELDS},
+    }
+    defaults = {**_LOOP_FIELDS, **_GOAL_FIELDS, **_LEARNING_FIELDS}
+    return {k: v for k, v in values.items() if v != defaults[k].default}
+
+
+def study_spec(
+    replications: int,
+    *,
+    world: str,
+    variants: Sequence[str],
+    size: dict[str, int],
+    config: CaresserConfig,
+    tables: Path,
+):
+    """The sweep spec of a study: one ``study-replication`` cell per replication."""
+    if not isinstance(replications, int) or isinstance(replications, bool) or replications < 2:
+        raise ValueError(
+            f"replications must be an int >= 2 (a confidence interval needs two), got "
+            f"{replications!r}"
+        )
+    names = list(variants_named(variants))
+    params = {
+        "world": world,
+        "variants": ",".join(names),
+        "mci": size["mci"],
+        "mild_dementia": size["mild_dementia"],
+        "tables": str(tables),
+        **_config_params(config),
+    }
+    metrics = [f"{v}.{m}" for v in names for m in ("robot_sd", "agreement_S6", "rating_S6")]
+    return parse_spec(
+        {
+            "kind": "study-replication",
+            "description": f"caresser study: {replications} replications, {world} world",
+            "replications": replications,
+            "params": params,
+            "summary": {"metrics": metrics},
+        },
+        source="caresser study",
+    )
+
+
+def _gather(tables: Path, seeds: Sequence[int]) -> tuple[pd.DataFrame, pd.DataFrame, dict]:
+    """Every replication's raw tables, with a ``replication`` column, and the stacked
+    policies (R, P, N, S)."""
+    therapist, sessions, policies = [], [], {}
+    for seed in seeds:
+        folder = replication_folder(tables, seed)
+        therapist.append(pd.read_csv(folder / "therapist.csv").assign(replication=seed))
+        sessions.append(pd.read_csv(folder / "sessions.csv").assign(replication=seed))
+        with np.load(folder / "policies.npz") as arrays:
+            for name in arrays.files:
+                policies.setdefault(name, []).append(arrays[name])
+
+    def first(frame: pd.DataFrame) -> pd.DataFrame:
+        return frame[["replication", *[c for c in frame.columns if c != "replication"]]]
+
+    return (
+        first(pd.concat(therapist, ignore_index=True)),
+        first(pd.concat(sessions, ignore_index=True)),
+        {name: np.stack(arrays) for name, arrays in policies.items()},
+    )
+
+
+def run_study(
+    out: str | os.PathLike,
+    *,
+    replications: int,
+    world: str = "legacy",
+    variants: Sequence[str] = DEFAULT_VARIANTS,
+    quick: bool = False,
+    config: CaresserConfig = CaresserConfig(),
+    engine: str = "local",
+    workers: int | None = None,
+    address: str | None = None,
+    fresh: bool = False,
+    progress: bool = True,
+    plots: bool = True,
+    command: str | None = None,
+) -> StudyReport:
+    """Run (or resume) a replicated study into ``out`` (see the module docstring).
+
+    Args:
+        out: the study directory.
+        replications: N >= 2; replication r has seed r.
+        world: the virtual world (:data:`caresser_gym.loop.replication.WORLDS`).
+        variants: the variants, all played on the same people.
+        quick: 4 MCI + 4 mild-dementia patients instead of 10 + 12.
+        config: the base loop settings.
+        engine, workers, address, fresh, progress: as :func:`caresser_gym.sweep.run_sweep`.
+        plots: write the figures.
+        command: the command line, recorded in ``study.json``.
+
+    Raises:
+        ValueError: bad settings (named), a changed study in ``out`` (``fresh`` discards it),
+            or replications that failed (their errors are in ``out/sweep/results.csv``).
+    """
+    if world not in WORLDS:
+        raise ValueError(f"world must be one of {list(WORLDS)}, got {world!r}")
+    folder = Path(out)
+    size = QUICK_SIZE if quick else FULL_SIZE
+    tables = (folder / "replications").resolve()
+    spec = study_spec(
+        replications, world=world, variants=variants, size=size, config=config, tables=tables
+    )
+    began = time.perf_counter()
+    report = run_sweep(
+        spec,
+        folder / "sweep",
+        engine=engine,
+        workers=workers,
+        address=address,
+        fresh=fresh,
+        progress=progress,
+    )
+    rows = load_results(folder / "sweep", timings=True)
+    failed = rows[rows["status"] != "ok"]
+    if len(failed):
+        first = failed.iloc[0]
+        raise ValueError(
+            f"{len(failed)} of {len(rows)} replications failed (first: seed {first['seed']}, "
+            f"{first['error_type']}: {first['error_message']}); see {folder / 'sweep'} and "
+            "rerun the same command to retry them"
+        )
+    names = list(variants_named(variants))
+    seconds = {name: float(rows[f"seconds_{name}"].mean()) for name in names}
+    study = study_result(
+        rows,
+        variants=names,
+        world=world,
+        config=config,
+        n_mci=size["mci"],
+        n_mild_dementia=size["mild_dementia"],
+        extra={
+            "command": command,
+            "quick": quick,
+            "timing": {
+                "wall_seconds_this_call": time.perf_counter() - began,
+                "replications_run_this_call": report.ran,
+                "engine": report.engine,
+                "workers": report.workers,
+                "cell_seconds_mean": float(rows["seconds"].mean()),
+                "cell_cpu_seconds_mean": float(rows["cpu_seconds"].mean()),
+                "variant_seconds_per_replication": seconds,
+            },
+        },
+    )
+    therapist, sessions, policies = _gather(tables, rows["seed"].astype(int).tolist())
+    with atomic_path(folder / "therapist.csv") as tmp:
+        therapist.to_csv(tmp, index=False)
+    with atomic_path(folder / "sessions.csv") as tmp:
+        sessions.to_csv(tmp, index=False)
+    with atomic_path(folder / "policies.npz") as tmp, open(tmp, "wb") as handle:
+        np.savez_compressed(handle, **policies)
+    write_json_atomic(folder / "study.json", study)
+    if plots:
+        from caresser_gym.loop.plots import plot_study
+
+        plot_study(study, therapist, sessions, policies, folder / "figures")
+    return StudyReport(folder, study, report.ran, report.skipped, report.failed, report.seconds)
+
+
+__all__ = ["FULL_SIZE", "QUICK_SIZE", "StudyReport", "run_study", "study_spec"]
