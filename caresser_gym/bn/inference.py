@@ -16,8 +16,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from caresser_gym._checks import check_number
 from caresser_gym.bn.models import ATT, ES, PA, TAB, PatientModel, TherapistModel
+from caresser_gym.task.exercise import PA_TO_OUTCOME, Outcome
 from caresser_gym.task.mdp import StateLayout
+
+IS_CORRECT = PA_TO_OUTCOME == Outcome.CORRECT
+"""(7,) True for the three correct PA states (Table 2)."""
 
 
 class ImpossibleEvidenceError(ValueError):
@@ -87,6 +92,52 @@ def preferred_levels(level_table: np.ndarray, layout: StateLayout) -> np.ndarray
     levels = layout.at_es_att(np.asarray(level_table).argmax(axis=-1))
     levels[layout.terminal] = 0
     return levels
+
+
+def correct_probability(outcome_table: np.ndarray) -> np.ndarray:
+    """``P(correct | TAB, ES, ATT)``: the three correct PA states of a compiled table summed.
+
+    Args:
+        outcome_table: (L, 3, K, 7) ``P(PA | TAB, ES, ATT)`` (:func:`patient_outcome_table`).
+
+    Returns:
+        (L, 3, K) probabilities.
+    """
+    table = np.asarray(outcome_table, dtype=np.float64)
+    if table.ndim != 4 or table.shape[-1] != len(IS_CORRECT):
+        raise ValueError(f"outcome_table must have shape (L, 3, K, 7), got {table.shape}")
+    return table[..., IS_CORRECT].sum(axis=-1)
+
+
+def challenge_point(p_correct: np.ndarray, target: float) -> np.ndarray:
+    """The challenge point at every (ES, ATT): the least assistance that is enough.
+
+    Guadagnoli and Lee's challenge point (the paper's Sect. 8.3.4: a task should be neither
+    too easy nor too hard): at (ES, ATT) the lowest level ``l`` (levels are ordered from no
+    assistance, lev_0, to the most, Table 1) with ``P(correct | l, ES, ATT) >= target``; where
+    no level reaches the target, the level with the highest P(correct) (the lowest on ties).
+
+    Args:
+        p_correct: (L, 3, K) ``P(correct | TAB, ES, ATT)`` (:func:`correct_probability`), or
+            (..., L, 3, K) for a stack of them.
+        target: p*, the success probability the assistance should reach, in (0, 1).
+
+    Returns:
+        (3, K) level indices (or (..., 3, K)).
+
+    Example:
+        >>> p = np.array([0.1, 0.3, 0.6])[:, None, None] * np.ones((3, 3, 4))
+        >>> challenge_point(p, 0.25)[0].tolist(), challenge_point(p, 0.9)[0].tolist()
+        ([1, 1, 1, 1], [2, 2, 2, 2])
+    """
+    check_number("target", target, low=0, high=1, low_open=True, high_open=True)
+    p = np.asarray(p_correct, dtype=np.float64)
+    if p.ndim < 3:
+        raise ValueError(f"p_correct must have shape (L, 3, K), got {p.shape}")
+    level_axis = p.ndim - 3
+    enough = p >= target
+    first = enough.argmax(axis=level_axis)
+    return np.where(enough.any(axis=level_axis), first, p.argmax(axis=level_axis))
 
 
 def query_patient(network, tab: str, es: str, att: str) -> np.ndarray:

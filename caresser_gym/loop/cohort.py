@@ -22,7 +22,13 @@ from caresser_gym.learning.policy import Policy
 from caresser_gym.loop.caresser import Caresser, CaresserConfig
 from caresser_gym.loop.metrics import action_match_matrix, level_distribution, performance_sd
 from caresser_gym.loop.study import run_study, session_dir
-from caresser_gym.patients.virtual import cohort, write_study_folder
+from caresser_gym.patients.virtual import GROUPS, STUDY_SIZE, write_study_folder
+from caresser_gym.patients.world import (
+    WorldConfig,
+    make_cohort,
+    patient_seed,
+    therapist_phase_rng,
+)
 from caresser_gym.records.io import read_json, write_json_atomic
 from caresser_gym.task.mdp import StateLayout
 
@@ -50,8 +56,10 @@ def run_cohort(
     """The study of Sect. 7-8 in simulation, for every patient of :func:`cohort`.
 
     For each patient the virtual therapist answers the questionnaire and plays the therapist
-    sessions (``out_dir/patients/<name>``, written once), then :func:`run_study` plays the
-    robot sessions (``out_dir/runs/<name>``, resumable). The measures of the paper are
+    sessions (``out_dir/patients/<name>``, written once, from
+    :func:`~caresser_gym.patients.world.therapist_phase_rng`), then :func:`run_study` plays the
+    robot sessions (``out_dir/runs/<name>``, resumable) with the patient's own seed
+    :func:`~caresser_gym.patients.world.patient_seed` ``(seed, i)``. The measures of the paper are
     aggregated into the returned dictionary, which is also written to
     ``out_dir/results.json``.
 
@@ -70,24 +78,28 @@ def run_cohort(
         then robot, for Fig. 9b; ``therapist_match``, ``robot_match`` (P, P) for Fig. 12.
     """
     out_dir = Path(out_dir)
-    people = cohort(np.random.default_rng(np.random.SeedSequence([int(seed), 0])), size=size)
+    size = dict(STUDY_SIZE if size is None else size)
+    unknown = sorted(set(size) - set(GROUPS))
+    if unknown:
+        raise ValueError(f"unknown group(s) {unknown}; known: {sorted(GROUPS)}")
+    people = [
+        (person.patient, person.therapist)
+        for person in make_cohort(
+            WorldConfig.legacy(), seed, size.get("mci", 0), size.get("mild_dementia", 0)
+        )
+    ]
     therapist_attempts, robot_attempts, goal_attempts, ratings = [], [], [], []
     therapist_levels, robot_counts, fig12_therapist, fig12_robot = [], [], [], []
     names = []
     for i, (patient, therapist) in enumerate(people):
         folder = out_dir / "patients" / patient.name
         if not (folder / "truth" / "virtual.json").is_file():
-            write_study_folder(
-                folder,
-                patient,
-                therapist,
-                np.random.default_rng(np.random.SeedSequence([int(seed), 1, i])),
-            )
+            write_study_folder(folder, patient, therapist, therapist_phase_rng(seed, i))
         callback = None if progress is None else (lambda m, name=patient.name: progress(name, m))
         summary = run_study(
             folder,
             out_dir / "runs" / patient.name,
-            seed=seed,
+            seed=patient_seed(seed, i),
             config=config,
             truth=(patient, therapist),
             progress=callback,

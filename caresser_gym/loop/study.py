@@ -44,16 +44,12 @@ from caresser_gym.patients.profile import (
     save_profile,
 )
 from caresser_gym.patients.virtual import VirtualPatient, VirtualTherapist, load_virtual
+from caresser_gym.patients.world import session_rng
 from caresser_gym.records.episodes import Episodes
 from caresser_gym.records.io import read_json, write_atomic, write_json_atomic
 from caresser_gym.records.logs import SessionLog, write_log
 
 RUN_FORMAT = "caresser-run/1"
-
-
-def session_rng(seed: int, session: int, stream: int) -> np.random.Generator:
-    """The generator of one session's stream (0 = learning, 1 = the played session)."""
-    return np.random.default_rng(np.random.SeedSequence([int(seed), int(session), int(stream)]))
 
 
 def session_dir(run_dir: Path, session: int) -> Path:

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from caresser_gym._checks import check_int
+from caresser_gym._checks import check_int, check_number
 from caresser_gym.bn.cpd import normalise
 from caresser_gym.bn.inference import (
     patient_outcome_table,
@@ -80,16 +80,7 @@ class VirtualPatient:
         check_int("session", session)
         if self.drift == 0 or session == 1:
             return self.model
-        pa_given_tab = self.model.pa_given_tab
-        p_correct = pa_given_tab[_IS_CORRECT].sum(axis=0)  # (L,)
-        eps = 1e-12
-        logit = np.log(p_correct + eps) - np.log(1 - p_correct + eps) + self.drift * (session - 1)
-        target = 1 / (1 + np.exp(-logit))
-        scale = np.where(
-            _IS_CORRECT[:, None], target / (p_correct + eps), (1 - target) / (1 - p_correct + eps)
-        )
-        shifted = pa_given_tab * scale
-        return dataclasses.replace(self.model, pa_given_tab=shifted / shifted.sum(axis=0))
+        return shift_correct_logit(self.model, self.drift * (session - 1))
 
     def play(
         self,
@@ -103,11 +94,57 @@ class VirtualPatient:
 
         Returns the episode and its log (whose ``session`` column is ``session``).
         """
-        truth = self.at_session(session)
-        layout = StateLayout(truth.max_attempts)
-        probs = outcome_probabilities(layout, patient_outcome_table(truth))
-        episodes = rollout(probs, policy, 1, rng)
-        return episodes, episodes.to_log(rng, first_session=session, timeout=timeout)
+        return play_session(self.at_session(session), policy, rng, session=session, timeout=timeout)
+
+
+def shift_correct_logit(model: PatientModel, shift: float) -> PatientModel:
+    """The patient with the log-odds of a correct move after every level moved by ``shift``.
+
+    ``P(correct | TAB)`` becomes ``sigmoid(logit P(correct | TAB) + shift)``; the three
+    correct reaction-time bins keep their proportions, and so do the failures (wrong bins and
+    timeout), and P(ATT | PA), P(ES | PA) are unchanged. This is how a patient learns
+    (``shift > 0``), tires (``< 0``) or is engaged by the robot in the virtual world.
+
+    Args:
+        model: the patient network.
+        shift: logits added to every level's log-odds of a correct move.
+
+    Returns:
+        The shifted network (``model`` itself when ``shift == 0``).
+    """
+    if shift == 0:
+        return model
+    pa_given_tab = model.pa_given_tab
+    p_correct = pa_given_tab[_IS_CORRECT].sum(axis=0)  # (L,)
+    eps = 1e-12
+    logit = np.log(p_correct + eps) - np.log(1 - p_correct + eps) + shift
+    target = 1 / (1 + np.exp(-logit))
+    scale = np.where(
+        _IS_CORRECT[:, None], target / (p_correct + eps), (1 - target) / (1 - p_correct + eps)
+    )
+    shifted = pa_given_tab * scale
+    return dataclasses.replace(model, pa_given_tab=shifted / shifted.sum(axis=0))
+
+
+def play_session(
+    truth: PatientModel,
+    policy: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    session: int,
+    timeout: float = DEFAULT_TIMEOUT,
+) -> tuple[Episodes, pd.DataFrame]:
+    """One exercise played by a patient whose true network is ``truth``, under an (S, L) policy.
+
+    The episode is drawn first, then its log's reaction times, from the same ``rng``.
+
+    Returns:
+        The episode and its log (whose ``session`` column is ``session``).
+    """
+    layout = StateLayout(truth.max_attempts)
+    probs = outcome_probabilities(layout, patient_outcome_table(truth))
+    episodes = rollout(probs, np.asarray(policy), 1, rng)
+    return episodes, episodes.to_log(rng, first_session=session, timeout=timeout)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -151,34 +188,14 @@ class VirtualTherapist:
         relative to their favourite; each answer is rounded to a whole score after Gaussian
         noise. Patient-event answers stay within 1..5 so that they are never contradictory.
         """
-        truth = patient.model
-        p_pa = truth.pa_given_tab.mean(axis=1)  # (7,) P(PA) under a uniform TAB
-
-        def p_correct_given(cpd: np.ndarray) -> np.ndarray:
-            joint = cpd * p_pa[None, :]
-            return joint[:, _IS_CORRECT].sum(axis=1) / joint.sum(axis=1)
-
-        after = truth.pa_given_tab[_IS_CORRECT].sum(axis=0)
-        at_attempt = p_correct_given(truth.att_given_pa)
-        at_state = p_correct_given(truth.es_given_pa)
-        offer = therapist_level_table(self.model).mean(axis=0)  # (K, L), averaged over ES
-        offer = offer / offer.max(axis=1, keepdims=True)
-
-        def noisy(p: np.ndarray, low: float) -> np.ndarray:
-            return np.clip(
-                np.round(MAX_SCORE * p + rng.normal(0.0, self.answer_noise, p.shape)),
-                low,
-                MAX_SCORE,
-            )
-
-        return Questionnaire(
-            correct_at_attempt=noisy(at_attempt, 1),
-            correct_at_state=noisy(at_state, 1),
-            correct_after_level=noisy(after, 1),
-            offer_level=noisy(offer, 0),
+        return answer_questionnaire(
+            patient.model,
+            therapist_level_table(self.model),
+            rng,
+            noise=self.answer_noise,
             rule=patient.rule,
             digits=patient.digits,
-            patient=patient.name,
+            name=patient.name,
         )
 
     def demonstrate(
@@ -195,6 +212,66 @@ class VirtualTherapist:
         return [
             patient.play(policy, rng, session=k, timeout=timeout)[1] for k in range(1, sessions + 1)
         ]
+
+
+def answer_questionnaire(
+    truth: PatientModel,
+    level_table: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    noise: float,
+    bias: float = 0.0,
+    rule: str = "sort_descending_odd",
+    digits: int = 3,
+    name: str = "patient",
+) -> Questionnaire:
+    """A therapist's questionnaire answers (Sect. 5.1.2) about a patient whose truth is known.
+
+    The patient-event answers are 5 x the true probability of a correct move after each
+    level, at each attempt and in each exercise state (marginalising the others as equally
+    likely), plus ``bias`` score points, plus N(0, ``noise``) noise, rounded and kept within
+    1..5 (so that they are never contradictory). The offer answers are 5 x the therapist's own
+    probability of each level at each attempt (``level_table`` averaged over ES) relative to
+    their favourite, with the same noise and no bias, within 0..5. The draws are made in the
+    questionnaire's field order: attempts, states, levels, offers.
+
+    Args:
+        truth: the true patient network the therapist believes in.
+        level_table: (3, K, L) how the therapist chooses a level at (ES, ATT).
+        rng: draws the noise.
+        noise: the answers' standard deviation, in score points (>= 0).
+        bias: added to every patient-event answer, in score points (> 0: the therapist
+            overestimates the patient).
+        rule, digits, name: the patient's exercise and identifier.
+    """
+    check_number("noise", noise, low=0, unit="score points")
+    check_number("bias", bias, unit="score points")
+    p_pa = truth.pa_given_tab.mean(axis=1)  # (7,) P(PA) under a uniform TAB
+
+    def p_correct_given(cpd: np.ndarray) -> np.ndarray:
+        joint = cpd * p_pa[None, :]
+        return joint[:, _IS_CORRECT].sum(axis=1) / joint.sum(axis=1)
+
+    after = truth.pa_given_tab[_IS_CORRECT].sum(axis=0)
+    at_attempt = p_correct_given(truth.att_given_pa)
+    at_state = p_correct_given(truth.es_given_pa)
+    offer = np.asarray(level_table).mean(axis=0)  # (K, L), averaged over ES
+    offer = offer / offer.max(axis=1, keepdims=True)
+
+    def noisy(p: np.ndarray, low: float, shift: float = 0.0) -> np.ndarray:
+        return np.clip(
+            np.round(MAX_SCORE * p + shift + rng.normal(0.0, noise, p.shape)), low, MAX_SCORE
+        )
+
+    return Questionnaire(
+        correct_at_attempt=noisy(at_attempt, 1, bias),
+        correct_at_state=noisy(at_state, 1, bias),
+        correct_after_level=noisy(after, 1, bias),
+        offer_level=noisy(offer, 0),
+        rule=rule,
+        digits=digits,
+        patient=name,
+    )
 
 
 def true_patient(
@@ -273,10 +350,39 @@ def cohort(
         size: patients per group (default: 10 MCI and 12 mild dementia, as in Table 4b).
         drift_sd: standard deviation of each patient's drift per session.
     """
+    people = draw_cohort(
+        rng, size=size, drift_sd=drift_sd, n_levels=n_levels, max_attempts=max_attempts
+    )
+    return [(patient, therapist) for _, patient, therapist in people]
+
+
+def draw_cohort(
+    rng: np.random.Generator,
+    *,
+    size: dict[str, int] | None = None,
+    drift_sd: float = 0.1,
+    sharpness: float = 1.5,
+    n_levels: int = 7,
+    max_attempts: int = 4,
+) -> list[tuple[float, VirtualPatient, VirtualTherapist]]:
+    """:func:`cohort` with each patient's ability (0..1) first: ``(ability, patient, therapist)``.
+
+    Per patient, in group order (``size``'s), the draws are: the ability (uniform in the
+    group's range, :data:`GROUPS`), the true network (:func:`true_patient`), the drift
+    N(0, ``drift_sd``) and the therapist's table (:func:`true_therapist` with ``sharpness``).
+
+    Raises:
+        ValueError: an unknown group, a negative count, or an empty cohort.
+    """
     size = dict(STUDY_SIZE if size is None else size)
     unknown = sorted(set(size) - set(GROUPS))
     if unknown:
         raise ValueError(f"unknown group(s) {unknown}; known: {sorted(GROUPS)}")
+    for group, count in size.items():
+        check_int(f"patients in group {group!r}", count, minimum=0)
+    if sum(size.values()) == 0:
+        raise ValueError(f"a cohort needs at least one patient, got {size}")
+    check_number("drift_sd", drift_sd, low=0, unit="logits per session")
     people = []
     for group, count in size.items():
         spec = GROUPS[group]
@@ -293,9 +399,11 @@ def cohort(
                 name=f"{group}-{i + 1:02d}",
             )
             therapist = VirtualTherapist(
-                true_therapist(rng, ability, n_levels=n_levels, max_attempts=max_attempts)
+                true_therapist(
+                    rng, ability, n_levels=n_levels, max_attempts=max_attempts, sharpness=sharpness
+                )
             )
-            people.append((patient, therapist))
+            people.append((ability, patient, therapist))
     return people
 
 

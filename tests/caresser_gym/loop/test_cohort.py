@@ -13,6 +13,13 @@ from caresser_gym.bn.inference import preferred_levels, therapist_level_table
 from caresser_gym.learning.policy import LearningConfig
 from caresser_gym.loop.caresser import Caresser, CaresserConfig
 from caresser_gym.loop.cohort import PAPER, cohort_table, run_cohort, therapist_policies
+from caresser_gym.patients.world import (
+    WorldConfig,
+    make_cohort,
+    patient_seed,
+    person_rng,
+    therapist_phase_rng,
+)
 from caresser_gym.sim.goal import GoalConfig
 from caresser_gym.task.mdp import StateLayout
 
@@ -104,3 +111,53 @@ def test_cohort_table_sets_the_papers_measures_next_to_the_means_over_patients()
     assert table.loc["share of lev_6, therapist", "paper"] == PAPER["therapist_level_shares"][6]
     assert np.isnan(table.loc["share of lev_7, robot", "paper"])  # beyond the paper's levels
     assert len(table) == 5 + 2 + 2 * 8
+
+
+# --- the legacy world behind the cohort ---------------------------------------------------------
+
+
+def play_legacy_world(seed, config, size):
+    """The study of every person of the legacy world, played in memory through the
+    :class:`~caresser_gym.patients.world.Person` interface with each patient's own streams."""
+    people = make_cohort(WorldConfig.legacy(), seed, size["mci"], size["mild_dementia"])
+    out = {"therapist_attempts": [], "robot_attempts": [], "goal_attempts": [], "ratings": []}
+    for person in people:
+        rng = therapist_phase_rng(seed, person.index)
+        questionnaire = person.questionnaire(rng)
+        logs = [person.therapist_session(k, rng) for k in range(1, 7)]
+        caresser = Caresser(questionnaire, logs, config)
+        result = caresser.offline(person_rng(seed, person.index, 0, 0))
+        attempts, goal, ratings = [], [], []
+        for k in range(1, config.sessions + 1):
+            goal.append(float(result.episodes.attempts.mean()))
+            log = person.play(
+                "robot", k, result.learned.policy, person_rng(seed, person.index, k, 1)
+            )
+            attempts.append(len(log))
+            rated = person.rate("robot", k, log, person_rng(seed, person.index, k, 3))
+            ratings.append(float(rated.ratings.mean()))
+            result = caresser.update(log, person_rng(seed, person.index, k, 0))
+        out["therapist_attempts"].append([len(log) for log in logs])
+        out["robot_attempts"].append(attempts)
+        out["goal_attempts"].append(goal)
+        out["ratings"].append(ratings)
+    return out
+
+
+@pytest.mark.slow
+def test_the_legacy_world_played_in_memory_reproduces_run_cohort_exactly(cohort_run):
+    _, results = cohort_run
+    mine = play_legacy_world(3, SMALL, SIZE)
+    for key, value in mine.items():
+        assert value == results[key], key
+
+
+@pytest.mark.slow
+def test_each_patient_of_a_cohort_plays_with_their_own_seed(cohort_run):
+    out, results = cohort_run
+    seeds = [
+        json.loads((out / "runs" / name / "config.json").read_text())["seed"]
+        for name in results["patients"]
+    ]
+    assert seeds == [patient_seed(3, 0), patient_seed(3, 1)]
+    assert seeds[0] != seeds[1]
