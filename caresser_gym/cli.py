@@ -413,9 +413,11 @@ def _add_study_parser(commands) -> None:
     )
     study.add_argument(
         "--world",
-        choices=list(WORLDS),
-        default=WORLDS[0],
-        help=f"virtual world (default {WORLDS[0]})",
+        choices=sorted(WORLDS),
+        default="paper",
+        help="virtual world: legacy (caresser cohort's), paper (the research design's, where "
+        "the paper's mechanisms can matter), paper-nohf (paper without H3's human factors) "
+        "(default paper)",
     )
     study.add_argument(
         "--variants",

@@ -348,8 +348,9 @@ def h3_therapist_type(
     """H3 (Sect. 8.3.2): patients do better (fewer attempts) with the robot than the therapist.
 
     OLS ``attempts ~ human * morning`` on one row per patient and phase (human = 1 for the
-    therapist sessions, morning = 1 for a patient seen in the morning); without ``morning``,
-    ``attempts ~ human``. The paper's direction: beta_human > 0 with p < alpha.
+    therapist sessions, morning = 1 for a patient seen in the morning); without ``morning``
+    (or when every patient was seen at the same time of day), ``attempts ~ human``. The
+    paper's direction: beta_human > 0 with p < alpha.
 
     Args:
         therapist_attempts, robot_attempts: (P,) each patient's mean attempts per session.
@@ -362,8 +363,11 @@ def h3_therapist_type(
         slot = np.asarray(morning, dtype=np.float64).ravel()
         if slot.shape != x.shape or not np.all(np.isin(slot, (0.0, 1.0))):
             raise ValueError(f"morning must be (P,) booleans, got {np.asarray(morning)!r}")
-        data["morning"] = np.r_[slot, slot]
-        formula = "attempts ~ human * morning"
+        if np.unique(slot).size < 2:  # every patient at one time of day: no such term
+            morning = None
+        else:
+            data["morning"] = np.r_[slot, slot]
+            formula = "attempts ~ human * morning"
     fit = ols(formula, data, "human")
     result = _regression_result(
         f"OLS {formula} (human = 1: therapist sessions)", fit, fit.p_value < ALPHA and fit.beta > 0

@@ -17,12 +17,14 @@ policy in every session (what the online phase adds is ``caresser - frozen``, pa
 ``literal`` is Alg. 1 as printed (no pseudo-observations in its line 5); ``dirichlet`` counts
 every session on the questionnaire prior instead of blending.
 
-Random streams: person i's data (questionnaire, therapist sessions) from
-``SeedSequence([seed, 1, i])`` and its robot sessions from ``SeedSequence([seed, 2, i,
-session, stream])`` (stream 0 learning, 1 playing, 3 rating), the same for every variant.
-``legacy_streams=True`` uses :func:`caresser_gym.loop.study.session_rng` instead, which gives
-every patient the same robot-session streams, as :func:`caresser_gym.loop.cohort.run_cohort`
-does: with it, the ``caresser`` variant in the legacy world reproduces ``run_cohort``.
+Random streams (:mod:`caresser_gym.patients.world`): person i's questionnaire and therapist
+sessions from ``therapist_phase_rng(seed, i)``, their robot sessions from ``person_rng(seed, i,
+session, stream)`` (learning, play, ratings), the same for every variant. In the ``legacy``
+world the ``caresser`` variant therefore plays exactly what
+:func:`caresser_gym.loop.cohort.run_cohort` plays.
+
+JAX's precision is the caller's (``caresser study`` runs in float64: in float32 MCE-IRL misses
+its tolerance in about a third of these fits).
 """
 
 from __future__ import annotations
@@ -38,7 +40,6 @@ import numpy as np
 import pandas as pd
 
 from caresser_gym import stats
-from caresser_gym.bn.inference import patient_outcome_table
 from caresser_gym.loop.caresser import Caresser, CaresserConfig, SessionResult
 from caresser_gym.loop.cohort import therapist_policies
 from caresser_gym.loop.metrics import (
@@ -52,8 +53,16 @@ from caresser_gym.loop.metrics import (
     study_measures,
     visit_agreement,
 )
-from caresser_gym.loop.study import session_rng
-from caresser_gym.patients.virtual import STUDY_SIZE, cohort
+from caresser_gym.patients.virtual import SESSIONS, STUDY_SIZE
+from caresser_gym.patients.world import (
+    STREAMS,
+    WORLDS,
+    Person,
+    make_cohort,
+    person_rng,
+    therapist_phase_rng,
+    world_config,
+)
 from caresser_gym.records.episodes import Episodes
 from caresser_gym.sim.goal import Tracker
 from caresser_gym.task.mdp import StateLayout
@@ -119,67 +128,7 @@ def variants_named(names: Sequence[str]) -> dict[str, Variant]:
     return {n: VARIANTS[n] for n in names}
 
 
-# --- the virtual world --------------------------------------------------------------------------
-
-WORLDS = ("legacy",)
-"""The virtual worlds a study can run in (``legacy``: :mod:`caresser_gym.patients.virtual`)."""
-
-PHASES = ("therapist", "robot")
-
-
-class _LegacyPerson:
-    """One person of the legacy world: a :class:`~caresser_gym.patients.virtual.
-    VirtualPatient` and their :class:`~caresser_gym.patients.virtual.VirtualTherapist`.
-
-    The therapist's preference is a fixed table; the patient drifts over all twelve sessions
-    (robot session k is study session 6 + k); the therapist's sessions are draws from his
-    network and his ratings 5 - |level - preference|.
-    """
-
-    def __init__(self, index: int, patient, therapist, sessions: int) -> None:
-        self.index, self.patient, self.therapist = index, patient, therapist
-        self.name, self.group = patient.name, patient.group
-        self.layout = StateLayout(patient.model.max_attempts)
-        self.n_levels = patient.model.n_levels
-        self.n_therapist_sessions = sessions
-        self.morning = None  # the legacy world has no time of day
-
-    def _study_session(self, phase: str, session: int) -> int:
-        if phase not in PHASES:
-            raise ValueError(f"phase must be one of {PHASES}, got {phase!r}")
-        return session + (self.n_therapist_sessions if phase == "robot" else 0)
-
-    def questionnaire(self, rng: np.random.Generator):
-        return self.therapist.answer(self.patient, rng)
-
-    def truth(self, phase: str, session: int):
-        return self.patient.at_session(self._study_session(phase, session))
-
-    def preference(self, phase: str, session: int) -> np.ndarray:
-        self._study_session(phase, session)
-        return self.therapist.preferred_levels(self.layout)
-
-    def therapist_session(self, session: int, rng: np.random.Generator) -> pd.DataFrame:
-        return self.play("therapist", session, self.therapist.policy(self.layout), rng)[1]
-
-    def play(self, phase: str, session: int, policy: np.ndarray, rng: np.random.Generator):
-        return self.patient.play(policy, rng, session=self._study_session(phase, session))
-
-    def rate(self, phase: str, session: int, episodes: Episodes, rng: np.random.Generator):
-        real = episodes.mask[0]
-        return self.therapist.rate(self.layout, episodes.states[0, real], episodes.actions[0, real])
-
-
-def make_people(world: str, seed: int, n_mci: int, n_mild_dementia: int) -> list[_LegacyPerson]:
-    """The cohort of one replication: ``n_mci + n_mild_dementia`` people of ``world``."""
-    if world not in WORLDS:
-        raise ValueError(f"world must be one of {list(WORLDS)}, got {world!r}")
-    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0]))
-    drawn = cohort(rng, size={"mci": n_mci, "mild_dementia": n_mild_dementia})
-    return [_LegacyPerson(i, p, t, STUDY_SESSIONS) for i, (p, t) in enumerate(drawn)]
-
-
-STUDY_SESSIONS = 6
+STUDY_SESSIONS = SESSIONS
 """Therapist sessions per person (Sect. 6.7)."""
 
 
@@ -208,16 +157,6 @@ class ReplicationTables(NamedTuple):
     n_levels: int
 
 
-def _streams(seed: int, person: int, legacy: bool):
-    def rng(session: int, stream: int) -> np.random.Generator:
-        if legacy:
-            return session_rng(seed, session, stream)
-        key = [int(seed), 2, int(person), int(session), int(stream)]
-        return np.random.default_rng(np.random.SeedSequence(key))
-
-    return rng
-
-
 def _level_columns(counts: np.ndarray) -> dict[str, int]:
     return {f"lev_{k}": int(c) for k, c in enumerate(counts)}
 
@@ -230,14 +169,18 @@ def _validated(result: SessionResult, caresser: Caresser) -> bool:
     return bool(met.sum() >= c.min_episodes)
 
 
-def _therapist_phase(person, data_rng: np.random.Generator, sessions: int):
-    questionnaire = person.questionnaire(data_rng)
-    logs = [person.therapist_session(k, data_rng) for k in range(1, sessions + 1)]
+def _episode(person: Person, log: pd.DataFrame) -> Episodes:
+    model = person.patient.model
+    return Episodes.from_log(log, n_levels=model.n_levels, max_attempts=model.max_attempts)
+
+
+def _therapist_phase(person: Person, seed: int, sessions: int):
+    rng = therapist_phase_rng(seed, person.index)
+    questionnaire = person.questionnaire(rng)
+    logs = [person.therapist_session(k, rng) for k in range(1, sessions + 1)]
     rows = []
     for k, log in enumerate(logs, start=1):
-        played = Episodes.from_log(
-            log, n_levels=person.n_levels, max_attempts=person.layout.max_attempts
-        )
+        played = _episode(person, log)
         real = played.mask[0]
         states, levels = played.states[0, real], played.actions[0, real]
         row = {
@@ -250,28 +193,33 @@ def _therapist_phase(person, data_rng: np.random.Generator, sessions: int):
             "timeouts": int(played.timeouts[0]),
             "mean_level": float(levels.mean()),
             "demo_agreement": float(np.mean(levels == person.preference("therapist", k)[states])),
+            "slot": person.slot,
+            "morning": person.morning,
             **_level_columns(played.level_counts[0]),
         }
-        if person.morning is not None:
-            row["morning"] = bool(person.morning)
         rows.append(row)
     return questionnaire, logs, rows
 
 
-def _robot_phase(person, variant: Variant, caresser: Caresser, rng, sessions: int):
-    layout = person.layout
+def _robot_phase(person: Person, variant: Variant, caresser: Caresser, seed: int, sessions: int):
+    layout, n_levels = person.layout, person.patient.model.n_levels
     live, paper = np.flatnonzero(layout.reachable), paper_states(layout)
+
+    def rng(session: int, stream: str) -> np.random.Generator:
+        return person_rng(seed, person.index, session, STREAMS[stream])
+
     rows, levels, visits = [], [], []
-    result = caresser.offline(rng(0, 0))
+    result = caresser.offline(rng(0, "learning"))
     for k in range(1, sessions + 1):
         policy = result.learned.policy
-        truth = patient_outcome_table(person.truth("robot", k))
+        truth = person.outcome_table("robot", k)
         preferred = person.preference("robot", k)
-        played, log = person.play("robot", k, policy.probabilities, rng(k, 1))
-        ratings = person.rate("robot", k, played, rng(k, 3))
+        log = person.play("robot", k, policy, rng(k, "play"))
+        played = _episode(person, log)
+        ratings = person.rate("robot", k, log, rng(k, "ratings")).ratings
         seen = expected_visits(truth, policy.probabilities)
-        on_paper = paper_policy(policy.levels, seen, layout, person.n_levels)
-        preferred_paper = paper_policy(preferred, seen, layout, person.n_levels)
+        on_paper = paper_policy(policy.levels, seen, layout, n_levels)
+        preferred_paper = paper_policy(preferred, seen, layout, n_levels)
         reshaping = result.mode is not Tracker.NEUTRAL
         real = played.mask[0]
         rows.append(
@@ -289,7 +237,7 @@ def _robot_phase(person, variant: Variant, caresser: Caresser, rng, sessions: in
                 "agreement": action_match(policy.levels, preferred, live),
                 "agreement_paper": float(np.mean(on_paper[paper] == preferred_paper[paper])),
                 "agreement_visit": visit_agreement(policy.probabilities, preferred, seen),
-                "distance": model_distance(patient_outcome_table(result.profile.patient), truth),
+                "distance": model_distance(result.profile.outcome_table, truth),
                 "goal_mean": float(result.episodes.attempts.mean()),
                 "mode": result.mode.value,
                 "epsilon": float(result.epsilon) if reshaping else 0.0,
@@ -301,7 +249,7 @@ def _robot_phase(person, variant: Variant, caresser: Caresser, rng, sessions: in
         levels.append(policy.levels)
         visits.append(seen)
         if variant.online and k < sessions:
-            result = caresser.update(log, rng(k, 0))
+            result = caresser.update(log, rng(k, "learning"))
     return rows, np.stack(levels), np.stack(visits)
 
 
@@ -313,20 +261,17 @@ def run_replication(
     config: CaresserConfig = CaresserConfig(),
     n_mci: int = STUDY_SIZE["mci"],
     n_mild_dementia: int = STUDY_SIZE["mild_dementia"],
-    legacy_streams: bool = False,
 ) -> ReplicationTables:
     """One replication of the study: the cohort, its therapist phase, every variant's robot
     sessions on the same people.
 
     Args:
         seed: the replication's seed; the same arguments give identical tables.
-        world: the virtual world (:data:`WORLDS`).
+        world: the virtual world, by name (:data:`caresser_gym.patients.world.WORLDS`).
         variants: names from :data:`VARIANTS`.
         config: the base loop settings (each variant sets its own fields over them);
             ``config.sessions`` robot sessions are played.
         n_mci, n_mild_dementia: patients per group.
-        legacy_streams: draw the robot sessions from ``run_cohort``'s streams (module
-            docstring).
 
     Returns:
         The :class:`ReplicationTables`.
@@ -339,13 +284,12 @@ def run_replication(
         )
     if config.sessions < 3:
         raise ValueError(f"config.sessions must be >= 3 (Friedman's test), got {config.sessions}")
-    people = make_people(world, seed, n_mci, n_mild_dementia)
+    people = make_cohort(world_config(world), seed, n_mci, n_mild_dementia)
     therapist_rows, session_rows = [], []
     policies: dict[str, list[np.ndarray]] = {"therapist_levels": [], "therapist_visits": []}
     seconds = dict.fromkeys(chosen, 0.0)
     for person in people:
-        data_rng = np.random.default_rng(np.random.SeedSequence([int(seed), 1, person.index]))
-        questionnaire, logs, rows = _therapist_phase(person, data_rng, STUDY_SESSIONS)
+        questionnaire, logs, rows = _therapist_phase(person, seed, STUDY_SESSIONS)
         therapist_rows += rows
         fitted = therapist_policies(Caresser(questionnaire, logs, config))
         policies["therapist_levels"].append(fitted)
@@ -353,18 +297,17 @@ def run_replication(
             np.stack(
                 [
                     expected_visits(
-                        patient_outcome_table(person.truth("therapist", k)),
-                        np.eye(person.n_levels)[fitted[k - 1]],
+                        person.outcome_table("therapist", k),
+                        np.eye(person.patient.model.n_levels)[fitted[k - 1]],
                     )
                     for k in range(1, STUDY_SESSIONS + 1)
                 ]
             )
         )
-        rng = _streams(seed, person.index, legacy_streams)
         for variant in chosen.values():
             began = time.perf_counter()
             caresser = Caresser(questionnaire, logs, variant.config(config))
-            rows, levels, visits = _robot_phase(person, variant, caresser, rng, config.sessions)
+            rows, levels, visits = _robot_phase(person, variant, caresser, seed, config.sessions)
             session_rows += rows
             policies.setdefault(f"{variant.name}_levels", []).append(levels)
             policies.setdefault(f"{variant.name}_visits", []).append(visits)
@@ -375,7 +318,7 @@ def run_replication(
         {name: np.stack(arrays) for name, arrays in policies.items()},
         seconds,
         people[0].layout,
-        people[0].n_levels,
+        people[0].patient.model.n_levels,
     )
 
 
@@ -416,14 +359,28 @@ def replication_row(tables: ReplicationTables) -> dict[str, Any]:
 
 # --- the study over replications -----------------------------------------------------------------
 
-NOT_SIMULATED = {
-    "H2": "workload (NASA-TLX, Sect. 8.3.3): nothing in the virtual world produces a "
-    "workload, so the simulation cannot speak to it",
-    "time_of_day": "the therapist's morning / afternoon effect (Sect. 8.3.2) exists in a "
-    "virtual world only if it is put there by assumption; the legacy world has none, so H3 is "
-    "tested without the time-of-day term",
-}
-"""What the simulation cannot test, and why (``study.json``'s ``not_simulated``)."""
+
+def not_simulated(world: str) -> dict[str, str]:
+    """What a study in ``world`` cannot test, and why (``study.json``'s ``not_simulated``)."""
+    config = world_config(world)
+    if config.afternoon or config.therapist_fatigue:
+        time_of_day = (
+            "the morning / afternoon effects of Sect. 8.3.2 are in this world by assumption "
+            f"(afternoon patients lose {config.afternoon:g} logits, the therapist's choices "
+            f"are tempered by a fatigue of {config.therapist_fatigue:g} per slot), so H3's "
+            "time-of-day terms only return what was put in"
+        )
+    else:
+        time_of_day = (
+            "this world has no time of day: H3's morning term (the paper's model, kept for its "
+            "F(3, 40)) can only be noise here"
+        )
+    return {
+        "H2": "workload (NASA-TLX, Sect. 8.3.3): nothing in the virtual world produces a "
+        "workload, so the simulation cannot speak to it",
+        "time_of_day": time_of_day,
+    }
+
 
 STUDY_FORMAT = "caresser-study/1"
 
@@ -531,20 +488,21 @@ def study_result(
         "measures": per_variant[main]["measures"],
         "hypotheses": per_variant[main]["hypotheses"],
         "variants": per_variant,
-        "not_simulated": NOT_SIMULATED,
+        "world_config": world_config(world).to_dict(),
+        "not_simulated": not_simulated(world),
     }
     return _json_safe(result | dict(extra or {}))
 
 
 __all__ = [
     "DEFAULT_VARIANTS",
-    "NOT_SIMULATED",
     "STUDY_FORMAT",
+    "STUDY_SESSIONS",
     "VARIANTS",
     "WORLDS",
     "ReplicationTables",
     "Variant",
-    "make_people",
+    "not_simulated",
     "replication_row",
     "run_replication",
     "study_result",

@@ -182,7 +182,7 @@ def _check_study(params: dict[str, Any]) -> None:
             f"got {params['sessions']!r}"
         )
     if params["world"] not in WORLDS:
-        raise ValueError(f"world must be one of {list(WORLDS)}, got {params['world']!r}")
+        raise ValueError(f"world must be one of {sorted(WORLDS)}, got {params['world']!r}")
     variants_named(variant_names(params["variants"]))
     _study_config(params)
 
@@ -247,7 +247,7 @@ STUDY_REPLICATION = register(
         name="study-replication",
         run=_study_replication,
         parameters={
-            "world": Parameter((str,), "legacy", "the virtual world"),
+            "world": Parameter((str,), "paper", "the virtual world (legacy, paper, paper-nohf)"),
             "variants": Parameter(
                 (str,),
                 "caresser,frozen,literal,dirichlet",

@@ -141,9 +141,10 @@ def run_study(
     out: str | os.PathLike,
     *,
     replications: int,
-    world: str = "legacy",
+    world: str = "paper",
     variants: Sequence[str] = DEFAULT_VARIANTS,
     quick: bool = False,
+    size: dict[str, int] | None = None,
     config: CaresserConfig = CaresserConfig(),
     engine: str = "local",
     workers: int | None = None,
@@ -161,6 +162,7 @@ def run_study(
         world: the virtual world (:data:`caresser_gym.loop.replication.WORLDS`).
         variants: the variants, all played on the same people.
         quick: 4 MCI + 4 mild-dementia patients instead of 10 + 12.
+        size: patients per group (``{"mci": ..., "mild_dementia": ...}``), over ``quick``.
         config: the base loop settings.
         engine, workers, address, fresh, progress: as :func:`caresser_gym.sweep.run_sweep`.
         plots: write the figures.
@@ -171,9 +173,9 @@ def run_study(
             or replications that failed (their errors are in ``out/sweep/results.csv``).
     """
     if world not in WORLDS:
-        raise ValueError(f"world must be one of {list(WORLDS)}, got {world!r}")
+        raise ValueError(f"world must be one of {sorted(WORLDS)}, got {world!r}")
     folder = Path(out)
-    size = QUICK_SIZE if quick else FULL_SIZE
+    size = dict(size) if size is not None else QUICK_SIZE if quick else FULL_SIZE
     tables = (folder / "replications").resolve()
     spec = study_spec(
         replications, world=world, variants=variants, size=size, config=config, tables=tables

@@ -176,6 +176,8 @@ def test_h3_and_h5_test_the_therapist_term_in_the_papers_direction():
     assert h3["significant"] and h3["df"] == [3, 40] and h3["beta"] > 0
     assert "morning" in h3["test"] and "beta_morning" in h3
     assert stats.h3_therapist_type(therapist, robot)["df"] == [1, 42]
+    all_morning = stats.h3_therapist_type(therapist, robot, np.ones(22, dtype=bool))
+    assert all_morning["df"] == [1, 42] and "morning" not in all_morning["test"]
     assert not stats.h3_therapist_type(robot, therapist)["significant"]  # the other way round
     h5 = stats.h5_stability(np.full(22, 2.3) + rng.normal(0, 0.3, 22), rng.normal(1.7, 0.3, 22))
     assert h5["significant"] and h5["df"] == [1, 42]
