@@ -102,7 +102,7 @@ def study_spec(
         "tables": str(tables),
         **_config_params(config),
     }
-    metrics = [f"{v}.{m}" for v in names for m in ("robot_sd", "agreement_S6", "rating_S6")]
+    metrics = [f"{v}.{m}" for v in names for m in ("robot_sd", "agreement_change", "rating_change")]
     return parse_spec(
         {
             "kind": "study-replication",

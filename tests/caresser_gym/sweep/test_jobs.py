@@ -1,19 +1,21 @@
 """Tests of the job kinds: the registry, one tiny real cell of each kind checked against the
-library run by itself (``run_cohort`` as ``caresser cohort`` calls it, ``baselines.compare``),
+library run by itself (``run_replication`` as ``caresser study`` runs it, ``baselines.compare``),
 and the Ray engine against the local one on those cells."""
 
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import jax
 import numpy as np
 import pytest
 
+import irl
 from caresser_gym.baselines import RESULT_COLUMNS, ComparisonConfig, compare
 from caresser_gym.learning.policy import LearningConfig
 from caresser_gym.loop.caresser import CaresserConfig
-from caresser_gym.loop.cohort import run_cohort
+from caresser_gym.loop.replication import replication_row, run_replication
 from caresser_gym.sim.goal import GoalConfig
 from caresser_gym.sweep import get_kind, job_kinds, load_results, run_sweep
 from caresser_gym.sweep.kinds import Parameter, run_cell
@@ -31,9 +33,11 @@ seeds = [0, 1]
 [[grid]]
 kind = "study-replication"
 [grid.params]
+world = "legacy"
+variants = "caresser,frozen"
 mci = 2
 mild_dementia = 0
-sessions = 2
+sessions = 3
 epochs = 1
 runs = 10
 max_iterations = 100
@@ -121,26 +125,32 @@ def tiny_real_sweep(tmp_path_factory):
     return table, out
 
 
-def test_a_study_replication_is_the_cohort_study_of_caresser_cohort(tiny_real_sweep, tmp_path):
-    table, _ = tiny_real_sweep
+def test_a_study_replication_is_the_row_of_the_replication_run_by_itself(tiny_real_sweep):
+    table, out = tiny_real_sweep
     row = table[table["job"] == "study-replication"].iloc[0]
-    # What `caresser cohort --mci 2 --mild-dementia 0 --sessions 2 --epochs 1 --runs 10
-    # --irl-iterations 100` computes, here in the test's own process (JAX in float32, as there).
+    # The replication run here, in the test's own process (JAX in float64, as in the cell).
     config = CaresserConfig(
-        goal=GoalConfig(epochs=1, runs=10), learning=LearningConfig(max_iterations=100), sessions=2
+        goal=GoalConfig(epochs=1, runs=10), learning=LearningConfig(max_iterations=100), sessions=3
     )
-    with jax.enable_x64(False):
-        results = run_cohort(tmp_path, seed=0, config=config, size={"mci": 2, "mild_dementia": 0})
+    with jax.enable_x64(True), warnings.catch_warnings():
+        warnings.simplefilter("ignore", irl.ConvergenceWarning)
+        tables = run_replication(
+            0,
+            world="legacy",
+            variants=["caresser", "frozen"],
+            config=config,
+            n_mci=2,
+            n_mild_dementia=0,
+        )
+    expected = replication_row(tables)
     assert row["n_patients"] == 2
-    assert row["mean_attempts_therapist_sessions"] == np.mean(results["therapist_attempts"])
-    assert row["mean_attempts_robot_sessions"] == np.mean(results["robot_attempts"])
-    assert row["mean_attempts_goal_simulated"] == np.mean(results["goal_attempts"])
-    assert row["per_patient_sd_of_attempts_robot"] == np.mean(results["robot_sd"])
-    ratings = np.mean(results["ratings"], axis=0)
-    assert [row["therapist_rating_s1"], row["therapist_rating_s2"]] == ratings.tolist()
-    shares = [row[f"share_of_lev_{level}_robot"] for level in range(7)]
-    assert shares == results["level_shares"][1]
-    assert row["robot_match"] == results["robot_match"][0][1]
+    for column, value in expected.items():
+        if isinstance(value, float) and np.isnan(value):
+            assert np.isnan(row[column]), column
+        else:
+            assert row[column] == value, column
+    timings = load_results(out, timings=True).set_index("cell_id")
+    assert timings.loc[row["cell_id"], ["seconds_caresser", "seconds_frozen"]].notna().all()
 
 
 def test_benchmark_cells_are_the_rows_of_the_comparison_protocol(tiny_real_sweep):

@@ -164,7 +164,7 @@ def test_a_kind_can_be_named_by_import_path():
             {"kind": "study-replication", "params": {"epsilon": 1.5}},
             r"epsilon must be in \[0, 1\], got 1\.5",
         ),
-        ({"kind": "study-replication", "params": {"sessions": 1}}, r"sessions must be >= 2"),
+        ({"kind": "study-replication", "params": {"sessions": 2}}, r"sessions must be >= 3"),
         (
             {"kind": "selftest", "grid": [{"x": [1.0]}, {"x": [1.0]}]},
             r"the setting \{'x': 1\.0\} with seed 0 appears twice in the grid \(cells 0 and 1\)",

@@ -1,0 +1,153 @@
+"""Tests of ``caresser study`` (caresser_gym.sweep.study): the replicated study on the sweep
+runner gives the same tables with one or two workers, resumes, writes a study.json that
+validates against its schema, and runs end to end from the command line."""
+
+from __future__ import annotations
+
+import json
+from importlib import resources
+
+import jsonschema
+import numpy as np
+import pandas as pd
+import pytest
+
+from caresser_gym.cli import main
+from caresser_gym.learning.policy import LearningConfig
+from caresser_gym.loop.caresser import CaresserConfig
+from caresser_gym.sim.goal import GoalConfig
+from caresser_gym.sweep.study import run_study, study_spec
+
+TINY = CaresserConfig(
+    goal=GoalConfig(epochs=1, runs=20), learning=LearningConfig(max_iterations=100), sessions=3
+)
+SIZE = {"mci": 1, "mild_dementia": 1}
+FIGURES = [
+    "fig8_ratings.png",
+    "fig9a_performance.png",
+    "fig9b_levels.png",
+    "fig11_sd.png",
+    "fig12_action_match.png",
+]
+
+
+def schema() -> dict:
+    text = resources.files("caresser_gym").joinpath("data/study.schema.json").read_text()
+    return json.loads(text)
+
+
+def tiny_study(out, workers: int, plots: bool = False):
+    return run_study(
+        out,
+        replications=2,
+        world="paper",
+        variants=["caresser", "frozen"],
+        size=SIZE,
+        config=TINY,
+        workers=workers,
+        progress=False,
+        plots=plots,
+    )
+
+
+@pytest.fixture(scope="module")
+def two_workers(tmp_path_factory):
+    out = tmp_path_factory.mktemp("study") / "two"
+    return out, tiny_study(out, workers=2, plots=True)
+
+
+@pytest.mark.slow
+def test_one_or_two_workers_give_the_same_tables(two_workers, tmp_path):
+    out, report = two_workers
+    tiny_study(tmp_path / "one", workers=1)
+    for name in ("sweep/results.csv", "sessions.csv", "therapist.csv"):
+        assert (tmp_path / "one" / name).read_bytes() == (out / name).read_bytes(), name
+    with np.load(out / "policies.npz") as a, np.load(tmp_path / "one" / "policies.npz") as b:
+        assert a.files == b.files
+        for name in a.files:
+            np.testing.assert_array_equal(a[name], b[name])
+    one = json.loads((tmp_path / "one" / "study.json").read_text())
+    assert one["measures"] == report.study["measures"]
+    assert one["hypotheses"] == report.study["hypotheses"]
+
+
+@pytest.mark.slow
+def test_a_study_writes_study_json_the_tables_and_the_figures(two_workers):
+    out, report = two_workers
+    study = json.loads((out / "study.json").read_text())
+    jsonschema.validate(study, schema())
+    assert study == report.study
+    assert study["replications"] == 2 and study["world"] == "paper"
+    assert study["patients"] == SIZE and set(study["variants"]) == {"caresser", "frozen"}
+    assert study["config"]["sessions"] == 3 and study["timing"]["workers"] == 2
+    sessions = pd.read_csv(out / "sessions.csv")
+    assert len(sessions) == 2 * 2 * 2 * 3  # replications x variants x patients x sessions
+    assert list(sessions.columns[:3]) == ["replication", "variant", "patient"]
+    assert len(pd.read_csv(out / "therapist.csv")) == 2 * 2 * 6
+    with np.load(out / "policies.npz") as policies:
+        assert policies["caresser_levels"].shape == (2, 2, 3, 61)
+        assert policies["therapist_levels"].shape == (2, 2, 6, 61)
+    # the study's measure is the mean over replications of each replication's own
+    per_replication = sessions[sessions["variant"] == "frozen"].groupby("replication")["rating"]
+    assert study["variants"]["frozen"]["measures"]["rating_S1"]["mean"] == pytest.approx(
+        sessions[(sessions["variant"] == "frozen") & (sessions["session"] == 1)]
+        .groupby("replication")["rating"]
+        .mean()
+        .mean()
+    )
+    assert per_replication.ngroups == 2
+    for name in FIGURES:
+        assert (out / "figures" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+
+
+@pytest.mark.slow
+def test_a_finished_study_reruns_without_running_a_replication(two_workers):
+    out, report = two_workers
+    again = tiny_study(out, workers=2)
+    assert (again.ran, again.skipped) == (0, 2)
+    assert again.study["measures"] == report.study["measures"]
+
+
+def test_a_study_needs_two_replications_and_known_variants(tmp_path):
+    with pytest.raises(ValueError, match="replications must be an int >= 2"):
+        study_spec(1, world="paper", variants=["frozen"], size=SIZE, config=TINY, tables=tmp_path)
+    with pytest.raises(ValueError, match=r"unknown variant\(s\) \['nope'\]"):
+        study_spec(2, world="paper", variants=["nope"], size=SIZE, config=TINY, tables=tmp_path)
+    with pytest.raises(ValueError, match="world must be one of"):
+        run_study(tmp_path, replications=2, world="moon")
+
+
+def test_the_command_refuses_bad_settings_in_one_line(tmp_path, capsys):
+    assert main(["study", "--replications", "1", "--out", str(tmp_path / "s")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert err == [
+        "caresser study: error: replications must be an int >= 2 (a confidence "
+        "interval needs two), got 1"
+    ]
+    assert main(["study", "--variants", "caresser,nope", "--out", str(tmp_path / "s")]) == 2
+    assert "unknown variant(s) ['nope']" in capsys.readouterr().err
+
+
+def test_help_shows_every_option_with_its_default(capsys):
+    with pytest.raises(SystemExit):
+        main(["study", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for option in ("--replications", "--quick", "--world", "--variants", "--engine", "--workers"):
+        assert option in text
+    assert "(default 20)" in text and "(default paper)" in text and "(default local)" in text
+
+
+@pytest.mark.slow
+def test_the_quick_study_runs_end_to_end_from_the_command_line(tmp_path, cli):
+    out = tmp_path / "quick"
+    result = cli.run(
+        "study", "--quick", "--replications", "2", "--out", out, "--quiet", timeout=1800
+    )
+    assert result.returncode == 0, result.stderr
+    assert "caresser study: 2 replications" in result.stdout
+    assert "H5: significant in the paper's direction in" in result.stdout
+    study = json.loads((out / "study.json").read_text())
+    jsonschema.validate(study, schema())
+    assert study["quick"] and study["patients"] == {"mci": 4, "mild_dementia": 4}
+    assert set(study["variants"]) == {"caresser", "frozen", "literal", "dirichlet"}
+    assert sorted(p.name for p in (out / "figures").iterdir()) == sorted(FIGURES)
