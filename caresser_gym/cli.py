@@ -44,6 +44,8 @@ def _config(args: argparse.Namespace):
         update=args.update,
         alpha=args.alpha,
         threshold=args.threshold,
+        therapist_update=args.therapist_update,
+        validation=args.validation,
         sessions=args.sessions,
     )
 
@@ -76,6 +78,20 @@ def _add_loop_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument(
         "--alpha", type=float, default=0.6, help="Alg. 1 learning rate (default 0.6)"
     )
+    group.add_argument(
+        "--therapist-update",
+        choices=["robot-log", "none", "corrections"],
+        default="robot-log",
+        help="what updates the therapist network: the robot's log (Alg. 3), nothing, or the "
+        "therapist's corrections on the report sheet (default robot-log)",
+    )
+    group.add_argument(
+        "--validation",
+        choices=["episodes", "mean", "policy"],
+        default="episodes",
+        help="the validation loop's criterion: a quarter of GOAL's episodes near m_s (the "
+        "paper's), GOAL's mean, or the learnt policy's expected attempts (default episodes)",
+    )
     _add_learning_options(group)
 
 
@@ -87,8 +103,13 @@ def _add_learning_options(group) -> None:
         help="gamma; < 1 plans over an infinite horizon (default 1: the finite horizon 5K)",
     )
     group.add_argument(
-        "--stochastic", action="store_true", help="Boltzmann policy instead of greedy"
+        "--policy",
+        choices=["greedy", "boltzmann", "mce"],
+        default="greedy",
+        help="the robot's policy: greedy (the paper's), Boltzmann over Q, or the MCE soft "
+        "policy MCE-IRL fits (default greedy)",
     )
+    group.add_argument("--stochastic", action="store_true", help="the same as --policy boltzmann")
     group.add_argument(
         "--temperature",
         type=float,
@@ -106,7 +127,7 @@ def _learning_config(args: argparse.Namespace):
     return LearningConfig(
         infinite=args.discount < 1.0,
         discount=args.discount,
-        deterministic=not args.stochastic,
+        policy="boltzmann" if args.stochastic else args.policy,
         temperature=args.temperature,
         max_iterations=args.irl_iterations,
     )

@@ -1,6 +1,7 @@
 """Exact and Monte-Carlo evaluation of a policy on the exercise MDP.
 
-Exact evaluation (:func:`policy_return`) is finite-horizon policy evaluation on the exact
+Exact evaluation (:func:`policy_return`, and :func:`expected_attempts` for the tracker's
+score) is finite-horizon policy evaluation on the exact
 model, through :mod:`irl`'s occupancy measures (no sampling noise, no second planner)::
 
     V_H(s) = 0,   V_t(s) = sum_a pi_t(a | s) [R(s, a) + sum_s' T(s' | s, a) V_{t+1}(s')],
@@ -104,6 +105,24 @@ def policy_return(mdp: ExerciseMDP, policy: Any, reward: Any = None) -> float:
     probs = _policy_array(policy, mdp)
     value = irl.expected_return(irl_mdp(mdp), probs, evaluation_reward(mdp, reward))
     return float(value)
+
+
+def expected_attempts(mdp: ExerciseMDP, policy: Any) -> float:
+    """The exact expected number of attempts (patient moves) of one exercise under a policy.
+
+    The score of Sect. 5.2's performance tracker, computed on the model instead of sampled: the
+    expected return under a reward of 1 per move (:func:`policy_return`), i.e. the sum of the
+    policy's state occupancies over the live states.
+
+    Args:
+        mdp: the exact model (a patient's, or a patient model's).
+        policy: (S, A) or (H', S, A) with H' >= H action probabilities, or a
+            :class:`caresser_gym.learning.policy.Policy`.
+
+    Returns:
+        Attempts, between 5 (every token placed at the first try) and 5K.
+    """
+    return policy_return(mdp, policy, np.ones((mdp.n_states, mdp.n_actions)))
 
 
 class OptimalPlan(NamedTuple):

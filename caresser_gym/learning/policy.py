@@ -2,8 +2,26 @@
 
 :func:`learn` is Alg. 3, lines 6-8: the MDP of the exercise (the exact model Caresser-v0
 exposes) with GOAL's episodes as demonstrations and the features of :mod:`caresser_gym.task.features`
-go to :func:`irl.mce_irl`, whose reward R(s, a) :func:`plan` turns into a policy by value
-iteration, deterministic (greedy) or stochastic (Boltzmann).
+go to :func:`irl.mce_irl`, whose reward R(s, a) :func:`plan` turns into the robot's policy.
+
+Policy forms (``LearningConfig.policy``):
+
+* ``"greedy"`` (the paper's Alg. 3, line 8): value iteration, the most valuable level in every
+  state (one-hot rows, ties to the lowest level).
+* ``"boltzmann"``: ``softmax(Q / temperature)`` over the same optimal Q.
+* ``"mce"``: the maximum-causal-entropy policy of the learnt reward, ``exp(Q_soft - V_soft)``
+  of soft value iteration (:func:`irl.soft_value_iteration`): the policy MCE-IRL itself fits to
+  the demonstrations, so it reproduces their frequencies. GOAL reshapes each move with
+  probability epsilon; below epsilon = 0.5 the demonstrator's most frequent level does not
+  change, so a greedy policy barely moves, while the MCE policy moves by about epsilon (issue 16:
+  at epsilon 0.3 the greedy policy shifts by 0.11-0.14 of a level, the MCE policy by 0.28).
+
+Not offered: the authors' code played ``Q / sum_a Q`` (reference notes). It is not a
+distribution wherever some Q(s, a) <= 0, which happens in about 20% of the reachable states
+under a learnt reward (MCE-IRL's rewards have no sign), and where it is defined the levels'
+Q-values differ by hundredths, so it is nearly uniform and hardly follows the reward; any fix
+(shifting Q, clipping at 0) is a free choice that changes the policy. Boltzmann with a
+temperature is the defined version of that idea.
 
 Planning. With a finite horizon H (default: 5K, the longest possible exercise) the planner is
 undiscounted by default; since every exercise ends within H moves from any state, the first
@@ -34,6 +52,8 @@ from caresser_gym.task.features import caresser_features
 from caresser_gym.task.mdp import ExerciseMDP, StateLayout
 
 POLICY_FORMAT = "caresser-policy/1"
+POLICY_FORMS = ("greedy", "boltzmann", "mce")
+"""The forms of the robot's policy (module docstring)."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -156,7 +176,8 @@ class LearningConfig:
             ``discount < 1`` for a discounted infinite-horizon problem.
         infinite: plan over an infinite horizon with ``discount`` instead of a finite one.
         discount: gamma, the same for MCE-IRL and value iteration.
-        deterministic: greedy policy (True) or Boltzmann policy with ``temperature``.
+        policy: the policy form (see the module docstring): ``"greedy"`` (the paper's),
+            ``"boltzmann"`` (with ``temperature``) or ``"mce"`` (the soft policy MCE-IRL fits).
         temperature: of the Boltzmann policy.
         optimizer: ``"lbfgs"`` (default) or ``"adam"``, the optax optimiser of MCE-IRL.
         max_iterations: cap on MCE-IRL iterations.
@@ -170,7 +191,7 @@ class LearningConfig:
     horizon: int | None = None
     infinite: bool = False
     discount: float = 1.0
-    deterministic: bool = True
+    policy: str = "greedy"
     temperature: float = 1.0
     optimizer: str = "lbfgs"
     max_iterations: int = 500
@@ -185,12 +206,19 @@ class LearningConfig:
         check_number("discount", self.discount, low=0, high=1, low_open=True)
         if self.horizon is not None:
             check_int("horizon", self.horizon)
+        if self.policy not in POLICY_FORMS:
+            raise ValueError(f"policy must be one of {list(POLICY_FORMS)}, got {self.policy!r}")
         check_number("temperature", self.temperature, low=0, low_open=True)
         check_int("max_iterations", self.max_iterations)
         if self.optimizer not in ("lbfgs", "adam"):
             raise ValueError(f"optimizer must be 'lbfgs' or 'adam', got {self.optimizer!r}")
         check_number("learning_rate", self.learning_rate, low=0, low_open=True)
         check_number("l2", self.l2, low=0)
+
+    @property
+    def deterministic(self) -> bool:
+        """The planned policy is one-hot (the greedy form)."""
+        return self.policy == "greedy"
 
 
 class LearnedPolicy(NamedTuple):
@@ -199,7 +227,8 @@ class LearnedPolicy(NamedTuple):
     reward: np.ndarray
     """(S, L) the learnt reward R(s, a)."""
     q: np.ndarray
-    """(S, L) the optimal Q under that reward (first step for a finite horizon)."""
+    """(S, L) the optimal Q under that reward (first step for a finite horizon); the soft Q of
+    soft value iteration for the ``"mce"`` form."""
     policy: Policy
     converged: bool
     iterations: int
@@ -239,11 +268,25 @@ def irl_mdp(mdp: ExerciseMDP, config: LearningConfig = LearningConfig()):
 def plan(
     mdp: ExerciseMDP, reward: np.ndarray, config: LearningConfig = LearningConfig()
 ) -> tuple[Policy, np.ndarray]:
-    """Value iteration on a reward (Alg. 3, line 8): the policy and its (S, L) Q-values."""
+    """The robot's policy of a reward (Alg. 3, line 8), in ``config.policy``'s form.
+
+    ``"greedy"`` and ``"boltzmann"`` are value iteration (:func:`irl.value_iteration`); ``"mce"``
+    is soft value iteration (:func:`irl.soft_value_iteration`), whose policy
+    ``exp(Q_soft - V_soft)`` is the one MCE-IRL fits.
+
+    Returns:
+        The (S, L) policy (the first step of the finite-horizon plan: stationary, see the module
+        docstring) and its (S, L) Q-values (soft ones for ``"mce"``).
+    """
     import irl
 
-    temperature = None if config.deterministic else config.temperature
-    result = irl.value_iteration(irl_mdp(mdp, config), np.asarray(reward), temperature=temperature)
+    if config.policy == "mce":
+        result = irl.soft_value_iteration(irl_mdp(mdp, config), np.asarray(reward))
+    else:
+        temperature = None if config.policy == "greedy" else config.temperature
+        result = irl.value_iteration(
+            irl_mdp(mdp, config), np.asarray(reward), temperature=temperature
+        )
     q, probs = np.asarray(result.q, dtype=np.float64), np.asarray(result.policy, dtype=np.float64)
     if q.ndim == 3:  # finite horizon: the first step is the stationary optimum (module docstring)
         q, probs = q[0], probs[0]
@@ -294,6 +337,7 @@ def learn(
 
 
 __all__ = [
+    "POLICY_FORMS",
     "LearnedPolicy",
     "LearningConfig",
     "Policy",

@@ -10,8 +10,27 @@ c_s with the therapist-session average m_s; GOAL reruns in the tracker's mode wi
 validation loop; a new reward and policy are learnt for the next session.
 
 :class:`Caresser` holds that state and works with real logs: a deployment calls
-:meth:`Caresser.update` with each session's log. :mod:`caresser_gym.loop.study` plays the whole
-study in simulation with it.
+:meth:`Caresser.update` with each session's log, and with the therapist's report sheet of the
+session when there is one (Sect. 6.8: a 1-5 rating of every robot action and the level he deemed
+correct). :mod:`caresser_gym.loop.study` plays the whole study in simulation with it.
+
+Every choice of the loop is a switch of :class:`CaresserConfig` (issue 16):
+
+* ``update``, the patient network's online rule: ``"blend"`` (Alg. 1; with
+  ``log_prior_weight = 0`` the literal algorithm, 10 by default), ``"dirichlet"`` (counts on the
+  questionnaire prior) or ``"frozen"`` (no update: the offline policy for every session, the
+  counterfactual that isolates the online phase). :data:`UPDATE_RULES` names the four.
+* ``therapist_update``: ``"robot-log"`` (Alg. 3 line 4: the robot's own log updates the
+  therapist network), ``"none"``, or ``"corrections"`` (the therapist's labels from the report
+  sheet, ``correction_weight`` observations each, counted on the questionnaire prior with his
+  own sessions).
+* ``validation``: the validation loop's criterion (:mod:`caresser_gym.sim.goal`): ``"episodes"``
+  (the paper's: a quarter of GOAL's episodes within thr of m_s), ``"mean"`` (GOAL's mean within
+  thr) or ``"policy"`` (the learnt policy's exact expected attempts on the patient model within
+  thr: it validates what the robot will play; each try fits MCE-IRL).
+* ``tracker``: False keeps GOAL neutral (no reshaping) after every session.
+* ``learning.policy``: the played policy's form (greedy, Boltzmann or the MCE soft policy,
+  :mod:`caresser_gym.learning.policy`).
 """
 
 from __future__ import annotations
@@ -25,8 +44,16 @@ from typing import Any
 import numpy as np
 
 from caresser_gym._checks import check_int, check_number
-from caresser_gym.bn.learning import DEFAULT_ALPHA, dirichlet_posterior, update_bn_model
-from caresser_gym.bn.questionnaire import Questionnaire, questionnaire_cpds
+from caresser_gym.bn.inference import therapist_level_table
+from caresser_gym.bn.learning import (
+    DEFAULT_ALPHA,
+    DirichletBelief,
+    dirichlet_posterior,
+    update_bn_model,
+)
+from caresser_gym.bn.models import TherapistModel
+from caresser_gym.bn.questionnaire import MAX_SCORE, Questionnaire, questionnaire_cpds
+from caresser_gym.learning.evaluation import expected_attempts
 from caresser_gym.learning.policy import LearnedPolicy, LearningConfig, learn
 from caresser_gym.patients.profile import (
     PatientProfile,
@@ -36,14 +63,25 @@ from caresser_gym.patients.profile import (
 from caresser_gym.records.episodes import Episodes
 from caresser_gym.records.logs import LogSource, SessionLog, session_log
 from caresser_gym.sim.goal import (
+    Criterion,
+    EpisodesWithin,
     GoalConfig,
+    MeanWithin,
     Tracker,
-    run_goal,
+    Verdict,
+    simulate,
     tracker_mode,
-    validated_goal,
+    validated_simulate,
 )
 from caresser_gym.task.exercise import DEFAULT_TIMEOUT
-from caresser_gym.task.mdp import build_mdp
+from caresser_gym.task.mdp import ExerciseMDP
+
+_CHOICES = {
+    "offline": ("blend", "dirichlet"),
+    "update": ("blend", "dirichlet", "frozen"),
+    "therapist_update": ("robot-log", "none", "corrections"),
+    "validation": ("episodes", "mean", "policy"),
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,18 +94,27 @@ class CaresserConfig:
         offline: how the therapist sessions are folded into the questionnaire's networks:
             ``"dirichlet"`` counts all of them on the questionnaire prior (Sect. 5.1.1: "counting
             the occurrences"), ``"blend"`` applies Alg. 1 once per session.
-        update: how each robot session updates the networks online: ``"blend"`` (Alg. 1, the
-            paper's) or ``"dirichlet"`` (see :mod:`caresser_gym.bn.learning`).
+        update: how each robot session updates the patient network online: ``"blend"`` (Alg. 1,
+            the paper's), ``"dirichlet"`` (see :mod:`caresser_gym.bn.learning`) or
+            ``"frozen"`` (nothing is updated or relearnt: the offline policy plays every
+            session).
         alpha: learning rate of Alg. 1.
         log_prior_weight: pseudo-observations of the current model in Alg. 1's session model
             (line 5; 0 = raw frequencies, the literal algorithm). Sessions have about ten moves, so
             raw frequencies are 0/1 in most columns and, blended at alpha = 0.6, drag the model
             away from the patient; 10 keeps single observations from dominating.
         confidence: the Dirichlet prior's pseudo-observations per CPD column.
-        update_therapist: also fold robot sessions into the therapist network (Alg. 3, line 4).
+        therapist_update: what updates the therapist network after a robot session:
+            ``"robot-log"`` (the robot's own log, by ``update``'s rule: Alg. 3, line 4),
+            ``"none"``, or ``"corrections"`` (the therapist's labels, see
+            :meth:`Caresser.update`).
+        correction_weight: observations each label of the therapist counts for (> 0).
         threshold: thr of the performance tracker, in attempts.
-        min_episode_fraction: the validation loop needs this fraction of GOAL's episodes within
-            ``threshold`` of the expected score (n = fraction x N x M).
+        tracker: run the performance tracker (False: GOAL stays neutral after every session).
+        validation: the validation loop's criterion: ``"episodes"`` (the paper's, with
+            ``min_episode_fraction``), ``"mean"`` or ``"policy"`` (module docstring).
+        min_episode_fraction: the paper's criterion needs this fraction of GOAL's episodes
+            within ``threshold`` of the expected score (n = fraction x N x M).
         max_retries: of the validation loop.
         sessions: robot sessions to play.
         floor: uniform mixing applied to the questionnaire's CPDs.
@@ -81,8 +128,11 @@ class CaresserConfig:
     alpha: float = DEFAULT_ALPHA
     log_prior_weight: float = 10.0
     confidence: float = 10.0
-    update_therapist: bool = True
+    therapist_update: str = "robot-log"
+    correction_weight: float = 3.0
     threshold: float = 1.0
+    tracker: bool = True
+    validation: str = "episodes"
     min_episode_fraction: float = 0.25
     max_retries: int = 6
     sessions: int = 6
@@ -90,11 +140,14 @@ class CaresserConfig:
     timeout: float = DEFAULT_TIMEOUT
 
     def __post_init__(self) -> None:
-        for name in ("offline", "update"):
-            if getattr(self, name) not in ("blend", "dirichlet"):
+        for name, allowed in _CHOICES.items():
+            if getattr(self, name) not in allowed:
                 raise ValueError(
-                    f"{name} must be 'blend' or 'dirichlet', got {getattr(self, name)!r}"
+                    f"{name} must be one of {list(allowed)}, got {getattr(self, name)!r}"
                 )
+        if not isinstance(self.tracker, bool):
+            raise ValueError(f"tracker must be True or False, got {self.tracker!r}")
+        check_number("correction_weight", self.correction_weight, low=0, low_open=True)
         check_number("alpha", self.alpha, low=0, high=1)
         check_number("log_prior_weight", self.log_prior_weight, low=0)
         check_number("confidence", self.confidence, low=0, low_open=True)
@@ -118,10 +171,28 @@ class CaresserConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> CaresserConfig:
+        """The inverse of :meth:`to_dict`; also reads the settings of earlier versions
+        (``update_therapist`` and the learning's ``deterministic``)."""
         data = dict(data)
         goal, learning = dict(data.pop("goal")), dict(data.pop("learning"))
         goal["mode"] = Tracker(goal["mode"])
+        if "update_therapist" in data:
+            data["therapist_update"] = "robot-log" if data.pop("update_therapist") else "none"
+        if "deterministic" in learning:
+            learning["policy"] = "greedy" if learning.pop("deterministic") else "boltzmann"
         return cls(goal=GoalConfig(**goal), learning=LearningConfig(**learning), **data)
+
+
+UPDATE_RULES: dict[str, dict[str, Any]] = {
+    "frozen": {"update": "frozen"},
+    "literal": {"update": "blend", "log_prior_weight": 0.0},
+    "default": {"update": "blend", "log_prior_weight": 10.0},
+    "dirichlet": {"update": "dirichlet"},
+}
+"""The update-rule counterfactuals of issue 16, as :class:`CaresserConfig` changes
+(``dataclasses.replace(config, **UPDATE_RULES[name])``): the offline policy for every session;
+Alg. 1 as printed (raw session frequencies blended at alpha); today's default (10
+pseudo-observations of the current model in line 5); the Dirichlet posterior."""
 
 
 def score(log: SessionLog) -> float:
@@ -136,9 +207,20 @@ def mean_score(logs: Sequence[SessionLog]) -> float:
     return float(np.mean([score(log) for log in logs]))
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)
 class SessionResult:
-    """The outcome of one pass of Alg. 3."""
+    """The outcome of one pass of Alg. 3.
+
+    Attributes:
+        profile: the networks after this pass.
+        episodes: GOAL's episodes the policy was learnt from.
+        learned: the reward and the policy for the next session.
+        mode: the tracker's mode GOAL ran in.
+        epsilon: the reshaping probability of the returned episodes.
+        validation: the validation loop's message.
+        outcome_table: (L, 3, K, 7) the patient model GOAL and the MDP used.
+        level_table: (3, K, L) the therapist model GOAL used.
+    """
 
     profile: PatientProfile
     episodes: Episodes
@@ -146,6 +228,38 @@ class SessionResult:
     mode: Tracker
     epsilon: float
     validation: str
+    outcome_table: np.ndarray | None = None
+    level_table: np.ndarray | None = None
+
+    @property
+    def planned_attempts(self) -> float:
+        """The policy's exact expected attempts on the patient model (what the robot plans)."""
+        table = self.profile.outcome_table if self.outcome_table is None else self.outcome_table
+        return expected_attempts(ExerciseMDP.from_outcome_table(table), self.learned.policy)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class PolicyWithin:
+    """The validation criterion ``"policy"``: MCE-IRL on the run's episodes, then the learnt
+    policy's exact expected attempts on the patient model must lie within ``threshold`` of the
+    target. It judges what the robot will play; the learnt policy comes back as the verdict's
+    detail, so the chosen run is not fitted twice."""
+
+    mdp: ExerciseMDP
+    learning: LearningConfig
+    target: float
+    threshold: float
+
+    @property
+    def description(self) -> str:
+        return f"the learnt policy's expected attempts within {self.threshold:g} of {self.target:g}"
+
+    def __call__(self, episodes: Episodes) -> Verdict:
+        learned = learn(self.mdp, episodes, self.learning)
+        value = expected_attempts(self.mdp, learned.policy)
+        gap = abs(value - self.target)
+        met = gap <= self.threshold
+        return Verdict(met, value, (float(met), -gap), f"expected attempts {value:.2f}", learned)
 
 
 class Caresser:
@@ -180,7 +294,10 @@ class Caresser:
             for i, log in enumerate(therapist_logs)
         ]
         self.robot_logs: list[SessionLog] = []
+        self.robot_ratings: list[np.ndarray] = []
+        self.robot_labels: list[np.ndarray] = []
         self.profile: PatientProfile | None = None
+        self.last: SessionResult | None = None
         self.expected_score = mean_score(self.therapist_logs)
 
     @classmethod
@@ -223,45 +340,100 @@ class Caresser:
         patient, therapist = questionnaire_cpds(q, floor=self.config.floor)
         return PatientProfile(patient, therapist, q.rule, q.digits, q.patient)
 
-    def restore(self, profile: PatientProfile, robot_logs: Sequence[LogSource]) -> None:
+    def restore(
+        self,
+        profile: PatientProfile,
+        robot_logs: Sequence[LogSource],
+        *,
+        labels: Sequence[np.ndarray] | None = None,
+        last: SessionResult | None = None,
+    ) -> None:
         """Continue from a saved state: the networks after the last session and the robot
-        sessions' logs so far (validated here, once), as a resumed run rebuilds them."""
+        sessions' logs so far (validated here, once), as a resumed run rebuilds them.
+
+        Args:
+            profile: the networks after the last session.
+            robot_logs: the robot sessions' logs, in order.
+            labels: the therapist's labels of each robot session (see :meth:`update`), when
+                ``therapist_update="corrections"`` must go on counting them.
+            last: the last session's result; a ``"frozen"`` loop needs it (its policy).
+        """
         self.robot_logs = [
             self._validated(log, f"robot session log {i + 1}") for i, log in enumerate(robot_logs)
         ]
+        self.robot_labels = [np.asarray(x, dtype=np.int64) for x in (labels or [])]
+        self.robot_ratings = []
         self.profile = profile
+        self.last = last
+
+    def _tables(self, profile: PatientProfile) -> tuple[np.ndarray, np.ndarray]:
+        """The (L, 3, K, 7) patient and (3, K, L) therapist tables GOAL and the MDP use: the
+        networks compiled (a subclass may model them otherwise)."""
+        return profile.outcome_table, therapist_level_table(profile.therapist)
+
+    def criterion(self, mdp: ExerciseMDP) -> Criterion:
+        """The validation loop's criterion of ``config.validation`` for a patient model."""
+        c, target = self.config, self.expected_score
+        if c.validation == "episodes":
+            return EpisodesWithin(target, c.threshold, c.min_episodes)
+        if c.validation == "mean":
+            return MeanWithin(target, c.threshold)
+        return PolicyWithin(mdp, c.learning, target, c.threshold)
 
     def _learn(
         self, profile: PatientProfile, mode: Tracker, rng: np.random.Generator
     ) -> SessionResult:
         config = self.config
         goal = dataclasses.replace(config.goal, mode=mode)
+        outcome_table, level_table = self._tables(profile)
+        mdp = ExerciseMDP.from_outcome_table(outcome_table)
+        learned = None
         if mode is Tracker.NEUTRAL:
-            episodes = run_goal(profile.patient, profile.therapist, goal, rng)
+            episodes = simulate(
+                outcome_table,
+                level_table,
+                goal.n_episodes,
+                rng,
+                mode=mode,
+                epsilon=goal.epsilon,
+                patient_argmax=goal.patient_argmax,
+            )
             epsilon, validation = goal.epsilon, "neutral mode: no reshaping to validate"
         else:
-            episodes, report = validated_goal(
-                profile.patient,
-                profile.therapist,
+            episodes, report = validated_simulate(
+                outcome_table,
+                level_table,
                 goal,
                 rng,
                 target=self.expected_score,
                 threshold=config.threshold,
-                min_episodes=config.min_episodes,
                 max_retries=config.max_retries,
+                criterion=self.criterion(mdp),
             )
             epsilon, validation = report.epsilon, report.message
-        learned = learn(build_mdp(profile), episodes, config.learning)
+            learned = report.detail  # the policy criterion's fit of the chosen run
+        if learned is None:
+            learned = learn(mdp, episodes, config.learning)
         self.profile = profile
-        return SessionResult(profile, episodes, learned, mode, epsilon, validation)
+        self.last = SessionResult(
+            profile, episodes, learned, mode, epsilon, validation, outcome_table, level_table
+        )
+        return self.last
 
     def offline(self, rng: np.random.Generator) -> SessionResult:
         """Steps 1-6: networks from the questionnaire and therapist logs, GOAL, MCE-IRL, policy."""
         profile = self.offline_profile()
-        self.robot_logs = []
+        self.robot_logs, self.robot_ratings, self.robot_labels = [], [], []
         return self._learn(profile, Tracker.NEUTRAL, rng)
 
-    def update(self, log: LogSource, rng: np.random.Generator) -> SessionResult:
+    def update(
+        self,
+        log: LogSource,
+        rng: np.random.Generator,
+        *,
+        ratings: Sequence[float] | np.ndarray | None = None,
+        corrections: Sequence[float] | np.ndarray | None = None,
+    ) -> SessionResult:
         """Steps 3-6 after a robot session: update the networks with its log, relearn.
 
         Args:
@@ -270,30 +442,149 @@ class Caresser:
                 a bad log raises and leaves the current model untouched. Afterwards it is
                 ``robot_logs[-1]``.
             rng: the randomness of GOAL's episodes.
+            ratings: the therapist's report sheet (Sect. 6.8), one entry per logged move: his
+                rating 1..5 of the level the robot gave, NaN where he did not rate it.
+            corrections: one entry per logged move: the level he deemed correct, NaN or -1
+                where he noted none. A move rated 5 without a correction counts as a correction
+                to the level given. These labels update the therapist network when
+                ``therapist_update="corrections"``; they are kept in ``robot_labels``
+                (-1: none) and the ratings in ``robot_ratings`` either way.
+
+        Raises:
+            ValueError: a bad log, or ratings / corrections of another length or out of range
+                (nothing is updated then).
         """
         if self.profile is None:
             raise ValueError("run offline() before update(): there is no model to update yet")
         c = self.config
         log = self._validated(log, "robot session log")
+        rated, labels = report_sheet(log, ratings, corrections)
+        if c.update == "frozen" and self.last is None:
+            raise ValueError(
+                "a frozen loop restored without its last result cannot play the offline policy "
+                "again: pass restore(..., last=...)"
+            )
         robot_logs = [*self.robot_logs, log]
+        robot_labels = [*self.robot_labels, labels]
+        if c.update == "frozen":
+            self.robot_logs, self.robot_labels = robot_logs, robot_labels
+            self.robot_ratings = [*self.robot_ratings, rated]
+            self.last = dataclasses.replace(
+                self.last, validation="frozen: the offline policy plays every session"
+            )
+            return self.last
         if c.update == "blend":
             patient = update_bn_model(self.profile.patient, log, c.alpha, c.log_prior_weight)
-            therapist = self.profile.therapist
-            if c.update_therapist:
-                therapist = update_bn_model(therapist, log, c.alpha, c.log_prior_weight)
         else:
             prior = self._prior()
             patient = dirichlet_posterior(
                 prior.patient, [*self.therapist_logs, *robot_logs], c.confidence
             )
-            therapist_history = [*self.therapist_logs, *(robot_logs if c.update_therapist else [])]
-            therapist = dirichlet_posterior(prior.therapist, therapist_history, c.confidence)
-        mode = tracker_mode(self.expected_score, score(log), c.threshold)
+        therapist = self._therapist_after(log, robot_logs, robot_labels)
+        mode = Tracker.NEUTRAL
+        if c.tracker:
+            mode = tracker_mode(self.expected_score, score(log), c.threshold)
         result = self._learn(
             dataclasses.replace(self.profile, patient=patient, therapist=therapist), mode, rng
         )
-        self.robot_logs = robot_logs
+        self.robot_logs, self.robot_labels = robot_logs, robot_labels
+        self.robot_ratings = [*self.robot_ratings, rated]
         return result
 
+    def _therapist_after(
+        self,
+        log: SessionLog,
+        robot_logs: Sequence[SessionLog],
+        robot_labels: Sequence[np.ndarray],
+    ) -> TherapistModel:
+        """The therapist network after a robot session, by ``config.therapist_update``."""
+        c = self.config
+        current = self.profile.therapist
+        if c.therapist_update == "robot-log":
+            if c.update == "blend":
+                return update_bn_model(current, log, c.alpha, c.log_prior_weight)
+            history = [*self.therapist_logs, *robot_logs]
+            return dirichlet_posterior(self._prior().therapist, history, c.confidence)
+        if c.therapist_update == "none":
+            if c.update == "blend":
+                return current
+            return dirichlet_posterior(self._prior().therapist, self.therapist_logs, c.confidence)
+        # "corrections": the therapist's own sessions and his labels, counted on the prior.
+        belief = DirichletBelief(self._prior().therapist, c.confidence)
+        for therapist_log in self.therapist_logs:
+            belief = belief.update(therapist_log)
+        counts = dict(belief.counts)
+        counts["tab_given_es_att"] = counts["tab_given_es_att"] + c.correction_weight * (
+            label_counts(robot_logs, robot_labels, current.n_levels, current.max_attempts)
+        )
+        return DirichletBelief(belief.prior, c.confidence, counts).model
 
-__all__ = ["Caresser", "CaresserConfig", "SessionResult", "mean_score", "score"]
+
+def report_sheet(
+    log: SessionLog,
+    ratings: Sequence[float] | np.ndarray | None,
+    corrections: Sequence[float] | np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The therapist's report sheet of a session, checked: (M,) ratings (NaN: not rated) and
+    (M,) labels, the level he deemed correct at each move (-1: none).
+
+    A move rated 5 (the right level) without a correction is labelled with the level given.
+
+    Raises:
+        ValueError: an entry count other than the log's moves, a rating outside 1..5, or a
+            correction that is not a level of the log.
+    """
+    moves = log.n_moves
+    rated = np.full(moves, np.nan)
+    if ratings is not None:
+        rated = np.asarray(ratings, dtype=np.float64).ravel()
+        if rated.shape != (moves,):
+            raise ValueError(
+                f"ratings must have one entry per logged move ({moves}), got {rated.size}"
+            )
+        given = rated[~np.isnan(rated)]
+        if np.any((given < 1) | (given > MAX_SCORE)) or np.any(~np.isfinite(given)):
+            raise ValueError(f"ratings must lie in 1..5 (NaN: not rated), got {rated.tolist()}")
+    labels = np.full(moves, -1, dtype=np.int64)
+    if corrections is not None:
+        noted = np.asarray(corrections, dtype=np.float64).ravel()
+        if noted.shape != (moves,):
+            raise ValueError(
+                f"corrections must have one entry per logged move ({moves}), got {noted.size}"
+            )
+        some = ~np.isnan(noted) & (noted != -1)
+        bad = some & ((noted < 0) | (noted >= log.n_levels) | (noted != np.round(noted)))
+        if np.any(bad):
+            raise ValueError(
+                f"corrections must be levels 0..{log.n_levels - 1} (NaN or -1: none), got "
+                f"{noted[bad].tolist()}"
+            )
+        labels[some] = noted[some].astype(np.int64)
+    right = (labels < 0) & (rated == MAX_SCORE)
+    labels[right] = log.tab[right]
+    return rated, labels
+
+
+def label_counts(
+    logs: Sequence[SessionLog], labels: Sequence[np.ndarray], n_levels: int, max_attempts: int
+) -> np.ndarray:
+    """(L, 3, K) the therapist's labels (-1: none) counted at the (ES, ATT) of their moves, the
+    layout of the therapist network's ``P(TAB | ES, ATT)``."""
+    counts = np.zeros((n_levels, 3, max_attempts))
+    for log, label in zip(logs, labels, strict=True):
+        some = label >= 0
+        np.add.at(counts, (label[some], log.es[some], log.att[some]), 1.0)
+    return counts
+
+
+__all__ = [
+    "UPDATE_RULES",
+    "Caresser",
+    "CaresserConfig",
+    "PolicyWithin",
+    "SessionResult",
+    "label_counts",
+    "mean_score",
+    "report_sheet",
+    "score",
+]

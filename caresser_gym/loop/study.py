@@ -3,7 +3,8 @@
 :func:`run_study` plays the whole study against a virtual patient and therapist
 (:mod:`caresser_gym.patients.virtual`): the offline phase of :class:`caresser_gym.loop.caresser.
 Caresser`, then ``config.sessions`` robot sessions, each played by the virtual patient under
-the current policy and followed by :meth:`Caresser.update`. Every session's artefacts go to a
+the current policy and followed by :meth:`Caresser.update` with the virtual therapist's ratings
+and corrections of the session. Every session's artefacts go to a
 run directory, and an interrupted run resumes from its last completed session with the same
 result as an uninterrupted one (each session's randomness is derived from the seed and the
 session number only).
@@ -86,11 +87,15 @@ def _session_metrics(
     truth: VirtualPatient,
     therapist: VirtualTherapist,
     played: Episodes | None,
+    n_therapist: int,
 ) -> dict[str, Any]:
+    """The measures of session ``session`` (0: offline). The networks and the policy of
+    ``result`` plan the next robot session, ``session + 1``, which is played as study session
+    ``n_therapist + session + 1``: the model's distance is to the truth of that session."""
     profile = result.profile
     layout = result.learned.policy.layout
     live = np.flatnonzero(layout.reachable)
-    truth_table = patient_outcome_table(truth.at_session(max(session, 1)))
+    truth_table = patient_outcome_table(truth.at_session(n_therapist + session + 1))
     metrics: dict[str, Any] = {
         "session": session,
         "tracker_mode": result.mode.value,
@@ -210,9 +215,24 @@ def run_study(
                 session=len(caresser.therapist_logs) + session,
                 timeout=config.timeout,
             )
-            result = caresser.update(frame, session_rng(seed, session, 0))
+            real = played.mask[0]
+            states, levels = played.states[0, real], played.actions[0, real]
+            layout = policy.layout
+            result = caresser.update(  # with the virtual therapist's report sheet (Sect. 6.8)
+                frame,
+                session_rng(seed, session, 0),
+                ratings=virtual_therapist.rate(layout, states, levels),
+                corrections=virtual_therapist.preferred_levels(layout)[states],
+            )
             log = caresser.robot_logs[-1]  # the log as update() validated it
-        metrics = _session_metrics(session, result, virtual_patient, virtual_therapist, played)
+        metrics = _session_metrics(
+            session,
+            result,
+            virtual_patient,
+            virtual_therapist,
+            played,
+            len(caresser.therapist_logs),
+        )
         _write_session(
             session_dir(run_dir, session),
             result,
@@ -237,7 +257,12 @@ def study_summary(
     therapist: VirtualTherapist,
     max_attempts: int,
 ) -> pd.DataFrame:
-    """One row per session: the therapist sessions from their logs, the robot's from metrics."""
+    """One row per session: the therapist sessions from their logs, the robot's from metrics.
+
+    A robot session's ``goal_mean_attempts``, ``policy_match_therapist`` and
+    ``model_distance_to_truth`` describe the model and the policy it was played with (those of
+    the session before), the last one against the patient's truth in that very session.
+    """
     rows = []
     layout_kw = {"n_levels": therapist.model.n_levels, "max_attempts": max_attempts}
     for i, log in enumerate(therapist_logs, start=1):
@@ -270,7 +295,7 @@ def study_summary(
                 "rating": m["rating"],
                 "goal_mean_attempts": prev["goal_mean_attempts"],
                 "policy_match_therapist": prev["policy_match_therapist"],
-                "model_distance_to_truth": m["model_distance_to_truth"],
+                "model_distance_to_truth": prev["model_distance_to_truth"],
                 "tracker_mode": m["tracker_mode"],
             }
         )

@@ -15,9 +15,13 @@ score with the human therapist, ``c_s`` the current score and ``thr`` a threshol
 
 The validation loop (Sect. 5.2, last paragraph). The simulation should reproduce the expected
 performance ``m_s``: an episode meets it when its score is within ``thr`` of ``m_s``, and at
-least ``n`` episodes must do so. Otherwise GOAL reruns with another epsilon, moving it by
-bisection in the direction that brings the mean score toward ``m_s``, for a bounded number of
-retries; :class:`ValidationReport` says what was tried and whether it succeeded.
+least ``n`` episodes must do so (:class:`EpisodesWithin`). Otherwise GOAL reruns with another
+epsilon, moving it by bisection in the direction that brings the score toward ``m_s``, for a
+bounded number of retries; :class:`ValidationReport` says what was tried and whether it
+succeeded. The criterion is a callback (:data:`Criterion`): the paper's passes almost always
+(a quarter of single exercises fall within one attempt of most targets), so
+:class:`MeanWithin` (GOAL's mean within ``thr``) and criteria on the policy learnt from the
+episodes (:mod:`caresser_gym.loop.caresser`) are offered beside it, on the same search.
 
 Everything is vectorised over episodes in numpy: one array operation per move for all
 episodes at once, tables compiled from the networks beforehand, no pgmpy call in the loop.
@@ -30,6 +34,8 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -252,25 +258,112 @@ def run_goal(
     )
 
 
+class Verdict(NamedTuple):
+    """What a validation criterion says about one GOAL run.
+
+    Attributes:
+        met: the run meets the criterion.
+        value: the run's measure in attempts (e.g. its mean score); its side of the target
+            tells the search which way to move epsilon.
+        rank: orders the runs when none meets the criterion: the largest is returned.
+        note: the measure in words, for the report's message.
+        detail: anything the criterion computed that the caller wants back with the chosen run
+            (e.g. the policy learnt from it).
+    """
+
+    met: bool
+    value: float
+    rank: tuple[float, ...]
+    note: str
+    detail: Any = None
+
+
+Criterion = Callable[[Episodes], Verdict]
+"""A validation criterion: a GOAL run's episodes in, its :class:`Verdict` out. A
+``description`` attribute, when present, names it in messages."""
+
+
+@dataclasses.dataclass(frozen=True)
+class EpisodesWithin:
+    """The paper's criterion (Sect. 5.2): at least ``min_episodes`` episodes score within
+    ``threshold`` of the target. It validates GOAL's demonstrator, and a single exercise varies
+    by about 2 attempts, so a quarter of the episodes lie within 1 attempt of almost any target
+    (issue 16: it passed at epsilon 0.3 in 94% of the reshaping sessions)."""
+
+    target: float
+    threshold: float
+    min_episodes: int
+
+    def __post_init__(self) -> None:
+        check_number("target", self.target, unit="attempts")
+        check_number("threshold", self.threshold, low=0)
+        check_int("min_episodes", self.min_episodes)
+
+    @property
+    def description(self) -> str:
+        return f"at least {self.min_episodes} episodes within {self.threshold:g} of {self.target:g}"
+
+    def __call__(self, episodes: Episodes) -> Verdict:
+        scores = episodes.attempts
+        meeting = int(np.sum(np.abs(scores - self.target) <= self.threshold))
+        mean = float(scores.mean())
+        note = f"{meeting} of {episodes.n_episodes} episodes within the threshold"
+        return Verdict(
+            meeting >= self.min_episodes, mean, (meeting, -abs(mean - self.target)), note
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class MeanWithin:
+    """GOAL's mean score lies within ``threshold`` of the target: a criterion that can fail
+    (the mean of 250 exercises has a standard error of about 0.15 attempts), at no extra cost."""
+
+    target: float
+    threshold: float
+
+    def __post_init__(self) -> None:
+        check_number("target", self.target, unit="attempts")
+        check_number("threshold", self.threshold, low=0)
+
+    @property
+    def description(self) -> str:
+        return f"GOAL's mean score within {self.threshold:g} of {self.target:g}"
+
+    def __call__(self, episodes: Episodes) -> Verdict:
+        mean = float(episodes.attempts.mean())
+        gap = abs(mean - self.target)
+        met = gap <= self.threshold
+        return Verdict(met, mean, (float(met), -gap), f"mean score {mean:.2f}")
+
+
 @dataclasses.dataclass(frozen=True)
 class ValidationReport:
     """What the validation loop tried and found.
 
     Attributes:
-        success: at least ``min_episodes`` episodes scored within ``threshold`` of the target.
+        success: the returned run meets the criterion.
         epsilon: the epsilon of the returned episodes.
         target: the expected score m_s.
-        tries: ``(epsilon, episodes meeting the target, mean score)`` of every run, in order.
+        threshold: thr.
+        min_episodes: n of the paper's criterion (None for another criterion).
+        tries: ``(epsilon, episodes within threshold of the target, mean score)`` of every run,
+            in order.
         message: a readable summary.
+        criterion: the criterion's description.
+        verdicts: every run's :class:`Verdict`, in the order of ``tries``.
+        detail: the returned run's ``Verdict.detail``.
     """
 
     success: bool
     epsilon: float
     target: float
     threshold: float
-    min_episodes: int
+    min_episodes: int | None
     tries: tuple[tuple[float, int, float], ...]
     message: str
+    criterion: str = ""
+    verdicts: tuple[Verdict, ...] = ()
+    detail: Any = None
 
 
 def validated_goal(
@@ -281,48 +374,106 @@ def validated_goal(
     *,
     target: float,
     threshold: float,
-    min_episodes: int,
+    min_episodes: int | None = None,
     max_retries: int = 8,
+    criterion: Criterion | None = None,
 ) -> tuple[Episodes, ValidationReport]:
-    """GOAL with the validation loop of Sect. 5.2 (see the module docstring).
+    """GOAL with the validation loop of Sect. 5.2, on the networks (see
+    :func:`validated_simulate`)."""
+    if patient.shape_key != therapist.shape_key:
+        raise ValueError(
+            f"patient (L={patient.n_levels}, K={patient.max_attempts}) and therapist "
+            f"(L={therapist.n_levels}, K={therapist.max_attempts}) networks disagree"
+        )
+    return validated_simulate(
+        patient_outcome_table(patient),
+        therapist_level_table(therapist),
+        config,
+        rng,
+        target=target,
+        threshold=threshold,
+        min_episodes=min_episodes,
+        max_retries=max_retries,
+        criterion=criterion,
+    )
+
+
+def validated_simulate(
+    outcome_table: np.ndarray,
+    level_table: np.ndarray,
+    config: GoalConfig,
+    rng: np.random.Generator,
+    *,
+    target: float,
+    threshold: float,
+    min_episodes: int | None = None,
+    max_retries: int = 8,
+    criterion: Criterion | None = None,
+) -> tuple[Episodes, ValidationReport]:
+    """GOAL with the validation loop of Sect. 5.2 on compiled tables (see the module docstring).
 
     In neutral mode epsilon has no effect, so a single run is made and reported. Otherwise
-    the loop looks for an epsilon whose mean score crosses the target, without assuming which
+    the loop looks for an epsilon whose score crosses the target, without assuming which
     way reshaping moves the score (for some patients a "more assistive" level is less
     effective): it runs the configured epsilon, then the extremes 1 and 0 until the target is
-    bracketed, then bisects the bracket. It stops as soon as ``min_episodes`` episodes score
-    within ``threshold`` of the target, after ``max_retries`` reruns, or when the bracket is
-    narrower than 1e-3.
+    bracketed by the criterion's values, then bisects the bracket. It stops as soon as a run
+    meets the criterion, after ``max_retries`` reruns, or when the bracket is narrower than
+    1e-3.
+
+    Args:
+        outcome_table: (L, 3, K, 7) P(PA | TAB, ES, ATT) of the patient model.
+        level_table: (3, K, L) P(TAB | ES, ATT) of the therapist model.
+        config: GOAL's settings (its mode and starting epsilon).
+        rng: the source of randomness.
+        target: m_s, the expected score.
+        threshold: thr.
+        min_episodes: n of the paper's criterion (:class:`EpisodesWithin`), used when no
+            ``criterion`` is given.
+        max_retries: reruns allowed after the first run.
+        criterion: what a run must meet (:class:`EpisodesWithin`, :class:`MeanWithin`, or any
+            :data:`Criterion`, e.g. on the policy learnt from the episodes); its values are
+            compared with ``target`` to steer the search.
 
     Returns:
-        The episodes of the successful run (or, failing that, of the run with the most
-        episodes meeting the target) and the report.
+        The episodes of the first run that meets the criterion (or, failing that, of the run
+        of the largest rank) and the report.
     """
-    check_int("min_episodes", min_episodes, maximum=config.n_episodes)
     check_number("threshold", threshold, low=0)
     check_int("max_retries", max_retries, minimum=0)
-    tables = patient_outcome_table(patient), therapist_level_table(therapist)
-    runs: dict[float, tuple[int, float, Episodes]] = {}
+    if criterion is None:
+        if min_episodes is None:
+            raise ValueError("pass min_episodes (the paper's criterion) or a criterion")
+        check_int("min_episodes", min_episodes, maximum=config.n_episodes)
+        criterion = EpisodesWithin(float(target), float(threshold), int(min_episodes))
+    elif min_episodes is not None:
+        raise ValueError("pass min_episodes or a criterion, not both")
+    elif not callable(criterion):
+        raise TypeError(f"criterion must be callable, got {type(criterion).__name__}")
+    runs: dict[float, tuple[Verdict, Episodes]] = {}
     tries: list[tuple[float, int, float]] = []
 
     def run(epsilon: float) -> bool:
-        """Simulate at ``epsilon``; True when the target is met."""
+        """Simulate at ``epsilon``; True when the criterion is met."""
         episodes = simulate(
-            *tables,
+            outcome_table,
+            level_table,
             config.n_episodes,
             rng,
             mode=config.mode,
             epsilon=epsilon,
             patient_argmax=config.patient_argmax,
         )
+        verdict = criterion(episodes)
+        if not isinstance(verdict, Verdict):
+            raise TypeError(f"criterion must return a Verdict, got {type(verdict).__name__}")
         scores = episodes.attempts
-        meeting, mean = int(np.sum(np.abs(scores - target) <= threshold)), float(scores.mean())
-        runs[epsilon] = (meeting, mean, episodes)
-        tries.append((epsilon, meeting, mean))
-        return meeting >= min_episodes
+        meeting = int(np.sum(np.abs(scores - target) <= threshold))
+        runs[epsilon] = (verdict, episodes)
+        tries.append((epsilon, meeting, float(scores.mean())))
+        return bool(verdict.met)
 
     def side(epsilon: float) -> bool:
-        return runs[epsilon][1] > target
+        return runs[epsilon][0].value > target
 
     budget = 1 if config.mode is Tracker.NEUTRAL else max_retries + 1
     met = run(config.epsilon)
@@ -340,33 +491,83 @@ def validated_goal(
         middle = (bracket[0] + bracket[1]) / 2
         met = run(middle)
         bracket = [bracket[0], middle] if side(middle) != side(bracket[0]) else [middle, bracket[1]]
-    epsilon = max(runs, key=lambda e: (runs[e][0], -abs(runs[e][1] - target)))
-    meeting, _, episodes = runs[epsilon]
-    success = meeting >= min_episodes
+    met_runs = [e for e in runs if runs[e][0].met]
+    epsilon = met_runs[0] if met_runs else max(runs, key=lambda e: runs[e][0].rank)
+    verdict, episodes = runs[epsilon]
+    success = bool(verdict.met)
     if config.mode is Tracker.NEUTRAL:
         epsilon = 0.0  # no reshaping happens in neutral mode
-    lowest, highest = TASK_LENGTH, episodes.states.shape[1]
-    if success:
-        message = (
-            f"GOAL met the expected score {target:g} +/- {threshold:g} in {meeting} of "
-            f"{config.n_episodes} episodes (needed {min_episodes}) with epsilon={epsilon:.3f} "
-            f"after {len(tries)} run(s) in {config.mode.value} mode"
-        )
-    elif not lowest - threshold <= target <= highest + threshold:
-        message = (
-            f"GOAL could not reach the expected score {target:g} +/- {threshold:g}: an exercise "
-            f"takes {lowest} to {highest} attempts, so no episode can meet it ({config.mode.value} mode)"
-        )
-    else:
-        means = ", ".join(f"{m:.2f}" for _, _, m in tries)
-        message = (
-            f"GOAL could not reach the expected score {target:g} +/- {threshold:g} in "
-            f"{min_episodes} of {config.n_episodes} episodes in {config.mode.value} mode: the best "
-            f"run had {meeting} (epsilon={epsilon:.3f}); mean scores tried: {means}. Reshaping "
-            "the therapist's levels cannot move this patient's performance enough (see Sect. 9.2 "
-            "of the paper)."
-        )
+    message = _validation_message(
+        criterion,
+        verdict,
+        success,
+        epsilon,
+        target,
+        threshold,
+        tries,
+        config,
+        horizon=episodes.states.shape[1],
+    )
     report = ValidationReport(
-        success, epsilon, float(target), float(threshold), min_episodes, tuple(tries), message
+        success,
+        epsilon,
+        float(target),
+        float(threshold),
+        criterion.min_episodes if isinstance(criterion, EpisodesWithin) else None,
+        tuple(tries),
+        message,
+        getattr(criterion, "description", repr(criterion)),
+        tuple(runs[e][0] for e, *_ in tries),
+        verdict.detail,
     )
     return episodes, report
+
+
+def _validation_message(
+    criterion: Criterion,
+    verdict: Verdict,
+    success: bool,
+    epsilon: float,
+    target: float,
+    threshold: float,
+    tries: list[tuple[float, int, float]],
+    config: GoalConfig,
+    *,
+    horizon: int,
+) -> str:
+    mode, runs = config.mode.value, len(tries)
+    paper = isinstance(criterion, EpisodesWithin)
+    lowest, highest = TASK_LENGTH, horizon
+    if success and paper:
+        meeting = int(verdict.rank[0])
+        return (
+            f"GOAL met the expected score {target:g} +/- {threshold:g} in {meeting} of "
+            f"{config.n_episodes} episodes (needed {criterion.min_episodes}) with "
+            f"epsilon={epsilon:.3f} after {runs} run(s) in {mode} mode"
+        )
+    if success:
+        return (
+            f"GOAL met the validation criterion ({getattr(criterion, 'description', criterion)})"
+            f" with epsilon={epsilon:.3f} after {runs} run(s) in {mode} mode: {verdict.note}"
+        )
+    if not lowest - threshold <= target <= highest + threshold:
+        return (
+            f"GOAL could not reach the expected score {target:g} +/- {threshold:g}: an exercise "
+            f"takes {lowest} to {highest} attempts, so no episode can meet it ({mode} mode)"
+        )
+    means = ", ".join(f"{m:.2f}" for _, _, m in tries)
+    if paper:
+        return (
+            f"GOAL could not reach the expected score {target:g} +/- {threshold:g} in "
+            f"{criterion.min_episodes} of {config.n_episodes} episodes in {mode} mode: the best "
+            f"run had {int(verdict.rank[0])} (epsilon={epsilon:.3f}); mean scores tried: "
+            f"{means}. Reshaping the therapist's levels cannot move this patient's performance "
+            "enough (see Sect. 9.2 of the paper)."
+        )
+    return (
+        f"GOAL could not meet the validation criterion "
+        f"({getattr(criterion, 'description', criterion)}) in {mode} mode: the best run had "
+        f"{verdict.note} (epsilon={epsilon:.3f}); mean scores tried: {means}. Reshaping the "
+        "therapist's levels cannot move this patient's performance enough (see Sect. 9.2 of "
+        "the paper)."
+    )

@@ -165,3 +165,25 @@ def test_bad_evaluation_inputs_raise_value_errors(mdp, call, match):
 def test_monte_carlo_needs_a_generator():
     with pytest.raises(TypeError, match=r"rng must be a numpy\.random\.Generator, got int"):
         evaluation.monte_carlo_return(np.ones((61, 7)) / 7, 10, 0)
+
+
+def test_expected_attempts_solves_the_chain_of_live_states(mdp):
+    # An independent reference: the expected number of moves before absorption,
+    # t = (I - Q)^-1 1 over the live states of the chain the policy induces.
+    rng = np.random.default_rng(7)
+    policy = rng.dirichlet(np.ones(7), size=61)
+    chain = np.einsum("sa,sat->st", policy, mdp.transition_matrix)
+    live = np.arange(mdp.layout.n_live)
+    steps = np.linalg.solve(np.eye(len(live)) - chain[np.ix_(live, live)], np.ones(len(live)))
+    value = evaluation.expected_attempts(mdp, policy)
+    assert value == pytest.approx(steps[mdp.layout.initial], abs=1e-9)
+    assert 5 <= value <= 20
+
+
+def test_expected_attempts_of_the_scripted_patient_is_the_hand_count():
+    # SCRIPT fixes every move whatever the level: 12 moves (references.SCRIPTED_MOVES).
+    layout = StateLayout()
+    mdp = ExerciseMDP(
+        layout, scripted_outcome_probs(SCRIPT, n_levels=4), RewardWeights().table(layout, 4)
+    )
+    assert evaluation.expected_attempts(mdp, uniform_policy(mdp)) == pytest.approx(12)

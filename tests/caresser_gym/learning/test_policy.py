@@ -76,11 +76,64 @@ def test_plan_boltzmann_policy_is_a_softmax_of_q(mdp):
     rng = np.random.default_rng(2)
     reward = rng.normal(size=(61, 7))
     reward[mdp.layout.terminal] = 0
-    policy, q = plan(mdp, reward, LearningConfig(deterministic=False, temperature=0.5))
+    policy, q = plan(mdp, reward, LearningConfig(policy="boltzmann", temperature=0.5))
     expected = np.exp((q - q.max(axis=1, keepdims=True)) / 0.5)
     expected /= expected.sum(axis=1, keepdims=True)
     live = np.arange(mdp.layout.n_live)
     np.testing.assert_allclose(policy.probabilities[live], expected[live], atol=1e-9)
+
+
+def soft_backward_induction(mdp, reward):
+    """The maximum-causal-entropy plan by numpy: ``Q = R + T V``, ``V = log sum_a exp Q`` over
+    the horizon, the absorbing terminal state worth 0; the first step's Q and policy."""
+    v = np.zeros(mdp.n_states)
+    for _ in range(mdp.horizon):
+        q = reward + mdp.transition_matrix @ v
+        top = q.max(axis=1, keepdims=True)
+        v = (top + np.log(np.exp(q - top).sum(axis=1, keepdims=True)))[:, 0]
+        v[mdp.layout.terminal] = 0.0
+    return q, np.exp(q - v[:, None])
+
+
+def test_plan_mce_policy_is_the_soft_backward_induction_of_the_reward(mdp):
+    rng = np.random.default_rng(4)
+    reward = rng.normal(size=(61, 7))
+    reward[mdp.layout.terminal] = 0
+    policy, q = plan(mdp, reward, LearningConfig(policy="mce"))
+    q_ref, pi_ref = soft_backward_induction(mdp, reward)
+    live = np.arange(mdp.layout.n_live)
+    np.testing.assert_allclose(q[live], q_ref[live], atol=1e-9)
+    np.testing.assert_allclose(policy.probabilities[live], pi_ref[live], atol=1e-9)
+    np.testing.assert_allclose(policy.probabilities.sum(axis=1), 1.0, atol=1e-12)
+    assert not policy.deterministic and np.all(policy.probabilities[live] > 0)
+
+
+def test_plan_greedy_policy_is_one_hot_on_the_argmax_of_q(mdp):
+    rng = np.random.default_rng(5)
+    reward = rng.normal(size=(61, 7))
+    reward[mdp.layout.terminal] = 0
+    policy, q = plan(mdp, reward, LearningConfig(policy="greedy"))
+    assert policy.deterministic and LearningConfig().deterministic
+    live = np.arange(mdp.layout.n_live)
+    np.testing.assert_array_equal(policy.probabilities[live], np.eye(7)[q[live].argmax(axis=1)])
+    assert not LearningConfig(policy="mce").deterministic
+
+
+def test_the_mce_policy_is_the_one_mce_irl_fits_to_goal_episodes(profile, mdp):
+    from caresser_gym.learning.policy import fit_reward
+
+    episodes = run_goal(profile.patient, profile.therapist, GoalConfig(), np.random.default_rng(3))
+    reward, result = fit_reward(mdp, episodes.demonstrations())
+    policy, _ = plan(mdp, reward, LearningConfig(policy="mce"))
+    fitted = np.asarray(result.policy)[0]
+    live = np.arange(mdp.layout.n_live)
+    np.testing.assert_allclose(policy.probabilities[live], fitted[live], atol=1e-8)
+    learned = learn(mdp, episodes, LearningConfig(policy="mce"))
+    np.testing.assert_allclose(learned.policy.probabilities, policy.probabilities, atol=1e-8)
+    # The soft policy keeps the greedy policy's level where the demonstrator is sure of it.
+    greedy = learn(mdp, episodes)
+    visited = np.unique(episodes.states[episodes.mask])
+    assert action_match(learned.policy.levels, greedy.policy.levels, visited) >= 0.95
 
 
 def test_learn_reproduces_the_goal_therapist_in_visited_states(profile, mdp):
@@ -122,6 +175,10 @@ def test_learn_rejects_episodes_of_another_shape(mdp, profile):
         ({"max_iterations": 0}, "max_iterations must be a positive int"),
         ({"optimizer": "sgd"}, "optimizer must be 'lbfgs' or 'adam'"),
         ({"l2": -1.0}, "l2 must be >= 0"),
+        (
+            {"policy": "qnorm"},
+            r"policy must be one of \['greedy', 'boltzmann', 'mce'\], got 'qnorm'",
+        ),
     ],
 )
 def test_learning_config_rejects_bad_values(kwargs, message):

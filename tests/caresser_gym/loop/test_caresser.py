@@ -11,13 +11,17 @@ import pytest
 from references import scripted_log
 
 from caresser_gym.bn.inference import patient_outcome_table
+from caresser_gym.bn.learning import update_bn_model
+from caresser_gym.bn.questionnaire import questionnaire_cpds
+from caresser_gym.learning.evaluation import expected_attempts
 from caresser_gym.learning.policy import LearningConfig, Policy
-from caresser_gym.loop.caresser import Caresser, CaresserConfig, mean_score
+from caresser_gym.loop.caresser import UPDATE_RULES, Caresser, CaresserConfig, mean_score
 from caresser_gym.loop.metrics import action_match, model_distance
 from caresser_gym.patients.profile import default_patient_dir
 from caresser_gym.patients.virtual import load_virtual
 from caresser_gym.records.logs import session_log
 from caresser_gym.sim.goal import GoalConfig, Tracker
+from caresser_gym.task.mdp import build_mdp
 
 SMALL = CaresserConfig(
     goal=GoalConfig(epochs=2, runs=25),
@@ -153,8 +157,20 @@ def test_a_patient_folder_without_therapist_logs_is_an_error(tmp_path):
 
 
 def test_config_rejects_bad_values():
-    with pytest.raises(ValueError, match="update must be 'blend' or 'dirichlet'"):
+    with pytest.raises(
+        ValueError, match=r"update must be one of \['blend', 'dirichlet', 'frozen'\], got 'average'"
+    ):
         CaresserConfig(update="average")
+    with pytest.raises(ValueError, match=r"offline must be one of \['blend', 'dirichlet'\]"):
+        CaresserConfig(offline="frozen")
+    with pytest.raises(ValueError, match="therapist_update must be one of"):
+        CaresserConfig(therapist_update="ratings")
+    with pytest.raises(ValueError, match="validation must be one of"):
+        CaresserConfig(validation="strict")
+    with pytest.raises(ValueError, match="tracker must be True or False, got 1"):
+        CaresserConfig(tracker=1)
+    with pytest.raises(ValueError, match="correction_weight must be > 0"):
+        CaresserConfig(correction_weight=0.0)
     with pytest.raises(ValueError, match="alpha must be in"):
         CaresserConfig(alpha=1.5)
     with pytest.raises(ValueError, match="sessions must be a positive int"):
@@ -190,3 +206,171 @@ def test_each_log_is_validated_once(update, validations):
     caresser.update(scripted_log("CWC" * 2 + "C", session=7), np.random.default_rng(1))
     caresser.update(scripted_log("C" * 5, session=8), np.random.default_rng(2))
     assert validations[6:] == ["robot session log", "robot session log"]
+
+
+# --- the loop's switches (issue 16) -------------------------------------------------------------
+
+
+def test_config_reads_the_settings_of_earlier_versions():
+    data = json.loads(json.dumps(SMALL.to_dict()))
+    del data["therapist_update"]
+    data["update_therapist"] = False
+    del data["learning"]["policy"]
+    data["learning"]["deterministic"] = False
+    config = CaresserConfig.from_dict(data)
+    assert config.therapist_update == "none" and config.learning.policy == "boltzmann"
+
+
+def test_the_update_rules_are_named_config_changes():
+    assert set(UPDATE_RULES) == {"frozen", "literal", "default", "dirichlet"}
+    literal = dataclasses.replace(CaresserConfig(), **UPDATE_RULES["literal"])
+    assert (literal.update, literal.log_prior_weight) == ("blend", 0.0)
+    assert dataclasses.replace(CaresserConfig(), **UPDATE_RULES["default"]) == CaresserConfig()
+
+
+def test_a_frozen_loop_plays_the_offline_policy_in_every_session():
+    config = dataclasses.replace(SMALL, **UPDATE_RULES["frozen"])
+    caresser = Caresser.from_folder(default_patient_dir(), config)
+    offline = caresser.offline(np.random.default_rng(0))
+    for k, moves in enumerate(("C" * 5, "W" * 20), start=7):
+        result = caresser.update(scripted_log(moves, session=k), np.random.default_rng(k))
+        assert result.learned is offline.learned and result.profile is offline.profile
+        assert result.validation.startswith("frozen")
+    assert len(caresser.robot_logs) == 2
+    restored = Caresser.from_folder(default_patient_dir(), config)
+    restored.restore(offline.profile, [])
+    with pytest.raises(ValueError, match="frozen loop restored without its last result"):
+        restored.update(scripted_log("C" * 5, session=7), np.random.default_rng(0))
+    restored.restore(offline.profile, [], last=offline)
+    assert restored.update(scripted_log("C" * 5, session=7), None).learned is offline.learned
+
+
+def test_the_literal_update_is_alg_1_on_raw_session_frequencies(after_offline):
+    config = dataclasses.replace(SMALL, **UPDATE_RULES["literal"])
+    caresser = copy.copy(after_offline)
+    caresser.config = config
+    before = caresser.profile
+    log = scripted_log("CWC" * 2 + "C", session=7)
+    result = caresser.update(log, np.random.default_rng(1))
+    expected = update_bn_model(before.patient, session_log(log), 0.6, 0.0)
+    for (_, got), (_, want) in zip(result.profile.patient.cpds(), expected.cpds(), strict=True):
+        np.testing.assert_allclose(got, want, atol=1e-12)
+
+
+def test_without_the_tracker_goal_stays_neutral(after_offline):
+    caresser = copy.copy(after_offline)
+    caresser.config = dataclasses.replace(SMALL, tracker=False)
+    assert caresser.update(scripted_log("C" * 5, session=7), np.random.default_rng(4)).mode is (
+        Tracker.NEUTRAL
+    )
+
+
+def test_therapist_update_none_keeps_the_therapist_network(after_offline):
+    caresser = copy.copy(after_offline)
+    caresser.config = dataclasses.replace(SMALL, therapist_update="none")
+    before = caresser.profile.therapist
+    result = caresser.update(scripted_log("W" * 20, session=7), np.random.default_rng(4))
+    assert result.profile.therapist is before
+
+
+def test_corrections_are_counted_into_the_therapist_network(after_offline):
+    # The reference: confidence x questionnaire prior + the therapist sessions' counts +
+    # weight x the labels, per (ES, ATT) column, by plain loops over the moves.
+    config = dataclasses.replace(SMALL, therapist_update="corrections", correction_weight=4.0)
+    caresser = copy.copy(after_offline)
+    caresser.config = config
+    log = session_log(scripted_log("WCWWCCWCW", session=7))
+    corrections = np.array([6, -1, 5, np.nan, 2, 3, 6, -1, 0])
+    ratings = np.array([1, 5, 2, 3, np.nan, 4, 1, 5, 1])
+    result = caresser.update(
+        log, np.random.default_rng(5), ratings=ratings, corrections=corrections
+    )
+    labels = [
+        6,
+        log.tab[1],
+        5,
+        -1,
+        2,
+        3,
+        6,
+        log.tab[7],
+        0,
+    ]  # rated 5, no correction: the level given
+    np.testing.assert_array_equal(caresser.robot_labels[-1], labels)
+    np.testing.assert_array_equal(caresser.robot_ratings[-1], ratings)
+    _, prior = questionnaire_cpds(caresser.questionnaire)
+    alpha = 10.0 * prior.tab_given_es_att
+    for therapist_log in caresser.therapist_logs:
+        for tab, es, att in zip(
+            therapist_log.tab, therapist_log.es, therapist_log.att, strict=True
+        ):
+            alpha[tab, es, att] += 1
+    for label, es, att in zip(labels, log.es, log.att, strict=True):
+        if label >= 0:
+            alpha[label, es, att] += 4.0
+    np.testing.assert_allclose(
+        result.profile.therapist.tab_given_es_att, alpha / alpha.sum(axis=0), atol=1e-12
+    )
+
+
+@pytest.mark.parametrize(
+    ("ratings", "corrections", "message"),
+    [
+        ([5, 5], None, r"ratings must have one entry per logged move \(5\), got 2"),
+        ([5, 5, 6, 5, 5], None, "ratings must lie in 1..5"),
+        ([5, 5, 0, 5, 5], None, "ratings must lie in 1..5"),
+        (None, [1, 2, 3], r"corrections must have one entry per logged move \(5\), got 3"),
+        (
+            None,
+            [1, 2, 7, 0, 0],
+            r"corrections must be levels 0..6 \(NaN or -1: none\), got \[7.0\]",
+        ),
+        (None, [1, 2, 1.5, 0, 0], "corrections must be levels"),
+    ],
+)
+def test_a_bad_report_sheet_raises_and_leaves_the_model_intact(
+    after_offline, ratings, corrections, message
+):
+    caresser = copy.copy(after_offline)
+    before = caresser.profile
+    with pytest.raises(ValueError, match=message):
+        caresser.update(
+            scripted_log("C" * 5, session=7),
+            np.random.default_rng(0),
+            ratings=ratings,
+            corrections=corrections,
+        )
+    assert caresser.profile is before and caresser.robot_logs == []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("validation", ["mean", "policy"])
+def test_a_criterion_that_can_fail_validates_the_reshaped_run(after_offline, validation):
+    # Five attempts is far below m_s = 10.17: challenge mode.
+    caresser = copy.copy(after_offline)
+    caresser.config = dataclasses.replace(SMALL, validation=validation)
+    result = caresser.update(scripted_log("C" * 5, session=7), np.random.default_rng(4))
+    assert result.mode is Tracker.CHALLENGE
+    expected = 61 / 6
+    if validation == "mean":
+        value = result.episodes.attempts.mean()
+        assert "GOAL's mean score within 1" in result.validation
+    else:
+        value = result.planned_attempts
+        assert "expected attempts within 1" in result.validation
+    met = abs(value - expected) <= 1.0
+    assert result.validation.startswith("GOAL met") == met
+    np.testing.assert_array_equal(result.outcome_table, result.profile.outcome_table)
+    tight = copy.copy(after_offline)
+    tight.config = dataclasses.replace(SMALL, validation=validation, threshold=0.0, max_retries=1)
+    failed = tight.update(scripted_log("C" * 5, session=7), np.random.default_rng(4))
+    assert failed.validation.startswith("GOAL could not meet the validation criterion")
+
+
+def test_the_planned_attempts_are_the_policys_exact_expected_attempts(after_offline):
+    result = after_offline.last
+    mdp = build_mdp(result.profile)
+    assert result.planned_attempts == pytest.approx(
+        expected_attempts(mdp, result.learned.policy), abs=1e-9
+    )
+    assert 5 <= result.planned_attempts <= 20

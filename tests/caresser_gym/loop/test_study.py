@@ -11,10 +11,13 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from caresser_gym.bn.inference import patient_outcome_table
 from caresser_gym.learning.policy import LearningConfig
 from caresser_gym.loop.caresser import CaresserConfig
+from caresser_gym.loop.metrics import model_distance
 from caresser_gym.loop.study import completed_sessions, run_study, session_dir
-from caresser_gym.patients.profile import default_patient_dir
+from caresser_gym.patients.profile import default_patient_dir, load_profile_folder
+from caresser_gym.patients.virtual import load_virtual
 from caresser_gym.records.logs import read_log
 from caresser_gym.sim.goal import GoalConfig
 
@@ -119,3 +122,31 @@ def test_overwrite_starts_the_run_again(tmp_path):
     run_study(default_patient_dir(), out, seed=2, config=small, overwrite=True)
     assert not (out / "stale.txt").exists()
     assert json.loads((Path(out) / "config.json").read_text())["seed"] == 2
+
+
+def test_the_model_distance_compares_the_planning_model_with_the_truth_of_the_session_it_plans(
+    full_run,
+):
+    # The networks after session k plan robot session k + 1, played as study session 6 + k + 1
+    # (the patient drifts over all twelve sessions); a robot row of the summary reports the
+    # distance of the model it was played with.
+    out, summary = full_run
+    patient, _ = load_virtual(default_patient_dir() / "truth")
+    robot = summary[summary["phase"] == "robot"].reset_index(drop=True)
+    for k in range(SMALL.sessions + 1):
+        profile = load_profile_folder(session_dir(out, k))
+        metrics = json.loads((session_dir(out, k) / "metrics.json").read_text())
+        truth = patient_outcome_table(patient.at_session(6 + k + 1))
+        expected = model_distance(patient_outcome_table(profile.patient), truth)
+        assert metrics["model_distance_to_truth"] == pytest.approx(expected, abs=1e-12)
+        stale = model_distance(
+            patient_outcome_table(profile.patient),
+            patient_outcome_table(patient.at_session(max(k, 1))),
+        )
+        assert expected != stale  # the old comparison, with a therapist-phase truth
+        if k >= 1:
+            assert robot.loc[k - 1, "model_distance_to_truth"] == pytest.approx(
+                json.loads((session_dir(out, k - 1) / "metrics.json").read_text())[
+                    "model_distance_to_truth"
+                ]
+            )

@@ -24,8 +24,11 @@ from caresser_gym.bn.questionnaire import Questionnaire, questionnaire_cpds
 from caresser_gym.patients.profile import default_patient, random_profile
 from caresser_gym.records.episodes import Episodes
 from caresser_gym.sim.goal import (
+    EpisodesWithin,
     GoalConfig,
+    MeanWithin,
     Tracker,
+    Verdict,
     rollout,
     run_goal,
     simulate,
@@ -554,3 +557,127 @@ def test_validation_loop_rejects_bad_settings(kwargs, message):
         validated_goal(
             profile.patient, profile.therapist, GoalConfig(), np.random.default_rng(0), **settings
         )
+
+
+# --- validation criteria ----------------------------------------------------------------------
+
+
+def test_the_mean_criterion_fails_where_the_papers_passes_and_searches_epsilon():
+    # At epsilon 0.3 help gives a mean of about 12.2 attempts with a wide spread: 91 of 250
+    # episodes lie within 1 of 11, so the paper's criterion (a quarter of them) passes at once,
+    # while GOAL's mean is 1.2 away; the mean criterion fails there and bisects to a mean
+    # within 0.5 of 11.
+    patient, therapist = helpful_patient()
+    config = GoalConfig(mode="help")
+    _, paper = validated_goal(
+        patient,
+        therapist,
+        config,
+        np.random.default_rng(0),
+        target=11,
+        threshold=1,
+        min_episodes=63,
+    )
+    assert paper.success and len(paper.tries) == 1 and paper.tries[0][2] > 12
+    episodes, report = validated_goal(
+        patient,
+        therapist,
+        config,
+        np.random.default_rng(0),
+        target=11,
+        threshold=0.5,
+        criterion=MeanWithin(11, 0.5),
+    )
+    assert not report.verdicts[0].met and report.verdicts[0].value == report.tries[0][2]
+    assert report.success and 0.3 < report.epsilon < 0.5
+    assert abs(episodes.attempts.mean() - 11) <= 0.5
+    assert report.min_episodes is None and len(report.verdicts) == len(report.tries)
+    assert report.criterion == "GOAL's mean score within 0.5 of 11"
+    assert report.message.startswith("GOAL met the validation criterion (GOAL's mean score")
+    assert_consistent_mean_search(report)
+
+
+def assert_consistent_mean_search(report):
+    """The search's invariants for a mean criterion: the returned run is the first that met it,
+    or, when none did, the one whose mean is closest to the target."""
+    means = [mean for _, _, mean in report.tries]
+    met = [abs(m - report.target) <= report.threshold for m in means]
+    assert report.success == any(met)
+    chosen = [eps for eps, _, _ in report.tries].index(report.epsilon)
+    if any(met):
+        assert chosen == met.index(True)
+    else:
+        assert chosen == int(np.argmin(np.abs(np.array(means) - report.target)))
+
+
+def test_the_mean_criterion_fails_a_target_reshaping_cannot_reach():
+    patient, therapist = helpful_patient()
+    _, report = validated_goal(
+        patient,
+        therapist,
+        GoalConfig(mode="help"),
+        np.random.default_rng(0),
+        target=4.8,
+        threshold=0.5,
+        criterion=MeanWithin(4.8, 0.5),
+    )
+    assert not report.success
+    assert report.epsilon == 1.0  # the closest mean: full help
+    assert "could not meet the validation criterion (GOAL's mean score within 0.5" in report.message
+    assert_consistent_mean_search(report)
+
+
+def test_a_criterion_callback_steers_the_search_and_returns_its_detail():
+    seen = []
+
+    def fewest_moves(episodes):
+        value = float(np.median(episodes.attempts))
+        seen.append(value)
+        return Verdict(value <= 8, value, (-value,), f"median {value:g}", detail=len(seen))
+
+    patient, therapist = helpful_patient()
+    _, report = validated_goal(
+        patient,
+        therapist,
+        GoalConfig(mode="help"),
+        np.random.default_rng(0),
+        target=8.0,
+        threshold=0.0,
+        criterion=fewest_moves,
+    )
+    assert report.success and report.detail == len(seen) == len(report.tries)
+    assert [v.value for v in report.verdicts] == seen and seen[-1] <= 8 < seen[0]
+
+
+def test_the_papers_criterion_is_the_default_and_its_report_is_unchanged():
+    profile = default_patient()
+    args = (profile.patient, profile.therapist, GoalConfig(mode="challenge"))
+    kw = {"target": 13.0, "threshold": 2.0}
+    _, default = validated_goal(*args, np.random.default_rng(0), min_episodes=150, **kw)
+    _, explicit = validated_goal(
+        *args, np.random.default_rng(0), criterion=EpisodesWithin(13.0, 2.0, 150), **kw
+    )
+    assert default.tries == explicit.tries and default.message == explicit.message
+    assert default.min_episodes == 150
+    assert default.criterion == "at least 150 episodes within 2 of 13"
+
+
+def test_validated_goal_rejects_a_bad_criterion():
+    profile = default_patient()
+    args = (profile.patient, profile.therapist, GoalConfig(mode="help"), np.random.default_rng(0))
+    with pytest.raises(
+        ValueError, match="pass min_episodes \\(the paper's criterion\\) or a criterion"
+    ):
+        validated_goal(*args, target=10.0, threshold=1.0)
+    with pytest.raises(ValueError, match="pass min_episodes or a criterion, not both"):
+        validated_goal(
+            *args, target=10.0, threshold=1.0, min_episodes=3, criterion=MeanWithin(10, 1)
+        )
+    with pytest.raises(TypeError, match="criterion must be callable, got int"):
+        validated_goal(*args, target=10.0, threshold=1.0, criterion=3)
+    with pytest.raises(TypeError, match="criterion must return a Verdict, got bool"):
+        validated_goal(*args, target=10.0, threshold=1.0, criterion=lambda episodes: True)
+    with pytest.raises(ValueError, match="threshold must be >= 0"):
+        MeanWithin(10.0, -1.0)
+    with pytest.raises(ValueError, match="min_episodes must be a positive int, got 0"):
+        EpisodesWithin(10.0, 1.0, 0)
