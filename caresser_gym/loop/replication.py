@@ -15,7 +15,11 @@ Variants (:data:`VARIANTS`): ``caresser`` is the paper's loop as this package ru
 (:class:`~caresser_gym.loop.caresser.CaresserConfig` defaults); ``frozen`` plays the offline
 policy in every session (what the online phase adds is ``caresser - frozen``, paired);
 ``literal`` is Alg. 1 as printed (no pseudo-observations in its line 5); ``dirichlet`` counts
-every session on the questionnaire prior instead of blending.
+every session on the questionnaire prior instead of blending; ``acting`` plays the MCE soft
+policy and validates the learnt policy's expected attempts (a tracker that acts);
+``corrections`` counts the therapist's report-sheet labels (Sect. 6.8) into the therapist
+network. After every robot session the loop gets the session's log and the therapist's report
+sheet (his ratings and corrections); only the variants that use them are changed by them.
 
 Random streams (:mod:`caresser_gym.patients.world`): person i's questionnaire and therapist
 sessions from ``therapist_phase_rng(seed, i)``, their robot sessions from ``person_rng(seed, i,
@@ -40,7 +44,7 @@ import numpy as np
 import pandas as pd
 
 from caresser_gym import stats
-from caresser_gym.loop.caresser import Caresser, CaresserConfig, SessionResult
+from caresser_gym.loop.caresser import UPDATE_RULES, Caresser, CaresserConfig, SessionResult
 from caresser_gym.loop.cohort import therapist_policies
 from caresser_gym.loop.metrics import (
     PAPER_MEASURES,
@@ -65,7 +69,7 @@ from caresser_gym.patients.world import (
 )
 from caresser_gym.records.episodes import Episodes
 from caresser_gym.sim.goal import Tracker
-from caresser_gym.task.mdp import StateLayout
+from caresser_gym.task.mdp import ExerciseMDP, StateLayout
 
 # --- variants -----------------------------------------------------------------------------------
 
@@ -77,34 +81,63 @@ class Variant:
     Attributes:
         name: its name in tables and ``study.json``.
         description: one line.
-        online: relearn after every robot session (False: the offline policy throughout).
-        settings: :class:`CaresserConfig` fields set over the study's base configuration.
+        settings: :class:`CaresserConfig` fields set over the study's base configuration
+            (``"learning.<field>"`` and ``"goal.<field>"`` for the nested configs).
     """
 
     name: str
     description: str
-    online: bool = True
     settings: tuple[tuple[str, Any], ...] = ()
 
     def config(self, base: CaresserConfig) -> CaresserConfig:
         """The loop's settings for this variant: ``base`` with :attr:`settings` applied."""
-        return dataclasses.replace(base, **dict(self.settings))
+        top: dict[str, Any] = {}
+        nested: dict[str, dict[str, Any]] = {"learning": {}, "goal": {}}
+        for key, value in self.settings:
+            outer, _, inner = key.partition(".")
+            if inner:
+                nested[outer][inner] = value
+            else:
+                top[key] = value
+        for outer, changes in nested.items():
+            if changes:
+                top[outer] = dataclasses.replace(getattr(base, outer), **changes)
+        return dataclasses.replace(base, **top)
+
+
+def _rule(name: str) -> tuple[tuple[str, Any], ...]:
+    return tuple(UPDATE_RULES[name].items())
 
 
 VARIANTS: dict[str, Variant] = {
     v.name: v
     for v in (
         Variant("caresser", "the paper's loop (Alg. 3) with this package's defaults"),
-        Variant("frozen", "the offline policy in every robot session", online=False),
+        Variant("frozen", "the offline policy in every robot session", _rule("frozen")),
         Variant(
             "literal",
             "Alg. 1 as printed: raw session frequencies in its line 5 (no pseudo-observations)",
-            settings=(("log_prior_weight", 0.0),),
+            _rule("literal"),
         ),
         Variant(
             "dirichlet",
             "every session counted on the questionnaire prior (Dirichlet) instead of Alg. 1",
-            settings=(("update", "dirichlet"),),
+            _rule("dirichlet"),
+        ),
+        Variant(
+            "acting",
+            "a tracker that acts: the MCE soft policy, validated by its expected attempts",
+            (("learning.policy", "mce"), ("validation", "policy")),
+        ),
+        Variant(
+            "corrections",
+            "the therapist's report-sheet labels (Sect. 6.8) counted into the therapist "
+            "network, Dirichlet patient updates, no tracker",
+            (
+                ("update", "dirichlet"),
+                ("therapist_update", "corrections"),
+                ("tracker", False),
+            ),
         ),
     )
 }
@@ -162,11 +195,13 @@ def _level_columns(counts: np.ndarray) -> dict[str, int]:
 
 
 def _validated(result: SessionResult, caresser: Caresser) -> bool:
-    """Whether GOAL's validation loop met its criterion for a reshaping session's episodes
-    (Sect. 5.2: at least n episodes within thr of m_s)."""
+    """Whether the validation loop's criterion (``config.validation``) holds for the run a
+    reshaping session's policy was learnt from."""
     c = caresser.config
-    met = np.abs(result.episodes.attempts - caresser.expected_score) <= c.threshold
-    return bool(met.sum() >= c.min_episodes)
+    if c.validation == "policy":  # the learnt policy's expected attempts, as the loop judged
+        return bool(abs(result.planned_attempts - caresser.expected_score) <= c.threshold)
+    mdp = ExerciseMDP.from_outcome_table(result.outcome_table)
+    return bool(caresser.criterion(mdp)(result.episodes).met)
 
 
 def _episode(person: Person, log: pd.DataFrame) -> Episodes:
@@ -216,7 +251,7 @@ def _robot_phase(person: Person, variant: Variant, caresser: Caresser, seed: int
         preferred = person.preference("robot", k)
         log = person.play("robot", k, policy, rng(k, "play"))
         played = _episode(person, log)
-        ratings = person.rate("robot", k, log, rng(k, "ratings")).ratings
+        sheet = person.rate("robot", k, log, rng(k, "ratings"))
         seen = expected_visits(truth, policy.probabilities)
         on_paper = paper_policy(policy.levels, seen, layout, n_levels)
         preferred_paper = paper_policy(preferred, seen, layout, n_levels)
@@ -233,12 +268,14 @@ def _robot_phase(person: Person, variant: Variant, caresser: Caresser, seed: int
                 "mistakes": int(played.mistakes[0]),
                 "timeouts": int(played.timeouts[0]),
                 "mean_level": float(played.actions[0, real].mean()),
-                "rating": float(np.mean(ratings)),
+                "rating": float(np.mean(sheet.ratings)),
                 "agreement": action_match(policy.levels, preferred, live),
                 "agreement_paper": float(np.mean(on_paper[paper] == preferred_paper[paper])),
                 "agreement_visit": visit_agreement(policy.probabilities, preferred, seen),
-                "distance": model_distance(result.profile.outcome_table, truth),
+                "distance": model_distance(result.outcome_table, truth),
                 "goal_mean": float(result.episodes.attempts.mean()),
+                "planned_attempts": result.planned_attempts,
+                "true_expected_attempts": float(seen.sum()),
                 "mode": result.mode.value,
                 "epsilon": float(result.epsilon) if reshaping else 0.0,
                 "validated": _validated(result, caresser) if reshaping else True,
@@ -248,8 +285,10 @@ def _robot_phase(person: Person, variant: Variant, caresser: Caresser, seed: int
         )
         levels.append(policy.levels)
         visits.append(seen)
-        if variant.online and k < sessions:
-            result = caresser.update(log, rng(k, "learning"))
+        if k < sessions:  # the therapist's report sheet goes with the log (Sect. 6.8)
+            result = caresser.update(
+                log, rng(k, "learning"), ratings=sheet.ratings, corrections=sheet.corrections
+            )
     return rows, np.stack(levels), np.stack(visits)
 
 

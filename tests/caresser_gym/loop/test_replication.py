@@ -211,7 +211,10 @@ def test_every_variant_has_a_description_and_known_settings():
         variant.config(CaresserConfig())  # its settings are CaresserConfig fields
     assert VARIANTS["literal"].config(CaresserConfig()).log_prior_weight == 0.0
     assert VARIANTS["dirichlet"].config(CaresserConfig()).update == "dirichlet"
-    assert not VARIANTS["frozen"].online
+    assert VARIANTS["frozen"].config(CaresserConfig()).update == "frozen"
+    acting = VARIANTS["acting"].config(TINY)
+    assert acting.learning.policy == "mce" and acting.validation == "policy"
+    assert acting.learning.max_iterations == TINY.learning.max_iterations  # the base is kept
 
 
 @pytest.mark.parametrize(
