@@ -69,6 +69,29 @@ def _by_phase(ax, therapist: pd.DataFrame, robot: pd.DataFrame, column: str, suf
     ax.plot(robot["session"], robot[column], "s-", label=f"robot{suffix}")
 
 
+def _patient_label(name: str) -> str:
+    """A short tick label for a patient id: ``MCI-01``, ``MD-01`` (mild dementia)."""
+    return name.replace("mild_dementia", "MD").replace("mci", "MCI")
+
+
+def _match_axes(figure, ax, matrix: np.ndarray, names: list[str], title: str) -> None:
+    """One Fig. 12 panel: the match matrix, patients ticked by id, the groups split by lines."""
+    image = ax.imshow(matrix, vmin=0, vmax=1, cmap="viridis")
+    ticks = np.arange(len(names))
+    labels = [_patient_label(n) for n in names]
+    ax.set_xticks(ticks, labels, rotation=90, fontsize=7)
+    ax.set_yticks(ticks, labels, fontsize=7)
+    groups = [n.rsplit("-", 1)[0] for n in names]
+    for i in range(1, len(groups)):
+        if groups[i] != groups[i - 1]:  # a new group starts: MCI | mild dementia
+            ax.axhline(i - 0.5, color="white", linewidth=1.5)
+            ax.axvline(i - 0.5, color="white", linewidth=1.5)
+    off = matrix[~np.eye(len(matrix), dtype=bool)].mean() if len(matrix) > 1 else np.nan
+    ax.set(xlabel="patient", ylabel="patient")
+    ax.set_title(f"{title}: mean match between patients {off:.2f}", fontsize=10)
+    figure.colorbar(image, ax=ax, shrink=0.75, label="share of matching actions (Eq. 2)")
+
+
 def plot_cohort(results: dict, folder: str | os.PathLike) -> list[Path]:
     """The cohort figures: Fig. 8 (ratings), 9a (attempts), 9b (levels), 11 (SD), 12 (match).
 
@@ -78,10 +101,14 @@ def plot_cohort(results: dict, folder: str | os.PathLike) -> list[Path]:
     folder = Path(folder)
     paths = []
     ratings = np.asarray(results["ratings"])  # (P, N)
+    n = len(ratings)
     figure, axes = new_figure(1, 1, (6, 4))
     axes[0, 0].boxplot(ratings, tick_labels=[f"S{k + 1}" for k in range(ratings.shape[1])])
     axes[0, 0].set(
-        ylabel="therapist's rating", ylim=(1, 5.2), title="Fig. 8: rating of the robot per session"
+        xlabel="robot session",
+        ylabel="therapist's rating (1-5)",
+        ylim=(1, 5.2),
+        title=f"Fig. 8: rating of the robot per session ({n} patients)",
     )
     paths.append(save_png(figure, folder / "fig8_ratings.png"))
 
@@ -91,7 +118,10 @@ def plot_cohort(results: dict, folder: str | os.PathLike) -> list[Path]:
         for k in ("therapist_attempts", "goal_attempts", "robot_attempts")
     ]
     axes[0, 0].boxplot(attempts, tick_labels=["therapist", "GOAL", "robot"])
-    axes[0, 0].set(ylabel="mean attempts per session", title="Fig. 9a: performance by who assists")
+    axes[0, 0].set(
+        ylabel="mean attempts per session (lower is better)",
+        title="Fig. 9a: performance by who assists (lower is better)",
+    )
     shares = np.asarray(results["level_shares"])  # (2, L): therapist, robot
     x = np.arange(shares.shape[1])
     axes[0, 1].bar(x - 0.2, 100 * shares[0], 0.4, label="therapist")
@@ -99,6 +129,7 @@ def plot_cohort(results: dict, folder: str | os.PathLike) -> list[Path]:
     axes[0, 1].set(
         xticks=x,
         xticklabels=[f"lev_{k}" for k in x],
+        xlabel="assistance level",
         ylabel="% of actions",
         title="Fig. 9b: assistance levels",
     )
@@ -110,17 +141,17 @@ def plot_cohort(results: dict, folder: str | os.PathLike) -> list[Path]:
         [results["therapist_sd"], results["robot_sd"]], tick_labels=["therapist", "robot"]
     )
     axes[0, 0].set(
-        ylabel="SD of attempts over sessions", title="Fig. 11: keeping performance constant"
+        ylabel="SD of attempts over sessions (lower is steadier)",
+        title="Fig. 11: keeping performance constant",
     )
     paths.append(save_png(figure, folder / "fig11_sd.png"))
 
-    figure, axes = new_figure(1, 2, (11, 5))
+    figure, axes = new_figure(1, 2, (12, 5.5))
     for ax, key, title in zip(
-        axes[0], ("therapist_match", "robot_match"), ("therapist", "robot"), strict=True
+        axes[0], ("therapist_match", "robot_match"), ("(a) therapist", "(b) robot"), strict=True
     ):
-        image = ax.imshow(np.asarray(results[key]), vmin=0, vmax=1, cmap="viridis")
-        ax.set(title=f"Fig. 12: action match, {title}", xlabel="patient", ylabel="patient")
-        figure.colorbar(image, ax=ax, shrink=0.8)
+        _match_axes(figure, ax, np.asarray(results[key]), list(results["patients"]), title)
+    figure.suptitle("Fig. 12: action match between patients (lower = more personalised)")
     paths.append(save_png(figure, folder / "fig12_action_match.png"))
     return paths
 
@@ -180,9 +211,11 @@ def plot_study(
     figure, axes = new_figure(1, 1, (8, 4.8))
     ax = axes[0, 0]
     x = np.arange(1, n_sessions + 1)
+    lowest = 3.5  # the paper's S1
     for i, v in enumerate(variants):
         rows = [_measure(study, v, f"rating_S{k}") for k in x]
         mean, low, high = np.array(rows).T
+        lowest = min(lowest, np.nanmin(mean - low))
         ax.errorbar(
             x + 0.06 * (i - len(variants) / 2),
             mean,
@@ -199,7 +232,7 @@ def plot_study(
         xticklabels=[f"S{k}" for k in x],
         xlabel="robot session",
         ylabel="therapist's mean rating (1-5)",
-        ylim=(1, 5.2),
+        ylim=(max(1.0, lowest - 0.2), 5.2),
     )
     ax.set_title(f"Fig. 8: the therapist's rating of the robot (H1)\n{subtitle}", fontsize=9)
     ax.legend(fontsize=8, loc="lower right")
@@ -321,25 +354,13 @@ def plot_study(
         ]
 
     first = therapist[therapist["replication"] == therapist["replication"].min()]
-    people = first.groupby("patient")[["name", "group"]].first()
-    short = people["name"].str.replace("mild_dementia", "MD").str.replace("mci", "MCI")
+    names = first.groupby("patient")["name"].first().tolist()
     figure, axes = new_figure(1, 2, (14, 6.5))
     for ax, levels, visits, title in (
         (axes[0, 0], t_levels, t_visits, "(a) therapist"),
         (axes[0, 1], r_levels, r_visits, f"(b) robot: {main}"),
     ):
-        matrix = action_match_matrix(on_paper(levels, visits))
-        image = ax.imshow(matrix, vmin=0, vmax=1, cmap="viridis")
-        ticks = np.arange(len(people))
-        ax.set_xticks(ticks, short, rotation=90, fontsize=7)
-        ax.set_yticks(ticks, short, fontsize=7)
-        boundary = int((people["group"] == people["group"].iloc[0]).sum()) - 0.5
-        for line in (ax.axhline, ax.axvline):
-            line(boundary, color="white", linewidth=1.5)
-        off = matrix[~np.eye(len(matrix), dtype=bool)].mean()
-        ax.set(xlabel="patient", ylabel="patient")
-        ax.set_title(f"{title}: mean match between patients {off:.2f}", fontsize=10)
-        figure.colorbar(image, ax=ax, shrink=0.75, label="share of matching actions (Eq. 2)")
+        _match_axes(figure, ax, action_match_matrix(on_paper(levels, visits)), names, title)
     figure.suptitle(
         "Fig. 12: action match between patients' policies over the six sessions, on the "
         "paper's 27 reachable states\n(replication 0; MCI | MD = mild dementia, split by the white "
