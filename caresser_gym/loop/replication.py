@@ -190,8 +190,20 @@ class ReplicationTables(NamedTuple):
     n_levels: int
 
 
-def _level_columns(counts: np.ndarray) -> dict[str, int]:
-    return {f"lev_{k}": int(c) for k, c in enumerate(counts)}
+def _session_columns(person: Person, session: int, played: Episodes) -> dict[str, Any]:
+    """What one played session was: who, which session, its score and the levels given."""
+    real = played.mask[0]
+    return {
+        "patient": person.index,
+        "name": person.name,
+        "group": person.group,
+        "session": session,
+        "attempts": int(played.attempts[0]),
+        "mistakes": int(played.mistakes[0]),
+        "timeouts": int(played.timeouts[0]),
+        "mean_level": float(played.actions[0, real].mean()),
+        **{f"lev_{k}": int(c) for k, c in enumerate(played.level_counts[0])},
+    }
 
 
 def _validated(result: SessionResult, caresser: Caresser) -> bool:
@@ -218,21 +230,15 @@ def _therapist_phase(person: Person, seed: int, sessions: int):
         played = _episode(person, log)
         real = played.mask[0]
         states, levels = played.states[0, real], played.actions[0, real]
-        row = {
-            "patient": person.index,
-            "name": person.name,
-            "group": person.group,
-            "session": k,
-            "attempts": int(played.attempts[0]),
-            "mistakes": int(played.mistakes[0]),
-            "timeouts": int(played.timeouts[0]),
-            "mean_level": float(levels.mean()),
-            "demo_agreement": float(np.mean(levels == person.preference("therapist", k)[states])),
-            "slot": person.slot,
-            "morning": person.morning,
-            **_level_columns(played.level_counts[0]),
-        }
-        rows.append(row)
+        preferred = person.preference("therapist", k)[states]
+        rows.append(
+            _session_columns(person, k, played)
+            | {
+                "demo_agreement": float(np.mean(levels == preferred)),
+                "slot": person.slot,
+                "morning": person.morning,
+            }
+        )
     return questionnaire, logs, rows
 
 
@@ -256,18 +262,10 @@ def _robot_phase(person: Person, variant: Variant, caresser: Caresser, seed: int
         on_paper = paper_policy(policy.levels, seen, layout, n_levels)
         preferred_paper = paper_policy(preferred, seen, layout, n_levels)
         reshaping = result.mode is not Tracker.NEUTRAL
-        real = played.mask[0]
         rows.append(
-            {
-                "variant": variant.name,
-                "patient": person.index,
-                "name": person.name,
-                "group": person.group,
-                "session": k,
-                "attempts": int(played.attempts[0]),
-                "mistakes": int(played.mistakes[0]),
-                "timeouts": int(played.timeouts[0]),
-                "mean_level": float(played.actions[0, real].mean()),
+            {"variant": variant.name}
+            | _session_columns(person, k, played)
+            | {
                 "rating": float(np.mean(sheet.ratings)),
                 "agreement": action_match(policy.levels, preferred, live),
                 "agreement_paper": float(np.mean(on_paper[paper] == preferred_paper[paper])),
@@ -280,7 +278,6 @@ def _robot_phase(person: Person, variant: Variant, caresser: Caresser, seed: int
                 "epsilon": float(result.epsilon) if reshaping else 0.0,
                 "validated": _validated(result, caresser) if reshaping else True,
                 "irl_converged": bool(result.learned.converged),
-                **_level_columns(played.level_counts[0]),
             }
         )
         levels.append(policy.levels)
