@@ -366,9 +366,15 @@ class Caresser:
         self.profile = profile
         self.last = last
 
-    def _tables(self, profile: PatientProfile) -> tuple[np.ndarray, np.ndarray]:
-        """The (L, 3, K, 7) patient and (3, K, L) therapist tables GOAL and the MDP use: the
-        networks compiled (a subclass may model them otherwise)."""
+    def _tables(
+        self,
+        profile: PatientProfile,
+        robot_logs: Sequence[SessionLog],
+        robot_labels: Sequence[np.ndarray],
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The (L, 3, K, 7) patient and (3, K, L) therapist tables GOAL and the MDP use, given
+        the networks and the robot sessions so far: here the networks compiled; a subclass
+        (:class:`caresser_gym.loop.personalise.HybridCaresser`) models them otherwise."""
         return profile.outcome_table, therapist_level_table(profile.therapist)
 
     def criterion(self, mdp: ExerciseMDP) -> Criterion:
@@ -381,11 +387,16 @@ class Caresser:
         return PolicyWithin(mdp, c.learning, target, c.threshold)
 
     def _learn(
-        self, profile: PatientProfile, mode: Tracker, rng: np.random.Generator
+        self,
+        profile: PatientProfile,
+        mode: Tracker,
+        rng: np.random.Generator,
+        robot_logs: Sequence[SessionLog] = (),
+        robot_labels: Sequence[np.ndarray] = (),
     ) -> SessionResult:
         config = self.config
         goal = dataclasses.replace(config.goal, mode=mode)
-        outcome_table, level_table = self._tables(profile)
+        outcome_table, level_table = self._tables(profile, robot_logs, robot_labels)
         mdp = ExerciseMDP.from_outcome_table(outcome_table)
         learned = None
         if mode is Tracker.NEUTRAL:
@@ -485,7 +496,11 @@ class Caresser:
         if c.tracker:
             mode = tracker_mode(self.expected_score, score(log), c.threshold)
         result = self._learn(
-            dataclasses.replace(self.profile, patient=patient, therapist=therapist), mode, rng
+            dataclasses.replace(self.profile, patient=patient, therapist=therapist),
+            mode,
+            rng,
+            robot_logs,
+            robot_labels,
         )
         self.robot_logs, self.robot_labels = robot_logs, robot_labels
         self.robot_ratings = [*self.robot_ratings, rated]
