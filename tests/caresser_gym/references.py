@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from caresser_gym.bn.models import PatientModel, TherapistModel
+from caresser_gym.bn.questionnaire import Questionnaire, questionnaire_cpds
 from caresser_gym.records.episodes import Episodes
 
 CORRECT, WRONG, TIMEOUT = 0, 1, 2
@@ -238,3 +239,16 @@ def hand_results() -> dict:
 def uniform_policy(mdp) -> np.ndarray:
     """(S, A) every level equally likely in every state."""
     return np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
+
+
+def helpful_patient():
+    """A patient who mostly fails up to lev_3 and mostly succeeds from lev_4 on, with a
+    therapist whose most likely level is always lev_3: help's epsilon sets the score, from
+    about 17 attempts (epsilon 0) to about 5.5 (epsilon 1)."""
+    questionnaire = Questionnaire(
+        correct_at_attempt=[3, 3, 3, 3],
+        correct_at_state=[3, 3, 3],
+        correct_after_level=[0.5, 0.5, 0.5, 0.5, 4.5, 4.5, 4.5],
+        offer_level=[[0, 1, 3, 5, 3, 1, 0]] * 4,
+    )
+    return questionnaire_cpds(questionnaire)

@@ -13,6 +13,7 @@ from references import (
     SCRIPT,
     SCRIPTED_MOVES,
     attempt_policy,
+    helpful_patient,
     random_networks,
     reachable_states,
     scripted_episodes_by_hand,
@@ -321,19 +322,6 @@ def test_goal_config_defaults_and_validation():
 
 
 # --- the validation loop --------------------------------------------------------------------
-
-
-def helpful_patient():
-    """A patient who mostly fails up to lev_3 and mostly succeeds from lev_4 on, with a
-    therapist whose most likely level is always lev_3: help's epsilon sets the score, from
-    about 17 attempts (epsilon 0) to about 5.5 (epsilon 1)."""
-    questionnaire = Questionnaire(
-        correct_at_attempt=[3, 3, 3, 3],
-        correct_at_state=[3, 3, 3],
-        correct_after_level=[0.5, 0.5, 0.5, 0.5, 4.5, 4.5, 4.5],
-        offer_level=[[0, 1, 3, 5, 3, 1, 0]] * 4,
-    )
-    return questionnaire_cpds(questionnaire)
 
 
 def unhelpful_patient():
