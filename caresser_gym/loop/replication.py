@@ -18,7 +18,8 @@ policy in every session (what the online phase adds is ``caresser - frozen``, pa
 every session on the questionnaire prior instead of blending; ``acting`` plays the MCE soft
 policy and validates the learnt policy's expected attempts (a tracker that acts);
 ``corrections`` counts the therapist's report-sheet labels (Sect. 6.8) into the therapist
-network. After every robot session the loop gets the session's log and the therapist's report
+network; ``hybrid`` is :class:`~caresser_gym.loop.personalise.HybridCaresser` (beyond the
+paper). After every robot session the loop gets the session's log and the therapist's report
 sheet (his ratings and corrections); only the variants that use them are changed by them.
 
 Random streams (:mod:`caresser_gym.patients.world`): person i's questionnaire and therapist
@@ -44,6 +45,7 @@ import numpy as np
 import pandas as pd
 
 from caresser_gym import stats
+from caresser_gym.bn.questionnaire import Questionnaire
 from caresser_gym.loop.caresser import UPDATE_RULES, Caresser, CaresserConfig, SessionResult
 from caresser_gym.loop.cohort import therapist_policies
 from caresser_gym.loop.metrics import (
@@ -57,6 +59,7 @@ from caresser_gym.loop.metrics import (
     study_measures,
     visit_agreement,
 )
+from caresser_gym.loop.personalise import HybridCaresser
 from caresser_gym.patients.virtual import SESSIONS, STUDY_SIZE
 from caresser_gym.patients.world import (
     STREAMS,
@@ -83,11 +86,22 @@ class Variant:
         description: one line.
         settings: :class:`CaresserConfig` fields set over the study's base configuration
             (``"learning.<field>"`` and ``"goal.<field>"`` for the nested configs).
+        loop: ``"caresser"`` (:class:`~caresser_gym.loop.caresser.Caresser`) or ``"hybrid"``
+            (:class:`~caresser_gym.loop.personalise.HybridCaresser`).
     """
 
     name: str
     description: str
     settings: tuple[tuple[str, Any], ...] = ()
+    loop: str = "caresser"
+
+    def make(
+        self, questionnaire: Questionnaire, logs: Sequence[Any], base: CaresserConfig
+    ) -> Caresser:
+        """The loop of this variant for one patient, before its offline phase."""
+        if self.loop == "hybrid":
+            return HybridCaresser(questionnaire, logs, self.config(base))
+        return Caresser(questionnaire, logs, self.config(base))
 
     def config(self, base: CaresserConfig) -> CaresserConfig:
         """The loop's settings for this variant: ``base`` with :attr:`settings` applied."""
@@ -138,6 +152,13 @@ VARIANTS: dict[str, Variant] = {
                 ("therapist_update", "corrections"),
                 ("tracker", False),
             ),
+        ),
+        Variant(
+            "hybrid",
+            "beyond the paper: the therapist's labels where he spoke, a fitted challenge point "
+            "on an additive-logit patient model elsewhere, no tracker",
+            (("tracker", False),),
+            loop="hybrid",
         ),
     )
 }
@@ -342,7 +363,7 @@ def run_replication(
         )
         for variant in chosen.values():
             began = time.perf_counter()
-            caresser = Caresser(questionnaire, logs, variant.config(config))
+            caresser = variant.make(questionnaire, logs, config)
             rows, levels, visits = _robot_phase(person, variant, caresser, seed, config.sessions)
             session_rows += rows
             policies.setdefault(f"{variant.name}_levels", []).append(levels)
