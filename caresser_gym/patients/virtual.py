@@ -13,7 +13,11 @@ people whose truth is known:
   which is the paper's H1 measure (Fig. 8).
 
 :func:`cohort` draws the study's 22 patients (10 MCI, 12 mild dementia) with the exercise of
-Sect. 4.2 per group.
+Sect. 4.2 per group. These are the parts of the legacy world: the drift continues over all twelve
+sessions (therapist sessions 1..6, robot sessions 7..12), the preference is a fixed table, the
+questionnaire is unbiased. :mod:`caresser_gym.patients.world` builds the study's virtual world on
+them (:meth:`~caresser_gym.patients.world.WorldConfig.legacy` is this world exactly), with a
+therapist who judges the patient's current state.
 """
 
 from __future__ import annotations

@@ -27,17 +27,21 @@ every level are shifted in session k of a phase by (:meth:`Person.shift`)::
 day. The paper ran the six therapist sessions in one day and the six robot sessions a week
 later (Sect. 6.7), so the change is within a day; ``drift_mode="continuous"`` is the legacy
 world's drift, ``drift_i * (s - 1)`` over the study's sessions s = 1..12. What today's drift
-does: with ``drift_sd = 0.1`` P(correct | level) moves by 0.13 on average between session 1 and
-session 12 (the largest shift of a patient is 1.1 logits), and the legacy world has no day
-boundary, so the robot sessions simply continue the trend (see the report of issue 16).
+does: with ``drift_sd = 0.1``, P(correct | level) moves by 0.13 on average between session 1
+and session 12 (SD 0.09 over patients; 20 replications of 22 patients), up to 4 logits for the
+most drifting patient, and the legacy world has no day boundary: the robot sessions continue
+the trend, and its fixed preference table never follows it.
 
 **The therapist's preference is the challenge point** (``preference="challenge"``): at
 (ES, ATT) the least assistance level whose P(correct) under the patient's CURRENT true network
 is at least ``success_target`` = p* (:func:`caresser_gym.bn.inference.challenge_point`; Sect.
 8.3.4 cites Guadagnoli and Lee's challenge point for this). p* = 0.25 is calibrated on the
-paper's therapist phase: it gives a per-patient SD of the therapist sessions' attempts of about
-2.3 (the paper: 2.34; p* = 0.20 gives 2.5, 0.30 gives 2.3 with fewer attempts; ``DESIGN.md``
-Sect. 2). ``preference="table"`` is the legacy fixed hidden table.
+paper's therapist phase (the research design's Sect. 2): the per-patient SD of the therapist
+sessions' attempts is 2.26 [1.92, 2.60] in this world (the paper: 2.34) with a mean of 10.2
+attempts (the paper: 11.55); p* = 0.20 gives 2.26 and 10.6, 0.30 gives 2.19 and 9.6, 0.50 gives
+1.79 and 7.9 (5 replications of 22 patients, ``examples/personalisation.py --calibrate``): the
+SD rules out a high p*, but between 0.2 and 0.3 it hardly moves. ``preference="table"`` is the
+legacy fixed hidden table.
 
 **Demonstrations are noisy samples of that preference**: in his own sessions the therapist
 gives level l with probability proportional to ``exp(-sharpness |l - preferred|)``
@@ -136,7 +140,7 @@ class WorldConfig:
             state succeeds with probability >= ``success_target``) or ``"table"`` (a fixed
             hidden table per patient, the legacy world).
         success_target: p* of the challenge point, in (0, 1); 0.25 is calibrated on the
-            paper's therapist-phase SD (2.34).
+            paper's therapist-phase SD (2.34; module docstring).
         sharpness: how closely the therapist's own choices follow his preference: P(l) is
             proportional to ``exp(-sharpness |l - preferred|)`` (> 0).
         perception: whose state the therapist's own sessions follow: ``"current"`` (the

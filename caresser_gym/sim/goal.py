@@ -235,6 +235,19 @@ class GoalConfig:
         return self.epochs * self.runs
 
 
+def compiled_tables(
+    patient: PatientModel, therapist: TherapistModel
+) -> tuple[np.ndarray, np.ndarray]:
+    """GOAL's tables from the networks: (L, 3, K, 7) P(PA | TAB, ES, ATT) and (3, K, L)
+    P(TAB | ES, ATT), after checking that the networks have the same L and K."""
+    if patient.shape_key != therapist.shape_key:
+        raise ValueError(
+            f"patient (L={patient.n_levels}, K={patient.max_attempts}) and therapist "
+            f"(L={therapist.n_levels}, K={therapist.max_attempts}) networks disagree"
+        )
+    return patient_outcome_table(patient), therapist_level_table(therapist)
+
+
 def run_goal(
     patient: PatientModel,
     therapist: TherapistModel,
@@ -242,14 +255,8 @@ def run_goal(
     rng: np.random.Generator,
 ) -> Episodes:
     """Run GOAL (Alg. 2) with the patient and therapist networks."""
-    if patient.shape_key != therapist.shape_key:
-        raise ValueError(
-            f"patient (L={patient.n_levels}, K={patient.max_attempts}) and therapist "
-            f"(L={therapist.n_levels}, K={therapist.max_attempts}) networks disagree"
-        )
     return simulate(
-        patient_outcome_table(patient),
-        therapist_level_table(therapist),
+        *compiled_tables(patient, therapist),
         config.n_episodes,
         rng,
         mode=config.mode,
@@ -380,14 +387,8 @@ def validated_goal(
 ) -> tuple[Episodes, ValidationReport]:
     """GOAL with the validation loop of Sect. 5.2, on the networks (see
     :func:`validated_simulate`)."""
-    if patient.shape_key != therapist.shape_key:
-        raise ValueError(
-            f"patient (L={patient.n_levels}, K={patient.max_attempts}) and therapist "
-            f"(L={therapist.n_levels}, K={therapist.max_attempts}) networks disagree"
-        )
     return validated_simulate(
-        patient_outcome_table(patient),
-        therapist_level_table(therapist),
+        *compiled_tables(patient, therapist),
         config,
         rng,
         target=target,

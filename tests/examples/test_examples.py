@@ -16,13 +16,14 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def run_example(name: str, cwd: Path) -> str:
-    """Run ``examples/<name>`` in ``cwd`` with this checkout first on the path; its stdout."""
+def run_example(name: str, cwd: Path, *args: str) -> str:
+    """Run ``examples/<name> args...`` in ``cwd`` with this checkout first on the path; its
+    stdout."""
     env = dict(
         os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
     )
     done = subprocess.run(
-        [sys.executable, str(ROOT / "examples" / name)],
+        [sys.executable, str(ROOT / "examples" / name), *args],
         cwd=cwd,
         env=env,
         capture_output=True,
@@ -47,3 +48,26 @@ def test_learn_patient_policy_runs_the_offline_phase_and_one_update(tmp_path):
     assert "action match with the therapist's preference" in out
     assert "tracker mode" in out
     assert (tmp_path / "policy.json").is_file()
+
+
+@pytest.mark.slow
+def test_personalisation_compares_variants_on_the_same_virtual_people(tmp_path):
+    out = run_example(
+        "personalisation.py",
+        tmp_path,
+        "--replications",
+        "1",
+        "--mci",
+        "1",
+        "--mild-dementia",
+        "0",
+        "--sessions",
+        "2",
+        "--variants",
+        "frozen,hybrid",
+        "--csv",
+        str(tmp_path / "rows.csv"),
+    )
+    assert "1 replications x 1 + 0 patients, world paper" in out
+    assert "| agreement S2 |" in out and "hybrid" in out
+    assert (tmp_path / "rows.csv").is_file()
