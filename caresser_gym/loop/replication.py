@@ -559,9 +559,79 @@ __all__ = [
     "WORLDS",
     "ReplicationTables",
     "Variant",
+    "hypothesis_table",
+    "measure_table",
     "not_simulated",
     "replication_row",
     "run_replication",
     "study_result",
     "variants_named",
 ]
+
+
+# --- tables for reports ------------------------------------------------------------------------
+
+
+def _cell(entry: Mapping[str, Any] | None, digits: int) -> str:
+    if entry is None or entry.get("mean") is None:
+        return "-"
+    mean = f"{entry['mean']:.{digits}f}"
+    if entry.get("ci_low") is None:
+        return mean
+    return f"{mean} [{entry['ci_low']:.{digits}f}, {entry['ci_high']:.{digits}f}]"
+
+
+def _variant_source(studies: Sequence[Mapping[str, Any]], variant: str) -> Mapping[str, Any]:
+    for study in studies:
+        if variant in study["variants"]:
+            return study["variants"][variant]
+    raise ValueError(f"no study holds the variant {variant!r}")
+
+
+def measure_table(
+    studies: Sequence[Mapping[str, Any]],
+    measures: Sequence[str],
+    variants: Sequence[str],
+    digits: int = 3,
+) -> pd.DataFrame:
+    """A report table of measures: ``measure``, ``paper``, then one column per variant with
+    ``mean [ci_low, ci_high]``.
+
+    Args:
+        studies: ``study.json`` contents; each variant is taken from the first that holds it
+            (studies of the same seeds and world share their people, so their variants are
+            paired).
+        measures: the measure names (rows).
+        variants: the variants (columns).
+        digits: decimals.
+    """
+    rows = []
+    for name in measures:
+        paper = None
+        cells = {}
+        for variant in variants:
+            entry = _variant_source(studies, variant)["measures"].get(name)
+            paper = paper if entry is None or paper is not None else entry.get("paper")
+            cells[variant] = _cell(entry, digits)
+        rows.append({"measure": name, "paper": "-" if paper is None else f"{paper:g}", **cells})
+    return pd.DataFrame(rows)
+
+
+def hypothesis_table(studies: Sequence[Mapping[str, Any]], variants: Sequence[str]) -> pd.DataFrame:
+    """A report table of the paper's tests: per hypothesis, the paper's statistic and, per
+    variant, the fraction of replications in which the paper's direction is significant (H4:
+    not significant) with the verdict."""
+    rows = []
+    for hypothesis in ("H1", "H3", "H4", "H5"):
+        first = _variant_source(studies, variants[0])["hypotheses"][hypothesis]
+        paper = first["paper"]
+        row = {
+            "hypothesis": hypothesis,
+            "test (df)": f"{first['test']} ({first['df']})",
+            "paper": f"{paper['statistic']:g} (df {paper['df']}), p {paper['p_value']}",
+        }
+        for variant in variants:
+            h = _variant_source(studies, variant)["hypotheses"][hypothesis]
+            row[variant] = f"{h['fraction_significant']:.2f} ({h['reproduced']})"
+        rows.append(row)
+    return pd.DataFrame(rows)

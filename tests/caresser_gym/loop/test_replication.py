@@ -19,6 +19,8 @@ from caresser_gym.loop.caresser import CaresserConfig
 from caresser_gym.loop.cohort import run_cohort
 from caresser_gym.loop.replication import (
     VARIANTS,
+    hypothesis_table,
+    measure_table,
     replication_row,
     run_replication,
     study_result,
@@ -245,3 +247,44 @@ def test_every_variant_has_a_description_and_known_settings():
 def test_bad_settings_are_refused_naming_them(call, message):
     with pytest.raises(ValueError, match=message):
         call()
+
+
+@pytest.mark.slow
+def test_every_variant_plays_a_replication_and_the_tracker_off_ones_never_reshape():
+    with jax.enable_x64(True):
+        tables = run_replication(2, world="paper", variants=list(VARIANTS), config=TINY, **PAIR)
+    s = tables.sessions
+    assert s.groupby("variant").size().to_dict() == dict.fromkeys(VARIANTS, 2 * 3)
+    for name in ("corrections", "hybrid"):
+        assert set(s.loc[s["variant"] == name, "mode"]) == {"neutral"}, name
+    assert set(s.loc[s["variant"] == "frozen", "mode"]) == {"neutral"}
+    row = replication_row(tables)
+    for name in VARIANTS:
+        assert 0 <= row[f"{name}.agreement_S3"] <= 1, name
+        assert row[f"{name}.irl_convergence_rate"] > 0, name
+
+
+def test_report_tables_set_each_variant_beside_the_paper_from_any_of_several_studies():
+    first = study_result(
+        _rows(),
+        variants=["caresser", "frozen"],
+        world="paper",
+        config=TINY,
+        n_mci=2,
+        n_mild_dementia=2,
+    )
+    second = study_result(
+        _rows(), variants=["frozen"], world="paper", config=TINY, n_mci=2, n_mild_dementia=2
+    )
+    table = measure_table([second, first], ["robot_sd", "validation_rate"], ["caresser", "frozen"])
+    assert table.columns.tolist() == ["measure", "paper", "caresser", "frozen"]
+    sd = first["variants"]["caresser"]["measures"]["robot_sd"]
+    assert table.loc[0, "caresser"] == f"{sd['mean']:.3f} [{sd['ci_low']:.3f}, {sd['ci_high']:.3f}]"
+    assert table.loc[0, "paper"] == "1.73"
+    assert table.loc[1, "frozen"] == "-" and table.loc[1, "paper"] == "-"
+    hypotheses = hypothesis_table([first], ["caresser"])
+    assert hypotheses["hypothesis"].tolist() == ["H1", "H3", "H4", "H5"]
+    h1 = first["hypotheses"]["H1"]
+    assert hypotheses.loc[0, "caresser"] == f"{h1['fraction_significant']:.2f} ({h1['reproduced']})"
+    with pytest.raises(ValueError, match="no study holds the variant 'hybrid'"):
+        measure_table([first], ["robot_sd"], ["hybrid"])
