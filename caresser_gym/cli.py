@@ -362,11 +362,18 @@ def _add_sweep_parser(commands) -> None:
 
 
 def cmd_study(args: argparse.Namespace) -> int:
+    from caresser_gym.loop.replication import DEFAULT_VARIANTS
     from caresser_gym.sweep.engines import WorkerDied
     from caresser_gym.sweep.study import run_study
 
+    if args.table:
+        return _print_study_tables(args)
     start = time.perf_counter()
-    variants = [name.strip() for name in args.variants.split(",") if name.strip()]
+    variants = (
+        [name.strip() for name in args.variants.split(",") if name.strip()]
+        if args.variants is not None
+        else list(DEFAULT_VARIANTS)
+    )
     try:
         report = run_study(
             args.out,
@@ -408,6 +415,48 @@ def cmd_study(args: argparse.Namespace) -> int:
     return 0
 
 
+def _print_study_tables(args: argparse.Namespace) -> int:
+    """``caresser study --table``: OUT/study.json's measures and tests as markdown tables."""
+    import json
+
+    from caresser_gym.loop.replication import REPORT_MEASURES, hypothesis_table, measure_table
+    from caresser_gym.records.io import markdown_table
+
+    path = Path(args.out) / "study.json"
+    if not path.is_file():
+        print(f"caresser study: error: no study.json in {args.out}", file=sys.stderr)
+        return 2
+    study = json.loads(path.read_text())
+    if args.variants is None:
+        variants = list(study["variants"])
+    else:
+        variants = [name.strip() for name in args.variants.split(",") if name.strip()]
+    missing = [name for name in variants if name not in study["variants"]]
+    if missing:
+        print(
+            f"caresser study: error: variants {missing} are not in {path} "
+            f"(it holds {list(study['variants'])})",
+            file=sys.stderr,
+        )
+        return 2
+    size = study["patients"]
+    print(
+        f"{study['replications']} replications of {size['mci']} MCI + "
+        f"{size['mild_dementia']} mild-dementia patients, {study['world']} world; "
+        "mean [95% CI] over replications"
+    )
+    print()
+    print(markdown_table(measure_table([study], REPORT_MEASURES, variants)), end="")
+    print()
+    print(
+        "The paper's tests: the fraction of replications significant in the paper's "
+        "direction (H4: not significant), and the verdict"
+    )
+    print()
+    print(markdown_table(hypothesis_table([study], variants)), end="")
+    return 0
+
+
 def _add_study_parser(commands) -> None:
     from caresser_gym.loop.replication import DEFAULT_VARIANTS, VARIANTS, WORLDS
 
@@ -442,9 +491,9 @@ def _add_study_parser(commands) -> None:
     )
     study.add_argument(
         "--variants",
-        default=",".join(DEFAULT_VARIANTS),
-        help=f"comma-separated variants (default {','.join(DEFAULT_VARIANTS)}; known: "
-        f"{', '.join(VARIANTS)})",
+        default=None,
+        help=f"comma-separated variants (default {','.join(DEFAULT_VARIANTS)}; with --table: "
+        f"those in the study; known: {', '.join(VARIANTS)})",
     )
     study.add_argument(
         "--engine",
@@ -467,6 +516,11 @@ def _add_study_parser(commands) -> None:
         help="discard the replications already in OUT (e.g. after changing the settings)",
     )
     study.add_argument("--no-plots", action="store_true", help="skip the figures")
+    study.add_argument(
+        "--table",
+        action="store_true",
+        help="run nothing: print OUT/study.json's measures and tests as markdown tables",
+    )
     study.add_argument("--quiet", action="store_true", help="no progress bar")
     study.set_defaults(func=cmd_study)
 

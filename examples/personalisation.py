@@ -23,7 +23,6 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from caresser_gym.bn.inference import correct_probability
 from caresser_gym.learning.policy import LearningConfig
@@ -38,6 +37,7 @@ from caresser_gym.patients.world import (
 )
 from caresser_gym.records.io import markdown_table
 from caresser_gym.sim.goal import GoalConfig
+from caresser_gym.stats import mean_interval
 from caresser_gym.task.mdp import StateLayout
 
 BASE = CaresserConfig(goal=GoalConfig(), learning=LearningConfig())
@@ -122,12 +122,11 @@ def replication(args) -> list[dict]:
 
 
 def interval(values) -> str:
-    values = np.asarray(values, dtype=float)
-    mean = values.mean()
-    if len(values) < 2:
+    """``mean [low, high]`` with the 95% t-interval (the mean alone for one value)."""
+    mean, low, high, n = mean_interval(values)
+    if n < 2:
         return f"{mean:.3f}"
-    half = stats.t.ppf(0.975, len(values) - 1) * values.std(ddof=1) / np.sqrt(len(values))
-    return f"{mean:.3f} [{mean - half:.3f}, {mean + half:.3f}]"
+    return f"{mean:.3f} [{low:.3f}, {high:.3f}]"
 
 
 def summarise(frame: pd.DataFrame, sessions: int) -> pd.DataFrame:

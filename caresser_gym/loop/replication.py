@@ -551,25 +551,31 @@ def study_result(
     return _json_safe(result | dict(extra or {}))
 
 
-__all__ = [
-    "DEFAULT_VARIANTS",
-    "STUDY_FORMAT",
-    "STUDY_SESSIONS",
-    "VARIANTS",
-    "WORLDS",
-    "ReplicationTables",
-    "Variant",
-    "hypothesis_table",
-    "measure_table",
-    "not_simulated",
-    "replication_row",
-    "run_replication",
-    "study_result",
-    "variants_named",
-]
-
-
 # --- tables for reports ------------------------------------------------------------------------
+
+
+REPORT_MEASURES = (
+    "therapist_mean_attempts",
+    "robot_mean_attempts",
+    "goal_mean_attempts",
+    "therapist_sd",
+    "robot_sd",
+    "rating_S1",
+    "rating_S3",
+    "rating_S6",
+    "agreement_S1",
+    "agreement_S3",
+    "agreement_S6",
+    "agreement_change",
+    "distance_S1",
+    "distance_S6",
+    "distance_change",
+    "eq2_robot_27",
+    "validation_rate",
+    "share_help",
+    "share_challenge",
+)
+"""The measures of the README's study table and the closing note (``caresser study --table``)."""
 
 
 def _cell(entry: Mapping[str, Any] | None, digits: int) -> str:
@@ -635,3 +641,22 @@ def hypothesis_table(studies: Sequence[Mapping[str, Any]], variants: Sequence[st
             row[variant] = f"{h['fraction_significant']:.2f} ({h['reproduced']})"
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+__all__ = [
+    "DEFAULT_VARIANTS",
+    "REPORT_MEASURES",
+    "STUDY_FORMAT",
+    "STUDY_SESSIONS",
+    "VARIANTS",
+    "WORLDS",
+    "ReplicationTables",
+    "Variant",
+    "hypothesis_table",
+    "measure_table",
+    "not_simulated",
+    "replication_row",
+    "run_replication",
+    "study_result",
+    "variants_named",
+]

@@ -151,3 +151,25 @@ def test_the_quick_study_runs_end_to_end_from_the_command_line(tmp_path, cli):
     assert study["quick"] and study["patients"] == {"mci": 4, "mild_dementia": 4}
     assert set(study["variants"]) == {"caresser", "frozen", "literal", "dirichlet"}
     assert sorted(p.name for p in (out / "figures").iterdir()) == sorted(FIGURES)
+
+
+@pytest.mark.slow
+def test_the_table_option_prints_the_study_beside_the_paper_without_running(two_workers, capsys):
+    out, report = two_workers
+    before = (out / "study.json").read_bytes()
+    assert main(["study", "--out", str(out), "--table"]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith("2 replications of 1 MCI + 1 mild-dementia patients, paper world")
+    assert "| measure | paper | caresser | frozen |" in text
+    sd = report.study["variants"]["frozen"]["measures"]["robot_sd"]
+    assert "| robot_sd | 1.73 | " in text and f"{sd['mean']:.3f} [{sd['ci_low']:.3f}" in text
+    assert "| H5 |" in text
+    assert (out / "study.json").read_bytes() == before
+
+
+def test_the_table_option_names_a_missing_study_or_variant(tmp_path, capsys):
+    assert main(["study", "--out", str(tmp_path), "--table"]) == 2
+    assert capsys.readouterr().err == f"caresser study: error: no study.json in {tmp_path}\n"
+    (tmp_path / "study.json").write_text(json.dumps({"variants": {"caresser": {}}}))
+    assert main(["study", "--out", str(tmp_path), "--table", "--variants", "hybrid"]) == 2
+    assert "variants ['hybrid'] are not in" in capsys.readouterr().err
