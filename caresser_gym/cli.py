@@ -6,6 +6,7 @@ Commands:
   simulate  GOAL episodes for a patient, to a CSV file (session-log schema)
   learn     MCE-IRL + value iteration from an episodes or session-log CSV, to reward and policy
   bench     render the benchmark table and plots from pytest-benchmark JSON
+  app       the session app: questionnaire, therapist and robot sessions in a browser
 """
 
 from __future__ import annotations
@@ -271,6 +272,61 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_app(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from caresser_gym.app.lock import LockHeld
+    from caresser_gym.app.server import serve
+
+    config = dataclasses.replace(_config(args), timeout=args.timeout)
+    try:
+        serve(
+            args.run,
+            host=args.host,
+            port=args.port,
+            seed=args.seed,
+            config=config,
+            quiet=args.quiet,
+        )
+    except (LockHeld, OSError) as err:
+        print(f"caresser app: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _add_app_parser(commands) -> None:
+    app = commands.add_parser(
+        "app",
+        help="the session app: questionnaire, therapist and robot sessions in a browser",
+        description="Serve the in-situ session app (needs the 'app' extra): the therapist's page "
+        "(questionnaire, therapist sessions, robot sessions with ratings, history and plots) and "
+        "the patient's page (the board on a tablet). After each robot session Alg. 3 updates the "
+        "policy; every version is kept in --run, in the layout 'caresser run' writes.",
+    )
+    app.add_argument(
+        "--run", default="runs/app", help="run directory of one patient (default runs/app)"
+    )
+    app.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="address to listen on (default 127.0.0.1); any other needs the printed access token",
+    )
+    app.add_argument(
+        "--port", type=int, default=8000, help="port; 0 picks a free one (default 8000)"
+    )
+    app.add_argument(
+        "--seed", type=int, default=0, help="seed of the run's boards and learning (default 0)"
+    )
+    app.add_argument(
+        "--timeout",
+        type=float,
+        default=15.0,
+        help="seconds without a move before it counts as a failed attempt (default 15)",
+    )
+    _add_loop_options(app)
+    app.set_defaults(func=cmd_app)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="caresser",
@@ -396,6 +452,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("--seed", type=int, default=0, help="unused; accepted for uniformity")
     bench.set_defaults(func=cmd_bench)
+    _add_app_parser(commands)
     return parser
 
 

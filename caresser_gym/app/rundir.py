@@ -1,0 +1,393 @@
+"""The run directory of an in-situ run: one patient, in the layout ``caresser run`` writes.
+
+::
+
+    config.json                   format caresser-run/1, the seed and the loop's settings
+    patient/questionnaire.json    the therapist's answers (Fig. 6)
+    patient/therapist_session_<n>.csv   the therapist sessions, in the session-log schema
+    session_00/                   the offline phase (Steps 1-6): networks, episodes, reward,
+                                  policy.json (the first robot session's), metrics.json
+    session_<k>/                  after robot session k: log.csv, the updated networks, GOAL's
+                                  episodes, reward, policy.json (the next session's),
+                                  ratings.csv (the therapist's report sheet), metrics.json last
+    summary.csv, plots/run.png    one row per session; the run's figure
+    live/                         the session being played: session.json (its board and
+                                  settings), log.csv (rewritten atomically after every move),
+                                  ratings.csv
+    abandoned/<name>/             live sessions the therapist abandoned, kept as they were
+    .lock                         held while an app serves the directory (see lock.py)
+
+The loop itself is :class:`caresser_gym.pipeline.Caresser`, reached through
+:mod:`caresser_gym.app.core`; this module keeps the files.
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from caresser_gym.app import core
+from caresser_gym.app.session import ROBOT, THERAPIST, LiveSession, Setup
+
+LIVE = "live"
+ABANDONED = "abandoned"
+RATING_COLUMNS = ("session", "step", "assistance", "rating", "preferred", "time")
+"""ratings.csv: one row per rated robot action (Sect. 6.8's report sheet): the log's session
+and step, the level the robot gave, the therapist's rating 1..5 ("I strongly disagree" ..
+"I strongly agree"), the level the therapist would have given (empty if none), and when."""
+
+
+class Run:
+    """One patient's run directory (see the module docstring).
+
+    Args:
+      path: the directory; created if missing. It must be empty, or a run directory of this
+        app with the same settings.
+      seed: the run's seed.
+      config: the loop's settings (Alg. 3's inputs).
+    """
+
+    def __init__(self, path: str | Path, seed: int, config: core.CaresserConfig) -> None:
+        self.path = Path(path)
+        self.seed = int(seed)
+        self.config = config
+        config_file = self.path / "config.json"
+        if self.path.exists() and not self.path.is_dir():
+            raise ValueError(f"run directory {str(self.path)!r} is a file")
+        if self.path.is_dir() and not config_file.is_file():
+            others = [p.name for p in self.path.iterdir() if p.name != ".lock"]
+            if others:
+                raise ValueError(
+                    f"{str(self.path)!r} is not empty and holds no CARESSER run (no config.json); "
+                    "choose a new or empty directory"
+                )
+        meta = core.run_meta(seed, config)
+        if config_file.is_file():
+            existing = core.read_json(config_file, "run configuration")
+            if existing != meta:
+                raise ValueError(
+                    f"run directory {str(self.path)!r} was created with other settings "
+                    f"({_difference(existing, meta)}); start the app with the same options "
+                    "or another --run"
+                )
+        core.check_run_dir(self.path, meta, resume=True)
+
+    # --- the patient -----------------------------------------------------------------------
+
+    @property
+    def patient_dir(self) -> Path:
+        return self.path / core.PATIENT_DIR
+
+    def questionnaire(self) -> core.Questionnaire | None:
+        path = self.patient_dir / "questionnaire.json"
+        return core.Questionnaire.load(path) if path.is_file() else None
+
+    def create_patient(self, data: Any) -> core.Questionnaire:
+        """Validate the questionnaire's answers and save them (once: a run has one patient)."""
+        if self.questionnaire() is not None:
+            raise ValueError("this run directory already has its patient; use another --run")
+        questionnaire = core.Questionnaire.from_dict(data, "questionnaire")
+        core.questionnaire_cpds(questionnaire)  # contradictory answers raise here
+        questionnaire.save(self.patient_dir / "questionnaire.json")
+        return questionnaire
+
+    def therapist_logs(self) -> list[Path]:
+        return core.therapist_session_logs(self.patient_dir)
+
+    # --- sessions ----------------------------------------------------------------------------
+
+    def completed(self) -> int:
+        """The last completed session: -1 none, 0 the offline phase, k robot session k."""
+        return core.completed_sessions(self.path)
+
+    def next_setup(self, kind: str, board_rng: np.random.Generator | None = None) -> Setup:
+        """The settings and board of the next session of ``kind``."""
+        q = self.questionnaire()
+        if q is None:
+            raise ValueError("fill in the questionnaire first: the run has no patient yet")
+        n_therapist = len(self.therapist_logs())
+        if kind == THERAPIST:
+            if self.completed() >= 0:
+                raise ValueError(
+                    "the offline phase is done: therapist sessions can no longer change the "
+                    "robot's first policy (Alg. 3); play robot sessions"
+                )
+            number = n_therapist + 1
+        else:
+            if self.completed() < 0:
+                raise ValueError("learn the robot's first policy (the offline phase) first")
+            number = n_therapist + self.completed() + 1
+        # A new board for every start, an abandoned session's included (Sect. 4.2: patients
+        # never play the same sequence twice).
+        starts = (
+            len(list((self.path / ABANDONED).glob("*"))) if (self.path / ABANDONED).is_dir() else 0
+        )
+        rng = board_rng or core.move_rng(self.seed, number, starts, 5)
+        return Setup(
+            kind=kind,
+            session=number,
+            board=core.generate_board(q.rule, q.digits, rng),
+            n_levels=q.n_levels,
+            max_attempts=q.max_attempts,
+            timeout=self.config.timeout,
+            seed=self.seed,
+        )
+
+    def policy_for_next(self) -> tuple[Path, core.Policy]:
+        """The policy of the next robot session: the last completed session's."""
+        path = core.session_dir(self.path, self.completed()) / "policy.json"
+        return path, core.Policy.load(path)
+
+    def robot_number(self, setup: Setup) -> int:
+        """k of a robot session from its log session number."""
+        return setup.session - len(self.therapist_logs())
+
+    # --- the live journal --------------------------------------------------------------------
+
+    @property
+    def live_dir(self) -> Path:
+        return self.path / LIVE
+
+    def start_live(self, session: LiveSession, policy_path: Path | None) -> None:
+        if self.live_dir.exists():
+            raise ValueError("a session is already live; resume or abandon it first")
+        meta = {
+            "format": "caresser-app-session/1",
+            "setup": session.setup.to_dict(),
+            "policy": None if policy_path is None else str(policy_path.relative_to(self.path)),
+            "started": time.strftime("%Y-%m-%d %H:%M:%S"),
+        }
+        # session.json last: a live folder without it is a start that never finished.
+        self.live_dir.mkdir()
+        self.save_live(session)
+        core.write_json_atomic(self.live_dir / "session.json", meta)
+
+    def save_live(self, session: LiveSession) -> None:
+        """Write the session's log so far, atomically (the journal of the session)."""
+        s = session.setup
+        core.write_log(
+            session.log(),
+            self.live_dir / "log.csv",
+            n_levels=s.n_levels,
+            max_attempts=s.max_attempts,
+        )
+
+    def live_status(self) -> str:
+        """``"none"``, ``"interrupted"`` (to resume or abandon), ``"update"`` (a finished robot
+        session whose update has not completed), or ``"saved"`` (finished and stored; only the
+        journal is left)."""
+        meta = self._live_meta()
+        if meta is None:
+            return "none"
+        setup = Setup.from_dict(meta["setup"])
+        log = self._live_log(setup)
+        if setup.kind == THERAPIST:
+            saved = self.patient_dir / f"therapist_session_{setup.session}.csv"
+            return "saved" if saved.is_file() else "interrupted"
+        k = self.robot_number(setup)
+        if (core.session_dir(self.path, k) / "metrics.json").is_file():
+            return "saved"
+        session = LiveSession.replay(setup, log, self._policy(meta))
+        return "update" if session.done else "interrupted"
+
+    def load_live(self) -> tuple[LiveSession, Path | None]:
+        """The live session, replayed from its journal, and the policy file it plays."""
+        meta = self._live_meta()
+        if meta is None:
+            raise ValueError("no session is live")
+        setup = Setup.from_dict(meta["setup"])
+        policy_path = None if meta["policy"] is None else self.path / meta["policy"]
+        return LiveSession.replay(setup, self._live_log(setup), self._policy(meta)), policy_path
+
+    def finish_therapist(self, session: LiveSession) -> Path:
+        """Store a finished therapist session with the patient's logs; clear the journal."""
+        if not session.done or session.setup.kind != THERAPIST:
+            raise ValueError("only a finished therapist session can be stored")
+        s = session.setup
+        path = self.patient_dir / f"therapist_session_{s.session}.csv"
+        core.write_log(session.log(), path, n_levels=s.n_levels, max_attempts=s.max_attempts)
+        self.clear_live()
+        return path
+
+    def learn_robot(self, caresser: core.Caresser, session: LiveSession) -> None:
+        """Alg. 3's update after a finished robot session k, into session_<k> (its log
+        included); metrics.json, written last, marks it done. Skipped if already done."""
+        if not session.done or session.setup.kind != ROBOT:
+            raise ValueError("only a finished robot session can update the policy")
+        k = self.robot_number(session.setup)
+        if not (core.session_dir(self.path, k) / "metrics.json").is_file():
+            core.learn_after_session(self.path, caresser, k, session.log(), self.seed)
+
+    def close_robot(self, session: LiveSession) -> None:
+        """File the ratings of a learnt robot session with it and clear the journal."""
+        folder = core.session_dir(self.path, self.robot_number(session.setup))
+        if not (folder / "metrics.json").is_file():
+            raise ValueError(f"robot session {str(folder)!r} has not been learnt from yet")
+        ratings = self.live_dir / "ratings.csv"
+        if ratings.is_file():
+            frame = pd.read_csv(ratings, dtype=str, keep_default_na=False)
+            core.write_atomic(folder / "ratings.csv", lambda tmp: frame.to_csv(tmp, index=False))
+        self.clear_live()
+
+    def abandon_live(self) -> Path:
+        """Move the live session to ``abandoned/``: kept, but never used for learning."""
+        meta = self._live_meta() or {"setup": {"kind": "unknown", "session": "x"}}
+        name = f"{meta['setup']['kind']}_session_{meta['setup']['session']}_{time.strftime('%Y%m%d-%H%M%S')}"
+        target = self.path / ABANDONED / name
+        target.parent.mkdir(exist_ok=True)
+        self.live_dir.rename(target)
+        return target
+
+    def clear_live(self) -> None:
+        if self.live_dir.exists():
+            shutil.rmtree(self.live_dir)
+
+    def _live_meta(self) -> dict[str, Any] | None:
+        path = self.live_dir / "session.json"
+        if not path.is_file():
+            if self.live_dir.exists():  # a start that never finished: nothing was played
+                shutil.rmtree(self.live_dir)
+            return None
+        return core.read_json(path, "live session")
+
+    def _live_log(self, setup: Setup) -> pd.DataFrame:
+        return core.read_log(
+            self.live_dir / "log.csv", n_levels=setup.n_levels, max_attempts=setup.max_attempts
+        )
+
+    def _policy(self, meta: dict[str, Any]) -> core.Policy | None:
+        return None if meta["policy"] is None else core.Policy.load(self.path / meta["policy"])
+
+    # --- ratings (Sect. 6.8) -----------------------------------------------------------------
+
+    def ratings(self, k: int | None = None) -> pd.DataFrame:
+        """The ratings of robot session k (None: the live session's)."""
+        path = (
+            self.live_dir / "ratings.csv"
+            if k is None
+            else core.session_dir(self.path, k) / "ratings.csv"
+        )
+        if not path.is_file():
+            return pd.DataFrame(columns=list(RATING_COLUMNS))
+        return pd.read_csv(path, keep_default_na=False, dtype={"preferred": str})
+
+    def rate(self, session: LiveSession, step: int, rating: int, preferred: int | None) -> dict:
+        """The therapist's rating of the robot's action at ``step`` of the live robot session."""
+        if session.setup.kind != ROBOT:
+            raise ValueError("ratings are for the robot's actions, in robot sessions")
+        if isinstance(step, bool) or not isinstance(step, int) or not 0 <= step <= session.step:
+            raise ValueError(
+                f"step must be a move of this session, 0..{session.step}, got {step!r}"
+            )
+        if step == session.step and session.assistance is None:
+            raise ValueError(f"the robot has not acted at step {step} yet")
+        if isinstance(rating, bool) or not isinstance(rating, int) or not 1 <= rating <= 5:
+            raise ValueError(f"rating must be an int in 1..5, got {rating!r}")
+        n = session.setup.n_levels
+        if preferred is not None and (
+            isinstance(preferred, bool) or not isinstance(preferred, int) or not 0 <= preferred < n
+        ):
+            raise ValueError(f"preferred must be a level in 0..{n - 1} or null, got {preferred!r}")
+        given = (
+            session.rows[step]["assistance"]
+            if step < session.step
+            else f"lev_{session.assistance.level}"
+        )
+        row = {
+            "session": session.setup.session,
+            "step": step,
+            "assistance": given,
+            "rating": rating,
+            "preferred": "" if preferred is None else f"lev_{preferred}",
+            "time": time.strftime("%Y-%m-%d %H:%M:%S"),
+        }
+        frame = self.ratings()
+        frame = frame[frame["step"].astype(int) != step] if len(frame) else frame
+        frame = pd.concat([frame, pd.DataFrame([row])], ignore_index=True)
+        frame = frame.sort_values("step").reset_index(drop=True)[list(RATING_COLUMNS)]
+        core.write_atomic(self.live_dir / "ratings.csv", lambda tmp: frame.to_csv(tmp, index=False))
+        return row
+
+    # --- history and plots -------------------------------------------------------------------
+
+    def summary(self, rows: list[dict[str, Any]] | None = None) -> pd.DataFrame:
+        """One row per session, therapist sessions first; written to ``summary.csv``."""
+        frame = pd.DataFrame(self.summary_rows() if rows is None else rows)
+        if not frame.empty:
+            core.write_atomic(self.path / "summary.csv", lambda tmp: frame.to_csv(tmp, index=False))
+        return frame
+
+    def summary_rows(self) -> list[dict[str, Any]]:
+        """The rows of :meth:`summary`, as dictionaries (ratings: mean NaN when none)."""
+        q = self.questionnaire()
+        rows: list[dict[str, Any]] = []
+        if q is None:
+            return rows
+        kw = {"n_levels": q.n_levels, "max_attempts": q.max_attempts}
+        logs = self.therapist_logs()
+        for path in logs:
+            log = core.read_log(path, **kw)
+            rows.append(
+                {"phase": "therapist", "session": int(log["session"].iloc[0])}
+                | core.session_measures(log, **kw)
+            )
+        for k in range(1, self.completed() + 1):
+            folder = core.session_dir(self.path, k)
+            metrics = core.read_json(folder / "metrics.json", "session metrics")
+            previous = core.read_json(
+                core.session_dir(self.path, k - 1) / "metrics.json", "metrics"
+            )
+            ratings = self.ratings(k)
+            rows.append(
+                {
+                    "phase": "robot",
+                    "session": len(logs) + k,
+                    "robot_session": k,
+                    **{
+                        key: metrics[key]
+                        for key in (
+                            "attempts",
+                            "score",
+                            "mistakes",
+                            "timeouts",
+                            "tokens_by_therapist",
+                            "level_counts",
+                            "mean_level",
+                        )
+                    },
+                    "rating": float(ratings["rating"].astype(float).mean())
+                    if len(ratings)
+                    else float("nan"),
+                    "ratings": len(ratings),
+                    "goal_mean_attempts": previous["goal_mean_attempts"],
+                    "tracker_mode": metrics["tracker_mode"],
+                    "model_change": metrics["model_change"],
+                    "update_seconds": metrics["update_seconds"],
+                }
+            )
+        return rows
+
+    def plot(self) -> Path | None:
+        """Draw ``plots/run.png`` from the summary (None before the first session)."""
+        summary = self.summary()
+        if summary.empty:
+            return None
+        return core.plot_sessions(summary, self.path / "plots" / "run.png")
+
+
+def _difference(existing: Any, wanted: dict[str, Any], prefix: str = "") -> str:
+    """The first setting where two run configurations differ, as ``key: old -> new``."""
+    if not isinstance(existing, dict):
+        return f"{prefix or 'config'}: {existing!r} -> {wanted!r}"
+    for key in sorted(set(existing) | set(wanted)):
+        a, b = existing.get(key), wanted.get(key)
+        if a != b:
+            if isinstance(a, dict) and isinstance(b, dict):
+                return _difference(a, b, f"{prefix}{key}.")
+            return f"{prefix}{key}: {a!r} -> {b!r}"
+    return "none"

@@ -1,0 +1,632 @@
+"""The session app's web server (Flask): the therapist's page, the patient's page, a JSON API.
+
+The server holds the state: the run directory (:class:`caresser_gym.app.rundir.Run`), the live
+session (:class:`caresser_gym.app.session.LiveSession`) and the background job that runs
+Alg. 3 (the offline phase, or the update after a robot session). The pages poll
+``GET /api/state`` and post what the therapist and the patient do; every change is written to
+the run directory before the answer is sent, so a killed server loses at most the move in
+flight.
+
+Safety and privacy:
+
+* bound to 127.0.0.1 by default; requests must name a loopback host (no DNS rebinding);
+* bound to any other address, every request needs the access token printed at start (the
+  first visit passes ``?token=...``, which becomes an HttpOnly, SameSite=Strict cookie);
+* state-changing requests must be JSON (``Content-Type: application/json``) from the same
+  origin, which a cross-site page cannot send without the server's consent;
+* the pages load nothing from elsewhere (a ``default-src 'self'`` Content-Security-Policy),
+  and the speech synthesis uses the browser's local voices only;
+* the run directory is locked for the lifetime of the server (:mod:`caresser_gym.app.lock`).
+"""
+
+from __future__ import annotations
+
+import hmac
+import ipaddress
+import secrets
+import threading
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from flask import Flask, Response, jsonify, redirect, render_template, request, send_file
+
+from caresser_gym.app import core
+from caresser_gym.app.assistance import LEVEL_NAMES, RULE_TEXT, rule_text
+from caresser_gym.app.rundir import Run
+from caresser_gym.app.session import ROBOT, THERAPIST, LiveSession, Phase
+
+TOKEN_COOKIE = "caresser_token"
+TOKEN_HEADER = "X-Caresser-Token"
+
+
+class Conflict(ValueError):
+    """A request that no longer fits the session (e.g. a move for a step already played)."""
+
+
+class Controller:
+    """The app's state and what the therapist and the patient can do to it (thread-safe)."""
+
+    def __init__(self, run: Run, *, plots: bool = True) -> None:
+        self.run = run
+        self.plots = plots
+        self.mutex = threading.RLock()
+        self.version = 0
+        self.live: LiveSession | None = None
+        self.paused = False
+        self.job: dict[str, Any] | None = None
+        self._thread: threading.Thread | None = None
+        self._caresser: core.Caresser | None = None
+        self._history: list[dict[str, Any]] | None = None
+        status = run.live_status()
+        if status == "saved":  # killed after storing the session, before clearing its journal
+            session, _ = run.load_live()
+            if session.setup.kind == ROBOT:
+                run.close_robot(session)
+            run.clear_live()
+        elif status == "interrupted":
+            self.live, _ = run.load_live()
+            self.paused = True
+        elif status == "update":
+            self.live, _ = run.load_live()
+            self._start_update()
+
+    # --- reading ---------------------------------------------------------------------------
+
+    def state(self) -> dict[str, Any]:
+        with self.mutex:
+            q = self.run.questionnaire()
+            done = self.run.completed()
+            n_therapist = len(self.run.therapist_logs())
+            busy = self.live is not None or self._job_running()
+            patient = None
+            if q is not None:
+                patient = {
+                    "name": q.patient,
+                    "rule": q.rule,
+                    "rule_text": rule_text(q.rule),
+                    "digits": q.digits,
+                    "n_levels": q.n_levels,
+                    "max_attempts": q.max_attempts,
+                }
+            live = None
+            if self.live is not None:
+                live = self.live.to_dict() | {"paused": self.paused}
+                if self.live.setup.kind == ROBOT:
+                    live["robot_session"] = self.run.robot_number(self.live.setup)
+                    live["ratings"] = self.run.ratings().to_dict("records")
+            return {
+                "version": self.version,
+                "run": {
+                    "path": str(self.run.path),
+                    "seed": self.run.seed,
+                    "timeout": self.run.config.timeout,
+                    "planned_sessions": self.run.config.sessions,
+                    "plots": self.plots,
+                },
+                "patient": patient,
+                "therapist_sessions": n_therapist,
+                "offline_done": done >= 0,
+                "robot_sessions_done": max(done, 0),
+                "can": {
+                    "create_patient": q is None,
+                    "start_therapist": q is not None and done < 0 and not busy,
+                    "learn_offline": q is not None and n_therapist > 0 and done < 0 and not busy,
+                    "start_robot": done >= 0 and not busy,
+                },
+                "live": live,
+                "job": self._job_view(),
+                "history": self._history_rows(),
+            }
+
+    def _history_rows(self) -> list[dict[str, Any]]:
+        if self._history is None:
+            rows = self.run.summary_rows()
+            self.run.summary(rows)  # summary.csv follows the history
+            self._history = [
+                {
+                    k: (None if isinstance(v, float) and not np.isfinite(v) else v)
+                    for k, v in row.items()
+                }
+                for row in rows
+            ]
+        return self._history
+
+    def _changed(self, history: bool = False) -> None:
+        self.version += 1
+        if history:
+            self._history = None
+
+    # --- the patient ---------------------------------------------------------------------------
+
+    def create_patient(self, data: Any) -> None:
+        with self.mutex:
+            self.run.create_patient(data)
+            self._changed(history=True)
+
+    # --- sessions ------------------------------------------------------------------------------
+
+    def start(self, kind: str) -> None:
+        with self.mutex:
+            if self.live is not None:
+                raise Conflict("a session is live; finish, resume or abandon it first")
+            if self._job_running():
+                raise Conflict("the robot is still learning; wait until the update is done")
+            if kind not in (THERAPIST, ROBOT):
+                raise ValueError(f"kind must be 'therapist' or 'robot', got {kind!r}")
+            setup = self.run.next_setup(kind)
+            policy_path, policy = (None, None) if kind == THERAPIST else self.run.policy_for_next()
+            session = LiveSession(setup, policy)
+            self.run.start_live(session, policy_path)
+            self.live, self.paused = session, False
+            self._changed()
+
+    def resume(self) -> None:
+        with self.mutex:
+            if self.live is None:
+                raise Conflict("no session to resume")
+            self.paused = False
+            self._changed()
+
+    def abandon(self) -> str:
+        with self.mutex:
+            if self.live is None:
+                raise Conflict("no session to abandon")
+            if self._job_running():
+                raise Conflict("the session is finished and the robot is learning from it")
+            target = self.run.abandon_live()
+            self.live, self.paused = None, False
+            self._changed()
+            return str(target.relative_to(self.run.path))
+
+    def _playing(self, step: Any) -> LiveSession:
+        if self.live is None:
+            raise Conflict("no session is live")
+        if self.paused:
+            raise Conflict("the session is paused; the therapist resumes it")
+        if step != self.live.step:
+            raise Conflict(f"step {step!r} is not the move being played ({self.live.step})")
+        return self.live
+
+    def give(self, step: Any, level: Any) -> None:
+        with self.mutex:
+            self._playing(step).give(level)
+            self._changed()
+
+    def move(self, step: Any, number: Any, reaction_time: Any, elapsed_time: Any) -> dict:
+        with self.mutex:
+            session = self._playing(step)
+            if session.phase is not Phase.AWAIT_MOVE:
+                raise Conflict("wait for the assistance before moving a token")
+            row = session.move(number, reaction_time, elapsed_time)
+            self._after_move(session)
+            return row
+
+    def time_out(self, step: Any) -> dict:
+        with self.mutex:
+            session = self._playing(step)
+            if session.phase is not Phase.AWAIT_MOVE:
+                raise Conflict("no timeout before the assistance is given")
+            row = session.time_out()
+            self._after_move(session)
+            return row
+
+    def _after_move(self, session: LiveSession) -> None:
+        try:
+            self.run.save_live(session)
+        except BaseException:
+            # The move is not in the journal: forget it, as if the server had been killed.
+            self.live, _ = self.run.load_live()
+            raise
+        if session.done:
+            if session.setup.kind == THERAPIST:
+                self.run.finish_therapist(session)
+                self.live = None
+                self._changed(history=True)
+                return
+            self._start_update()
+        self._changed()
+
+    def rate(self, step: Any, rating: Any, preferred: Any) -> dict:
+        with self.mutex:
+            if self.live is None:
+                raise Conflict("no robot session is live")
+            row = self.run.rate(self.live, step, rating, preferred)
+            self._changed()
+            return row
+
+    # --- Alg. 3 in the background --------------------------------------------------------------
+
+    def learn_offline(self) -> None:
+        with self.mutex:
+            if self.live is not None or self._job_running():
+                raise Conflict("a session or an update is running")
+            if self.run.completed() >= 0:
+                raise Conflict("the offline phase is already done")
+            if not self.run.therapist_logs():
+                raise ValueError(
+                    "record at least one therapist session first (Alg. 3's demonstrations)"
+                )
+
+            def work() -> None:
+                caresser = core.learn_offline(self.run.path, self.run.config, self.run.seed)
+                with self.mutex:
+                    self._caresser = caresser
+
+            self._start_job("offline", 0, work)
+
+    def retry_update(self) -> None:
+        with self.mutex:
+            if self.live is None or not self.live.done or self._job_running():
+                raise Conflict("there is no finished robot session waiting for its update")
+            self._start_update()
+
+    def _start_update(self) -> None:
+        session = self.live
+        k = self.run.robot_number(session.setup)
+
+        def work() -> None:
+            caresser = self._caresser or core.restore(self.run.path, self.run.config)[0]
+            try:
+                self.run.learn_robot(caresser, session)
+            except BaseException:
+                self._caresser = None  # the files are the truth: rebuild from them next time
+                raise
+            with self.mutex:  # ratings may still arrive until the journal is cleared
+                self.run.close_robot(session)
+                self._caresser = caresser
+                self.live = None
+
+        self._start_job("update", k, work)
+
+    def _start_job(self, kind: str, session: int, work) -> None:
+        expected = self._last_update_seconds()
+        self.job = {
+            "kind": kind,
+            "session": session,
+            "status": "running",
+            "started": time.time(),
+            "finished": None,
+            "expected": expected,
+            "error": None,
+        }
+        job = self.job
+
+        def target() -> None:
+            try:
+                work()
+                status, error = "done", None
+                if self.plots:
+                    with self.mutex:
+                        self.run.plot()
+            except Exception as err:  # shown on the page; the run directory is left as it was
+                traceback.print_exc()
+                status, error = "failed", f"{type(err).__name__}: {err}"
+            with self.mutex:
+                job.update(status=status, error=error, finished=time.time())
+                self._changed(history=True)
+
+        self._thread = threading.Thread(target=target, name=f"caresser-{kind}", daemon=True)
+        self._changed()
+        self._thread.start()
+
+    def _job_running(self) -> bool:
+        return self.job is not None and self.job["status"] == "running"
+
+    def _job_view(self) -> dict[str, Any] | None:
+        if self.job is None:
+            return None
+        job = dict(self.job)
+        end = job["finished"] or time.time()
+        job["elapsed"] = end - job.pop("started")
+        job.pop("finished")
+        return job
+
+    def _last_update_seconds(self) -> float | None:
+        done = self.run.completed()
+        if done < 0:
+            return None
+        metrics = core.read_json(
+            core.session_dir(self.run.path, done) / "metrics.json", "session metrics"
+        )
+        return metrics.get("update_seconds")
+
+    def wait(self, timeout: float | None = None) -> None:
+        """Wait for the background job (tests and shutdown)."""
+        thread = self._thread
+        if thread is not None:
+            thread.join(timeout)
+
+
+# --- the Flask application -----------------------------------------------------------------------
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` (an address or ``localhost``) is this machine only."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
+def create_app(controller: Controller, *, token: str | None = None) -> Flask:
+    """The Flask app over a controller; ``token`` is required on every request when given."""
+    app = Flask(__name__)
+    app.config["JSON_SORT_KEYS"] = False
+    app.extensions["caresser"] = controller
+
+    @app.before_request
+    def guard():
+        if token is None:
+            # Loopback only: refuse a page that reached us through another name (DNS rebinding).
+            name = (request.host or "").rsplit(":", 1)[0]
+            if not is_loopback(name):
+                return _refuse(403, f"host {request.host!r} is not this machine")
+        else:
+            given = (
+                request.args.get("token")
+                or request.headers.get(TOKEN_HEADER)
+                or request.cookies.get(TOKEN_COOKIE)
+                or ""
+            )
+            if not hmac.compare_digest(given.encode(), token.encode()):
+                return _refuse(
+                    401, "access token required: open the address that 'caresser app' printed"
+                )
+            if (
+                request.args.get("token")
+                and request.method == "GET"
+                and not request.path.startswith("/api/")
+            ):
+                response = redirect(request.path)
+                response.set_cookie(TOKEN_COOKIE, token, httponly=True, samesite="Strict")
+                return response
+        if request.method == "POST":
+            if not request.is_json:
+                return _refuse(415, "requests that change the session must be JSON")
+            origin = request.headers.get("Origin")
+            if origin is not None and origin.split("://", 1)[-1] != request.host:
+                return _refuse(403, f"cross-origin request from {origin!r} refused")
+        return None
+
+    @app.after_request
+    def headers(response: Response) -> Response:
+        response.headers["Content-Security-Policy"] = (
+            "default-src 'self'; img-src 'self' data:; style-src 'self'; script-src 'self'; "
+            "connect-src 'self'; frame-ancestors 'none'; base-uri 'none'; form-action 'self'"
+        )
+        response.headers["X-Content-Type-Options"] = "nosniff"
+        response.headers["Referrer-Policy"] = "no-referrer"
+        response.headers["X-Frame-Options"] = "DENY"
+        if request.path.startswith(("/api/", "/plots/")):
+            response.headers["Cache-Control"] = "no-store"
+        return response
+
+    @app.errorhandler(Conflict)
+    def conflict(err: Conflict):
+        return jsonify(error=str(err)), 409
+
+    @app.errorhandler(ValueError)
+    def bad_request(err: ValueError):
+        return jsonify(error=str(err)), 400
+
+    @app.get("/")
+    def therapist_page():
+        return render_template("therapist.html")
+
+    @app.get("/patient")
+    def patient_page():
+        return render_template("patient.html")
+
+    @app.get("/api/state")
+    def state():
+        return jsonify(controller.state())
+
+    @app.get("/api/form")
+    def form():
+        return jsonify(questionnaire_form())
+
+    def body() -> dict[str, Any]:
+        data = request.get_json(silent=True)
+        if not isinstance(data, dict):
+            raise ValueError("the request body must be a JSON object")
+        return data
+
+    @app.post("/api/patient")
+    def patient():
+        controller.create_patient(body().get("questionnaire"))
+        return jsonify(ok=True)
+
+    @app.post("/api/session/start")
+    def start():
+        controller.start(body().get("kind"))
+        return jsonify(ok=True)
+
+    @app.post("/api/session/resume")
+    def resume():
+        controller.resume()
+        return jsonify(ok=True)
+
+    @app.post("/api/session/abandon")
+    def abandon():
+        return jsonify(ok=True, kept_in=controller.abandon())
+
+    @app.post("/api/level")
+    def level():
+        data = body()
+        controller.give(data.get("step"), data.get("level"))
+        return jsonify(ok=True)
+
+    @app.post("/api/move")
+    def move():
+        data = body()
+        row = controller.move(
+            data.get("step"),
+            data.get("number"),
+            data.get("reaction_time"),
+            data.get("elapsed_time"),
+        )
+        return jsonify(ok=True, row=row)
+
+    @app.post("/api/timeout")
+    def timeout():
+        return jsonify(ok=True, row=controller.time_out(body().get("step")))
+
+    @app.post("/api/rate")
+    def rate():
+        data = body()
+        return jsonify(
+            ok=True,
+            row=controller.rate(data.get("step"), data.get("rating"), data.get("preferred")),
+        )
+
+    @app.post("/api/offline")
+    def offline():
+        controller.learn_offline()
+        return jsonify(ok=True)
+
+    @app.post("/api/update/retry")
+    def retry():
+        controller.retry_update()
+        return jsonify(ok=True)
+
+    @app.get("/plots/run.png")
+    def plot():
+        if not controller.plots:
+            return jsonify(error="plots are off (--no-plots)"), 404
+        with controller.mutex:
+            path = controller.run.plot()
+        if path is None:
+            return jsonify(error="no session yet"), 404
+        return send_file(Path(path).resolve(), mimetype="image/png", max_age=0)
+
+    return app
+
+
+def _refuse(status: int, message: str):
+    if request.path.startswith("/api/") or request.method == "POST":
+        return jsonify(error=message), status
+    return Response(
+        f"<!doctype html><title>CARESSER</title><p>{message}</p>", status, mimetype="text/html"
+    )
+
+
+def questionnaire_form() -> dict[str, Any]:
+    """The questions of Fig. 6 (Sect. 5.1.2) with Table 3's reading of the scores."""
+    levels = [
+        {"key": f"lev_{k}", "name": name, "label": f"lev_{k} · {name}"}
+        for k, name in enumerate(LEVEL_NAMES)
+    ]
+    attempts = [
+        {"key": f"att_{k}", "label": f"attempt {k}"}
+        for k in range(1, core.DEFAULT_MAX_ATTEMPTS + 1)
+    ]
+    states = [
+        {"key": "beginning", "label": "at the beginning of the exercise (tokens 1-2)"},
+        {"key": "middle", "label": "in the middle of the exercise (tokens 3-4)"},
+        {"key": "end", "label": "at the end of the exercise (token 5)"},
+    ]
+    return {
+        "format": "caresser-questionnaire/1",
+        "scale": [
+            {"score": s, "probability": s / core.MAX_SCORE, "label": label}
+            for s, label in enumerate(
+                [
+                    "highly unlikely",
+                    "unlikely",
+                    "rather unlikely",
+                    "rather likely",
+                    "likely",
+                    "very likely",
+                ]
+            )
+        ],
+        "rules": [{"key": key, "label": text} for key, text in RULE_TEXT.items()],
+        "digits": [2, 3, 4],
+        "example": core.example_questionnaire(),
+        "groups": [
+            {
+                "key": "correct_at_attempt",
+                "title": "Correct move by attempt",
+                "question": "How likely is the patient to move the correct token at {label}?",
+                "items": attempts,
+            },
+            {
+                "key": "correct_at_state",
+                "title": "Correct move by stage of the exercise",
+                "question": "How likely is the patient to move the correct token {label}?",
+                "items": states,
+            },
+            {
+                "key": "correct_after_level",
+                "title": "Correct move after your assistance",
+                "question": "How likely is the patient to move the correct token right after you give {label}?",
+                "items": levels,
+            },
+        ],
+        "offer": {
+            "key": "offer_level",
+            "title": "The assistance you would offer",
+            "question": "At each attempt, how likely are you to offer each level of assistance?",
+            "attempts": attempts,
+            "levels": levels,
+        },
+    }
+
+
+def serve(
+    run_dir: str | Path,
+    *,
+    host: str = "127.0.0.1",
+    port: int = 8000,
+    seed: int = 0,
+    config: core.CaresserConfig | None = None,
+    quiet: bool = False,
+    plots: bool = True,
+    announce=None,
+) -> None:
+    """Lock the run directory and serve the app until interrupted (``caresser app``)."""
+    from werkzeug.serving import make_server
+
+    from caresser_gym.app import lock
+
+    config = config or core.CaresserConfig()
+    if announce is None:
+
+        def announce(line: str) -> None:
+            print(line, flush=True)
+
+    with lock.acquire(run_dir, command="caresser app") as held:
+        if held.stale_pid is not None:
+            announce(
+                f"note: took over the lock left by process {held.stale_pid}, which is not running"
+            )
+        run = Run(run_dir, seed, config)
+        controller = Controller(run, plots=plots)
+        token = None if is_loopback(host) else secrets.token_urlsafe(24)
+        app = create_app(controller, token=token)
+        server = make_server(host, port, app, threaded=True)
+        if quiet:
+            import logging
+
+            logging.getLogger("werkzeug").setLevel(logging.WARNING)
+        shown = f"[{host}]" if ":" in host else host
+        url = f"http://{shown}:{server.server_port}/"
+        suffix = "" if token is None else f"?token={token}"
+        announce(f"CARESSER session app for run directory {run_dir}")
+        announce(f"therapist view: {url}{suffix}")
+        announce(f"patient view:   {url}patient{suffix}")
+        if token is not None:
+            announce(f"access token:   {token}  (required on {host}; keep it private)")
+        announce("press Ctrl-C to stop; a session in progress is kept and can be resumed")
+        try:
+            server.serve_forever()
+        except KeyboardInterrupt:
+            announce("stopping")
+        finally:
+            server.server_close()
+            controller.wait(timeout=600)

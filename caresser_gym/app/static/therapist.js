@@ -1,0 +1,366 @@
+/* The therapist's page: the questionnaire, the sessions, the ratings, the history. */
+"use strict";
+
+(() => {
+  const { api, poll, el } = Caresser;
+  const $ = (id) => document.getElementById(id);
+  let form = null;        // the questionnaire's questions (GET /api/form)
+  let current = null;     // the last state
+  let plotVersion = null;
+
+  function showError(message) {
+    const box = $("error");
+    box.hidden = !message;
+    box.textContent = message || "";
+  }
+
+  async function act(path, body) {
+    try {
+      showError(null);
+      await api(path, body);
+    } catch (err) {
+      showError(err.message);
+    }
+  }
+
+  // --- the questionnaire (Fig. 6) ------------------------------------------------------------
+
+  function scoreRadios(name, label) {
+    const group = el("fieldset", { className: "score", "data-question": name },
+      el("legend", { text: label }));
+    const row = el("div", { className: "score-options" });
+    for (const option of form.scale) {
+      const id = `${name}.${option.score}`.replace(/\./g, "-");
+      row.append(el("span", { className: "score-option" },
+        el("input", { type: "radio", id, name, value: String(option.score), required: true }),
+        el("label", { for: id, title: `${option.label} (p = ${option.probability.toFixed(1)})` },
+          el("span", { className: "score-number", text: String(option.score) }),
+          el("span", { className: "score-word", text: option.label }))));
+    }
+    group.append(row);
+    return group;
+  }
+
+  function buildForm() {
+    const rule = $("q-rule");
+    for (const r of form.rules) rule.append(el("option", { value: r.key, text: `${r.key} — ${r.label}` }));
+    rule.value = "sort_descending_odd";
+    const digits = $("q-digits");
+    for (const d of form.digits) digits.append(el("option", { value: String(d), text: `${d} digits` }));
+    digits.value = "3";
+    const groups = $("q-groups");
+    for (const group of form.groups) {
+      const box = el("fieldset", { className: "group" }, el("legend", { text: group.title }));
+      for (const item of group.items) {
+        box.append(scoreRadios(`${group.key}.${item.key}`, group.question.replace("{label}", item.label)));
+      }
+      groups.append(box);
+    }
+    const offer = form.offer;
+    const table = el("table", { className: "table offer" },
+      el("caption", { text: offer.question }),
+      el("thead", {}, el("tr", {}, el("th", { scope: "col", text: "assistance" }),
+        offer.attempts.map((a) => el("th", { scope: "col", text: a.label })))));
+    const body = el("tbody");
+    for (const level of offer.levels) {
+      const row = el("tr", {}, el("th", { scope: "row", text: level.label }));
+      for (const attempt of offer.attempts) {
+        const name = `${offer.key}.${attempt.key}.${level.key}`;
+        const select = el("select", { name, "aria-label": `Offer ${level.label} at ${attempt.label}`, required: true },
+          el("option", { value: "", text: "–" }),
+          form.scale.map((o) => el("option", { value: String(o.score), text: `${o.score} · ${o.label}` })));
+        row.append(el("td", {}, select));
+      }
+      body.append(row);
+    }
+    table.append(body);
+    groups.append(el("fieldset", { className: "group" }, el("legend", { text: offer.title }),
+      el("div", { className: "table-wrap" }, table)));
+    $("questionnaire-form").addEventListener("submit", submitForm);
+    $("q-example").addEventListener("click", fillExample);
+  }
+
+  function fillExample() {
+    const q = form.example;
+    $("q-patient").value = $("q-patient").value || "P-001";
+    $("q-rule").value = q.exercise.rule;
+    $("q-digits").value = String(q.exercise.digits);
+    for (const group of form.groups) {
+      for (const [key, value] of Object.entries(q[group.key])) {
+        const input = document.querySelector(`input[name="${group.key}.${key}"][value="${value}"]`);
+        if (input) input.checked = true;
+      }
+    }
+    for (const [att, levels] of Object.entries(q.offer_level)) {
+      for (const [lev, value] of Object.entries(levels)) {
+        document.querySelector(`select[name="offer_level.${att}.${lev}"]`).value = String(value);
+      }
+    }
+  }
+
+  function readForm() {
+    const data = {
+      format: form.format,
+      patient: $("q-patient").value.trim(),
+      exercise: { rule: $("q-rule").value, digits: Number($("q-digits").value) },
+    };
+    const missing = [];
+    if (!data.patient) missing.push("the patient's pseudonym");
+    for (const group of form.groups) {
+      data[group.key] = {};
+      for (const item of group.items) {
+        const checked = document.querySelector(`input[name="${group.key}.${item.key}"]:checked`);
+        if (checked) data[group.key][item.key] = Number(checked.value);
+        else missing.push(`${group.title}: ${item.label}`);
+      }
+    }
+    data[form.offer.key] = {};
+    for (const attempt of form.offer.attempts) {
+      data[form.offer.key][attempt.key] = {};
+      for (const level of form.offer.levels) {
+        const value = document.querySelector(`select[name="${form.offer.key}.${attempt.key}.${level.key}"]`).value;
+        if (value === "") missing.push(`offer ${level.label} at ${attempt.label}`);
+        else data[form.offer.key][attempt.key][level.key] = Number(value);
+      }
+    }
+    return { data, missing };
+  }
+
+  async function submitForm(event) {
+    event.preventDefault();
+    const { data, missing } = readForm();
+    if (missing.length) {
+      showError(`Please answer every question; missing: ${missing.slice(0, 4).join("; ")}${missing.length > 4 ? ` and ${missing.length - 4} more` : ""}`);
+      return;
+    }
+    await act("/api/patient", { questionnaire: data });
+  }
+
+  // --- rendering -----------------------------------------------------------------------------
+
+  function renderSteps(state) {
+    const steps = [
+      ["Questionnaire", !!state.patient],
+      [`Therapist sessions (${state.therapist_sessions})`, state.offline_done],
+      ["Robot's first policy", state.offline_done],
+      [`Robot sessions (${state.robot_sessions_done} of ${state.run.planned_sessions} planned)`,
+        state.robot_sessions_done >= state.run.planned_sessions],
+    ];
+    $("steps").replaceChildren(...steps.map(([label, done], i) =>
+      el("li", { className: done ? "done" : "", "aria-current": !done && steps.slice(0, i).every((s) => s[1]) ? "step" : null },
+        el("span", { className: "step-number", text: done ? "✓" : String(i + 1), "aria-hidden": "true" }),
+        el("span", { text: label + (done ? " (done)" : "") }))));
+  }
+
+  function renderPatient(state) {
+    const p = state.patient;
+    $("questionnaire-form").hidden = !!p;
+    $("patient-summary").hidden = !p;
+    if (p) {
+      $("patient-summary").replaceChildren(
+        el("dl", { className: "facts" },
+          el("dt", { text: "Patient" }), el("dd", { text: p.name }),
+          el("dt", { text: "Exercise" }), el("dd", { text: `${p.rule} (${p.rule_text}), ${p.digits}-digit tokens` }),
+          el("dt", { text: "Rules" }), el("dd", { text: `${p.max_attempts} attempts per token; a timeout after ${state.run.timeout} s counts as a failed attempt` }),
+          el("dt", { text: "Run directory" }), el("dd", { text: state.run.path })));
+    }
+  }
+
+  function renderControls(state) {
+    const can = state.can;
+    $("start-therapist").hidden = state.offline_done;
+    $("learn-offline").hidden = state.offline_done;
+    $("start-therapist").disabled = !can.start_therapist;
+    $("learn-offline").disabled = !can.learn_offline;
+    $("start-robot").disabled = !can.start_robot;
+    $("start-robot").textContent = `Start robot session ${state.robot_sessions_done + 1}`;
+    let help = "";
+    if (!state.patient) help = "Fill in the questionnaire first.";
+    else if (!state.offline_done) {
+      help = state.therapist_sessions
+        ? `${state.therapist_sessions} therapist session(s) recorded. Record more, or learn the robot's first policy from them (Alg. 3, offline phase).`
+        : "Record therapist sessions: you choose the assistance before each of the patient's moves.";
+    } else help = "Robot sessions: the robot's policy chooses the assistance; rate each action from 1 (I strongly disagree) to 5 (I strongly agree).";
+    $("session-help").textContent = help;
+  }
+
+  function renderJob(state) {
+    const job = state.job;
+    const box = $("job");
+    box.hidden = !job || (job.status === "done" && !state.live && job.elapsed > 0 && job.kind && false);
+    if (!job) return;
+    box.dataset.status = job.status;
+    const what = job.kind === "offline"
+      ? "Learning the robot's first policy"
+      : `Learning from robot session ${job.session}`;
+    const steps = "patient and therapist networks, GOAL simulation, MCE-IRL reward, value-iteration policy";
+    const bar = $("job-bar");
+    if (job.status === "running") {
+      const expected = job.expected ? ` (the last update took ${job.expected.toFixed(1)} s)` : "";
+      $("job-text").textContent = `${what}: ${steps}. ${job.elapsed.toFixed(0)} s so far${expected}.`;
+      bar.classList.toggle("indeterminate", !job.expected);
+      const fraction = job.expected ? Math.min(job.elapsed / job.expected, 0.95) : 0;
+      bar.firstElementChild.style.width = job.expected ? `${(100 * fraction).toFixed(0)}%` : "";
+      if (job.expected) bar.setAttribute("aria-valuenow", String(Math.round(100 * fraction)));
+      else bar.removeAttribute("aria-valuenow");
+      bar.hidden = false;
+    } else if (job.status === "done") {
+      $("job-text").textContent = `${what}: done in ${job.elapsed.toFixed(1)} s. The next robot session uses the new policy.`;
+      bar.hidden = true;
+    } else {
+      $("job-text").textContent = `${what} failed: ${job.error}. The run directory is unchanged.`;
+      bar.hidden = true;
+    }
+    $("retry-update").hidden = !(job.status === "failed" && job.kind === "update");
+  }
+
+  function cellText(n) { return n ? String(n) : ""; }
+
+  function renderMiniBoard(live) {
+    const grid = live.board.grid;
+    const a = live.assistance || {};
+    const area = new Set((a.area || []).map(([r, c]) => `${r},${c}`));
+    const rows = grid.map((row, r) => el("div", { className: "mini-row" },
+      row.map((n, c) => {
+        const classes = ["mini-cell", r === 0 ? "solution" : ""];
+        if (a.row === r && r > 0) classes.push("hl-row");
+        if (area.has(`${r},${c}`)) classes.push("hl-area");
+        if (a.token && a.token[0] === r && a.token[1] === c) classes.push("hl-token");
+        if (a.offered && a.offered[0] === r && a.offered[1] === c) classes.push("hl-offer");
+        return el("span", { className: classes.join(" "), text: cellText(n) });
+      })));
+    $("mini-board").replaceChildren(...rows);
+  }
+
+  function ratingButtons(container, step, given, onRate) {
+    const buttons = [1, 2, 3, 4, 5].map((r) => el("button", {
+      type: "button", className: `rate${given === r ? " selected" : ""}`, "data-step": String(step), "data-rating": String(r),
+      "aria-pressed": given === r ? "true" : "false",
+      "aria-label": `Rate ${r} of 5${r === 1 ? ", I strongly disagree" : r === 5 ? ", I strongly agree" : ""}`,
+      text: String(r), onclick: () => onRate(r),
+    }));
+    container.replaceChildren(...buttons);
+  }
+
+  function renderLive(state) {
+    const live = state.live;
+    $("live").hidden = !live;
+    if (!live) return;
+    $("paused").hidden = !live.paused;
+    const kind = live.kind === "robot" ? `Robot session ${live.robot_session}` : `Therapist session ${live.session}`;
+    $("live-title").textContent = `${kind} (log session ${live.session})`;
+    let status;
+    if (live.phase === "done") status = live.kind === "robot" ? "Finished. The robot is learning from this session." : "Finished.";
+    else status = `Token ${live.board.tokens_placed + 1} of ${live.board.tokens_to_place}, attempt ${live.attempt} of ${live.max_attempts} · move ${live.step + 1}`;
+    if (live.assistance && live.phase === "await_move") status += ` · the patient sees lev_${live.assistance.level} (${live.assistance.name}): “${live.assistance.utterance}”`;
+    if (live.phase === "choose_level") status += " · waiting for your choice of assistance";
+    $("live-status").textContent = status;
+    renderMiniBoard(live);
+    const choosing = live.kind === "therapist" && live.phase === "choose_level" && !live.paused;
+    $("choose-level").hidden = !(live.kind === "therapist" && live.phase !== "done");
+    for (const b of $("level-buttons").children) b.disabled = !choosing;
+    const ratings = new Map((live.ratings || []).map((r) => [Number(r.step), r]));
+    const rateBox = $("rate-current");
+    rateBox.hidden = live.kind !== "robot" || !live.assistance;
+    if (live.kind === "robot" && live.assistance) {
+      const given = ratings.get(live.step);
+      $("rate-current-text").textContent = `Move ${live.step + 1}: lev_${live.assistance.level} · ${live.assistance.name}`;
+      ratingButtons(rateBox.querySelector(".rating"), live.step, given && Number(given.rating),
+        (r) => rate(live.step, r, $("preferred-current").value));
+    }
+    // The moves table: the log as written, with the ratings of the robot's actions.
+    const head = ["move", "token", "stage", "attempt", "assistance", "outcome", "reaction (s)", "placing (s)"];
+    if (live.kind === "robot") head.push("rating");
+    const rows = live.moves.map((m) => {
+      const cells = [m.step + 1, m.token + 1, m.exercise_state, m.attempt, m.assistance, m.outcome,
+        m.reaction_time.toFixed(2), m.elapsed_time.toFixed(2)].map((v) => el("td", { text: String(v) }));
+      if (live.kind === "robot") {
+        const box = el("div", { className: "rating small", role: "group", "aria-label": `Rating of move ${m.step + 1}` });
+        const given = ratings.get(m.step);
+        ratingButtons(box, m.step, given && Number(given.rating), (r) => rate(m.step, r, given ? given.preferred : ""));
+        cells.push(el("td", {}, box));
+      }
+      return el("tr", { "data-step": String(m.step) }, cells);
+    });
+    $("moves").replaceChildren($("moves").querySelector("caption") || el("caption"),
+      el("thead", {}, el("tr", {}, head.map((h) => el("th", { scope: "col", text: h })))),
+      el("tbody", {}, rows));
+    $("abandon").disabled = live.phase === "done" && live.kind === "robot";
+  }
+
+  async function rate(step, rating, preferred) {
+    const level = preferred === "" || preferred === undefined || preferred === null ? null : Number(String(preferred).replace("lev_", ""));
+    await act("/api/rate", { step, rating, preferred: level });
+  }
+
+  function renderHistory(state) {
+    const rows = state.history || [];
+    const columns = [
+      ["phase", "who"], ["session", "session"], ["attempts", "attempts"], ["mistakes", "mistakes"],
+      ["timeouts", "timeouts"], ["tokens_by_therapist", "tokens placed for the patient"],
+      ["mean_level", "mean level"], ["rating", "mean rating"], ["ratings", "ratings"],
+      ["goal_mean_attempts", "GOAL's expectation"], ["tracker_mode", "next: tracker"],
+      ["update_seconds", "update (s)"],
+    ];
+    const format = (v) => (v === null || v === undefined ? "–" : typeof v === "number" && !Number.isInteger(v) ? v.toFixed(2) : String(v));
+    $("history").replaceChildren($("history").querySelector("caption") || el("caption"),
+      el("thead", {}, el("tr", {}, columns.map(([, h]) => el("th", { scope: "col", text: h })))),
+      el("tbody", {}, rows.length ? rows.map((r) => el("tr", {}, columns.map(([k]) => el("td", { text: format(r[k]) }))))
+        : [el("tr", {}, el("td", { colspan: String(columns.length), text: "No session yet." }))]));
+    const key = `${rows.length}:${state.robot_sessions_done}:${rows.map((r) => r.rating).join(",")}`;
+    $("plot-figure").hidden = !rows.length || !state.run.plots;
+    if (rows.length && state.run.plots && key !== plotVersion) {
+      plotVersion = key;
+      $("plot").src = `/plots/run.png?v=${encodeURIComponent(state.version)}`;
+    }
+  }
+
+  function render(state) {
+    current = state;
+    $("run-name").textContent = state.patient ? `Patient ${state.patient.name}` : "New run";
+    renderSteps(state);
+    renderPatient(state);
+    renderControls(state);
+    renderJob(state);
+    renderLive(state);
+    renderHistory(state);
+  }
+
+  // --- wiring ---------------------------------------------------------------------------------
+
+  async function init() {
+    form = await api("/api/form");
+    buildForm();
+    const levels = $("level-buttons");
+    for (const level of form.offer.levels) {
+      const k = Number(level.key.replace("lev_", ""));
+      levels.append(el("button", {
+        type: "button", className: "button level", "data-level": String(k),
+        onclick: () => act("/api/level", { step: current.live.step, level: k }),
+      }, el("span", { className: "level-number", text: String(k) }), el("span", { text: level.name })));
+    }
+    const preferred = $("preferred-current");
+    preferred.append(el("option", { value: "", text: "— the same —" }),
+      form.offer.levels.map((l) => el("option", { value: l.key, text: l.label })));
+    $("start-therapist").addEventListener("click", () => act("/api/session/start", { kind: "therapist" }));
+    $("start-robot").addEventListener("click", () => act("/api/session/start", { kind: "robot" }));
+    $("learn-offline").addEventListener("click", () => act("/api/offline", {}));
+    $("resume").addEventListener("click", () => act("/api/session/resume", {}));
+    $("retry-update").addEventListener("click", () => act("/api/update/retry", {}));
+    $("abandon").addEventListener("click", () => {
+      if (window.confirm("Abandon this session? Its moves are kept apart and not used for learning.")) {
+        act("/api/session/abandon", {});
+      }
+    });
+    let unreachable = false;
+    poll(render, {
+      onError: (err) => {
+        if (err) showError(`Cannot reach the app (${err.message}); retrying…`);
+        else if (unreachable) showError(null);
+        unreachable = !!err;
+      },
+    });
+  }
+
+  init().catch((err) => showError(err.message));
+})();
