@@ -24,6 +24,7 @@ from __future__ import annotations
 import hmac
 import ipaddress
 import secrets
+import signal
 import threading
 import time
 import traceback
@@ -515,6 +516,10 @@ def _refuse(status: int, message: str):
     )
 
 
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
 def questionnaire_form() -> dict[str, Any]:
     """The questions of Fig. 6 (Sect. 5.1.2) with Table 3's reading of the scores."""
     levels = [
@@ -623,6 +628,8 @@ def serve(
         if token is not None:
             announce(f"access token:   {token}  (required on {host}; keep it private)")
         announce("press Ctrl-C to stop; a session in progress is kept and can be resumed")
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGTERM, _interrupt)  # stop as cleanly as on Ctrl-C
         try:
             server.serve_forever()
         except KeyboardInterrupt:

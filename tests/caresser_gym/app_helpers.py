@@ -3,6 +3,15 @@ exercise's rules and a small loop configuration."""
 
 from __future__ import annotations
 
+import json
+import os
+import re
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+
 from caresser_gym.goal import GoalConfig
 from caresser_gym.pipeline import CaresserConfig
 from caresser_gym.policy import LearningConfig
@@ -74,3 +83,87 @@ def slow_replay(numbers, rule, moves, *, max_attempts, timeout):
         else:
             attempt += 1
     return rows
+
+
+# --- a server in a subprocess ---------------------------------------------------------------
+
+
+class Server:
+    """``caresser app`` in a subprocess; ``url`` is its therapist view."""
+
+    def __init__(self, run_dir, *extra: str, port: int = 0) -> None:
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path), PYTHONUNBUFFERED="1")
+        command = [sys.executable, "-m", "caresser_gym.cli", "app", "--run", str(run_dir)]
+        command += ["--port", str(port), "--quiet", *SMALL_FLAGS, *extra]
+        self.process = subprocess.Popen(
+            command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env
+        )
+        self.lines: list[str] = []
+        self.url = self.token = None
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            line = self.process.stdout.readline()
+            if not line:
+                break
+            self.lines.append(line.rstrip())
+            found = re.search(r"therapist view: (http://\S+?/)(\?token=(\S+))?$", line.strip())
+            if found:
+                self.url, self.token = found.group(1), found.group(3)
+            if line.startswith("press Ctrl-C"):
+                return
+        self.process.kill()
+        raise RuntimeError(
+            "the app did not start:\n" + "\n".join(self.lines) + self.process.stdout.read()
+        )
+
+    @property
+    def port(self) -> int:
+        return int(self.url.rsplit(":", 1)[1].strip("/"))
+
+    def request(self, path: str, body=None, *, token: str | None = None, headers=None):
+        """(status, JSON or text) of a request; a body makes it a JSON POST."""
+        data = None if body is None else json.dumps(body).encode()
+        request = urllib.request.Request(
+            self.url.rstrip("/") + path, data=data, headers=headers or {}
+        )
+        if body is not None:
+            request.add_header("Content-Type", "application/json")
+        if token is not None:
+            request.add_header("X-Caresser-Token", token)
+        try:
+            with urllib.request.urlopen(request, timeout=60) as response:
+                status, raw = response.status, response.read()
+        except urllib.error.HTTPError as err:
+            status, raw = err.code, err.read()
+        try:
+            return status, json.loads(raw)
+        except ValueError:
+            return status, raw.decode(errors="replace")
+
+    def state(self, **kw):
+        status, state = self.request("/api/state", **kw)
+        assert status == 200, state
+        return state
+
+    def wait_job(self, timeout: float = 300):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            state = self.state(token=self.token)
+            if state["job"] and state["job"]["status"] != "running":
+                return state
+            time.sleep(0.2)
+        raise AssertionError("the update did not finish")
+
+    def kill(self) -> None:
+        """SIGKILL: no clean-up of any kind."""
+        self.process.kill()
+        self.process.wait()
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(20)
+            except subprocess.TimeoutExpired:
+                self.kill()
+        self.process.stdout.close()

@@ -1,0 +1,394 @@
+"""The session app's server (caresser_gym.app.server) through its HTTP API: whole sessions,
+Alg. 3 after a robot session, ratings, resumption after kill -9, access control, the lock."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from app_helpers import SMALL, Server, slow_replay
+
+from caresser_gym.app.rundir import Run
+from caresser_gym.app.server import Controller, create_app
+from caresser_gym.logs import read_log
+from caresser_gym.policy import Policy
+
+
+def client_for(run_dir, **kw):
+    controller = Controller(Run(run_dir, 0, SMALL))
+    return controller, create_app(controller, **kw).test_client()
+
+
+def post(client, path, body):
+    response = client.post(path, json=body)
+    assert response.status_code == 200, response.get_json()
+    return response.get_json()
+
+
+def play(client, kind, rng, levels=None):
+    """Play a whole session through the API: random levels (therapist) and moves; returns the
+    moves made as (number or None, reaction time, level) and the board's 15 numbers."""
+    post(client, "/api/session/start", {"kind": kind})
+    made, numbers = [], None
+    while True:
+        live = client.get("/api/state").get_json()["live"]
+        if live is None or live["phase"] == "done":
+            return made, numbers
+        grid = np.array(live["board"]["grid"])
+        if numbers is None:
+            numbers = sorted(grid[1:].ravel().tolist())
+        if live["phase"] == "choose_level":
+            post(client, "/api/level", {"step": live["step"], "level": int(rng.integers(0, 7))})
+            continue
+        level = live["assistance"]["level"]
+        if levels is not None:
+            levels.append((live["state"], level))
+        if rng.random() < 0.1:
+            post(client, "/api/timeout", {"step": live["step"]})
+            made.append((None, SMALL.timeout, level))
+            continue
+        on_board = [int(n) for n in grid[1:].ravel() if n]
+        number = int(rng.choice(on_board))
+        reaction = round(float(rng.uniform(0, SMALL.timeout)), 3)
+        post(
+            client,
+            "/api/move",
+            {
+                "step": live["step"],
+                "number": number,
+                "reaction_time": reaction,
+                "elapsed_time": 1.5,
+            },
+        )
+        made.append((number, reaction, level))
+
+
+def logged(log: pd.DataFrame):
+    return [
+        tuple(r)
+        for r in log[["token", "exercise_state", "attempt", "assistance", "outcome"]].itertuples(
+            index=False
+        )
+    ]
+
+
+@pytest.fixture(scope="module")
+def played(tmp_path_factory, example_answers):
+    """A run through the API: the questionnaire, two therapist sessions, the offline phase,
+    one robot session with ratings, and the start of the second robot session."""
+    run_dir = tmp_path_factory.mktemp("api") / "run"
+    controller, client = client_for(run_dir)
+    rng = np.random.default_rng(0)
+    post(client, "/api/patient", {"questionnaire": example_answers | {"patient": "P-7"}})
+    therapist = [play(client, "therapist", rng) for _ in range(2)]
+    post(client, "/api/offline", {})
+    controller.wait()
+    assert client.get("/api/state").get_json()["job"]["status"] == "done"
+    first_policy = Policy.load(run_dir / "session_00" / "policy.json")
+    levels: list = []
+    post(client, "/api/session/start", {"kind": "robot"})
+    post(client, "/api/rate", {"step": 0, "rating": 4, "preferred": None})  # before the first move
+    client.post("/api/session/abandon", json={})  # abandoned: a new board, nothing learnt
+    robot = play(client, "robot", rng, levels)
+    controller.wait()
+    return {
+        "run_dir": run_dir,
+        "controller": controller,
+        "client": client,
+        "therapist": therapist,
+        "robot": robot,
+        "levels": levels,
+        "first_policy": first_policy,
+    }
+
+
+def test_therapist_sessions_are_logged_move_for_move_as_the_rules_give(played):
+    run_dir = played["run_dir"]
+    for n, (made, numbers) in enumerate(played["therapist"], start=1):
+        log = read_log(run_dir / "patient" / f"therapist_session_{n}.csv")
+        assert logged(log) == slow_replay(
+            numbers, "sort_descending_odd", made, max_attempts=4, timeout=SMALL.timeout
+        )
+        assert log["session"].tolist() == [n] * len(made)
+        moved = [r for (number, r, _) in made if number is not None and r < SMALL.timeout]
+        assert sorted(log.loc[log["outcome"] != "timeout", "reaction_time"]) == sorted(moved)
+
+
+def test_the_robot_shows_the_policy_s_level_in_every_state(played):
+    policy = played["first_policy"]
+    assert played["levels"], "the robot session made no move"
+    for state, level in played["levels"]:
+        assert level == policy.levels[state]
+
+
+def test_a_robot_session_runs_alg_3_and_the_next_session_plays_the_new_policy(played):
+    run_dir, client = played["run_dir"], played["client"]
+    made, numbers = played["robot"]
+    folder = run_dir / "session_01"
+    for name in (
+        "log.csv",
+        "patient.bif",
+        "therapist.bif",
+        "episodes.csv",
+        "reward.csv",
+        "policy.json",
+        "metrics.json",
+    ):
+        assert (folder / name).is_file(), name
+    log = read_log(folder / "log.csv")
+    assert logged(log) == slow_replay(
+        numbers, "sort_descending_odd", made, max_attempts=4, timeout=SMALL.timeout
+    )
+    assert log["session"].unique().tolist() == [3]  # after two therapist sessions
+    metrics = json.loads((folder / "metrics.json").read_text())
+    assert metrics["attempts"] == len(made) and metrics["irl_iterations"] > 0
+    assert not (run_dir / "live").exists()
+    assert len(list((run_dir / "abandoned").iterdir())) == 1
+    # The next session starts with session_01's policy in the first state.
+    post(client, "/api/session/start", {"kind": "robot"})
+    live = client.get("/api/state").get_json()["live"]
+    assert live["robot_session"] == 2 and live["state"] == 0
+    assert live["assistance"]["level"] == Policy.load(folder / "policy.json").levels[0]
+    journal = json.loads((run_dir / "live" / "session.json").read_text())
+    assert journal["policy"] == "session_01/policy.json"
+    post(client, "/api/rate", {"step": 0, "rating": 2, "preferred": 5})
+    post(client, "/api/rate", {"step": 0, "rating": 3, "preferred": None})  # changed its mind
+    ratings = pd.read_csv(run_dir / "live" / "ratings.csv", keep_default_na=False)
+    assert ratings[["session", "step", "assistance", "rating", "preferred"]].values.tolist() == [
+        [4, 0, f"lev_{live['assistance']['level']}", 3, ""]
+    ]
+
+
+def test_the_history_and_summary_have_one_row_per_session(played):
+    state = played["client"].get("/api/state").get_json()
+    history = state["history"]
+    assert [(r["phase"], r["session"]) for r in history] == [
+        ("therapist", 1),
+        ("therapist", 2),
+        ("robot", 3),
+    ]
+    assert history[2]["attempts"] == len(played["robot"][0])
+    summary = pd.read_csv(played["run_dir"] / "summary.csv")
+    assert summary["session"].tolist() == [1, 2, 3]
+    response = played["client"].get("/plots/run.png")
+    assert response.status_code == 200 and response.data[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_requests_that_do_not_fit_the_session_are_refused(played):
+    client = played["client"]
+    live = client.get("/api/state").get_json()["live"]
+    stale = client.post(
+        "/api/move",
+        json={"step": live["step"] + 1, "number": 1, "reaction_time": 1, "elapsed_time": 1},
+    )
+    assert stale.status_code == 409 and "is not the move being played" in stale.get_json()["error"]
+    assert client.post("/api/level", json={"step": live["step"], "level": 2}).status_code == 400
+    bad = client.post("/api/rate", json={"step": 0, "rating": 6, "preferred": None})
+    assert (
+        bad.status_code == 400 and bad.get_json()["error"] == "rating must be an int in 1..5, got 6"
+    )
+    future = client.post("/api/rate", json={"step": 3, "rating": 5, "preferred": None})
+    assert (
+        future.status_code == 400
+        and "step must be a move of this session" in future.get_json()["error"]
+    )
+    again = client.post("/api/session/start", json={"kind": "robot"})
+    assert again.status_code == 409 and "a session is live" in again.get_json()["error"]
+    therapist = client.post("/api/patient", json={"questionnaire": {}})
+    assert (
+        therapist.status_code == 400 and "already has its patient" in therapist.get_json()["error"]
+    )
+
+
+def test_a_new_run_refuses_what_it_cannot_do_yet(tmp_path, example_answers):
+    _, client = client_for(tmp_path / "run")
+    response = client.post("/api/session/start", json={"kind": "therapist"})
+    assert (
+        response.status_code == 400
+        and "fill in the questionnaire first" in response.get_json()["error"]
+    )
+    bad = dict(example_answers, correct_at_state={"beginning": 4, "middle": 7, "end": 1})
+    response = client.post("/api/patient", json={"questionnaire": bad})
+    assert response.status_code == 400
+    assert (
+        response.get_json()["error"]
+        == "questionnaire: correct_at_state.middle must be a score in 0..5, got 7"
+    )
+    post(client, "/api/patient", {"questionnaire": example_answers})
+    response = client.post("/api/offline", json={})
+    assert (
+        response.status_code == 400
+        and "record at least one therapist session" in response.get_json()["error"]
+    )
+    response = client.post("/api/session/start", json={"kind": "robot"})
+    assert "learn the robot's first policy" in response.get_json()["error"]
+    response = client.post("/api/session/start", json={"kind": "nurse"})
+    assert response.get_json()["error"] == "kind must be 'therapist' or 'robot', got 'nurse'"
+
+
+def test_state_changes_must_be_same_origin_json_to_this_machine(tmp_path):
+    _, client = client_for(tmp_path / "run")
+    form = client.post("/api/session/start", data={"kind": "therapist"})
+    assert form.status_code == 415
+    cross = client.post(
+        "/api/session/start", json={"kind": "therapist"}, headers={"Origin": "http://evil.example"}
+    )
+    assert cross.status_code == 403 and "cross-origin" in cross.get_json()["error"]
+    rebound = client.get("/api/state", headers={"Host": "evil.example:8000"})
+    assert rebound.status_code == 403
+    page = client.get("/")
+    assert (
+        page.status_code == 200 and "default-src 'self'" in page.headers["Content-Security-Policy"]
+    )
+
+
+def test_with_an_access_token_every_request_needs_it(tmp_path):
+    _, client = client_for(tmp_path / "run", token="s3cret-token")
+    assert client.get("/api/state").status_code == 401
+    assert client.get("/", headers={"Host": "10.0.0.5:8000"}).status_code == 401
+    assert client.get("/api/state", headers={"X-Caresser-Token": "wrong"}).status_code == 401
+    assert client.get("/api/state", headers={"X-Caresser-Token": "s3cret-token"}).status_code == 200
+    first = client.get("/patient?token=s3cret-token", headers={"Host": "10.0.0.5:8000"})
+    assert first.status_code == 302 and first.headers["Location"] == "/patient"
+    assert (
+        "HttpOnly" in first.headers["Set-Cookie"]
+        and "SameSite=Strict" in first.headers["Set-Cookie"]
+    )
+    assert (
+        client.get("/patient", headers={"Host": "10.0.0.5:8000"}).status_code == 200
+    )  # the cookie
+
+
+def test_a_run_directory_that_is_not_an_app_run_is_refused(tmp_path):
+    (tmp_path / "thesis").mkdir()
+    (tmp_path / "thesis" / "chapter1.tex").write_text("keep")
+    with pytest.raises(ValueError, match="is not empty and holds no CARESSER run"):
+        Run(tmp_path / "thesis", 0, SMALL)
+    Run(tmp_path / "run", 0, SMALL)
+    with pytest.raises(ValueError, match=r"was created with other settings \(seed: 0 -> 1\)"):
+        Run(tmp_path / "run", 1, SMALL)
+
+
+# --- the real server, in a subprocess -----------------------------------------------------------
+
+
+def play_moves(server, count, rng):
+    """Play ``count`` moves of the live therapist session; returns (number, reaction, level)."""
+    made = []
+    for _ in range(count):
+        live = server.state()["live"]
+        if live["phase"] == "choose_level":
+            level = int(rng.integers(0, 7))
+            assert server.request("/api/level", {"step": live["step"], "level": level})[0] == 200
+            live = server.state()["live"]
+        grid = np.array(live["board"]["grid"])
+        number = int(rng.choice([n for n in grid[1:].ravel() if n]))
+        reaction = round(float(rng.uniform(0, SMALL.timeout)), 3)
+        body = {
+            "step": live["step"],
+            "number": number,
+            "reaction_time": reaction,
+            "elapsed_time": 1.0,
+        }
+        status, answer = server.request("/api/move", body)
+        assert status == 200, answer
+        made.append((number, reaction, live["assistance"]["level"]))
+        if server.state()["live"] is None:
+            break
+    return made
+
+
+def test_a_server_killed_with_sigkill_resumes_the_session_where_the_log_stops(
+    tmp_path, example_answers
+):
+    run_dir = tmp_path / "run"
+    rng = np.random.default_rng(4)
+    server = Server(run_dir)
+    try:
+        assert server.request("/api/patient", {"questionnaire": example_answers})[0] == 200
+        assert server.request("/api/session/start", {"kind": "therapist"})[0] == 200
+        numbers = sorted(np.array(server.state()["live"]["board"]["grid"])[1:].ravel().tolist())
+        made = play_moves(server, 3, rng)
+        live = server.state()["live"]
+        assert (
+            server.request("/api/level", {"step": live["step"], "level": 6})[0] == 200
+        )  # in flight
+    finally:
+        server.kill()
+    assert (run_dir / ".lock").exists()  # left behind by the killed server: stale
+    server = Server(run_dir, port=0)
+    try:
+        live = server.state()["live"]
+        assert live["paused"] and live["step"] == 3 and live["phase"] == "choose_level"
+        status, answer = server.request("/api/level", {"step": 3, "level": 2})
+        assert status == 409 and "paused" in answer["error"]
+        assert server.request("/api/session/resume", {})[0] == 200
+        while server.state()["live"] is not None:
+            made += play_moves(server, 1, rng)
+        log = read_log(run_dir / "patient" / "therapist_session_1.csv")
+        assert logged(log) == slow_replay(
+            numbers, "sort_descending_odd", made, max_attempts=4, timeout=SMALL.timeout
+        )
+    finally:
+        server.stop()
+    assert not (run_dir / ".lock").exists()
+
+
+def test_a_second_app_on_the_same_run_directory_is_refused(tmp_path):
+    server = Server(tmp_path / "run")
+    try:
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+        result = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "caresser_gym.cli",
+                "app",
+                "--run",
+                str(tmp_path / "run"),
+                "--port",
+                "0",
+            ],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=60,
+        )
+        assert result.returncode == 2
+        assert f"is locked by process {server.process.pid} (caresser app)" in result.stderr
+    finally:
+        server.stop()
+
+
+def test_bound_to_another_address_the_app_prints_a_token_and_requires_it(tmp_path):
+    server = Server(tmp_path / "run", "--host", "0.0.0.0")
+    try:
+        assert server.token and any("access token:" in line for line in server.lines)
+        assert server.request("/api/state")[0] == 401
+        assert server.request("/api/state", token="not-it")[0] == 401
+        assert server.request("/api/state", token=server.token)[0] == 200
+        import http.cookiejar
+        import urllib.request
+
+        browser = urllib.request.build_opener(
+            urllib.request.HTTPCookieProcessor(http.cookiejar.CookieJar())
+        )
+        with browser.open(f"{server.url}patient?token={server.token}", timeout=30) as page:
+            assert page.status == 200 and page.url == f"{server.url}patient"  # token now a cookie
+        with browser.open(f"{server.url}api/state", timeout=30) as state:
+            assert state.status == 200
+    finally:
+        server.stop()
+
+
+def test_the_patient_data_stays_in_the_run_directory(played):
+    run_dir: Path = played["run_dir"]
+    written = {p for p in run_dir.rglob("*") if p.is_file()}
+    assert all(run_dir in p.parents for p in written)
+    assert (run_dir / "patient" / "questionnaire.json").is_file()
