@@ -7,6 +7,7 @@
   let form = null;        // the questionnaire's questions (GET /api/form)
   let current = null;     // the last state
   let plotVersion = null;
+  let poller = { refresh: () => {} };
 
   function showError(message) {
     const box = $("error");
@@ -258,7 +259,11 @@
     renderMiniBoard(live);
     const choosing = live.kind === "therapist" && live.phase === "choose_level" && !live.paused;
     $("choose-level").hidden = !(live.kind === "therapist" && live.phase !== "done");
-    for (const b of $("level-buttons").children) b.disabled = !choosing;
+    $("level-buttons").dataset.step = String(live.step);
+    for (const b of $("level-buttons").children) {
+      b.disabled = !choosing;
+      b.dataset.step = String(live.step);
+    }
     const ratings = new Map((live.ratings || []).map((r) => [Number(r.step), r]));
     const rateBox = $("rate-current");
     rateBox.hidden = live.kind !== "robot" || !live.assistance;
@@ -336,7 +341,11 @@
       const k = Number(level.key.replace("lev_", ""));
       levels.append(el("button", {
         type: "button", className: "button level", "data-level": String(k),
-        onclick: () => act("/api/level", { step: current.live.step, level: k }),
+        onclick: async () => {
+          for (const b of levels.children) b.disabled = true;  // one choice per move
+          await act("/api/level", { step: current.live.step, level: k });
+          poller.refresh();
+        },
       }, el("span", { className: "level-number", text: String(k) }), el("span", { text: level.name })));
     }
     const preferred = $("preferred-current");
@@ -353,7 +362,7 @@
       }
     });
     let unreachable = false;
-    poll(render, {
+    poller = poll(render, {
       onError: (err) => {
         if (err) showError(`Cannot reach the app (${err.message}); retrying…`);
         else if (unreachable) showError(null);

@@ -1,0 +1,428 @@
+"""The session app in a real browser: headless Chromium driven by Selenium.
+
+One run, played through the two pages as a therapist and a patient would: the questionnaire,
+a therapist session, the offline phase, a robot session with ratings, then a robot session
+interrupted by kill -9 and resumed. The tests run in file order on that one run. Each log is
+compared with the moves made, replayed by the slow, obvious rules of the tests.
+
+Screenshots of the two views go to $CARESSER_APP_SCREENSHOTS (the README's docs/ pictures are
+made with ``CARESSER_APP_SCREENSHOTS=docs``), else to a temporary folder.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from app_helpers import SMALL, Server, slow_replay, slow_solution
+
+from caresser_gym.logs import read_log
+from caresser_gym.policy import Policy
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+CHROMEDRIVER = shutil.which("chromedriver")
+pytestmark = pytest.mark.skipif(
+    not (CHROMIUM and CHROMEDRIVER),
+    reason="browser tests need Chromium and its driver (Debian: apt-get install chromium chromium-driver)",
+)
+FLAGS = (
+    "--headless --no-sandbox --disable-gpu --disable-quic --no-first-run "
+    "--disable-background-networking --disable-component-update --disable-sync "
+    # both pages run at once in two windows: keep the background one's timers at full speed
+    "--disable-background-timer-throttling --disable-renderer-backgrounding "
+    "--disable-backgrounding-occluded-windows --lang=en-GB"
+).split()
+RULE = "sort_descending_odd"
+WAIT = 60
+
+
+class Pages:
+    """One browser, two windows: the therapist's page and the patient's (tablet) page."""
+
+    def __init__(self, server: Server) -> None:
+        from selenium import webdriver
+        from selenium.webdriver.chrome.service import Service
+
+        self.profile = tempfile.mkdtemp(prefix="caresser-chromium-")
+        options = webdriver.ChromeOptions()
+        options.binary_location = CHROMIUM
+        for flag in [*FLAGS, f"--user-data-dir={self.profile}"]:
+            options.add_argument(flag)
+        self.driver = webdriver.Chrome(options=options, service=Service(CHROMEDRIVER))
+        self.driver.set_window_size(1280, 1800)
+        self.driver.get(server.url)
+        self.therapist_window = self.driver.current_window_handle
+        self.driver.switch_to.new_window("window")
+        self.driver.set_window_size(1180, 940)  # a 10" tablet in landscape
+        self.driver.get(server.url + "patient?feedback_ms=0")
+        self.patient_window = self.driver.current_window_handle
+
+    def therapist(self):
+        self.driver.switch_to.window(self.therapist_window)
+        return self.driver
+
+    def patient(self):
+        self.driver.switch_to.window(self.patient_window)
+        return self.driver
+
+    def until(self, condition, message: str, timeout: float = WAIT):
+        """Wait for ``condition(driver)``; the pages redraw while polling, so an element that
+        was replaced under the test is looked up again."""
+        from selenium.common.exceptions import (
+            NoSuchElementException,
+            StaleElementReferenceException,
+        )
+        from selenium.webdriver.support.ui import WebDriverWait
+
+        wait = WebDriverWait(
+            self.driver,
+            timeout,
+            poll_frequency=0.05,
+            ignored_exceptions=(NoSuchElementException, StaleElementReferenceException),
+        )
+        return wait.until(condition, message)
+
+    def click(self, css: str) -> None:
+        from selenium.webdriver.common.by import By
+
+        def clicked(driver) -> bool:
+            element = driver.find_element(By.CSS_SELECTOR, css)
+            if not (element.is_enabled() and element.is_displayed()):
+                return False
+            element.click()
+            return True
+
+        self.until(clicked, f"{css} is not clickable")
+
+    def quit(self) -> None:
+        self.driver.quit()
+        shutil.rmtree(self.profile, ignore_errors=True)
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory):
+    """The run's server (replaceable: the kill -9 test restarts it) and the two pages."""
+    run_dir = tmp_path_factory.mktemp("browser") / "run"
+    holder = {"run_dir": run_dir, "server": Server(run_dir)}
+    holder["pages"] = Pages(holder["server"])
+    shots = os.environ.get("CARESSER_APP_SCREENSHOTS")
+    holder["shots"] = Path(shots) if shots else tmp_path_factory.mktemp("screenshots")
+    holder["shots"].mkdir(parents=True, exist_ok=True)
+    yield holder
+    holder["pages"].quit()
+    holder["server"].stop()
+
+
+def live(app):
+    return app["server"].state()["live"]
+
+
+def board_numbers(app) -> list[int]:
+    grid = np.array(live(app)["board"]["grid"])
+    return sorted(grid[1:].ravel().tolist())
+
+
+def wait_for_assistance(app, step: int) -> int:
+    """Wait until the patient's page shows the assistance of ``step``; returns its level."""
+    from selenium.webdriver.common.by import By
+
+    pages = app["pages"]
+    pages.patient()
+
+    def shown(driver):
+        utterance = driver.find_element(By.ID, "utterance")
+        board = driver.find_element(By.ID, "board")
+        if utterance.get_attribute("data-step") == board.get_attribute("data-step") == str(step):
+            return (int(utterance.get_attribute("data-level")),)
+        return None
+
+    return pages.until(shown, f"the patient's page never showed the assistance of move {step}")[0]
+
+
+def patient_moves(app, number: int | None, step: int) -> None:
+    """The patient touches token ``number`` then the next free cell (None: waits out the timeout)."""
+    pages = app["pages"]
+    pages.patient()
+    if number is not None:
+        pages.click(f'button.token[data-number="{number}"]')
+        pages.click("#slot-next")
+    deadline = time.monotonic() + WAIT
+    while time.monotonic() < deadline:
+        now = live(app)
+        if now is None or now["step"] > step:
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"move {step} was not recorded")
+
+
+def choose_token(app, rng, placed: int, numbers: list[int]) -> int:
+    """A correct token half of the time, else a wrong one still on the board."""
+    solution = slow_solution(numbers, RULE)
+    on_board = [n for n in numbers if n not in solution[:placed]]
+    if rng.random() < 0.5:
+        return solution[placed]
+    return int(rng.choice([n for n in on_board if n != solution[placed]]))
+
+
+def check_highlight(app, level: int, numbers: list[int], placed: int) -> None:
+    """The gesture of the level on the patient's board points at the correct token."""
+    from selenium.webdriver.common.by import By
+
+    pages = app["pages"]
+    pages.patient()
+    target = slow_solution(numbers, RULE)[placed]
+
+    def read(driver):
+        cell = driver.find_element(By.CSS_SELECTOR, f'button.token[data-number="{target}"]')
+        marked = {
+            name: {
+                (c.get_attribute("data-row"), c.get_attribute("data-col"))
+                for c in driver.find_elements(By.CSS_SELECTOR, f".cell.{name}")
+            }
+            for name in ("hl-row", "hl-area", "hl-token", "hl-offer")
+        }
+        return cell.get_attribute("data-row"), cell.get_attribute("data-col"), marked
+
+    row, col, marked = pages.until(read, "cannot read the board")
+    expected = {
+        3: ("hl-row", {(row, str(c)) for c in range(5)}),
+        5: ("hl-token", {(row, col)}),
+        6: ("hl-offer", {(row, col)}),
+    }
+    if level in expected:
+        name, cells = expected[level]
+        assert marked[name] == cells
+    elif level == 4:
+        assert len(marked["hl-area"]) == 4 and (row, col) in marked["hl-area"]
+    else:
+        assert not any(marked.values())
+
+
+def logged(log: pd.DataFrame):
+    return [
+        (t, es, att, lev, outcome.split("_")[0])
+        for t, es, att, lev, outcome in log[
+            ["token", "exercise_state", "attempt", "assistance", "outcome"]
+        ].itertuples(index=False)
+    ]
+
+
+def replayed(numbers, made):
+    """The slow replay of the moves made; the speed bin is the client's, so compare the kind."""
+    rows = slow_replay(
+        numbers,
+        RULE,
+        [(n, 0.0 if n is not None else SMALL.timeout, lev) for n, lev in made],
+        max_attempts=4,
+        timeout=SMALL.timeout,
+    )
+    return [(t, es, att, lev, outcome.split("_")[0]) for t, es, att, lev, outcome in rows]
+
+
+def check_times(log: pd.DataFrame) -> None:
+    """The client's reaction times are in the bins their outcomes say; timeouts take the timeout."""
+    for row in log.itertuples(index=False):
+        if row.outcome == "timeout":
+            assert (row.reaction_time, row.elapsed_time) == (SMALL.timeout, 0.0)
+        else:
+            speed = row.outcome.split("_")[1]
+            third = int(3 * row.reaction_time // SMALL.timeout)
+            assert ["fast", "medium", "slow"][min(third, 2)] == speed
+            assert 0 < row.reaction_time < SMALL.timeout and 0 < row.elapsed_time < WAIT
+
+
+# --- the run, step by step ------------------------------------------------------------------------
+
+
+def test_the_questionnaire_form_creates_the_patient(app, example_answers):
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support.ui import Select
+
+    pages = app["pages"]
+    driver = pages.therapist()
+    pages.until(
+        lambda d: d.find_element(By.ID, "questionnaire-form").is_displayed(),
+        "no questionnaire form",
+    )
+    driver.find_element(By.ID, "q-patient").send_keys("P-042")
+    Select(driver.find_element(By.ID, "q-rule")).select_by_value(RULE)
+    Select(driver.find_element(By.ID, "q-digits")).select_by_value("3")
+    for group in ("correct_at_attempt", "correct_at_state", "correct_after_level"):
+        for key, score in example_answers[group].items():
+            driver.find_element(By.CSS_SELECTOR, f'label[for="{group}-{key}-{score}"]').click()
+    for attempt, levels in example_answers["offer_level"].items():
+        for level, score in levels.items():
+            Select(driver.find_element(By.NAME, f"offer_level.{attempt}.{level}")).select_by_value(
+                str(score)
+            )
+    driver.save_screenshot(str(app["shots"] / "app-questionnaire.png"))
+    driver.find_element(By.ID, "q-submit").click()
+    pages.until(
+        lambda d: d.find_element(By.ID, "patient-summary").is_displayed(),
+        "the patient was not created",
+    )
+    saved = json.loads((app["run_dir"] / "patient" / "questionnaire.json").read_text())
+    assert saved == example_answers | {"patient": "P-042"}
+
+
+def test_a_therapist_session_played_through_the_pages_is_logged_move_for_move(app):
+    pages = app["pages"]
+    pages.therapist()
+    pages.click("#start-therapist")
+    pages.until(lambda d: live(app) is not None, "the session did not start")
+    numbers = board_numbers(app)
+    rng = np.random.default_rng(1)
+    made, step = [], 0
+    while live(app) is not None:
+        now = live(app)
+        level = [4, 3, 5, 6, 2, 1, 0][step % 7]
+        pages.therapist()
+        pages.click(f'button.level[data-level="{level}"][data-step="{step}"]')
+        shown = wait_for_assistance(app, step)
+        assert shown == level
+        check_highlight(app, level, numbers, now["board"]["tokens_placed"])
+        if step == 3:  # lev_6: the robot offers the token
+            pages.patient().save_screenshot(str(app["shots"] / "app-patient.png"))
+        number = (
+            None if step == 2 else choose_token(app, rng, now["board"]["tokens_placed"], numbers)
+        )
+        patient_moves(app, number, step)  # move 3 waits out the timeout (6 s)
+        made.append((number, level))
+        step += 1
+    log = read_log(app["run_dir"] / "patient" / "therapist_session_1.csv")
+    assert logged(log) == replayed(numbers, made)
+    assert log.loc[2, "outcome"] == "timeout"
+    check_times(log)
+
+
+def test_the_offline_phase_shows_its_progress_and_learns_the_first_policy(app):
+    from selenium.webdriver.common.by import By
+
+    pages = app["pages"]
+    driver = pages.therapist()
+    pages.click("#learn-offline")
+    pages.until(lambda d: d.find_element(By.ID, "job").is_displayed(), "no progress shown")
+    assert "Learning the robot's first policy" in driver.find_element(By.ID, "job-text").text
+    pages.until(
+        lambda d: d.find_element(By.ID, "job").get_attribute("data-status") == "done",
+        "the offline phase did not finish",
+        timeout=300,
+    )
+    assert (app["run_dir"] / "session_00" / "policy.json").is_file()
+    assert (app["run_dir"] / "session_00" / "metrics.json").is_file()
+
+
+def play_robot_moves(app, rng, numbers, policy, count, ratings, made):
+    """Play up to ``count`` moves of the live robot session, rating each action."""
+    from selenium.webdriver.common.by import By
+
+    pages = app["pages"]
+    for _ in range(count):
+        now = live(app)
+        if now is None or now["phase"] == "done":
+            return
+        step = now["step"]
+        level = wait_for_assistance(app, step)
+        tokens, attempt = now["board"]["tokens_placed"], now["attempt"]
+        previous = 0 if not made or made[-1][2] == "correct" else 1 if made[-1][2] == "wrong" else 2
+        state = (tokens * 4 + attempt - 1) * 3 + previous
+        assert level == policy.levels[state], f"move {step}: the page shows lev_{level}"
+        check_highlight(app, level, numbers, tokens)
+        rating = 1 + step % 5
+        driver = pages.therapist()
+        pages.until(
+            lambda d: d.find_element(By.ID, "rate-current").is_displayed(), "no rating panel"
+        )
+        pages.click(f'#rate-current button.rate[data-step="{step}"][data-rating="{rating}"]')
+        selected = f'#rate-current button.rate[data-step="{step}"][data-rating="{rating}"]'
+        pages.until(
+            lambda d, css=selected: (
+                d.find_element(By.CSS_SELECTOR, css).get_attribute("aria-pressed") == "true"
+            ),
+            "the rating was not stored",
+        )
+        ratings[step] = (f"lev_{level}", rating)
+        if step == 3:
+            driver.save_screenshot(str(app["shots"] / "app-therapist.png"))
+        number = choose_token(app, rng, tokens, numbers)
+        patient_moves(app, number, step)
+        kind = "correct" if number == slow_solution(numbers, RULE)[tokens] else "wrong"
+        made.append((number, level, kind))
+
+
+def test_a_robot_session_shows_the_policy_s_level_at_every_move_and_stores_the_ratings(app):
+    pages = app["pages"]
+    run_dir = app["run_dir"]
+    policy = Policy.load(run_dir / "session_00" / "policy.json")
+    pages.therapist()
+    pages.click("#start-robot")
+    pages.until(lambda d: live(app) is not None, "the robot session did not start")
+    numbers = board_numbers(app)
+    rng = np.random.default_rng(2)
+    ratings, made = {}, []
+    play_robot_moves(app, rng, numbers, policy, 100, ratings, made)
+    state = app["server"].wait_job()
+    assert state["job"]["status"] == "done", state["job"]
+    folder = run_dir / "session_01"
+    log = read_log(folder / "log.csv")
+    assert logged(log) == replayed(numbers, [(n, lev) for n, lev, _ in made])
+    check_times(log)
+    stored = pd.read_csv(folder / "ratings.csv", keep_default_na=False)
+    assert {int(r.step): (r.assistance, int(r.rating)) for r in stored.itertuples()} == ratings
+    assert all(stored["preferred"] == "")
+    metrics = json.loads((folder / "metrics.json").read_text())
+    assert metrics["attempts"] == len(made) and metrics["irl_iterations"] > 0
+    assert Policy.load(folder / "policy.json").n_levels == 7
+
+
+def test_a_killed_server_resumes_the_robot_session_in_the_browser(app):
+    from selenium.webdriver.common.by import By
+
+    pages = app["pages"]
+    run_dir = app["run_dir"]
+    policy = Policy.load(run_dir / "session_01" / "policy.json")  # the new policy plays now
+    pages.therapist()
+    pages.click("#start-robot")
+    pages.until(lambda d: live(app) is not None, "the second robot session did not start")
+    numbers = board_numbers(app)
+    rng = np.random.default_rng(3)
+    ratings, made = {}, []
+    play_robot_moves(app, rng, numbers, policy, 3, ratings, made)
+    port = app["server"].port
+    app["server"].kill()
+    app["server"] = Server(run_dir, port=port)
+    pages.therapist()
+    pages.until(
+        lambda d: d.find_element(By.ID, "paused").is_displayed(),
+        "the page shows no interrupted session",
+    )
+    pages.patient()
+    pages.until(
+        lambda d: "break" in d.find_element(By.ID, "utterance").text,
+        "the patient's page is not paused",
+    )
+    pages.therapist()
+    pages.click("#resume")
+    play_robot_moves(app, rng, numbers, policy, 100, ratings, made)
+    state = app["server"].wait_job()
+    assert state["job"]["status"] == "done", state["job"]
+    log = read_log(run_dir / "session_02" / "log.csv")
+    assert logged(log) == replayed(numbers, [(n, lev) for n, lev, _ in made])
+    stored = pd.read_csv(run_dir / "session_02" / "ratings.csv", keep_default_na=False)
+    assert {int(r.step): (r.assistance, int(r.rating)) for r in stored.itertuples()} == ratings
+    pages.therapist()
+    pages.until(
+        lambda d: len(d.find_elements(By.CSS_SELECTOR, "#history tbody tr")) == 3,
+        "the history lacks sessions",
+    )
+    pages.until(
+        lambda d: int(d.find_element(By.ID, "plot").get_attribute("naturalWidth") or 0) > 0,
+        "the run's plots are not shown",
+    )
