@@ -24,6 +24,7 @@ import pandas as pd
 from caresser_gym._io import read_json, write_atomic, write_json_atomic
 from caresser_gym.bn.inference import patient_outcome_table
 from caresser_gym.bn.questionnaire import MAX_SCORE, Questionnaire, questionnaire_cpds
+from caresser_gym.env import build_mdp
 from caresser_gym.exercise import (
     BOARD_COLS,
     BOARD_ROWS,
@@ -45,10 +46,15 @@ from caresser_gym.exercise import (
     get_rule,
     level_names,
 )
-from caresser_gym.goal import Episodes, GoalConfig
+from caresser_gym.goal import Episodes, GoalConfig, run_goal
 from caresser_gym.logs import LOG_COLUMNS, make_log, read_log, validate_log, write_log
 from caresser_gym.metrics import model_distance
-from caresser_gym.patients import default_patient_dir, load_profile_folder, therapist_session_logs
+from caresser_gym.patients import (
+    default_patient_dir,
+    load_profile_folder,
+    profile_from_questionnaire,
+    therapist_session_logs,
+)
 from caresser_gym.pipeline import (
     RUN_FORMAT,
     Caresser,
@@ -62,7 +68,7 @@ from caresser_gym.pipeline import (
 from caresser_gym.pipeline import _check_run_dir as check_run_dir
 from caresser_gym.pipeline import _write_session as write_session
 from caresser_gym.plots import new_figure, save_png
-from caresser_gym.policy import LearningConfig, Policy
+from caresser_gym.policy import LearningConfig, Policy, learn
 
 PATIENT_DIR = "patient"
 """The run directory's patient folder: questionnaire.json and therapist_session_<n>.csv."""
@@ -165,6 +171,18 @@ def learn_after_session(
         caresser.config.timeout,
     )
     return result
+
+
+def warm_up(questionnaire: Questionnaire, config: CaresserConfig) -> None:
+    """Run GOAL and MCE-IRL once on the questionnaire's networks and throw the result away.
+
+    The first MCE-IRL solve in a process compiles its XLA programs (seconds to tens of
+    seconds on a small CPU); they depend only on the sizes (levels, attempts, episodes), so a
+    solve of the same sizes at start-up makes the end-of-session update take its warm time.
+    """
+    profile = profile_from_questionnaire(questionnaire)
+    episodes = run_goal(profile.patient, profile.therapist, config.goal, np.random.default_rng(0))
+    learn(build_mdp(profile), episodes, config.learning)
 
 
 def _learning_metrics(session: int, result: SessionResult) -> dict[str, Any]:
@@ -276,6 +294,7 @@ __all__ = [
     "session_measures",
     "therapist_session_logs",
     "validate_log",
+    "warm_up",
     "write_atomic",
     "write_json_atomic",
     "write_log",

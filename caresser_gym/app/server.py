@@ -60,6 +60,7 @@ class Controller:
         self.job: dict[str, Any] | None = None
         self._thread: threading.Thread | None = None
         self._caresser: core.Caresser | None = None
+        self._learner = threading.Lock()  # one user of the loop (and of JAX's compiler) at a time
         self._history: list[dict[str, Any]] | None = None
         status = run.live_status()
         if status == "saved":  # killed after storing the session, before clearing its journal
@@ -73,6 +74,7 @@ class Controller:
         elif status == "update":
             self.live, _ = run.load_live()
             self._start_update()
+        self._warm_up()
 
     # --- reading ---------------------------------------------------------------------------
 
@@ -146,6 +148,7 @@ class Controller:
         with self.mutex:
             self.run.create_patient(data)
             self._changed(history=True)
+        self._warm_up()
 
     # --- sessions ------------------------------------------------------------------------------
 
@@ -252,7 +255,8 @@ class Controller:
                 )
 
             def work() -> None:
-                caresser = core.learn_offline(self.run.path, self.run.config, self.run.seed)
+                with self._learner:
+                    caresser = core.learn_offline(self.run.path, self.run.config, self.run.seed)
                 with self.mutex:
                     self._caresser = caresser
 
@@ -269,18 +273,37 @@ class Controller:
         k = self.run.robot_number(session.setup)
 
         def work() -> None:
-            caresser = self._caresser or core.restore(self.run.path, self.run.config)[0]
-            try:
-                self.run.learn_robot(caresser, session)
-            except BaseException:
-                self._caresser = None  # the files are the truth: rebuild from them next time
-                raise
+            with self._learner:
+                caresser = self._caresser or core.restore(self.run.path, self.run.config)[0]
+                try:
+                    self.run.learn_robot(caresser, session)
+                except BaseException:
+                    self._caresser = None  # the files are the truth: rebuild from them next time
+                    raise
             with self.mutex:  # ratings may still arrive until the journal is cleared
                 self.run.close_robot(session)
                 self._caresser = caresser
                 self.live = None
 
         self._start_job("update", k, work)
+
+    def _warm_up(self) -> None:
+        """In the background: rebuild the loop from the run directory and compile MCE-IRL
+        (:func:`caresser_gym.app.core.warm_up`), while the patient plays."""
+
+        def target() -> None:
+            with self._learner:
+                try:
+                    questionnaire = self.run.questionnaire()
+                    if questionnaire is None:
+                        return
+                    if self._caresser is None and self.run.completed() >= 0:
+                        self._caresser = core.restore(self.run.path, self.run.config)[0]
+                    core.warm_up(questionnaire, self.run.config)
+                except Exception:  # a failed warm-up only costs time: the update restores
+                    traceback.print_exc()
+
+        threading.Thread(target=target, name="caresser-warm-up", daemon=True).start()
 
     def _start_job(self, kind: str, session: int, work) -> None:
         expected = self._last_update_seconds()

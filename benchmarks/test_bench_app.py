@@ -1,0 +1,84 @@
+"""The session app's end-of-session update (Alg. 3 after a robot session), with default settings.
+
+What the therapist waits for between two robot sessions (the paper's break was 3-5 minutes,
+Sect. 6.7): update the patient and therapist networks with the session's log (Alg. 1), GOAL
+with its validation loop (5 x 50 episodes), MCE-IRL (L-BFGS, up to 500 iterations), value
+iteration, and the run directory's artefacts (networks, episodes, reward, policy, metrics).
+
+Two benchmarks on the bundled default patient, its virtual patient playing the sessions:
+
+* ``learn_after_session``: the app's update, artefacts included (the app calls exactly this);
+* ``caresser_update``: :meth:`caresser_gym.pipeline.Caresser.update` alone (the learning, no
+  files), the reference measured in the same run.
+
+MCE-IRL is compiled by a first update outside the timed rounds (the app does the same at
+start-up in the background). Run with
+``python -m pytest benchmarks/test_bench_app.py --benchmark-only``.
+Target: a warm update under 10 s on the project's two-core CPU machine.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from caresser_gym.app import core
+from caresser_gym.app.rundir import Run
+from caresser_gym.patients import default_patient_dir
+from caresser_gym.pipeline import session_rng
+from caresser_gym.virtual import load_virtual
+
+TARGET_S = 10.0
+
+
+@pytest.fixture(scope="module")
+def loop(tmp_path_factory):
+    """A run directory after the offline phase, a robot-session log, and the loop."""
+    root: Path = tmp_path_factory.mktemp("bench-app") / "run"
+    config = core.CaresserConfig()
+    Run(root, 0, config)
+    (root / "patient").mkdir()
+    for path in [
+        *default_patient_dir().glob("*.json"),
+        *default_patient_dir().glob("therapist_session_*.csv"),
+    ]:
+        shutil.copy(path, root / "patient")
+    caresser = core.learn_offline(root, config, 0)  # compiles MCE-IRL
+    patient, _ = load_virtual(default_patient_dir() / "truth")
+    policy = core.Policy.load(root / "session_00" / "policy.json")
+    _, log = patient.play(
+        policy.probabilities, session_rng(0, 1, 1), session=7, timeout=config.timeout
+    )
+    return root, caresser, log
+
+
+def test_learn_after_session(benchmark, loop):
+    root, caresser, log = loop
+    profile, robot_logs = caresser.profile, list(caresser.robot_logs)
+
+    def setup():
+        caresser.profile, caresser.robot_logs = profile, list(robot_logs)  # the same session again
+        shutil.rmtree(root / "session_01", ignore_errors=True)
+
+    benchmark.group = "app"
+    benchmark.pedantic(
+        lambda: core.learn_after_session(root, caresser, 1, log, 0), setup=setup, rounds=5
+    )
+    benchmark.extra_info["target_s"] = TARGET_S
+    assert benchmark.stats.stats.median < TARGET_S
+
+
+def test_caresser_update(benchmark, loop):
+    _, caresser, log = loop
+    profile, robot_logs = caresser.profile, list(caresser.robot_logs)
+
+    def setup():
+        caresser.profile, caresser.robot_logs = profile, list(robot_logs)
+
+    benchmark.group = "app"
+    benchmark.pedantic(
+        lambda: caresser.update(log, np.random.default_rng(1)), setup=setup, rounds=5
+    )

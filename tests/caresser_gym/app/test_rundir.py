@@ -1,0 +1,115 @@
+"""The run directory of the session app (caresser_gym.app.rundir): the journal of a live session
+and what a restarted app makes of each point where the last one may have been killed."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from app_helpers import SMALL
+
+from caresser_gym.app.rundir import Run
+from caresser_gym.app.server import Controller
+from caresser_gym.app.session import LiveSession
+from caresser_gym.logs import read_log, write_log
+
+
+def finish(session: LiveSession) -> None:
+    while not session.done:
+        if session.assistance is None:
+            session.give(0)
+        session.time_out()
+
+
+@pytest.fixture
+def run(tmp_path, example_answers):
+    run = Run(tmp_path / "run", 0, SMALL)
+    run.create_patient(example_answers)
+    return run
+
+
+def test_the_journal_holds_the_board_and_every_move(run):
+    session = LiveSession(run.next_setup("therapist"))
+    run.start_live(session, None)
+    session.give(3)
+    session.time_out()
+    run.save_live(session)
+    meta = json.loads((run.live_dir / "session.json").read_text())
+    assert meta["setup"]["tokens"] == session.setup.board.tokens.tolist() and meta["policy"] is None
+    assert read_log(run.live_dir / "log.csv").equals(session.log())
+    again, _ = Run(run.path, 0, SMALL).load_live()
+    assert (
+        again.rows == session.rows and again.setup.board.tokens.tolist() == meta["setup"]["tokens"]
+    )
+
+
+def test_a_therapist_session_stored_but_not_cleared_is_cleared_on_restart(run):
+    session = LiveSession(run.next_setup("therapist"))
+    run.start_live(session, None)
+    finish(session)
+    run.save_live(session)
+    path = run.patient_dir / "therapist_session_1.csv"
+    write_log(session.log(), path)  # killed right after storing it
+    assert run.live_status() == "saved"
+    Controller(run)
+    assert not run.live_dir.exists() and read_log(path).equals(session.log())
+
+
+def test_a_robot_session_whose_update_was_killed_is_learnt_from_on_restart(run):
+    session = LiveSession(run.next_setup("therapist"))
+    run.start_live(session, None)
+    finish(session)
+    run.finish_therapist(session)
+    offline = Controller(run)
+    offline.learn_offline()
+    offline.wait()
+    assert run.completed() == 0
+    path, policy = run.policy_for_next()
+    robot = LiveSession(run.next_setup("robot"), policy)
+    run.start_live(robot, path)
+    finish(robot)
+    run.save_live(robot)  # the last move is logged; then the server died before the update
+    assert run.live_status() == "update"
+    restarted = Controller(run)
+    assert restarted.state()["job"]["kind"] == "update"
+    restarted.wait()
+    assert restarted.state()["job"]["status"] == "done"
+    assert run.completed() == 1 and not run.live_dir.exists()
+    assert read_log(run.path / "session_01" / "log.csv").equals(robot.log())
+
+
+def test_an_abandoned_session_is_kept_apart_and_the_next_start_deals_a_new_board(run):
+    first = run.next_setup("therapist")
+    session = LiveSession(first)
+    run.start_live(session, None)
+    session.give(1)
+    session.time_out()
+    run.save_live(session)
+    kept = run.abandon_live()
+    assert kept.parent.name == "abandoned" and read_log(kept / "log.csv").equals(session.log())
+    assert run.live_status() == "none" and run.therapist_logs() == []
+    second = run.next_setup("therapist")
+    assert second.session == first.session
+    assert not np.array_equal(second.board.tokens, first.board.tokens)
+
+
+def test_a_start_killed_before_its_journal_was_complete_is_dropped(run):
+    run.live_dir.mkdir()
+    (run.live_dir / "log.csv").write_text("session,step\n")
+    assert run.live_status() == "none" and not run.live_dir.exists()
+
+
+def test_the_run_refuses_what_the_loop_does_not_allow(run, example_answers):
+    with pytest.raises(ValueError, match="already has its patient"):
+        run.create_patient(example_answers)
+    with pytest.raises(ValueError, match="learn the robot's first policy"):
+        run.next_setup("robot")
+    session = LiveSession(run.next_setup("therapist"))
+    run.start_live(session, None)
+    with pytest.raises(ValueError, match="a session is already live"):
+        run.start_live(session, None)
+    with pytest.raises(ValueError, match="only a finished therapist session can be stored"):
+        run.finish_therapist(session)
+    with pytest.raises(ValueError, match="ratings are for the robot's actions"):
+        run.rate(session, 0, 5, None)
