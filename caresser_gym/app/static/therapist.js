@@ -8,6 +8,7 @@
   let current = null;     // the last state
   let plotVersion = null;
   let poller = { refresh: () => {} };
+  let currentRating = null;  // the rating of the robot's current action, if given
 
   function showError(message) {
     const box = $("error");
@@ -269,6 +270,10 @@
     rateBox.hidden = live.kind !== "robot" || !live.assistance;
     if (live.kind === "robot" && live.assistance) {
       const given = ratings.get(live.step);
+      currentRating = given ? { step: live.step, rating: Number(given.rating) } : null;
+      if (document.activeElement !== $("preferred-current")) {
+        $("preferred-current").value = given ? given.preferred : "";
+      }
       $("rate-current-text").textContent = `Move ${live.step + 1}: lev_${live.assistance.level} · ${live.assistance.name}`;
       ratingButtons(rateBox.querySelector(".rating"), live.step, given && Number(given.rating),
         (r) => rate(live.step, r, $("preferred-current").value));
@@ -351,6 +356,10 @@
     const preferred = $("preferred-current");
     preferred.append(el("option", { value: "", text: "— the same —" }),
       form.offer.levels.map((l) => el("option", { value: l.key, text: l.label })));
+    preferred.addEventListener("change", () => {
+      // The level the therapist would have given belongs to the rating (Sect. 6.8's sheet).
+      if (currentRating) rate(currentRating.step, currentRating.rating, preferred.value);
+    });
     $("start-therapist").addEventListener("click", () => act("/api/session/start", { kind: "therapist" }));
     $("start-robot").addEventListener("click", () => act("/api/session/start", { kind: "robot" }));
     $("learn-offline").addEventListener("click", () => act("/api/offline", {}));

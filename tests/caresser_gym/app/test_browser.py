@@ -101,6 +101,20 @@ class Pages:
 
         self.until(clicked, f"{css} is not clickable")
 
+    def press(self, css: str) -> None:
+        """Focus the element and press Enter, as a keyboard (or switch) user does."""
+        from selenium.webdriver.common.by import By
+        from selenium.webdriver.common.keys import Keys
+
+        def pressed(driver) -> bool:
+            element = driver.find_element(By.CSS_SELECTOR, css)
+            if not element.is_enabled():
+                return False
+            element.send_keys(Keys.ENTER)
+            return True
+
+        self.until(pressed, f"{css} cannot be pressed")
+
     def quit(self) -> None:
         self.driver.quit()
         shutil.rmtree(self.profile, ignore_errors=True)
@@ -146,13 +160,14 @@ def wait_for_assistance(app, step: int) -> int:
     return pages.until(shown, f"the patient's page never showed the assistance of move {step}")[0]
 
 
-def patient_moves(app, number: int | None, step: int) -> None:
-    """The patient touches token ``number`` then the next free cell (None: waits out the timeout)."""
+def patient_moves(app, number: int | None, step: int, *, keyboard: bool = False) -> None:
+    """The patient touches token ``number`` then the next free cell (None: waits out the
+    timeout); ``keyboard`` presses Enter on them instead of clicking."""
     pages = app["pages"]
     pages.patient()
     if number is not None:
-        pages.click(f'button.token[data-number="{number}"]')
-        pages.click("#slot-next")
+        for css in (f'button.token[data-number="{number}"]', "#slot-next"):
+            pages.press(css) if keyboard else pages.click(css)
     deadline = time.monotonic() + WAIT
     while time.monotonic() < deadline:
         now = live(app)
@@ -293,7 +308,7 @@ def test_a_therapist_session_played_through_the_pages_is_logged_move_for_move(ap
         number = (
             None if step == 2 else choose_token(app, rng, now["board"]["tokens_placed"], numbers)
         )
-        patient_moves(app, number, step)  # move 3 waits out the timeout (6 s)
+        patient_moves(app, number, step, keyboard=step == 1)  # move 3 waits out the timeout
         made.append((number, level))
         step += 1
     log = read_log(app["run_dir"] / "patient" / "therapist_session_1.csv")
@@ -357,26 +372,36 @@ def play_robot_moves(app, rng, numbers, policy, count, ratings, made):
         made.append((number, level, kind))
 
 
-def test_a_robot_session_shows_the_policy_s_level_at_every_move_and_stores_the_ratings(app):
+def start_robot_session(app) -> list[int]:
+    """Start the next robot session from the therapist's page; returns the board's numbers."""
     pages = app["pages"]
-    run_dir = app["run_dir"]
-    policy = Policy.load(run_dir / "session_00" / "policy.json")
     pages.therapist()
     pages.click("#start-robot")
     pages.until(lambda d: live(app) is not None, "the robot session did not start")
-    numbers = board_numbers(app)
-    rng = np.random.default_rng(2)
-    ratings, made = {}, []
-    play_robot_moves(app, rng, numbers, policy, 100, ratings, made)
+    return board_numbers(app)
+
+
+def check_learnt(app, folder: Path, numbers, made, ratings) -> None:
+    """After the update: the session's log is the moves made, its ratings the ones given."""
     state = app["server"].wait_job()
     assert state["job"]["status"] == "done", state["job"]
-    folder = run_dir / "session_01"
     log = read_log(folder / "log.csv")
     assert logged(log) == replayed(numbers, [(n, lev) for n, lev, _ in made])
     check_times(log)
     stored = pd.read_csv(folder / "ratings.csv", keep_default_na=False)
     assert {int(r.step): (r.assistance, int(r.rating)) for r in stored.itertuples()} == ratings
     assert all(stored["preferred"] == "")
+
+
+def test_a_robot_session_shows_the_policy_s_level_at_every_move_and_stores_the_ratings(app):
+    run_dir = app["run_dir"]
+    policy = Policy.load(run_dir / "session_00" / "policy.json")
+    numbers = start_robot_session(app)
+    rng = np.random.default_rng(2)
+    ratings, made = {}, []
+    play_robot_moves(app, rng, numbers, policy, 100, ratings, made)
+    folder = run_dir / "session_01"
+    check_learnt(app, folder, numbers, made, ratings)
     metrics = json.loads((folder / "metrics.json").read_text())
     assert metrics["attempts"] == len(made) and metrics["irl_iterations"] > 0
     assert Policy.load(folder / "policy.json").n_levels == 7
@@ -388,10 +413,7 @@ def test_a_killed_server_resumes_the_robot_session_in_the_browser(app):
     pages = app["pages"]
     run_dir = app["run_dir"]
     policy = Policy.load(run_dir / "session_01" / "policy.json")  # the new policy plays now
-    pages.therapist()
-    pages.click("#start-robot")
-    pages.until(lambda d: live(app) is not None, "the second robot session did not start")
-    numbers = board_numbers(app)
+    numbers = start_robot_session(app)
     rng = np.random.default_rng(3)
     ratings, made = {}, []
     play_robot_moves(app, rng, numbers, policy, 3, ratings, made)
@@ -411,12 +433,7 @@ def test_a_killed_server_resumes_the_robot_session_in_the_browser(app):
     pages.therapist()
     pages.click("#resume")
     play_robot_moves(app, rng, numbers, policy, 100, ratings, made)
-    state = app["server"].wait_job()
-    assert state["job"]["status"] == "done", state["job"]
-    log = read_log(run_dir / "session_02" / "log.csv")
-    assert logged(log) == replayed(numbers, [(n, lev) for n, lev, _ in made])
-    stored = pd.read_csv(run_dir / "session_02" / "ratings.csv", keep_default_na=False)
-    assert {int(r.step): (r.assistance, int(r.rating)) for r in stored.itertuples()} == ratings
+    check_learnt(app, run_dir / "session_02", numbers, made, ratings)
     pages.therapist()
     pages.until(
         lambda d: len(d.find_elements(By.CSS_SELECTOR, "#history tbody tr")) == 3,
