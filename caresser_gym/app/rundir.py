@@ -56,6 +56,7 @@ class Run:
         self.path = Path(path)
         self.seed = int(seed)
         self.config = config
+        self._questionnaire: core.Questionnaire | None = None
         config_file = self.path / "config.json"
         if self.path.exists() and not self.path.is_dir():
             raise ValueError(f"run directory {str(self.path)!r} is a file")
@@ -84,8 +85,12 @@ class Run:
         return self.path / core.PATIENT_DIR
 
     def questionnaire(self) -> core.Questionnaire | None:
-        path = self.patient_dir / "questionnaire.json"
-        return core.Questionnaire.load(path) if path.is_file() else None
+        """The patient's questionnaire (None before it is filled in); read once, as the pages
+        ask for the state several times a second."""
+        if self._questionnaire is None:
+            path = self.patient_dir / "questionnaire.json"
+            self._questionnaire = core.Questionnaire.load(path) if path.is_file() else None
+        return self._questionnaire
 
     def create_patient(self, data: Any) -> core.Questionnaire:
         """Validate the questionnaire's answers and save them (once: a run has one patient)."""
@@ -94,6 +99,7 @@ class Run:
         questionnaire = core.Questionnaire.from_dict(data, "questionnaire")
         core.questionnaire_cpds(questionnaire)  # contradictory answers raise here
         questionnaire.save(self.patient_dir / "questionnaire.json")
+        self._questionnaire = questionnaire
         return questionnaire
 
     def therapist_logs(self) -> list[Path]:

@@ -323,8 +323,7 @@ class Controller:
                 work()
                 status, error = "done", None
                 if self.plots:
-                    with self.mutex:
-                        self.run.plot()
+                    self.run.plot()
             except Exception as err:  # shown on the page; the run directory is left as it was
                 traceback.print_exc()
                 status, error = "failed", f"{type(err).__name__}: {err}"

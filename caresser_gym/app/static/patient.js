@@ -183,6 +183,7 @@
       hadSession = false;
       utter.textContent = finished ? "Well done! The exercise is finished." : "Hello! The exercise will start soon.";
       utter.dataset.level = "";
+      utter.dataset.step = "";
       $("patient-status").textContent = "";
       drawBoard();
       return;
@@ -195,6 +196,7 @@
       picked = null;
       utter.textContent = "Let's take a short break. The therapist will continue the exercise.";
       utter.dataset.level = "";
+      utter.dataset.step = "";
       $("patient-status").textContent = "Paused";
       drawBoard();
       return;
@@ -232,11 +234,14 @@
       shownKey = null;
       utter.textContent = "Please wait for the therapist.";
       utter.dataset.level = "";
+      utter.dataset.step = "";
       $("patient-status").textContent = `Token ${live.board.tokens_placed + 1} of ${live.board.tokens_to_place}`;
     } else if (live.phase === "done") {
       clearTimer();
       shownKey = null;
       utter.textContent = last ? last.feedback : "Congratulations, you have finished the exercise!";
+      utter.dataset.level = "";
+      utter.dataset.step = "";
       $("patient-status").textContent = "Finished";
     }
     drawBoard();

@@ -145,16 +145,17 @@ def board_numbers(app) -> list[int]:
 
 def wait_for_assistance(app, step: int) -> int:
     """Wait until the patient's page shows the assistance of ``step``; returns its level."""
-    from selenium.webdriver.common.by import By
-
     pages = app["pages"]
     pages.patient()
 
     def shown(driver):
-        utterance = driver.find_element(By.ID, "utterance")
-        board = driver.find_element(By.ID, "board")
-        if utterance.get_attribute("data-step") == board.get_attribute("data-step") == str(step):
-            return (int(utterance.get_attribute("data-level")),)
+        # One script reads the three attributes together: the page may redraw between reads.
+        level, shown_step, board_step = driver.execute_script(
+            "const u = document.getElementById('utterance'), b = document.getElementById('board');"
+            "return [u.dataset.level, u.dataset.step, b.dataset.step];"
+        )
+        if level and shown_step == board_step == str(step):
+            return (int(level),)
         return None
 
     return pages.until(shown, f"the patient's page never showed the assistance of move {step}")[0]
