@@ -97,6 +97,11 @@ class Run:
         if self.questionnaire() is not None:
             raise ValueError("this run directory already has its patient; use another --run")
         questionnaire = core.Questionnaire.from_dict(data, "questionnaire")
+        if questionnaire.n_levels != len(core.AssistanceLevel):
+            raise ValueError(
+                f"questionnaire: the app shows Table 1's {len(core.AssistanceLevel)} assistance "
+                f"levels lev_0..lev_6, the answers score {questionnaire.n_levels}"
+            )
         core.questionnaire_cpds(questionnaire)  # contradictory answers raise here
         questionnaire.save(self.patient_dir / "questionnaire.json")
         self._questionnaire = questionnaire

@@ -103,6 +103,16 @@ def test_a_start_killed_before_its_journal_was_complete_is_dropped(run):
 def test_the_run_refuses_what_the_loop_does_not_allow(run, example_answers):
     with pytest.raises(ValueError, match="already has its patient"):
         run.create_patient(example_answers)
+    six = {k: v for k, v in example_answers["correct_after_level"].items() if k != "lev_6"}
+    offer = {
+        att: {k: v for k, v in row.items() if k != "lev_6"}
+        for att, row in example_answers["offer_level"].items()
+    }
+    other = Run(run.path.parent / "other", 0, SMALL)
+    with pytest.raises(
+        ValueError, match=r"Table 1's 7 assistance levels lev_0..lev_6, the answers score 6"
+    ):
+        other.create_patient(example_answers | {"correct_after_level": six, "offer_level": offer})
     with pytest.raises(ValueError, match="learn the robot's first policy"):
         run.next_setup("robot")
     session = LiveSession(run.next_setup("therapist"))
