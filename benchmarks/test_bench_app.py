@@ -8,7 +8,7 @@ iteration, and the run directory's artefacts (networks, episodes, reward, policy
 Two benchmarks on the bundled default patient, its virtual patient playing the sessions:
 
 * ``learn_after_session``: the app's update, artefacts included (the app calls exactly this);
-* ``caresser_update``: :meth:`caresser_gym.pipeline.Caresser.update` alone (the learning, no
+* ``caresser_update``: :meth:`caresser_gym.loop.caresser.Caresser.update` alone (the learning, no
   files), the reference measured in the same run.
 
 MCE-IRL is compiled by a first update outside the timed rounds (the app does the same at
@@ -27,9 +27,9 @@ import pytest
 
 from caresser_gym.app import core
 from caresser_gym.app.rundir import Run
-from caresser_gym.patients import default_patient_dir
-from caresser_gym.pipeline import session_rng
-from caresser_gym.virtual import load_virtual
+from caresser_gym.loop.study import session_rng
+from caresser_gym.patients.profile import default_patient_dir
+from caresser_gym.patients.virtual import load_virtual
 
 TARGET_S = 10.0
 

@@ -1,11 +1,11 @@
-"""The ``caresser`` command: argument parsing only; the work is in :mod:`caresser_gym.pipeline`.
+"""The ``caresser`` command: argument parsing only; the work is in :mod:`caresser_gym.loop`.
 
 Commands:
   run       the main job: offline phase + robot sessions for one patient (default: bundled)
   cohort    the 22-patient study in simulation, with the paper's measures next to ours
   simulate  GOAL episodes for a patient, to a CSV file (session-log schema)
   learn     MCE-IRL + value iteration from an episodes or session-log CSV, to reward and policy
-  bench     render the benchmark table and plots from pytest-benchmark JSON
+  sweep     a grid of study replications or benchmark cells, on a process pool or Ray
   app       the session app: questionnaire, therapist and robot sessions in a browser
 """
 
@@ -18,6 +18,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+
+from caresser_gym.records.lock import LockHeld
 
 SUMMARY_COLUMNS = [
     "phase",
@@ -36,8 +38,8 @@ SUMMARY_COLUMNS = [
 
 
 def _config(args: argparse.Namespace):
-    from caresser_gym.goal import GoalConfig
-    from caresser_gym.pipeline import CaresserConfig
+    from caresser_gym.loop.caresser import CaresserConfig
+    from caresser_gym.sim.goal import GoalConfig
 
     return CaresserConfig(
         goal=GoalConfig(epochs=args.epochs, runs=args.runs, epsilon=args.epsilon),
@@ -102,7 +104,7 @@ def _add_learning_options(group) -> None:
 
 
 def _learning_config(args: argparse.Namespace):
-    from caresser_gym.policy import LearningConfig
+    from caresser_gym.learning.policy import LearningConfig
 
     return LearningConfig(
         infinite=args.discount < 1.0,
@@ -126,9 +128,9 @@ def _print_table(frame, columns: list[str]) -> None:
 def cmd_run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from caresser_gym.patients import default_patient_dir
-    from caresser_gym.pipeline import run_study
-    from caresser_gym.plots import plot_run
+    from caresser_gym.loop.plots import plot_run
+    from caresser_gym.loop.study import run_study
+    from caresser_gym.patients.profile import default_patient_dir
 
     patient = Path(args.patient) if args.patient else default_patient_dir()
     out = Path(args.out)
@@ -164,8 +166,9 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_cohort(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from caresser_gym.pipeline import cohort_table, run_cohort
-    from caresser_gym.plots import plot_cohort
+    from caresser_gym.loop.cohort import cohort_table, run_cohort
+    from caresser_gym.loop.plots import plot_cohort
+    from caresser_gym.records.io import markdown_table, write_text_atomic
 
     out = Path(args.out)
     size = {"mci": args.mci, "mild_dementia": args.mild_dementia}
@@ -183,8 +186,6 @@ def cmd_cohort(args: argparse.Namespace) -> int:
             progress=lambda name, metrics: bar.update(1),
         )
     table = cohort_table(results)
-    from caresser_gym._io import write_text_atomic
-
     write_text_atomic(out / "cohort_table.md", markdown_table(table))
     if not args.no_plots:
         plot_cohort(results, out / "plots")
@@ -194,23 +195,10 @@ def cmd_cohort(args: argparse.Namespace) -> int:
     return 0
 
 
-def markdown_table(frame, float_format: str = "{:.2f}") -> str:
-    """A DataFrame as a GitHub Markdown table (no extra dependency)."""
-
-    def cell(value) -> str:
-        return float_format.format(value) if isinstance(value, float) else str(value)
-
-    lines = ["| " + " | ".join(map(str, frame.columns)) + " |", "|" + "---|" * len(frame.columns)]
-    lines += [
-        "| " + " | ".join(cell(v) for v in row) + " |" for row in frame.itertuples(index=False)
-    ]
-    return "\n".join(lines) + "\n"
-
-
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from caresser_gym.goal import GoalConfig, Tracker, run_goal
-    from caresser_gym.logs import write_log
-    from caresser_gym.patients import load_profile
+    from caresser_gym.patients.profile import load_profile
+    from caresser_gym.records.logs import write_log
+    from caresser_gym.sim.goal import GoalConfig, Tracker, run_goal
 
     profile = load_profile(args.patient, seed=args.seed if args.patient == "random" else None)
     if args.episodes < 1:
@@ -236,24 +224,18 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_learn(args: argparse.Namespace) -> int:
-    import pandas as pd
-
-    from caresser_gym._io import write_atomic
-    from caresser_gym.env import build_mdp
-    from caresser_gym.goal import Episodes
-    from caresser_gym.logs import read_log
-    from caresser_gym.patients import load_profile
-    from caresser_gym.policy import learn
+    from caresser_gym.learning.policy import learn, save_reward
+    from caresser_gym.patients.profile import load_profile
+    from caresser_gym.records.episodes import Episodes
+    from caresser_gym.task.mdp import build_mdp
 
     profile = load_profile(args.patient, seed=args.seed if args.patient == "random" else None)
-    log = read_log(args.episodes, n_levels=profile.n_levels, max_attempts=profile.max_attempts)
-    episodes = Episodes.from_log(log, n_levels=profile.n_levels, max_attempts=profile.max_attempts)
-    config = _learning_config(args)
-    learned = learn(build_mdp(profile), episodes, config)
+    episodes = Episodes.from_log(
+        args.episodes, n_levels=profile.n_levels, max_attempts=profile.max_attempts
+    )
+    learned = learn(build_mdp(profile), episodes, _learning_config(args))
     out = Path(args.out)
-    reward = pd.DataFrame(learned.reward, columns=[f"lev_{a}" for a in range(profile.n_levels)])
-    reward.index.name = "state"
-    write_atomic(out / "reward.csv", lambda tmp: reward.to_csv(tmp))
+    save_reward(learned.reward, out / "reward.csv")
     learned.policy.save(out / "policy.json")
     status = "converged" if learned.converged else "did not converge"
     print(
@@ -263,19 +245,106 @@ def cmd_learn(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_bench(args: argparse.Namespace) -> int:
-    from caresser_gym.benchreport import render_report
+def cmd_sweep(args: argparse.Namespace) -> int:
+    import pandas as pd
 
-    paths = render_report(args.json, args.out)
-    for path in paths:
-        print(path)
+    from caresser_gym.sweep import job_kinds, run_sweep
+    from caresser_gym.sweep.engines import WorkerDied
+
+    if args.kinds:
+        for kind in job_kinds().values():
+            print(f"{kind.name}: {kind.description}")
+            for name, p in kind.parameters.items():
+                default = "(required)" if p.required else f"= {p.default!r}"
+                types = "|".join(t.__name__ for t in p.types)
+                print(f"    {name} ({types}) {default}  {p.help}")
+        return 0
+    if args.spec is None:
+        raise ValueError("name a SPEC file (or --kinds to list the job kinds)")
+    out = args.out or str(Path("runs") / "sweeps" / Path(args.spec).stem)
+    try:
+        report = run_sweep(
+            args.spec,
+            out,
+            engine=args.engine,
+            workers=args.workers,
+            address=args.address,
+            fresh=args.fresh,
+            progress=not args.quiet,
+        )
+    except KeyboardInterrupt:
+        print("interrupted; rerun the same command to resume", file=sys.stderr)
+        return 130
+    except WorkerDied as err:
+        print(f"caresser sweep: error: {err}", file=sys.stderr)
+        return 1
+    print(
+        f"sweep {args.spec} -> {out}: {report.cells} cells ({report.ran} run now, "
+        f"{report.skipped} done before, {report.failed} failed) in {report.seconds:.1f} s "
+        f"on {report.engine} ({report.workers} workers)"
+    )
+    with pd.option_context(
+        "display.width", 200, "display.max_columns", 30, "display.max_rows", 500
+    ):
+        print(report.summary.to_string(index=False, float_format="{:.4g}".format))
+    print(f"results: {out}/results.csv; summary: {out}/summary.csv, {out}/summary.md")
+    if report.failed:
+        print(
+            f"{report.failed} cells failed (errors in results.csv, tracebacks in {out}/errors/); "
+            "rerun the same command to retry them",
+            file=sys.stderr,
+        )
+        return 1
     return 0
+
+
+def _add_sweep_parser(commands) -> None:
+    sweep = commands.add_parser(
+        "sweep",
+        help="a grid of study replications or benchmark cells, locally or on Ray",
+        description="Run every cell (setting x seed) of a TOML spec, each a pure function of its "
+        "parameters and seed, on a process pool or Ray; rows go to OUT/results.csv as cells "
+        "finish (ordered by cell_id), a rerun resumes, and the end prints the mean and 95% CI "
+        "per group (OUT/summary.csv, summary.md). Specs: examples/sweeps/.",
+    )
+    sweep.add_argument("spec", nargs="?", metavar="SPEC", help="the sweep's TOML spec")
+    sweep.add_argument(
+        "--out", default=None, help="sweep directory (default runs/sweeps/<SPEC name>)"
+    )
+    sweep.add_argument(
+        "--engine",
+        choices=["local", "ray"],
+        default="local",
+        help="local process pool, or Ray (the 'distributed' extra) (default local)",
+    )
+    sweep.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="worker processes / Ray CPUs (default: the CPUs available; with --address, the "
+        "cluster's CPUs)",
+    )
+    sweep.add_argument(
+        "--address",
+        default=None,
+        help="join this Ray cluster (e.g. 'auto' or HOST:6379, from 'ray start --head'); "
+        "default: a local Ray for the sweep",
+    )
+    sweep.add_argument(
+        "--fresh",
+        action="store_true",
+        help="discard the results already in OUT (only in a directory caresser sweep created)",
+    )
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.add_argument(
+        "--kinds", action="store_true", help="list the job kinds and their parameters, and exit"
+    )
+    sweep.set_defaults(func=cmd_sweep)
 
 
 def cmd_app(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from caresser_gym.app.lock import LockHeld
     from caresser_gym.app.server import serve
 
     config = dataclasses.replace(_config(args), timeout=args.timeout)
@@ -288,7 +357,7 @@ def cmd_app(args: argparse.Namespace) -> int:
             config=config,
             quiet=args.quiet,
         )
-    except (LockHeld, OSError) as err:
+    except OSError as err:  # e.g. the port is taken
         print(f"caresser app: error: {err}", file=sys.stderr)
         return 2
     return 0
@@ -436,22 +505,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_learning_options(learn.add_argument_group("learning"))
     learn.set_defaults(func=cmd_learn)
 
-    bench = commands.add_parser(
-        "bench",
-        help="benchmark table and plots from pytest-benchmark JSON",
-        description="Render the results table (Markdown) and plots from the JSON that "
-        "'pytest benchmarks --benchmark-only --benchmark-json=FILE' writes.",
-    )
-    bench.add_argument(
-        "--json",
-        default="bench-results/benchmarks.json",
-        help="pytest-benchmark JSON (default bench-results/benchmarks.json)",
-    )
-    bench.add_argument(
-        "--out", default="bench-results", help="output folder (default bench-results)"
-    )
-    bench.add_argument("--seed", type=int, default=0, help="unused; accepted for uniformity")
-    bench.set_defaults(func=cmd_bench)
+    _add_sweep_parser(commands)
     _add_app_parser(commands)
     return parser
 
@@ -461,7 +515,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except ValueError as err:
+    except (ValueError, LockHeld) as err:
         print(f"caresser {args.command}: error: {err}", file=sys.stderr)
         return 2
 

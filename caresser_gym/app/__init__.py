@@ -12,9 +12,8 @@ Modules, in the order a request goes through them: :mod:`~caresser_gym.app.serve
 access control, the background Alg. 3 job), :mod:`~caresser_gym.app.rundir` (the run
 directory's files), :mod:`~caresser_gym.app.session` (a live session's state machine over the
 exercise's rules), :mod:`~caresser_gym.app.assistance` (Table 1 on a tablet),
-:mod:`~caresser_gym.app.core` (the only module importing the rest of caresser_gym) and
-:mod:`~caresser_gym.app.lock` (the run directory's lock, standard library only).
+:mod:`~caresser_gym.app.core` (the only module importing the rest of caresser_gym: the
+loop of :mod:`caresser_gym.loop`, the run directory's lock of :mod:`caresser_gym.records.lock`).
 
-This package imports nothing at import time, so that ``caresser_gym.app.lock`` works without
-Flask.
+This package imports nothing at import time, so that importing it needs no Flask.
 """

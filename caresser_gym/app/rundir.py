@@ -15,10 +15,12 @@
                                   settings), log.csv (rewritten atomically after every move),
                                   ratings.csv
     abandoned/<name>/             live sessions the therapist abandoned, kept as they were
-    .lock                         held while an app serves the directory (see lock.py)
+    .lock                         held while an app serves the directory
+                                  (caresser_gym.records.lock)
 
-The loop itself is :class:`caresser_gym.pipeline.Caresser`, reached through
-:mod:`caresser_gym.app.core`; this module keeps the files.
+The loop itself is :class:`caresser_gym.loop.caresser.Caresser` and the layout's shared part is
+:mod:`caresser_gym.loop.study`'s, both reached through :mod:`caresser_gym.app.core`; this
+module keeps the app's own files.
 """
 
 from __future__ import annotations
@@ -50,6 +52,10 @@ class Run:
         app with the same settings.
       seed: the run's seed.
       config: the loop's settings (Alg. 3's inputs).
+
+    Raises:
+      ValueError: the directory is a file, holds something else, or holds a run with other
+        settings (see :func:`caresser_gym.loop.study.check_run_dir`).
     """
 
     def __init__(self, path: str | Path, seed: int, config: core.CaresserConfig) -> None:
@@ -57,26 +63,7 @@ class Run:
         self.seed = int(seed)
         self.config = config
         self._questionnaire: core.Questionnaire | None = None
-        config_file = self.path / "config.json"
-        if self.path.exists() and not self.path.is_dir():
-            raise ValueError(f"run directory {str(self.path)!r} is a file")
-        if self.path.is_dir() and not config_file.is_file():
-            others = [p.name for p in self.path.iterdir() if p.name != ".lock"]
-            if others:
-                raise ValueError(
-                    f"{str(self.path)!r} is not empty and holds no CARESSER run (no config.json); "
-                    "choose a new or empty directory"
-                )
-        meta = core.run_meta(seed, config)
-        if config_file.is_file():
-            existing = core.read_json(config_file, "run configuration")
-            if existing != meta:
-                raise ValueError(
-                    f"run directory {str(self.path)!r} was created with other settings "
-                    f"({_difference(existing, meta)}); start the app with the same options "
-                    "or another --run"
-                )
-        core.check_run_dir(self.path, meta, resume=True)
+        core.check_run_dir(self.path, core.app_run_meta(seed, config), resume=True)
 
     # --- the patient -----------------------------------------------------------------------
 
@@ -108,7 +95,7 @@ class Run:
         return questionnaire
 
     def therapist_logs(self) -> list[Path]:
-        return core.therapist_session_logs(self.patient_dir)
+        return core.therapist_log_paths(self.patient_dir)
 
     # --- sessions ----------------------------------------------------------------------------
 
@@ -225,14 +212,23 @@ class Run:
         self.clear_live()
         return path
 
-    def learn_robot(self, caresser: core.Caresser, session: LiveSession) -> None:
+    def learn_robot(
+        self,
+        caresser: core.Caresser,
+        session: LiveSession,
+        progress: core.Progress | None = None,
+    ) -> None:
         """Alg. 3's update after a finished robot session k, into session_<k> (its log
-        included); metrics.json, written last, marks it done. Skipped if already done."""
+        included); metrics.json, written last, marks it done. Skipped if already done.
+
+        Args:
+          progress: called with each stage's name as it starts (``core.UPDATE_STAGES``).
+        """
         if not session.done or session.setup.kind != ROBOT:
             raise ValueError("only a finished robot session can update the policy")
         k = self.robot_number(session.setup)
         if not (core.session_dir(self.path, k) / "metrics.json").is_file():
-            core.learn_after_session(self.path, caresser, k, session.log(), self.seed)
+            core.learn_after_session(self.path, caresser, k, session.log(), self.seed, progress)
 
     def close_robot(self, session: LiveSession) -> None:
         """File the ratings of a learnt robot session with it and clear the journal."""
@@ -334,46 +330,27 @@ class Run:
         return frame
 
     def summary_rows(self) -> list[dict[str, Any]]:
-        """The rows of :meth:`summary`, as dictionaries (ratings: mean NaN when none)."""
+        """The rows of :meth:`summary`, as dictionaries: the therapist sessions' measures from
+        their logs (as ``caresser run`` summarises them), the robot sessions' from their
+        metrics, with the therapist's mean rating (NaN when none) and what the update did."""
         q = self.questionnaire()
-        rows: list[dict[str, Any]] = []
         if q is None:
-            return rows
+            return []
         kw = {"n_levels": q.n_levels, "max_attempts": q.max_attempts}
         logs = self.therapist_logs()
-        for path in logs:
-            log = core.read_log(path, **kw)
-            rows.append(
-                {"phase": "therapist", "session": int(log["session"].iloc[0])}
-                | core.session_measures(log, **kw)
-            )
+        rows = core.therapist_rows([core.session_log(path, **kw) for path in logs])
         for k in range(1, self.completed() + 1):
             folder = core.session_dir(self.path, k)
             metrics = core.read_json(folder / "metrics.json", "session metrics")
             previous = core.read_json(
-                core.session_dir(self.path, k - 1) / "metrics.json", "metrics"
+                core.session_dir(self.path, k - 1) / "metrics.json", "session metrics"
             )
-            ratings = self.ratings(k)
+            ratings = self.ratings(k)["rating"].astype(float)
             rows.append(
-                {
-                    "phase": "robot",
-                    "session": len(logs) + k,
-                    "robot_session": k,
-                    **{
-                        key: metrics[key]
-                        for key in (
-                            "attempts",
-                            "score",
-                            "mistakes",
-                            "timeouts",
-                            "tokens_by_therapist",
-                            "level_counts",
-                            "mean_level",
-                        )
-                    },
-                    "rating": float(ratings["rating"].astype(float).mean())
-                    if len(ratings)
-                    else float("nan"),
+                {"phase": "robot", "session": len(logs) + k, "robot_session": k}
+                | core.summary_measures(metrics)
+                | {
+                    "rating": float(ratings.mean()) if len(ratings) else float("nan"),
                     "ratings": len(ratings),
                     "goal_mean_attempts": previous["goal_mean_attempts"],
                     "tracker_mode": metrics["tracker_mode"],
@@ -388,17 +365,4 @@ class Run:
         summary = self.summary()
         if summary.empty:
             return None
-        return core.plot_sessions(summary, self.path / "plots" / "run.png")
-
-
-def _difference(existing: Any, wanted: dict[str, Any], prefix: str = "") -> str:
-    """The first setting where two run configurations differ, as ``key: old -> new``."""
-    if not isinstance(existing, dict):
-        return f"{prefix or 'config'}: {existing!r} -> {wanted!r}"
-    for key in sorted(set(existing) | set(wanted)):
-        a, b = existing.get(key), wanted.get(key)
-        if a != b:
-            if isinstance(a, dict) and isinstance(b, dict):
-                return _difference(a, b, f"{prefix}{key}.")
-            return f"{prefix}{key}: {a!r} -> {b!r}"
-    return "none"
+        return core.plot_run(summary, self.path / "plots" / "run.png", model="model_change")

@@ -16,7 +16,7 @@ Safety and privacy:
   origin, which a cross-site page cannot send without the server's consent;
 * the pages load nothing from elsewhere (a ``default-src 'self'`` Content-Security-Policy),
   and the speech synthesis uses the browser's local voices only;
-* the run directory is locked for the lifetime of the server (:mod:`caresser_gym.app.lock`).
+* the run directory is locked for the lifetime of the server (:mod:`caresser_gym.records.lock`).
 """
 
 from __future__ import annotations
@@ -254,9 +254,10 @@ class Controller:
                     "record at least one therapist session first (Alg. 3's demonstrations)"
                 )
 
-            def work() -> None:
+            def work(progress: core.Progress) -> None:
                 with self._learner:
-                    caresser = core.learn_offline(self.run.path, self.run.config, self.run.seed)
+                    run = self.run
+                    caresser = core.learn_offline(run.path, run.config, run.seed, progress)
                 with self.mutex:
                     self._caresser = caresser
 
@@ -272,11 +273,11 @@ class Controller:
         session = self.live
         k = self.run.robot_number(session.setup)
 
-        def work() -> None:
+        def work(progress: core.Progress) -> None:
             with self._learner:
-                caresser = self._caresser or core.restore(self.run.path, self.run.config)[0]
+                caresser = self._caresser or core.restore(self.run.path, self.run.config)
                 try:
-                    self.run.learn_robot(caresser, session)
+                    self.run.learn_robot(caresser, session, progress)
                 except BaseException:
                     self._caresser = None  # the files are the truth: rebuild from them next time
                     raise
@@ -298,7 +299,7 @@ class Controller:
                     if questionnaire is None:
                         return
                     if self._caresser is None and self.run.completed() >= 0:
-                        self._caresser = core.restore(self.run.path, self.run.config)[0]
+                        self._caresser = core.restore(self.run.path, self.run.config)
                     core.warm_up(questionnaire, self.run.config)
                 except Exception:  # a failed warm-up only costs time: the update restores
                     traceback.print_exc()
@@ -315,12 +316,19 @@ class Controller:
             "finished": None,
             "expected": expected,
             "error": None,
+            "stage": None,
+            "stages": [[name, text] for name, text in core.UPDATE_STAGES.items()],
         }
         job = self.job
 
+        def progress(stage: str) -> None:
+            with self.mutex:
+                job["stage"] = stage
+                self._changed()
+
         def target() -> None:
             try:
-                work()
+                work(progress)
                 status, error = "done", None
                 if self.plots:
                     self.run.plot()
@@ -619,18 +627,16 @@ def serve(
     """Lock the run directory and serve the app until interrupted (``caresser app``)."""
     from werkzeug.serving import make_server
 
-    from caresser_gym.app import lock
-
     config = config or core.CaresserConfig()
     if announce is None:
 
         def announce(line: str) -> None:
             print(line, flush=True)
 
-    with lock.acquire(run_dir, command="caresser app") as held:
-        if held.stale_pid is not None:
+    with core.acquire_lock(run_dir, command="caresser app") as held:
+        if held.stale is not None:
             announce(
-                f"note: took over the lock left by process {held.stale_pid}, which is not running"
+                f"note: took over the lock left by {held.stale.describe()}, which is not running"
             )
         run = Run(run_dir, seed, config)
         controller = Controller(run, plots=plots)

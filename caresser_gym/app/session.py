@@ -2,7 +2,7 @@
 
 A session is a therapist session (the therapist chooses the assistance level before every
 move) or a robot session (the policy chooses it). Every move goes through
-:class:`caresser_gym.exercise.Exercise`, the project's rules: the right token is placed, a
+:class:`caresser_gym.task.exercise.Exercise`, the project's rules: the right token is placed, a
 wrong one goes back, a move at or after the timeout is a timeout, and after ``max_attempts``
 failures on a token the therapist places it. The browser only shows the board and reports
 what the patient touched and how long it took.
@@ -12,7 +12,7 @@ States::
     choose_level --(therapist chooses)--> await_move --(move / timeout)--> choose_level | done
                       (robot sessions skip choose_level: the policy chooses at once)
 
-Each move adds one row to the session log in the project's schema (:mod:`caresser_gym.logs`);
+Each move adds one row to the session log in the project's schema (:mod:`caresser_gym.records.logs`);
 :meth:`LiveSession.replay` rebuilds a session from its journal (the board and the log) by
 replaying the log through the rules, so a server that was killed resumes where the last
 logged move left it.

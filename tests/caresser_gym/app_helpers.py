@@ -12,9 +12,9 @@ import time
 import urllib.error
 import urllib.request
 
-from caresser_gym.goal import GoalConfig
-from caresser_gym.pipeline import CaresserConfig
-from caresser_gym.policy import LearningConfig
+from caresser_gym.learning.policy import LearningConfig
+from caresser_gym.loop.caresser import CaresserConfig
+from caresser_gym.sim.goal import GoalConfig
 
 SMALL = CaresserConfig(
     goal=GoalConfig(epochs=1, runs=20),

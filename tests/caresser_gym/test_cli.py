@@ -4,14 +4,14 @@ import json
 
 import pytest
 
-from caresser_gym.cli import build_parser, main, markdown_table
-from caresser_gym.logs import read_log
-from caresser_gym.policy import Policy
+from caresser_gym.cli import build_parser, main
+from caresser_gym.learning.policy import Policy
+from caresser_gym.records.logs import read_log
 
 FAST = ["--epochs", "1", "--runs", "20", "--irl-iterations", "200"]
 
 
-@pytest.mark.parametrize("command", ["run", "cohort", "simulate", "learn", "bench"])
+@pytest.mark.parametrize("command", ["run", "cohort", "simulate", "learn"])
 def test_every_command_has_help_that_mentions_seed(command, capsys):
     with pytest.raises(SystemExit) as exit_info:
         main([command, "--help"])
@@ -19,6 +19,7 @@ def test_every_command_has_help_that_mentions_seed(command, capsys):
     assert "--seed" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_run_prints_the_session_table_and_writes_artefacts_and_plots(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["run", "--out", str(out), "--sessions", "2", "--quiet", *FAST]) == 0
@@ -81,10 +82,3 @@ def test_unknown_options_are_rejected_by_argparse():
     with pytest.raises(SystemExit) as exit_info:
         build_parser().parse_args(["run", "--update", "average"])
     assert exit_info.value.code == 2
-
-
-def test_markdown_table_formats_floats():
-    import pandas as pd
-
-    text = markdown_table(pd.DataFrame({"a": ["x"], "b": [1.234]}))
-    assert text == "| a | b |\n|---|---|\n| x | 1.23 |\n"

@@ -195,15 +195,20 @@
     const what = job.kind === "offline"
       ? "Learning the robot's first policy"
       : `Learning from robot session ${job.session}`;
-    const steps = "patient and therapist networks, GOAL simulation, MCE-IRL reward, value-iteration policy";
     const bar = $("job-bar");
     if (job.status === "running") {
+      // The stages of Alg. 3 as the server reports them (networks, GOAL, MCE-IRL, files).
+      const index = job.stages.findIndex(([name]) => name === job.stage);
+      const stage = index >= 0
+        ? `step ${index + 1} of ${job.stages.length}, ${job.stages[index][1]}`
+        : "starting";
       const expected = job.expected ? ` (the last update took ${job.expected.toFixed(1)} s)` : "";
-      $("job-text").textContent = `${what}: ${steps}. ${job.elapsed.toFixed(0)} s so far${expected}.`;
-      bar.classList.toggle("indeterminate", !job.expected);
-      const fraction = job.expected ? Math.min(job.elapsed / job.expected, 0.95) : 0;
-      bar.firstElementChild.style.width = job.expected ? `${(100 * fraction).toFixed(0)}%` : "";
-      if (job.expected) bar.setAttribute("aria-valuenow", String(Math.round(100 * fraction)));
+      $("job-text").textContent = `${what}: ${stage}. ${job.elapsed.toFixed(0)} s so far${expected}.`;
+      box.dataset.stage = job.stage || "";
+      bar.classList.toggle("indeterminate", index < 0);
+      const fraction = index < 0 ? 0 : index / job.stages.length;
+      bar.firstElementChild.style.width = index < 0 ? "" : `${(100 * fraction).toFixed(0)}%`;
+      if (index >= 0) bar.setAttribute("aria-valuenow", String(Math.round(100 * fraction)));
       else bar.removeAttribute("aria-valuenow");
       bar.hidden = false;
     } else if (job.status === "done") {

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from caresser_gym.patients import default_patient_dir
+from caresser_gym.patients.profile import default_patient_dir
 
 
 @pytest.fixture(scope="session")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from caresser_gym.app.assistance import LEVEL_NAMES, assist, feedback, level_label, rule_text
-from caresser_gym.exercise import AssistanceLevel, Exercise, generate_board
+from caresser_gym.task.exercise import AssistanceLevel, Exercise, generate_board
 
 
 @pytest.fixture

@@ -5,6 +5,9 @@ a therapist session, the offline phase, a robot session with ratings, then a rob
 interrupted by kill -9 and resumed. The tests run in file order on that one run. Each log is
 compared with the moves made, replayed by the slow, obvious rules of the tests.
 
+They skip, saying why, where Chromium or its driver is not on PATH, unless
+$CARESSER_REQUIRE_BROWSER is set (as ``.ci/run`` does): then a missing browser fails the run.
+
 Screenshots of the two views go to $CARESSER_APP_SCREENSHOTS (the README's docs/ pictures are
 made with ``CARESSER_APP_SCREENSHOTS=docs``), else to a temporary folder.
 """
@@ -23,15 +26,18 @@ import pandas as pd
 import pytest
 from app_helpers import SMALL, Server, slow_replay, slow_solution
 
-from caresser_gym.logs import read_log
-from caresser_gym.policy import Policy
+from caresser_gym.learning.policy import Policy
+from caresser_gym.records.logs import read_log
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 CHROMEDRIVER = shutil.which("chromedriver")
-pytestmark = pytest.mark.skipif(
-    not (CHROMIUM and CHROMEDRIVER),
-    reason="browser tests need Chromium and its driver (Debian: apt-get install chromium chromium-driver)",
+MISSING = (
+    "browser tests need Chromium and its driver (Debian: apt-get install chromium chromium-driver)"
 )
+if not (CHROMIUM and CHROMEDRIVER) and os.environ.get("CARESSER_REQUIRE_BROWSER"):
+    # CI sets it: there, a missing browser is an error, never a silent skip.
+    pytest.fail(f"CARESSER_REQUIRE_BROWSER is set, but the {MISSING}", pytrace=False)
+pytestmark = pytest.mark.skipif(not (CHROMIUM and CHROMEDRIVER), reason=MISSING)
 FLAGS = (
     "--headless --no-sandbox --disable-gpu --disable-quic --no-first-run "
     "--disable-background-networking --disable-component-update --disable-sync "

@@ -12,7 +12,7 @@ from app_helpers import SMALL
 from caresser_gym.app.rundir import Run
 from caresser_gym.app.server import Controller
 from caresser_gym.app.session import LiveSession
-from caresser_gym.logs import read_log, write_log
+from caresser_gym.records.logs import read_log, write_log
 
 
 def finish(session: LiveSession) -> None:

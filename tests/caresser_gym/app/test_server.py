@@ -3,8 +3,11 @@ Alg. 3 after a robot session, ratings, resumption after kill -9, access control,
 
 from __future__ import annotations
 
+import dataclasses
+import filecmp
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -14,10 +17,12 @@ import pandas as pd
 import pytest
 from app_helpers import SMALL, Server, slow_replay
 
+from caresser_gym.app import core
 from caresser_gym.app.rundir import Run
 from caresser_gym.app.server import Controller, create_app
-from caresser_gym.logs import read_log
-from caresser_gym.policy import Policy
+from caresser_gym.learning.policy import Policy
+from caresser_gym.records.logs import read_log
+from caresser_gym.sim.goal import GoalConfig
 
 
 def client_for(run_dir, **kw):
@@ -118,6 +123,23 @@ def test_therapist_sessions_are_logged_move_for_move_as_the_rules_give(played):
         assert log["session"].tolist() == [n] * len(made)
         moved = [r for (number, r, _) in made if number is not None and r < SMALL.timeout]
         assert sorted(log.loc[log["outcome"] != "timeout", "reaction_time"]) == sorted(moved)
+
+
+def test_the_page_is_told_each_stage_of_the_update_as_it_starts(played, tmp_path):
+    job = played["client"].get("/api/state").get_json()["job"]
+    assert (job["kind"], job["status"], job["session"]) == ("update", "done", 1)
+    assert [name for name, _ in job["stages"]] == ["networks", "goal", "irl", "save"]
+    assert job["stage"] == "save"  # the last stage it reported
+    # The stages as the loop reports them: Alg. 3's, then the files, in that order.
+    run = played["controller"].run
+    target = Run(tmp_path / "again", run.seed, run.config)
+    shutil.copytree(run.patient_dir, target.patient_dir)
+    stages = []
+    core.learn_offline(target.path, run.config, run.seed, stages.append)
+    assert stages == ["networks", "goal", "irl", "save"]
+    assert filecmp.cmp(
+        target.path / "session_00" / "policy.json", run.path / "session_00" / "policy.json"
+    )  # the same seed and therapist sessions: the same first policy
 
 
 def test_the_robot_shows_the_policy_s_level_in_every_state(played):
@@ -271,8 +293,13 @@ def test_a_run_directory_that_is_not_an_app_run_is_refused(tmp_path):
     with pytest.raises(ValueError, match="is not empty and holds no CARESSER run"):
         Run(tmp_path / "thesis", 0, SMALL)
     Run(tmp_path / "run", 0, SMALL)
-    with pytest.raises(ValueError, match=r"was created with other settings \(seed: 0 -> 1\)"):
+    with pytest.raises(ValueError, match=r"holds a run with other settings \(seed: 0 -> 1\)"):
         Run(tmp_path / "run", 1, SMALL)
+    with pytest.raises(ValueError, match=r"other settings \(config.goal.runs: 20 -> 21\)"):
+        Run(tmp_path / "run", 0, dataclasses.replace(SMALL, goal=GoalConfig(epochs=1, runs=21)))
+    (tmp_path / "file").write_text("")
+    with pytest.raises(ValueError, match=r"run directory '.*file' is a file"):
+        Run(tmp_path / "file", 0, SMALL)
 
 
 # --- the real server, in a subprocess -----------------------------------------------------------
@@ -361,7 +388,10 @@ def test_a_second_app_on_the_same_run_directory_is_refused(tmp_path):
             timeout=60,
         )
         assert result.returncode == 2
-        assert f"is locked by process {server.process.pid} (caresser app)" in result.stderr
+        assert result.stderr.splitlines()[-1].startswith(
+            f"caresser app: error: directory '{tmp_path / 'run'}' is locked by process "
+            f"{server.process.pid} (caresser app) since "
+        )
     finally:
         server.stop()
 

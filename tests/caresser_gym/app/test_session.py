@@ -8,9 +8,9 @@ import pytest
 from app_helpers import slow_replay, slow_solution
 
 from caresser_gym.app.session import ROBOT, THERAPIST, LiveSession, Phase, Setup
-from caresser_gym.exercise import SORTING_RULES, generate_board
-from caresser_gym.logs import validate_log
-from caresser_gym.policy import Policy
+from caresser_gym.learning.policy import Policy
+from caresser_gym.records.logs import validate_log
+from caresser_gym.task.exercise import SORTING_RULES, generate_board
 
 TIMEOUT = 9.0
 
