@@ -659,9 +659,10 @@ def serve(
         if threading.current_thread() is threading.main_thread():
             signal.signal(signal.SIGTERM, _interrupt)  # stop as cleanly as on Ctrl-C
         try:
-            server.serve_forever()
-        except KeyboardInterrupt:
-            announce("stopping")
+            server.serve_forever()  # werkzeug's returns on Ctrl-C (and SIGTERM, above)
+        except KeyboardInterrupt:  # one that arrives outside werkzeug's own handler
+            pass
         finally:
+            announce("stopping; the run directory is saved")
             server.server_close()
             controller.wait(timeout=600)

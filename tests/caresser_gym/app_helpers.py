@@ -160,10 +160,13 @@ class Server:
         self.process.wait()
 
     def stop(self) -> None:
+        """SIGTERM, as a service manager stops it; what it printed since start goes to
+        ``lines``."""
         if self.process.poll() is None:
             self.process.terminate()
             try:
                 self.process.wait(20)
             except subprocess.TimeoutExpired:
                 self.kill()
+        self.lines += self.process.stdout.read().splitlines()
         self.process.stdout.close()

@@ -37,7 +37,10 @@ MISSING = (
 if not (CHROMIUM and CHROMEDRIVER) and os.environ.get("CARESSER_REQUIRE_BROWSER"):
     # CI sets it: there, a missing browser is an error, never a silent skip.
     pytest.fail(f"CARESSER_REQUIRE_BROWSER is set, but the {MISSING}", pytrace=False)
-pytestmark = pytest.mark.skipif(not (CHROMIUM and CHROMEDRIVER), reason=MISSING)
+pytestmark = [
+    pytest.mark.skipif(not (CHROMIUM and CHROMEDRIVER), reason=MISSING),
+    pytest.mark.slow,  # a browser and a server; seconds to a minute each
+]
 FLAGS = (
     "--headless --no-sandbox --disable-gpu --disable-quic --no-first-run "
     "--disable-background-networking --disable-component-update --disable-sync "

@@ -56,6 +56,7 @@ def test_a_therapist_session_stored_but_not_cleared_is_cleared_on_restart(run):
     assert not run.live_dir.exists() and read_log(path).equals(session.log())
 
 
+@pytest.mark.slow  # the offline phase and an update, in background threads
 def test_a_robot_session_whose_update_was_killed_is_learnt_from_on_restart(run):
     session = LiveSession(run.next_setup("therapist"))
     run.start_live(session, None)

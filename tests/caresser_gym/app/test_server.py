@@ -331,6 +331,7 @@ def play_moves(server, count, rng):
     return made
 
 
+@pytest.mark.slow  # two servers in subprocesses
 def test_a_server_killed_with_sigkill_resumes_the_session_where_the_log_stops(
     tmp_path, example_answers
 ):
@@ -349,8 +350,14 @@ def test_a_server_killed_with_sigkill_resumes_the_session_where_the_log_stops(
     finally:
         server.kill()
     assert (run_dir / ".lock").exists()  # left behind by the killed server: stale
+    killed = server.process.pid
     server = Server(run_dir, port=0)
     try:
+        assert any(
+            line.startswith(f"note: took over the lock left by process {killed} (caresser app)")
+            and line.endswith(", which is not running")
+            for line in server.lines
+        ), server.lines
         live = server.state()["live"]
         assert live["paused"] and live["step"] == 3 and live["phase"] == "choose_level"
         status, answer = server.request("/api/level", {"step": 3, "level": 2})
@@ -364,6 +371,7 @@ def test_a_server_killed_with_sigkill_resumes_the_session_where_the_log_stops(
         )
     finally:
         server.stop()
+    assert "stopping; the run directory is saved" in server.lines
     assert not (run_dir / ".lock").exists()
 
 

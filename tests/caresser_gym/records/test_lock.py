@@ -183,6 +183,7 @@ def test_an_acquire_that_opened_the_file_just_before_its_release_starts_over(tmp
     second.release()
 
 
+@pytest.mark.slow  # three processes, 150 turns each
 def test_processes_contending_for_a_lock_never_hold_it_together(tmp_path):
     # Release removes the file while acquire may have it open: the inode check must send the
     # late acquirer back to the new file, or two processes would hold "the" lock at once.
