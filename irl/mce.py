@@ -334,7 +334,11 @@ def _init_state(problem: _Problem, theta0, settings: _Settings) -> _State:
         iteration=jnp.asarray(0, jnp.int32),
         theta=theta0,
         previous_theta=theta0,
-        opt_state=_transformation(settings).init(theta0),
+        # optax's L-BFGS starts its line search with weak-typed scalars, which the loop returns
+        # strongly typed: without this, a solve's second chunk would compile the loop again.
+        opt_state=jax.tree.map(
+            lambda x: jnp.asarray(x, dtype=x.dtype), _transformation(settings).init(theta0)
+        ),
         warm=_Warm(jnp.zeros((n_states,), dtype), problem.initial.astype(dtype)),
         loss=jnp.asarray(jnp.nan, dtype),
         grad=zeros,

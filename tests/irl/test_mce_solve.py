@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import irl
+from irl.mce import CHUNK_ITERATIONS
 
 
 def _problem(make_random_mdp, seed, *, horizon=6, discount=1.0, n_states=6):
@@ -123,6 +124,26 @@ def test_warm_calls_that_differ_in_data_caps_tolerances_or_rates_do_not_recompil
                     warnings.simplefilter("ignore", irl.ConvergenceWarning)
                     result = irl.mce_irl(mdp, features, target, **options)
                 assert result.gap_history.shape == (int(result.iterations) + 1,)
+    assert counted.count == 0
+
+
+@pytest.mark.parametrize("optimizer", ["lbfgs", "adam"])
+def test_a_solve_longer_than_one_chunk_compiles_nothing_after_a_short_one(
+    make_random_mdp, compile_counter, optimizer
+):
+    # Each chunk's output state must have its input's signature (no weak-typed scalars from
+    # the optimiser's init), or the second chunk of the first long solve compiles again.
+    mdp, features, target = _problem(make_random_mdp, 87)
+    options = {"optimizer": optimizer, "grad_tol": None, "gap_tol": None}
+    if optimizer == "adam":
+        options["learning_rate"] = 0.01
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", irl.ConvergenceWarning)
+        irl.mce_irl(mdp, features, target, max_iterations=5, **options)  # one chunk
+        long = CHUNK_ITERATIONS + 20
+        with compile_counter as counted:
+            result = irl.mce_irl(mdp, features, target, max_iterations=long, **options)
+    assert int(result.iterations) == long
     assert counted.count == 0
 
 
