@@ -7,9 +7,10 @@ iteration, and the run directory's artefacts (networks, episodes, reward, policy
 
 Two benchmarks on the bundled default patient, its virtual patient playing the sessions:
 
-* ``learn_after_session``: the app's update, artefacts included (the app calls exactly this);
 * ``caresser_update``: :meth:`caresser_gym.loop.caresser.Caresser.update` alone (the learning, no
-  files), the reference measured in the same run.
+  files), the reference measured first, with the same seed;
+* ``learn_after_session``: the app's update, artefacts included (the app calls exactly this);
+  its ``extra_info`` has the ratio to the reference (``ratio_vs_update``: what the files cost).
 
 MCE-IRL is compiled by a first update outside the timed rounds (the app does the same at
 start-up in the background). Run with
@@ -20,6 +21,7 @@ Target: a warm update under 10 s on the project's two-core CPU machine.
 from __future__ import annotations
 
 import shutil
+import time
 from pathlib import Path
 
 import numpy as np
@@ -55,30 +57,54 @@ def loop(tmp_path_factory):
     return root, caresser, log
 
 
-def test_learn_after_session(benchmark, loop):
-    root, caresser, log = loop
+_RESULTS: dict[str, float] = {}
+"""Medians measured in this run (seconds): the reference first."""
+
+
+def fresh_state(caresser, root):
+    """A setup that puts the loop (and the run directory) back to before robot session 1."""
     profile, robot_logs = caresser.profile, list(caresser.robot_logs)
 
     def setup():
         caresser.profile, caresser.robot_logs = profile, list(robot_logs)  # the same session again
         shutil.rmtree(root / "session_01", ignore_errors=True)
 
-    benchmark.group = "app"
-    benchmark.pedantic(
-        lambda: core.learn_after_session(root, caresser, 1, log, 0), setup=setup, rounds=5
-    )
-    benchmark.extra_info["target_s"] = TARGET_S
-    assert benchmark.stats.stats.median < TARGET_S
+    return setup
 
 
 def test_caresser_update(benchmark, loop):
-    _, caresser, log = loop
-    profile, robot_logs = caresser.profile, list(caresser.robot_logs)
-
-    def setup():
-        caresser.profile, caresser.robot_logs = profile, list(robot_logs)
-
+    """The reference: the learning of the update alone (no files), with the app's seed."""
+    root, caresser, log = loop
     benchmark.group = "app"
     benchmark.pedantic(
-        lambda: caresser.update(log, np.random.default_rng(1)), setup=setup, rounds=5
+        lambda: caresser.update(log, session_rng(0, 1, 0)),
+        setup=fresh_state(caresser, root),
+        rounds=5,
     )
+    _RESULTS["update"] = benchmark.stats.stats.median
+
+
+def test_learn_after_session(benchmark, loop):
+    root, caresser, log = loop
+    benchmark.group = "app"
+    benchmark.pedantic(
+        lambda: core.learn_after_session(root, caresser, 1, log, 0),
+        setup=fresh_state(caresser, root),
+        rounds=5,
+    )
+    median = benchmark.stats.stats.median
+    if "update" not in _RESULTS:  # run alone (-k): time the reference here
+        times = []
+        for _ in range(5):
+            fresh_state(caresser, root)()
+            start = time.perf_counter()
+            caresser.update(log, session_rng(0, 1, 0))
+            times.append(time.perf_counter() - start)
+        _RESULTS["update"] = float(np.median(times))
+    benchmark.extra_info.update(
+        target_s=TARGET_S,
+        meets_target=median < TARGET_S,
+        update_only_s=round(_RESULTS["update"], 4),
+        ratio_vs_update=round(median / _RESULTS["update"], 2),
+    )
+    assert median < TARGET_S
