@@ -53,7 +53,8 @@ RUN_FORMAT = "caresser-run/1"
 
 
 def session_rng(seed: int, session: int, stream: int) -> np.random.Generator:
-    """The generator of one session's stream (0 = learning, 1 = the played session)."""
+    """The generator of one session's stream: 0 the learning (GOAL), 1 the played session (in
+    simulation), 2 the reaction times of GOAL's episodes in ``episodes.csv``."""
     return np.random.default_rng(np.random.SeedSequence([int(seed), int(session), int(stream)]))
 
 
