@@ -32,8 +32,31 @@ def save_png(figure, path: str | os.PathLike) -> Path:
     )
 
 
-def plot_run(summary: pd.DataFrame, path: str | os.PathLike) -> Path:
-    """One patient's study: attempts, ratings, assistance and model error per session."""
+MODEL_PANELS: dict[str, str] = {
+    "model_distance_to_truth": "Patient model vs. the true patient",
+    "model_change": "Patient model change per update",
+}
+"""What :func:`plot_run`'s fourth panel can show (a summary column, in mean TV distance): in
+simulation, how far the learnt patient model is from the true patient; in situ (there is no
+true patient), how far each update moved the model."""
+
+
+def plot_run(
+    summary: pd.DataFrame, path: str | os.PathLike, *, model: str = "model_distance_to_truth"
+) -> Path:
+    """One patient's run: attempts (with GOAL's expectation), the therapist's ratings, the
+    assistance given and the patient model, per session.
+
+    Args:
+        summary: one row per session with ``phase`` (``therapist`` / ``robot``),
+            ``session``, ``attempts``, ``mean_level``, and for robot rows ``rating``,
+            ``goal_mean_attempts`` and the ``model`` column (e.g. the summary of
+            :func:`caresser_gym.loop.study.run_study`). A NaN rating (none given) is a gap.
+        path: the PNG file.
+        model: the fourth panel's column, a key of ``MODEL_PANELS``.
+    """
+    if model not in MODEL_PANELS:
+        raise ValueError(f"model must be one of {sorted(MODEL_PANELS)}, got {model!r}")
     figure, axes = new_figure(2, 2, (10, 7))
     therapist = summary[summary["phase"] == "therapist"]
     robot = summary[summary["phase"] == "robot"]
@@ -49,8 +72,8 @@ def plot_run(summary: pd.DataFrame, path: str | os.PathLike) -> Path:
     ax.set(
         xlabel="session",
         ylabel="rating (1-5)",
-        ylim=(1, 5.2),
-        title="Therapist's rating of the robot (H1)",
+        ylim=(0.8, 5.2),
+        title="Therapist's rating of the robot (Fig. 8)",
     )
     ax = axes[1, 0]
     _by_phase(ax, therapist, robot, "mean_level")
@@ -58,8 +81,10 @@ def plot_run(summary: pd.DataFrame, path: str | os.PathLike) -> Path:
     ax.legend()
     ax = axes[1, 1]
     if len(robot):
-        ax.plot(robot["session"], robot["model_distance_to_truth"], "s-", color="tab:green")
-    ax.set(xlabel="session", ylabel="mean TV distance", title="Patient model vs. the true patient")
+        ax.plot(robot["session"], robot[model], "s-", color="tab:green")
+    ax.set(xlabel="session", ylabel="mean TV distance", title=MODEL_PANELS[model])
+    for ax in axes.ravel():
+        ax.grid(alpha=0.3)
     return save_png(figure, path)
 
 

@@ -46,33 +46,142 @@ from caresser_gym.patients.profile import (
 from caresser_gym.patients.virtual import VirtualPatient, VirtualTherapist, load_virtual
 from caresser_gym.records.episodes import Episodes
 from caresser_gym.records.io import read_json, write_atomic, write_json_atomic
+from caresser_gym.records.lock import LOCK_NAME
 from caresser_gym.records.logs import SessionLog, write_log
 
 RUN_FORMAT = "caresser-run/1"
 
 
 def session_rng(seed: int, session: int, stream: int) -> np.random.Generator:
-    """The generator of one session's stream (0 = learning, 1 = the played session)."""
+    """The generator of one session's stream: 0 the learning (GOAL), 1 the played session (in
+    simulation), 2 the reaction times of GOAL's episodes in ``episodes.csv``."""
     return np.random.default_rng(np.random.SeedSequence([int(seed), int(session), int(stream)]))
 
 
-def session_dir(run_dir: Path, session: int) -> Path:
-    return run_dir / f"session_{session:02d}"
+def session_dir(run_dir: str | os.PathLike, session: int) -> Path:
+    """The folder of one session: ``session_00`` (offline phase), ``session_<k>``."""
+    return Path(run_dir) / f"session_{session:02d}"
 
 
-def _write_session(
-    folder: Path,
+def run_meta(patient: str, seed: int, config: CaresserConfig) -> dict[str, Any]:
+    """A run directory's ``config.json``: the format, the patient folder, the seed and the
+    loop's settings, as JSON reads them back (so that a resumed run compares equal)."""
+    meta = {"format": RUN_FORMAT, "patient": patient, "seed": int(seed)}
+    return json.loads(json.dumps(meta | {"config": config.to_dict()}))
+
+
+def check_run_dir(run_dir: str | os.PathLike, meta: dict[str, Any], *, resume: bool) -> None:
+    """Start a run directory with ``meta`` (its ``config.json``), or check that it holds it.
+
+    A missing or empty directory is started; a directory with this ``config.json`` is resumed
+    (with ``resume``). Files written by the run's lock (``.lock``) do not count.
+
+    Raises:
+        ValueError: the directory is a file, holds other files but no run, holds a run with
+            other settings (the first difference is named, e.g. ``seed: 0 -> 1``), or holds a
+            run and ``resume`` is False.
+    """
+    run_dir = Path(run_dir)
+    config_file = run_dir / "config.json"
+    if run_dir.exists() and not run_dir.is_dir():
+        raise ValueError(f"run directory {str(run_dir)!r} is a file")
+    if config_file.is_file():
+        existing = read_json(config_file, "run configuration")
+        if existing != meta:
+            raise ValueError(
+                f"run directory {str(run_dir)!r} holds a run with other settings "
+                f"({_difference(existing, meta)}); use the same settings or another directory"
+            )
+        if not resume:
+            raise ValueError(
+                f"run directory {str(run_dir)!r} already holds a run; resume it or pass overwrite=True"
+            )
+    elif run_dir.is_dir() and any(p.name != LOCK_NAME for p in run_dir.iterdir()):
+        raise ValueError(
+            f"{str(run_dir)!r} is not empty and holds no CARESSER run (no config.json); "
+            "choose a new or empty directory"
+        )
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(config_file, meta)
+
+
+def _difference(existing: Any, wanted: Any, prefix: str = "") -> str:
+    """The first setting where two run configurations differ, as ``key: old -> new``."""
+    if not isinstance(existing, dict) or not isinstance(wanted, dict):
+        return f"{prefix.rstrip('.') or 'config'}: {existing!r} -> {wanted!r}"
+    for key in sorted(set(existing) | set(wanted)):
+        a, b = existing.get(key), wanted.get(key)
+        if a != b:
+            if isinstance(a, dict) and isinstance(b, dict):
+                return _difference(a, b, f"{prefix}{key}.")
+            return f"{prefix}{key}: {a!r} -> {b!r}"
+    return "none"
+
+
+def completed_sessions(run_dir: str | os.PathLike) -> int:
+    """The number of the last completed session in a run directory (-1 if none)."""
+    last = -1
+    while (session_dir(run_dir, last + 1) / "metrics.json").is_file():
+        last += 1
+    return last
+
+
+def restore_run(caresser: Caresser, run_dir: str | os.PathLike) -> tuple[int, Policy | None]:
+    """Bring a fresh loop to where a run directory stopped: after its last completed session.
+
+    The networks are read from that session's folder and the robot sessions' logs from
+    ``session_<k>/log.csv`` (validated once, by :meth:`Caresser.restore`); nothing is
+    relearnt, so a resumed run goes on exactly as an uninterrupted one.
+
+    Args:
+        caresser: the loop built from the run's questionnaire and therapist sessions.
+        run_dir: the run directory.
+
+    Returns:
+        The last completed session (-1: none, 0: the offline phase, k: robot session k) and
+        the policy it learnt for the next session (None when there is none yet).
+    """
+    done = completed_sessions(run_dir)
+    if done < 0:
+        return done, None
+    caresser.restore(
+        load_profile_folder(session_dir(run_dir, done)),
+        [session_dir(run_dir, k) / "log.csv" for k in range(1, done + 1)],
+    )
+    return done, Policy.load(session_dir(run_dir, done) / "policy.json")
+
+
+def write_session(
+    run_dir: str | os.PathLike,
+    session: int,
     result: SessionResult,
     metrics: dict[str, Any],
     log: SessionLog | None,
-    rng: np.random.Generator,
+    *,
+    seed: int,
     timeout: float,
-) -> None:
+) -> Path:
+    """Write one session's artefacts to ``session_<session>``; ``metrics.json`` goes last and
+    marks the session complete (see the module docstring for the files).
+
+    Args:
+        run_dir: the run directory.
+        session: 0 (the offline phase) or k (robot session k).
+        result: what Alg. 3 learnt after the session.
+        metrics: the session's measures (``metrics.json``).
+        log: the robot session's log (None for the offline phase).
+        seed: the run's seed; GOAL's episodes get their reaction times from its stream 2.
+        timeout: seconds (the reaction-time bins of the episodes' log).
+
+    Returns:
+        The session's folder.
+    """
+    folder = session_dir(run_dir, session)
     folder.mkdir(parents=True, exist_ok=True)
     if log is not None:
         write_log(log, folder / "log.csv")
     save_profile(result.profile, folder)
-    episodes_log = result.episodes.to_log(rng, timeout=timeout)
+    episodes_log = result.episodes.to_log(session_rng(seed, session, 2), timeout=timeout)
     write_log(
         episodes_log,
         folder / "episodes.csv",
@@ -82,6 +191,57 @@ def _write_session(
     save_reward(result.learned.reward, folder / "reward.csv")
     result.learned.policy.save(folder / "policy.json")
     write_json_atomic(folder / "metrics.json", metrics)  # last: marks the session complete
+    return folder
+
+
+# --- measures -------------------------------------------------------------------------------
+
+
+def learning_metrics(session: int, result: SessionResult) -> dict[str, Any]:
+    """What one pass of Alg. 3 did: the tracker's mode, GOAL's epsilon and validation, the
+    episodes' mean attempts, and how MCE-IRL ended."""
+    return {
+        "session": session,
+        "tracker_mode": result.mode.value,
+        "epsilon": result.epsilon,
+        "validation": result.validation,
+        "goal_mean_attempts": float(result.episodes.attempts.mean()),
+        "irl_converged": result.learned.converged,
+        "irl_iterations": result.learned.iterations,
+        "irl_feature_gap": result.learned.feature_gap,
+    }
+
+
+def exercise_measures(played: Episodes) -> dict[str, Any]:
+    """The exercise measures of one played session (its first episode; Sect. 6.8): attempts,
+    mistakes, timeouts, tokens the therapist placed, and how often each level was given."""
+    return {
+        "attempts": int(played.attempts[0]),
+        "mistakes": int(played.mistakes[0]),
+        "timeouts": int(played.timeouts[0]),
+        "tokens_by_therapist": int(played.tokens_by_therapist[0]),
+        "level_counts": played.level_counts[0].tolist(),
+    }
+
+
+def summary_measures(measures: dict[str, Any]) -> dict[str, Any]:
+    """A summary row's exercise columns from a session's :func:`exercise_measures` (or its
+    ``metrics.json``): the counts as they are, and the mean level instead of the level counts."""
+    counts = np.asarray(measures["level_counts"])
+    return {k: measures[k] for k in ("attempts", "mistakes", "timeouts", "tokens_by_therapist")} | {
+        "mean_level": float(counts @ np.arange(len(counts)) / max(counts.sum(), 1))
+    }
+
+
+def therapist_rows(therapist_logs: Sequence[SessionLog]) -> list[dict[str, Any]]:
+    """The summary rows of the therapist sessions (numbered 1..T in play order)."""
+    rows = []
+    for i, log in enumerate(therapist_logs, start=1):
+        played = Episodes.from_log(log, n_levels=log.n_levels, max_attempts=log.max_attempts)
+        rows.append(
+            {"phase": "therapist", "session": i} | summary_measures(exercise_measures(played))
+        )
+    return rows
 
 
 def _session_metrics(
@@ -95,15 +255,7 @@ def _session_metrics(
     layout = result.learned.policy.layout
     live = np.flatnonzero(layout.reachable)
     truth_table = patient_outcome_table(truth.at_session(max(session, 1)))
-    metrics: dict[str, Any] = {
-        "session": session,
-        "tracker_mode": result.mode.value,
-        "epsilon": result.epsilon,
-        "validation": result.validation,
-        "goal_mean_attempts": float(result.episodes.attempts.mean()),
-        "irl_converged": result.learned.converged,
-        "irl_iterations": result.learned.iterations,
-        "irl_feature_gap": result.learned.feature_gap,
+    metrics = learning_metrics(session, result) | {
         "policy_match_therapist": action_match(
             result.learned.policy.levels, therapist.preferred_levels(layout), live
         ),
@@ -114,41 +266,8 @@ def _session_metrics(
     if played is not None:
         real = played.mask[0]
         ratings = therapist.rate(layout, played.states[0, real], played.actions[0, real])
-        metrics |= {
-            "attempts": int(played.attempts[0]),
-            "mistakes": int(played.mistakes[0]),
-            "timeouts": int(played.timeouts[0]),
-            "tokens_by_therapist": int(played.tokens_by_therapist[0]),
-            "rating": float(ratings.mean()),
-            "level_counts": played.level_counts[0].tolist(),
-        }
+        metrics |= exercise_measures(played) | {"rating": float(ratings.mean())}
     return metrics
-
-
-def _check_run_dir(run_dir: Path, meta: dict[str, Any], resume: bool) -> None:
-    config_file = run_dir / "config.json"
-    if config_file.is_file():
-        existing = read_json(config_file, "run configuration")
-        if existing != meta:
-            raise ValueError(
-                f"run directory {str(run_dir)!r} holds a run with other settings; pass another "
-                "directory or overwrite=True"
-            )
-        if not resume:
-            raise ValueError(
-                f"run directory {str(run_dir)!r} already holds a run; resume it or pass overwrite=True"
-            )
-    run_dir.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(config_file, meta)
-
-
-def completed_sessions(run_dir: str | os.PathLike) -> int:
-    """The number of the last completed session in a run directory (-1 if none)."""
-    last = -1
-    run_dir = Path(run_dir)
-    while (session_dir(run_dir, last + 1) / "metrics.json").is_file():
-        last += 1
-    return last
 
 
 def run_study(
@@ -186,23 +305,9 @@ def run_study(
     virtual_patient, virtual_therapist = (
         truth if truth is not None else load_virtual(patient_dir / "truth")
     )
-    meta = {
-        "format": RUN_FORMAT,
-        "patient": str(patient_dir),
-        "seed": int(seed),
-        "config": config.to_dict(),
-    }
-    meta = json.loads(json.dumps(meta))
-    _check_run_dir(run_dir, meta, resume)
-    done = completed_sessions(run_dir)
+    check_run_dir(run_dir, run_meta(str(patient_dir), seed, config), resume=resume)
+    done, policy = restore_run(caresser, run_dir)
     last = config.sessions if stop_after is None else min(stop_after, config.sessions)
-    # Rebuild the state of a resumed run from its saved artefacts.
-    if done >= 0:
-        caresser.restore(
-            load_profile_folder(session_dir(run_dir, done)),
-            [session_dir(run_dir, k) / "log.csv" for k in range(1, done + 1)],
-        )
-        policy = Policy.load(session_dir(run_dir, done) / "policy.json")
     for session in range(done + 1, last + 1):
         if session == 0:
             result = caresser.offline(session_rng(seed, 0, 0))
@@ -217,60 +322,25 @@ def run_study(
             result = caresser.update(frame, session_rng(seed, session, 0))
             log = caresser.robot_logs[-1]  # the log as update() validated it
         metrics = _session_metrics(session, result, virtual_patient, virtual_therapist, played)
-        _write_session(
-            session_dir(run_dir, session),
-            result,
-            metrics,
-            log,
-            session_rng(seed, session, 2),
-            config.timeout,
-        )
+        write_session(run_dir, session, result, metrics, log, seed=seed, timeout=config.timeout)
         policy = result.learned.policy
         if progress is not None:
             progress(metrics)
-    summary = study_summary(
-        run_dir, caresser.therapist_logs, virtual_therapist, caresser.questionnaire.max_attempts
-    )
+    summary = study_summary(run_dir, caresser.therapist_logs)
     write_atomic(run_dir / "summary.csv", lambda tmp: summary.to_csv(tmp, index=False))
     return summary
 
 
-def study_summary(
-    run_dir: str | os.PathLike,
-    therapist_logs: Sequence[SessionLog],
-    therapist: VirtualTherapist,
-    max_attempts: int,
-) -> pd.DataFrame:
+def study_summary(run_dir: str | os.PathLike, therapist_logs: Sequence[SessionLog]) -> pd.DataFrame:
     """One row per session: the therapist sessions from their logs, the robot's from metrics."""
-    rows = []
-    layout_kw = {"n_levels": therapist.model.n_levels, "max_attempts": max_attempts}
-    for i, log in enumerate(therapist_logs, start=1):
-        episodes = Episodes.from_log(log, **layout_kw)
-        rows.append(
-            {
-                "phase": "therapist",
-                "session": i,
-                "attempts": int(episodes.attempts[0]),
-                "mistakes": int(episodes.mistakes[0]),
-                "timeouts": int(episodes.timeouts[0]),
-                "tokens_by_therapist": int(episodes.tokens_by_therapist[0]),
-                "mean_level": float(episodes.actions[episodes.mask].mean()),
-            }
-        )
-    run_dir = Path(run_dir)
+    rows = therapist_rows(therapist_logs)
     for k in range(1, completed_sessions(run_dir) + 1):
         m = read_json(session_dir(run_dir, k) / "metrics.json", "session metrics")
         prev = read_json(session_dir(run_dir, k - 1) / "metrics.json", "session metrics")
-        counts = np.asarray(m["level_counts"])
         rows.append(
-            {
-                "phase": "robot",
-                "session": len(therapist_logs) + k,
-                "attempts": m["attempts"],
-                "mistakes": m["mistakes"],
-                "timeouts": m["timeouts"],
-                "tokens_by_therapist": m["tokens_by_therapist"],
-                "mean_level": float(counts @ np.arange(len(counts)) / counts.sum()),
+            {"phase": "robot", "session": len(therapist_logs) + k}
+            | summary_measures(m)
+            | {
                 "rating": m["rating"],
                 "goal_mean_attempts": prev["goal_mean_attempts"],
                 "policy_match_therapist": prev["policy_match_therapist"],
@@ -282,8 +352,18 @@ def study_summary(
 
 
 __all__ = [
+    "RUN_FORMAT",
+    "check_run_dir",
     "completed_sessions",
+    "exercise_measures",
+    "learning_metrics",
+    "restore_run",
+    "run_meta",
     "run_study",
+    "session_dir",
     "session_rng",
     "study_summary",
+    "summary_measures",
+    "therapist_rows",
+    "write_session",
 ]

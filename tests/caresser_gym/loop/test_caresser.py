@@ -12,7 +12,7 @@ from references import scripted_log
 
 from caresser_gym.bn.inference import patient_outcome_table
 from caresser_gym.learning.policy import LearningConfig, Policy
-from caresser_gym.loop.caresser import Caresser, CaresserConfig, mean_score
+from caresser_gym.loop.caresser import STAGES, Caresser, CaresserConfig, mean_score
 from caresser_gym.loop.metrics import action_match, model_distance
 from caresser_gym.patients.profile import default_patient_dir
 from caresser_gym.patients.virtual import load_virtual
@@ -95,6 +95,42 @@ def test_the_tracker_mode_follows_the_session_score(after_offline, moves, mode):
     assert result.mode is mode
     assert caresser.robot_logs[-1].n_moves == len(moves)
     pd.testing.assert_frame_equal(caresser.robot_logs[-1].table, log, check_dtype=False)
+
+
+def test_progress_names_each_stage_before_its_work_and_changes_nothing(after_offline):
+    caresser = copy.copy(after_offline)
+    before = caresser.profile
+    seen = []
+
+    def progress(stage: str) -> None:
+        seen.append((stage, caresser.profile is before, len(caresser.robot_logs)))
+
+    log = scripted_log("WCWCWCWCWC", session=7)
+    reported = caresser.update(log, np.random.default_rng(4), progress)
+    silent = copy.copy(after_offline).update(log, np.random.default_rng(4))
+    assert [stage for stage, _, _ in seen] == list(STAGES) == ["networks", "goal", "irl"]
+    assert all(unchanged and logs == 0 for _, unchanged, logs in seen)  # all before the change
+    np.testing.assert_array_equal(reported.learned.reward, silent.learned.reward)
+    offline = []
+    Caresser.from_folder(default_patient_dir(), SMALL).offline(
+        np.random.default_rng(0), offline.append
+    )
+    assert offline == list(STAGES)
+
+
+def test_a_progress_callback_that_raises_stops_the_update_and_leaves_the_model(after_offline):
+    class Cancelled(Exception):
+        pass
+
+    def cancel(stage: str) -> None:
+        if stage == "irl":
+            raise Cancelled(stage)
+
+    caresser = copy.copy(after_offline)
+    before = caresser.profile
+    with pytest.raises(Cancelled, match="irl"):
+        caresser.update(scripted_log("C" * 5, session=7), np.random.default_rng(4), cancel)
+    assert caresser.profile is before and caresser.robot_logs == []
 
 
 def test_mean_score_is_the_mean_number_of_moves():
