@@ -178,7 +178,7 @@ class ComparisonConfig:
             raise ValueError(f"irl must be a LearningConfig, got {type(self.irl).__name__}")
         if not self.irl.deterministic or self.irl.infinite:
             raise ValueError(
-                "irl must plan greedily over the finite horizon (deterministic=True, "
+                "irl must plan greedily over the finite horizon (policy='greedy', "
                 f"infinite=False), got {self.irl!r}"
             )
         for entry in self.rl_configs:

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -82,6 +82,17 @@ _CHOICES = {
     "therapist_update": ("robot-log", "none", "corrections"),
     "validation": ("episodes", "mean", "policy"),
 }
+
+STAGES: dict[str, str] = {
+    "networks": "the patient and therapist networks (Step 3: the questionnaire and the logs)",
+    "goal": "GOAL's episodes in the tracker's mode, with its validation loop (Steps 4-5, Alg. 2)",
+    "irl": "the MCE-IRL reward and the value-iteration policy (Step 6)",
+}
+"""The stages of one pass of Alg. 3, in order, as :meth:`Caresser.offline` and
+:meth:`Caresser.update` report them to their ``progress`` callback."""
+
+Progress = Callable[[str], None]
+"""A progress callback: called with each stage's name (a key of ``STAGES``) as it starts."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -393,12 +404,14 @@ class Caresser:
         rng: np.random.Generator,
         robot_logs: Sequence[SessionLog] = (),
         robot_labels: Sequence[np.ndarray] = (),
+        progress: Progress | None = None,
     ) -> SessionResult:
         config = self.config
         goal = dataclasses.replace(config.goal, mode=mode)
         outcome_table, level_table = self._tables(profile, robot_logs, robot_labels)
         mdp = ExerciseMDP.from_outcome_table(outcome_table)
         learned = None
+        _report(progress, "goal")
         if mode is Tracker.NEUTRAL:
             episodes = simulate(
                 outcome_table,
@@ -423,6 +436,7 @@ class Caresser:
             )
             epsilon, validation = report.epsilon, report.message
             learned = report.detail  # the policy criterion's fit of the chosen run
+        _report(progress, "irl")
         if learned is None:
             learned = learn(mdp, episodes, config.learning)
         self.profile = profile
@@ -431,16 +445,23 @@ class Caresser:
         )
         return self.last
 
-    def offline(self, rng: np.random.Generator) -> SessionResult:
-        """Steps 1-6: networks from the questionnaire and therapist logs, GOAL, MCE-IRL, policy."""
+    def offline(self, rng: np.random.Generator, progress: Progress | None = None) -> SessionResult:
+        """Steps 1-6: networks from the questionnaire and therapist logs, GOAL, MCE-IRL, policy.
+
+        Args:
+            rng: the randomness of GOAL's episodes.
+            progress: called with each stage's name as it starts (see ``STAGES``).
+        """
+        _report(progress, "networks")
         profile = self.offline_profile()
         self.robot_logs, self.robot_ratings, self.robot_labels = [], [], []
-        return self._learn(profile, Tracker.NEUTRAL, rng)
+        return self._learn(profile, Tracker.NEUTRAL, rng, progress=progress)
 
     def update(
         self,
         log: LogSource,
         rng: np.random.Generator,
+        progress: Progress | None = None,
         *,
         ratings: Sequence[float] | np.ndarray | None = None,
         corrections: Sequence[float] | np.ndarray | None = None,
@@ -460,6 +481,8 @@ class Caresser:
                 to the level given. These labels update the therapist network when
                 ``therapist_update="corrections"``; they are kept in ``robot_labels``
                 (-1: none) and the ratings in ``robot_ratings`` either way.
+            progress: called with each stage's name as it starts (see ``STAGES``), e.g. to
+                show an update's progress while a patient waits.
 
         Raises:
             ValueError: a bad log, or ratings / corrections of another length or out of range
@@ -475,6 +498,7 @@ class Caresser:
                 "a frozen loop restored without its last result cannot play the offline policy "
                 "again: pass restore(..., last=...)"
             )
+        _report(progress, "networks")
         robot_logs = [*self.robot_logs, log]
         robot_labels = [*self.robot_labels, labels]
         if c.update == "frozen":
@@ -501,6 +525,7 @@ class Caresser:
             rng,
             robot_logs,
             robot_labels,
+            progress,
         )
         self.robot_logs, self.robot_labels = robot_logs, robot_labels
         self.robot_ratings = [*self.robot_ratings, rated]
@@ -592,11 +617,18 @@ def label_counts(
     return counts
 
 
+def _report(progress: Progress | None, stage: str) -> None:
+    if progress is not None:
+        progress(stage)
+
+
 __all__ = [
+    "STAGES",
     "UPDATE_RULES",
     "Caresser",
     "CaresserConfig",
     "PolicyWithin",
+    "Progress",
     "SessionResult",
     "label_counts",
     "mean_score",

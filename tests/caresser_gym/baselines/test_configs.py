@@ -52,7 +52,7 @@ from caresser_gym.learning.policy import LearningConfig
         ),
         (lambda: baselines.ComparisonConfig(rationality=0), r"rationality must be > 0, got 0"),
         (
-            lambda: baselines.ComparisonConfig(irl=LearningConfig(deterministic=False)),
+            lambda: baselines.ComparisonConfig(irl=LearningConfig(policy="boltzmann")),
             r"irl must plan greedily",
         ),
         (

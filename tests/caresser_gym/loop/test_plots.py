@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pandas as pd
+import pytest
 from references import hand_results
 
 from caresser_gym.loop.plots import plot_cohort, plot_run
@@ -35,6 +36,18 @@ def test_plot_run_writes_a_png_and_the_same_summary_gives_the_same_bytes(tmp_pat
     again = plot_run(run_summary(), tmp_path / "b" / "run.png")
     assert first.read_bytes()[:8] == PNG
     assert first.read_bytes() == again.read_bytes()
+
+
+def test_plot_run_shows_an_in_situ_run_by_the_model_change_of_each_update(tmp_path):
+    summary = run_summary().drop(columns="model_distance_to_truth")
+    summary.loc[summary["phase"] == "robot", "model_change"] = [0.05, 0.02]
+    summary.loc[summary["session"] == 8, "rating"] = float("nan")  # no rating given
+    path = plot_run(summary, tmp_path / "run.png", model="model_change")
+    assert path.read_bytes()[:8] == PNG
+    truth = plot_run(run_summary(), tmp_path / "truth.png")
+    assert path.read_bytes() != truth.read_bytes()
+    with pytest.raises(ValueError, match=r"model must be one of .*, got 'rating'"):
+        plot_run(summary, tmp_path / "bad.png", model="rating")
 
 
 def test_plot_cohort_writes_figures_8_9_11_and_12(tmp_path):

@@ -17,9 +17,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from caresser_gym.records.lock import LockHeld, acquire, read_owner
 from caresser_gym.sweep import load_results, parse_spec, run_sweep
 from caresser_gym.sweep.engines import WorkerDied, make_engine
-from caresser_gym.sweep.results import locked
 
 # 12 cells: 6 that succeed (value = 3 x + seed) and 6 that fail on purpose.
 SELFTEST_SPEC = """
@@ -160,7 +160,7 @@ def test_ctrl_c_exits_130_saying_how_to_resume_and_stops_the_workers(tmp_path, w
     for pid in workers:
         with pytest.raises(ProcessLookupError):
             os.kill(pid, 0)
-    with locked(out):  # released
+    with acquire(out):  # released
         pass
 
 
@@ -189,18 +189,29 @@ def test_fresh_is_refused_on_a_directory_the_project_did_not_create(tmp_path, wr
     assert sorted(p.name for p in (tmp_path / "mine").iterdir()) == ["thesis.tex"]
 
 
-def test_a_locked_sweep_directory_gives_a_clear_error(tmp_path, write_spec):
+def test_a_locked_sweep_directory_is_refused_naming_its_holder(tmp_path, write_spec, cli):
     out = tmp_path / "out"
-    out.mkdir()
-    with locked(out), pytest.raises(ValueError, match=r"is locked by a running sweep \(pid "):
-        run_sweep(write_spec(UNEVEN_SPEC), out, workers=1, progress=False)
+    spec = write_spec(UNEVEN_SPEC)
+    with acquire(out, command="caresser sweep other.toml"):
+        with pytest.raises(
+            LockHeld, match=rf"is locked by process {os.getpid()} \(caresser sweep other.toml\)"
+        ):
+            run_sweep(spec, out, workers=1, progress=False)
+        result = cli.run("sweep", spec, "--out", out, "--quiet")
+        assert result.returncode == 2
+        assert result.stderr.splitlines() == [
+            f"caresser sweep: error: directory '{out}' is locked by process {os.getpid()} "
+            f"(caresser sweep other.toml) since {read_owner(out).since}; wait for it to finish "
+            "or stop it, or use another directory"
+        ]
+        assert sorted(p.name for p in out.iterdir()) == [".lock"]  # nothing written
 
 
 def test_a_dead_worker_stops_the_sweep_with_a_clear_error_and_keeps_the_rest(tmp_path):
     spec = parse_spec({"kind": "selftest", "seeds": [0, 1], "grid": {"crash": [False, True]}})
     with pytest.raises(WorkerDied, match=r"a worker process died .* rerun the same command"):
         run_sweep(spec, tmp_path / "out", workers=1, progress=False)
-    with locked(tmp_path / "out"):
+    with acquire(tmp_path / "out"):
         pass
 
 

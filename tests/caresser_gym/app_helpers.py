@@ -1,0 +1,172 @@
+"""Helpers of the session app's tests (tests/caresser_gym/app): a slow, obvious replay of the
+exercise's rules and a small loop configuration."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+
+from caresser_gym.learning.policy import LearningConfig
+from caresser_gym.loop.caresser import CaresserConfig
+from caresser_gym.sim.goal import GoalConfig
+
+SMALL = CaresserConfig(
+    goal=GoalConfig(epochs=1, runs=20),
+    learning=LearningConfig(max_iterations=30),
+    timeout=6.0,
+)
+"""Small GOAL and MCE-IRL budgets: the update still runs every step of Alg. 3."""
+SMALL_FLAGS = ["--epochs", "1", "--runs", "20", "--irl-iterations", "30", "--timeout", "6"]
+"""The same settings as ``caresser app`` options."""
+
+
+def digit_sum(n: int) -> int:
+    return sum(int(d) for d in str(n))
+
+
+def slow_solution(numbers: list[int], rule: str) -> list[int]:
+    """The five tokens to place, written out rule by rule (Sect. 3)."""
+    odd = [n for n in numbers if n % 2 == 1]
+    even = [n for n in numbers if n % 2 == 0]
+    by_rule = {
+        "sort_ascending": sorted(numbers),
+        "sort_descending": sorted(numbers, reverse=True),
+        "sort_ascending_odd": sorted(odd),
+        "sort_ascending_even": sorted(even),
+        "sort_descending_odd": sorted(odd, reverse=True),
+        "sort_descending_even": sorted(even, reverse=True),
+        "sort_sum_ascending": sorted(numbers, key=lambda n: (digit_sum(n), n)),
+        "sort_sum_descending": sorted(numbers, key=lambda n: (digit_sum(n), n), reverse=True),
+    }
+    return by_rule[rule][:5]
+
+
+def slow_replay(numbers, rule, moves, *, max_attempts, timeout):
+    """What the rules of Sect. 3 make of a list of moves, written as plainly as possible.
+
+    Args:
+      numbers: the 15 tokens on the board.
+      rule: the exercise.
+      moves: ``(number or None for no move, reaction time, assistance level)`` tuples.
+
+    Returns:
+      The expected log rows: (token, exercise_state, attempt, assistance, outcome).
+    """
+    solution = slow_solution(list(numbers), rule)
+    placed, attempt, rows = 0, 1, []
+    for number, reaction, level in moves:
+        if placed == 5:
+            raise AssertionError("more moves than the exercise has")
+        if number is None or reaction >= timeout:
+            outcome = "timeout"
+        else:
+            kind = "correct" if number == solution[placed] else "wrong"
+            if reaction < timeout / 3:
+                speed = "fast"
+            elif reaction < 2 * timeout / 3:
+                speed = "medium"
+            else:
+                speed = "slow"
+            outcome = f"{kind}_{speed}"
+        stage = "beginning" if placed < 2 else "middle" if placed < 4 else "end"
+        rows.append((placed, stage, attempt, f"lev_{level}", outcome))
+        if outcome.startswith("correct"):
+            placed, attempt = placed + 1, 1
+        elif attempt == max_attempts:  # the therapist places the token
+            placed, attempt = placed + 1, 1
+        else:
+            attempt += 1
+    return rows
+
+
+# --- a server in a subprocess ---------------------------------------------------------------
+
+
+class Server:
+    """``caresser app`` in a subprocess; ``url`` is its therapist view."""
+
+    def __init__(self, run_dir, *extra: str, port: int = 0) -> None:
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path), PYTHONUNBUFFERED="1")
+        command = [sys.executable, "-m", "caresser_gym.cli", "app", "--run", str(run_dir)]
+        command += ["--port", str(port), "--quiet", *SMALL_FLAGS, *extra]
+        self.process = subprocess.Popen(
+            command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env
+        )
+        self.lines: list[str] = []
+        self.url = self.token = None
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            line = self.process.stdout.readline()
+            if not line:
+                break
+            self.lines.append(line.rstrip())
+            found = re.search(r"therapist view: (http://\S+?/)(\?token=(\S+))?$", line.strip())
+            if found:
+                self.url, self.token = found.group(1), found.group(3)
+            if line.startswith("press Ctrl-C"):
+                return
+        self.process.kill()
+        raise RuntimeError(
+            "the app did not start:\n" + "\n".join(self.lines) + self.process.stdout.read()
+        )
+
+    @property
+    def port(self) -> int:
+        return int(self.url.rsplit(":", 1)[1].strip("/"))
+
+    def request(self, path: str, body=None, *, token: str | None = None, headers=None):
+        """(status, JSON or text) of a request; a body makes it a JSON POST."""
+        data = None if body is None else json.dumps(body).encode()
+        request = urllib.request.Request(
+            self.url.rstrip("/") + path, data=data, headers=headers or {}
+        )
+        if body is not None:
+            request.add_header("Content-Type", "application/json")
+        if token is not None:
+            request.add_header("X-Caresser-Token", token)
+        try:
+            with urllib.request.urlopen(request, timeout=60) as response:
+                status, raw = response.status, response.read()
+        except urllib.error.HTTPError as err:
+            status, raw = err.code, err.read()
+        try:
+            return status, json.loads(raw)
+        except ValueError:
+            return status, raw.decode(errors="replace")
+
+    def state(self, **kw):
+        status, state = self.request("/api/state", **kw)
+        assert status == 200, state
+        return state
+
+    def wait_job(self, timeout: float = 300):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            state = self.state(token=self.token)
+            if state["job"] and state["job"]["status"] != "running":
+                return state
+            time.sleep(0.2)
+        raise AssertionError("the update did not finish")
+
+    def kill(self) -> None:
+        """SIGKILL: no clean-up of any kind."""
+        self.process.kill()
+        self.process.wait()
+
+    def stop(self) -> None:
+        """SIGTERM, as a service manager stops it; what it printed since start goes to
+        ``lines``."""
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(20)
+            except subprocess.TimeoutExpired:
+                self.kill()
+        self.lines += self.process.stdout.read().splitlines()
+        self.process.stdout.close()
