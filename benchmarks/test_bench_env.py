@@ -33,9 +33,10 @@ TARGET_VECTOR = 10_000_000
 _RESULTS: dict[str, float] = {}
 
 
-def seconds(benchmark) -> float:
-    """Median seconds per round of a finished benchmark."""
-    return float(benchmark.stats["median"])
+def seconds(benchmark) -> float | None:
+    """Median seconds per round of a finished benchmark; None when timing is off
+    (``--benchmark-disable``: a smoke run, which runs each function once)."""
+    return None if benchmark.stats is None else float(benchmark.stats["median"])
 
 
 def run_single(env, actions: list[int]) -> int:
@@ -61,6 +62,8 @@ def run_vector(envs, actions: np.ndarray) -> int:
 def record(
     benchmark, name: str, steps: int, *, target: float | None = None, baseline: str | None = None
 ) -> None:
+    if seconds(benchmark) is None:
+        return
     rate = steps / seconds(benchmark)
     _RESULTS[name] = rate
     info = {"steps_per_round": steps, "steps_per_s": round(rate)}
@@ -96,7 +99,7 @@ def test_unwrapped_env_steps_per_second(benchmark):
     actions = np.random.default_rng(1).integers(0, 7, SINGLE_STEPS).tolist()
     steps = benchmark.pedantic(run_single, args=(env, actions), rounds=5, warmup_rounds=1)
     record(benchmark, "unwrapped", steps, target=TARGET_SINGLE, baseline="sync-1")
-    if "wrapped" in _RESULTS:
+    if "wrapped" in _RESULTS and "unwrapped" in _RESULTS:
         benchmark.extra_info["ratio_vs_wrapped"] = round(
             _RESULTS["unwrapped"] / _RESULTS["wrapped"], 2
         )

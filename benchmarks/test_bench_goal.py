@@ -80,9 +80,10 @@ def profile():
     return default_patient()
 
 
-def seconds(benchmark) -> float:
-    """Median seconds per round of a finished benchmark."""
-    return float(benchmark.stats["median"])
+def seconds(benchmark) -> float | None:
+    """Median seconds per round of a finished benchmark; None when timing is off
+    (``--benchmark-disable``: a smoke run, which runs each function once)."""
+    return None if benchmark.stats is None else float(benchmark.stats["median"])
 
 
 @pytest.mark.benchmark(group="goal")
@@ -94,6 +95,8 @@ def test_pgmpy_goal_moves_per_second(benchmark, profile):
         rounds=3,
         warmup_rounds=1,
     )
+    if seconds(benchmark) is None:
+        return
     rate = moves / seconds(benchmark)
     _RESULTS["pgmpy"] = rate
     benchmark.extra_info.update(episodes=N_BASELINE_EPISODES, moves=moves, moves_per_s=round(rate))
@@ -114,6 +117,9 @@ def test_numpy_goal_moves_per_second(benchmark, profile):
         warmup_rounds=2,
     )
     moves = int(episodes.mask.sum())
+    assert moves > 0
+    if seconds(benchmark) is None:
+        return
     rate = moves / seconds(benchmark)
     if "pgmpy" not in _RESULTS:  # run alone (-k): time the baseline here
         start = time.perf_counter()

@@ -4,12 +4,20 @@ Importing the package registers ``Caresser-v0`` (and its native vector env) with
 ``gym.make("caresser_gym:Caresser-v0")`` works without the import. The names below are
 imported lazily, on first use, so that ``import caresser_gym`` stays fast: pgmpy, JAX and
 matplotlib load only where they are needed.
+
+It also turns on JAX's persistent compilation cache (without importing JAX), so that a
+second process skips compiling what the first compiled: see :mod:`caresser_gym._jax` for where
+it lives and how to turn it off (``CARESSER_JAX_CACHE=0``).
 """
 
 import importlib
 from importlib import metadata
 
 import gymnasium
+
+from caresser_gym import _jax
+
+_jax.enable_compilation_cache()
 
 try:
     __version__ = metadata.version("caresser-gym")  # the one place is pyproject.toml

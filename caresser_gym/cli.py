@@ -345,6 +345,12 @@ def build_parser() -> argparse.ArgumentParser:
         description="CARESSER: learn robot assistance for cognitive exercises from a therapist's "
         "knowledge and demonstrations (Andriella et al.).",
     )
+    parser.add_argument(
+        "--no-jax-cache",
+        action="store_true",
+        help="do not use JAX's persistent compilation cache (default: on, in the user's cache "
+        "directory or $CARESSER_JAX_CACHE_DIR; CARESSER_JAX_CACHE=0 also turns it off)",
+    )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     run = commands.add_parser(
@@ -455,6 +461,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.no_jax_cache:  # before the command imports JAX (import caresser_gym turned it on)
+        from caresser_gym._jax import disable_compilation_cache
+
+        disable_compilation_cache()
     try:
         return args.func(args)
     except ValueError as err:

@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import operator
+import sys
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -102,7 +103,11 @@ class CaresserEnv(gym.Env):
       the size of a random patient.
     * ``reward``: None, a :class:`~caresser_gym.task.mdp.RewardWeights`, or an (S, A) table.
     * ``timeout``: seconds of the timeout, which sets the reaction-time bins.
-    * ``render_mode``: ``"ansi"`` or ``"rgb_array"``.
+    * ``render_mode``: ``"ansi"`` (``render()`` returns the frame as text), ``"human"`` (every
+      ``reset`` and ``step`` prints that text to the terminal, and ``render()`` returns None;
+      frames are not paced, they stay in the scroll-back) or ``"rgb_array"`` (an (H, W, 3)
+      uint8 picture). Each frame shows the board, the exercise, the last assistance and the
+      patient's move, with that move's reward and the episode's return so far.
 
     The exact model: ``transition_matrix`` (S, A, S), ``reward_matrix`` (S, A),
     ``initial_state_dist`` (S,), ``horizon`` and toy-text style ``P[s][a]``.
@@ -116,7 +121,10 @@ class CaresserEnv(gym.Env):
     * v0: initial version.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["ansi", "rgb_array"], "render_fps": 2}
+    metadata: ClassVar[dict[str, Any]] = {
+        "render_modes": ["ansi", "human", "rgb_array"],
+        "render_fps": 2,
+    }
 
     def __init__(
         self,
@@ -153,22 +161,19 @@ class CaresserEnv(gym.Env):
         self._reward = self.model.move_reward.tolist()
         self._placed = layout.therapist_placed.tolist()
         self._state_info = [layout.describe(s) for s in range(layout.n_states)]
-        move_info = [_move_info(pa) for pa in range(len(PA_NAMES))]
+        moves = [move_info(pa) for pa in range(len(PA_NAMES))]
         # The info of every (state, PA) step without the level's name and the board, built
         # once; step() copies it and fills in the two (the key order is the documented one).
         self._step_info = [
             [
                 self._state_info[self._next[s][pa]]
-                | move_info[pa]
+                | moves[pa]
                 | {"therapist_placed": self._placed[s][pa], "assistance": None}
                 for pa in range(len(PA_NAMES))
             ]
             for s in range(layout.n_states)
         ]
-        self._levels = [
-            AssistanceLevel(a).name.lower() if a < len(AssistanceLevel) else f"lev_{a}"
-            for a in range(self.model.n_actions)
-        ]
+        self._levels = assistance_names(self.model.n_actions)
         self._n_actions = self.model.n_actions
         self._terminal = layout.terminal
         self._initial = layout.initial
@@ -179,7 +184,9 @@ class CaresserEnv(gym.Env):
         self._board_rng: np.random.Generator | None = None
         self._grids: list[np.ndarray | None] = [None] * (TASK_LENGTH + 1)
         self._cells: list[tuple[int, int, int]] | None = None
-        self._last: tuple[str, str] | None = None  # (assistance, patient action) of the last step
+        # (assistance, patient action, reward) of the last step, and the episode's return
+        self._last: tuple[str, str, float] | None = None
+        self._return = 0.0
 
     # --- the exact model (seals / toy-text attributes) --------------------------------------
 
@@ -232,6 +239,9 @@ class CaresserEnv(gym.Env):
         self._cells = None
         self.state = self._initial
         self._last = None
+        self._return = 0.0
+        if self.render_mode == "human":
+            self.render()
         return self.state, self._info()
 
     def step(self, action):
@@ -255,10 +265,14 @@ class CaresserEnv(gym.Env):
         self.state = nxt = self._next[s][pa]
         info = self._step_info[s][pa].copy()
         info["assistance"] = self._levels[a]
-        self._last = (info["assistance"], info["patient_action"])
+        reward = self._reward[s][a][pa]
+        self._last = (info["assistance"], info["patient_action"], reward)
+        self._return += reward
         grid = self._grids[info["tokens_placed"]]
         info["board"] = (self._grid(info["tokens_placed"]) if grid is None else grid).copy()
-        return nxt, self._reward[s][a][pa], nxt == self._terminal, False, info
+        if self.render_mode == "human":
+            self.render()
+        return nxt, reward, nxt == self._terminal, False, info
 
     def _info(self) -> dict[str, Any]:
         """The info of the current state (as after a reset: no move keys)."""
@@ -291,23 +305,42 @@ class CaresserEnv(gym.Env):
     def render(self):
         if self.render_mode is None:
             gym.logger.warn(
-                "render() was called without a render_mode; pass render_mode='ansi' or 'rgb_array'"
+                "render() was called without a render_mode; pass render_mode='ansi', 'human' "
+                "or 'rgb_array'"
             )
             return None
         if self.board is None:
             raise gym.error.ResetNeeded("call reset() before render()")
         info = self._info()
         title = f"{self.rule} ({self.digits} digits) - {info['exercise_state']}, attempt {info['attempt']}"
-        if self._last is not None:
-            caption = "assistance {} -> {}".format(*self._last)
+        if self._last is None:
+            caption = f"exercise starts; return {self._return:.2f}"
         else:
-            caption = "exercise starts"
+            caption = "assistance {} -> {}: reward {:+.2f}; return {:.2f}".format(
+                *self._last, self._return
+            )
+        if self.render_mode == "rgb_array":
+            return board_image(info["board"], title, caption)
+        text = board_text(info["board"], f"{title}\n{caption}")
         if self.render_mode == "ansi":
-            return board_text(info["board"], f"{title}\n{caption}")
-        return board_image(info["board"], title, caption)
+            return text
+        sys.stdout.write(text + "\n")  # human: the frame to the terminal
+        sys.stdout.flush()
+        return None
 
 
-def _move_info(pa: int) -> dict[str, Any]:
+def assistance_names(n_levels: int) -> list[str]:
+    """``info["assistance"]`` of each level: Table 1's name (``"rules_reminder"``), or
+    ``"lev_<a>"`` beyond Table 1's seven."""
+    return [
+        AssistanceLevel(a).name.lower() if a < len(AssistanceLevel) else f"lev_{a}"
+        for a in range(n_levels)
+    ]
+
+
+def move_info(pa: int) -> dict[str, Any]:
+    """The info keys of a move with patient action ``pa`` (besides the state's, the
+    therapist's placement and the level)."""
     action = PatientAction(pa)
     rt_bin = "timeout" if action is PatientAction.TIMEOUT else RT_BINS[pa % 3]
     return {
@@ -335,4 +368,4 @@ def _toy_text_model(
     return table
 
 
-__all__ = ["MAX_EPISODE_STEPS", "UNIFORM_BUFFER", "CaresserEnv"]
+__all__ = ["MAX_EPISODE_STEPS", "UNIFORM_BUFFER", "CaresserEnv", "assistance_names", "move_info"]

@@ -18,7 +18,12 @@ from gymnasium.vector.utils import batch_space
 
 from caresser_gym._checks import check_int
 from caresser_gym._sampling import draw
-from caresser_gym.envs.caresser import MAX_EPISODE_STEPS, UNIFORM_BUFFER
+from caresser_gym.envs.caresser import (
+    MAX_EPISODE_STEPS,
+    UNIFORM_BUFFER,
+    assistance_names,
+    move_info,
+)
 from caresser_gym.patients.profile import load_profile
 from caresser_gym.task.exercise import DEFAULT_TIMEOUT, N_PATIENT_ACTIONS
 from caresser_gym.task.mdp import build_mdp
@@ -30,8 +35,20 @@ class CaresserVectorEnv(VectorEnv):
     Sub-environment ``i`` draws the same random stream as a single env seeded ``seed + i``,
     so the two agree move for move. Autoreset follows Gymnasium's NEXT_STEP mode: the step
     after an episode ends resets that sub-environment (reward 0, not terminated) and ignores
-    its action. ``info`` holds arrays ``patient_action`` (PA index, -1 on reset steps) and
-    ``therapist_placed``; boards are not dealt (use the single env to render).
+    its action.
+
+    ``info`` is what Gymnasium's ``SyncVectorEnv`` makes of the single env's: every key of
+    the single env's info as an array over the sub-environments (ints as int64, booleans as
+    bool, names as numpy ``str`` arrays, whose elements are ``str``), each with its boolean
+    mask ``_<key>`` (read-only). After
+    ``reset`` and on every step it holds the state's keys (``tokens_placed``,
+    ``exercise_state``, ``attempt``, ``previous_outcome``, ``paper_state``, ``terminal``);
+    on a step also the move's (``patient_action``, ``outcome``, ``reaction_time_bin``,
+    ``therapist_placed``, ``assistance``), whose mask is False (and value ``""`` or False) for
+    the sub-environments that autoreset on that step, and which are absent when they all do.
+    (SyncVectorEnv holds names in object arrays, with None where the mask is False; a
+    fixed-width ``str`` array is gathered 20 times faster.)
+    Boards are not dealt, so there is no ``board`` key and no rendering: use the single env.
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -74,11 +91,25 @@ class CaresserVectorEnv(VectorEnv):
         n_actions = self.model.n_actions
         self._n_actions, self._initial, self._terminal = n_actions, layout.initial, layout.terminal
         # The model's tables laid out for one gather per step (derived once, read-only):
-        # the CDF as (7, S*A) columns, and next state / reward / placement by (s*A + a)*7 + pa.
+        # the CDF as (7, S*A) columns, and next state / reward by the move (s*A + a)*7 + pa.
         self._cdf_t = np.ascontiguousarray(self.model.cdf.reshape(-1, N_PATIENT_ACTIONS).T)
         self._next = np.repeat(layout.next_state[:, None, :], n_actions, axis=1).reshape(-1)
         self._reward = self.model.move_reward.reshape(-1)
-        self._placed = np.repeat(layout.therapist_placed[:, None, :], n_actions, axis=1).reshape(-1)
+        # The single env's info as records (one field per key, in its order) to gather by
+        # the state and by the move: two gathers per step, whatever the number of keys.
+        self._state_info = _records([layout.describe(s) for s in range(layout.n_states)])
+        levels = assistance_names(n_actions)
+        self._move_info = _records(
+            [
+                move_info(pa)
+                | {"therapist_placed": bool(layout.therapist_placed[s, pa]), "assistance": level}
+                for s in range(layout.n_states)
+                for level in levels
+                for pa in range(N_PATIENT_ACTIONS)
+            ]
+        )
+        self._everyone = np.ones(num_envs, dtype=bool)
+        self._everyone.flags.writeable = False  # one mask shared by the keys: read-only
         self._rows = np.arange(num_envs)
         self._rngs: list[np.random.Generator] = []
         self._uniforms = np.zeros((num_envs, UNIFORM_BUFFER))
@@ -111,7 +142,7 @@ class CaresserVectorEnv(VectorEnv):
         self._state[:] = self._initial
         self._steps[:] = 0
         self._autoreset[:] = False
-        return self._state.copy(), {}
+        return self._state.copy(), self._info(self._state)
 
     def step(self, actions):
         actions = np.asarray(actions)
@@ -134,7 +165,6 @@ class CaresserVectorEnv(VectorEnv):
         move = sa * N_PATIENT_ACTIONS + pa
         nxt = self._next.take(move)
         reward = self._reward.take(move)
-        placed = self._placed.take(move)
         terminated = nxt == self._terminal
         self._steps += 1
         if resetting.any():
@@ -142,8 +172,6 @@ class CaresserVectorEnv(VectorEnv):
             nxt[rows] = self._initial
             reward[rows] = 0.0
             terminated[rows] = False
-            placed[rows] = False
-            pa[rows] = -1
             self._steps[rows] = 0
         if self.max_episode_steps is None:
             truncated = np.zeros(self.num_envs, dtype=bool)
@@ -152,13 +180,51 @@ class CaresserVectorEnv(VectorEnv):
             truncated = self._steps >= self.max_episode_steps
         self._state = nxt
         self._autoreset = terminated | truncated
-        info = {"patient_action": pa, "therapist_placed": placed}
+        info = self._info(nxt, move, resetting)
         return nxt.copy(), reward, terminated, truncated, info
+
+    def _info(
+        self,
+        states: np.ndarray,
+        moves: np.ndarray | None = None,
+        resetting: np.ndarray | None = None,
+    ) -> dict[str, np.ndarray]:
+        """The batched info of the (N,) states, and of the (N,) moves but where ``resetting``;
+        each key is followed by its mask, as in SyncVectorEnv (the masks are read-only)."""
+        info: dict[str, np.ndarray] = {}
+        state = self._state_info.take(states)
+        for key in state.dtype.names:
+            info[key], info[f"_{key}"] = state[key], self._everyone
+        if moves is None or resetting.all():
+            return info
+        move, mask = self._move_info.take(moves), self._everyone
+        if resetting.any():  # those sub-envs have no move: the dtype's zero, masked out
+            move[resetting] = np.zeros((), dtype=move.dtype)
+            mask = ~resetting
+            mask.flags.writeable = False
+        for key in move.dtype.names:
+            info[key], info[f"_{key}"] = move[key], mask
+        return info
 
     def _refill(self, envs: np.ndarray) -> None:
         for i in envs:
             self._uniforms[i] = self._rngs[i].random(UNIFORM_BUFFER)
         self._cursor[envs] = 0
+
+
+def _records(rows: list[dict[str, Any]]) -> np.ndarray:
+    """Info dicts with the same keys (bool, int or str values) as a structured array with one
+    field per key: bool, int64 or str."""
+    fields = []
+    for key in rows[0]:
+        values = [row[key] for row in rows]
+        for kind, dtype in ((bool, np.bool_), (int, np.int64), (str, np.str_)):
+            if all(isinstance(v, kind) for v in values):
+                fields.append((key, np.array(values, dtype=dtype).dtype))
+                break
+        else:
+            raise TypeError(f"info[{key!r}] must be all bool, int or str, got {values[:3]!r}...")
+    return np.array([tuple(row.values()) for row in rows], dtype=fields)
 
 
 __all__ = ["CaresserVectorEnv"]

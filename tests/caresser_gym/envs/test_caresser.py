@@ -104,6 +104,7 @@ def test_gym_make_with_the_module_prefix_works_without_importing_the_package():
     [
         {},
         {"render_mode": "ansi"},
+        {"render_mode": "human"},
         {"render_mode": "rgb_array"},
         {"patient": "random", "patient_seed": 4, "n_levels": 3, "max_attempts": 2},
     ],
@@ -556,7 +557,7 @@ def bad_files(tmp_path_factory):
         ),
         (
             {"render_mode": "pictures"},
-            r"render_mode must be one of \['ansi', 'rgb_array'\] or None, got 'pictures'",
+            r"render_mode must be one of \['ansi', 'human', 'rgb_array'\] or None, got 'pictures'",
         ),
         ({"patient": "random"}, r"patient='random' needs a patient_seed \(an int\)"),
         (
@@ -570,15 +571,6 @@ def bad_files(tmp_path_factory):
 def test_bad_kwargs_raise_clear_errors(kwargs, message):
     with pytest.raises(ValueError, match=message):
         gym.make("Caresser-v0", **kwargs)
-
-
-def test_a_human_render_mode_is_rejected_by_the_env():
-    # gym.make turns "human" into rgb_array plus its HumanRendering wrapper; the env itself
-    # has no window.
-    with pytest.raises(
-        ValueError, match=r"render_mode must be one of \['ansi', 'rgb_array'\] or None, got 'human'"
-    ):
-        CaresserEnv(render_mode="human")
 
 
 @pytest.mark.parametrize(

@@ -6,11 +6,11 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
-from references import PA_STATES
 
 import caresser_gym  # noqa: F401  (registers Caresser-v0)
 from caresser_gym.envs.caresser import CaresserEnv
 from caresser_gym.envs.vector import CaresserVectorEnv
+from caresser_gym.task.exercise import PA_NAMES
 
 
 def test_make_vec_returns_the_native_vector_env():
@@ -43,9 +43,7 @@ def test_the_same_seed_gives_identical_vector_episodes_and_other_seeds_differ():
         steps = [envs.reset(seed=seed)[0]]
         for a in actions:
             obs, reward, terminated, truncated, info = envs.step(a)
-            steps.append(
-                np.concatenate([obs, reward, terminated, truncated, info["patient_action"]])
-            )
+            steps.append(np.concatenate([obs, reward, terminated, truncated, info["paper_state"]]))
         return np.array(steps[1:])
 
     first, again, other = run(3), run(3), run(4)
@@ -53,17 +51,27 @@ def test_the_same_seed_gives_identical_vector_episodes_and_other_seeds_differ():
     assert not np.array_equal(first, other)
 
 
+BATCHED_KIND = {bool: "b", int: "i", str: "U"}  # a single env's value type -> its array's
+
+
 @pytest.mark.parametrize(("num_envs", "max_episode_steps", "seed"), [(5, 100, 100), (3, 9, 7)])
 def test_vector_env_equals_single_envs_under_the_same_seeds(num_envs, max_episode_steps, seed):
     # Sub-env i is seeded seed + i; a single env is reset without a seed after it ends, which
     # is the step where the vector env (NEXT_STEP autoreset) returns the reset observation.
+    # Every info key of the single env but the board is in the vector info, batched, with
+    # its mask: True where the single env has the key (all keys after a move, the state's
+    # after a reset), False where it has not.
     envs = CaresserVectorEnv(num_envs, max_episode_steps=max_episode_steps)
     singles = [
         gym.make("Caresser-v0", max_episode_steps=max_episode_steps) for _ in range(num_envs)
     ]
-    obs, _ = envs.reset(seed=seed)
-    single_obs = [single.reset(seed=seed + i)[0] for i, single in enumerate(singles)]
+    obs, info = envs.reset(seed=seed)
+    single_obs, single_infos = zip(
+        *(single.reset(seed=seed + i) for i, single in enumerate(singles)), strict=True
+    )
     np.testing.assert_array_equal(obs, single_obs)
+    for i, single_info in enumerate(single_infos):
+        assert_info_row(info, i, single_info, num_envs)
     rng = np.random.default_rng(seed)
     done = [False] * num_envs
     episodes = np.zeros(num_envs, dtype=int)
@@ -73,25 +81,64 @@ def test_vector_env_equals_single_envs_under_the_same_seeds(num_envs, max_episod
         obs, reward, terminated, truncated, info = envs.step(actions)
         for i, single in enumerate(singles):
             if done[i]:
-                expected = (single.reset()[0], 0.0, False, False)
-                expected_pa, expected_placed = -1, False
+                o, single_info = single.reset()
+                expected = (o, 0.0, False, False)
             else:
                 o, r, term, trunc, single_info = single.step(int(actions[i]))
                 expected = (o, r, term, trunc)
-                expected_pa = PA_STATES.index(single_info["patient_action"])
-                expected_placed = single_info["therapist_placed"]
                 episodes[i] += term or trunc
                 if term or trunc:
                     ends["both" if term and trunc else "terminated" if term else "truncated"] += 1
             assert (obs[i], reward[i], terminated[i], truncated[i]) == expected, i
-            assert (info["patient_action"][i], info["therapist_placed"][i]) == (
-                expected_pa,
-                expected_placed,
-            )
+            assert_info_row(info, i, single_info, num_envs)
             done[i] = bool(expected[2] or expected[3])
     assert episodes.min() >= 5  # several episodes each, with autoresets in between
     if max_episode_steps < 20:  # the time limit cut some episodes, and some ended right at it
         assert ends["truncated"] > 0 and ends["both"] > 0 and ends["terminated"] > 0, ends
+
+
+def assert_info_row(info: dict, i: int, single_info: dict, num_envs: int) -> None:
+    """Row i of a vector info holds exactly the single env's info (without its board)."""
+    expected = {k: v for k, v in single_info.items() if k != "board"}
+    for key, value in expected.items():
+        column, mask = info[key], info[f"_{key}"]
+        assert column.shape == mask.shape == (num_envs,) and mask.dtype == bool, key
+        assert column.dtype.kind == BATCHED_KIND[type(value)], (key, column.dtype, value)
+        assert mask[i] and column[i] == value, (key, i, column[i], value)
+    for key in info:
+        if not key.startswith("_") and key not in expected:  # a move key after a reset
+            assert not info[f"_{key}"][i], (key, i)
+
+
+def test_vector_env_info_equals_sync_vector_envs_info_key_for_key():
+    # Gymnasium's SyncVectorEnv batches the single envs' info dicts: the same keys in the
+    # same order (but the board), numbers in the same dtypes, the same values where the
+    # mask is set (names: str arrays here, object arrays there).
+    n, limit = 3, 9
+    native = gym.make_vec("Caresser-v0", num_envs=n, max_episode_steps=limit)
+    sync = gym.make_vec(
+        "Caresser-v0", num_envs=n, vectorization_mode="sync", max_episode_steps=limit
+    )
+    rng = np.random.default_rng(0)
+    pairs = [(native.reset(seed=5)[1], sync.reset(seed=5)[1])]
+    for _ in range(200):
+        actions = rng.integers(0, 7, n)
+        pairs.append((native.step(actions)[4], sync.step(actions)[4]))
+    partial = 0
+    for ours, theirs in pairs:
+        theirs = {k: v for k, v in theirs.items() if k not in ("board", "_board")}
+        assert list(ours) == list(theirs)
+        for key, value in theirs.items():
+            assert ours[key].shape == value.shape, key
+            if value.dtype == object:
+                mask = theirs[f"_{key}"]
+                assert ours[key].dtype.kind == "U", key
+                assert ours[key][mask].tolist() == value[mask].tolist(), key
+            else:
+                assert ours[key].dtype == value.dtype, key
+                np.testing.assert_array_equal(ours[key], value, err_msg=key)
+        partial += "_outcome" in ours and not ours["_outcome"].all()
+    assert partial > 10  # steps where some sub-envs autoreset and the others moved
 
 
 def test_vector_env_autoresets_on_the_step_after_an_end():
@@ -104,7 +151,7 @@ def test_vector_env_autoresets_on_the_step_after_an_end():
     assert terminated[0] and obs[0] == 60
     obs, reward, terminated, truncated, info = envs.step(np.array([6]))
     assert (obs[0], reward[0], terminated[0], truncated[0]) == (0, 0.0, False, False)
-    assert info["patient_action"][0] == -1 and not info["therapist_placed"][0]
+    assert "patient_action" not in info and info["tokens_placed"][0] == 0  # a reset, no move
     assert envs.metadata["autoreset_mode"] is gym.vector.AutoresetMode.NEXT_STEP
 
 
@@ -183,13 +230,20 @@ def test_vector_env_rejects_a_seed_list_of_the_wrong_length_and_steps_before_res
         envs.reset(seed=[1, 2])
 
 
-def test_vector_env_info_holds_the_patient_action_and_placement_of_every_sub_env():
+def test_vector_env_info_has_the_single_envs_keys_with_read_only_masks():
     envs = CaresserVectorEnv(2)
-    envs.reset(seed=0)
+    _, info = envs.reset(seed=0)
+    state_keys = ["terminal", "tokens_placed", "exercise_state", "attempt", "previous_outcome"]
+    state_keys.append("paper_state")
+    assert list(info) == [k for key in state_keys for k in (key, f"_{key}")]
     info = envs.step(np.array([0, 1]))[4]
-    assert set(info) == {"patient_action", "therapist_placed"}
-    assert info["patient_action"].shape == info["therapist_placed"].shape == (2,)
-    assert set(info["patient_action"].tolist()) <= set(range(7))
+    move_keys = ["patient_action", "outcome", "reaction_time_bin", "therapist_placed"]
+    move_keys.append("assistance")
+    assert list(info) == [k for key in state_keys + move_keys for k in (key, f"_{key}")]
+    assert info["assistance"].tolist() == ["turn_taking", "encouragement"]
+    assert set(info["patient_action"].tolist()) <= set(PA_NAMES)
+    with pytest.raises(ValueError, match="read-only"):
+        info["_outcome"][0] = False
 
 
 def test_vector_env_samples_the_exact_model_of_its_patient_and_reward():
