@@ -200,6 +200,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     profile = load_profile(args.patient, seed=args.seed if args.patient == "random" else None)
     if args.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.minari:
+        from caresser_gym.records.episodes import check_new_minari_id
+
+        try:
+            dataset_path = check_new_minari_id(args.minari)  # before any work
+        except ImportError as err:
+            raise ValueError(f"--minari: {err}") from err
     config = GoalConfig(
         epochs=1,
         runs=args.episodes,
@@ -217,6 +224,18 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         f"mean attempts {episodes.attempts.mean():.2f}, mistakes {episodes.mistakes.mean():.2f}, "
         f"timeouts {episodes.timeouts.mean():.2f}"
     )
+    if args.minari:
+        from caresser_gym.envs.datasets import to_minari
+
+        seed = args.seed if args.patient == "random" else None
+        to_minari(
+            episodes,
+            args.minari,
+            patient=args.patient,
+            patient_seed=seed,
+            algorithm_name=f"GOAL ({args.mode}, epsilon {args.epsilon})",
+        )
+        print(f"Minari dataset {args.minari} -> {dataset_path}")
     return 0
 
 
@@ -432,6 +451,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="most likely patient action instead of sampling (Alg. 2 as printed)",
     )
     simulate.add_argument("--out", default="episodes.csv", help="output CSV (default episodes.csv)")
+    simulate.add_argument(
+        "--minari",
+        metavar="DATASET_ID",
+        default=None,
+        help="also write the episodes as this Minari dataset, e.g. caresser/default-goal-v0, in "
+        "the Minari datasets path ($MINARI_DATASETS_PATH or ~/.minari/datasets; the minari "
+        "extra) (default: none)",
+    )
     simulate.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     simulate.set_defaults(func=cmd_simulate)
 

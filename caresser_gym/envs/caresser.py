@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import operator
 import sys
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -58,7 +59,8 @@ class CaresserEnv(gym.Env):
     ## Action Space
     ``Discrete(L)``, the assistance level (L = 7 by default):
     0 turn taking, 1 encouragement, 2 rules reminder, 3 suggest row, 4 suggest area,
-    5 suggest token, 6 offer token.
+    5 suggest token, 6 offer token. With ``n_levels=6``: the same without the rules reminder
+    (0 turn taking, 1 encouragement, 2 suggest row, ..., 5 offer token).
 
     ## Observation Space
     ``Discrete(15K + 1)`` (61 for K = 4): the state (tokens placed 0..4, attempt 1..K,
@@ -100,7 +102,10 @@ class CaresserEnv(gym.Env):
       :class:`caresser_gym.patients.profile.PatientProfile`.
     * ``rule``, ``digits``: the exercise shown on the board (default: the patient's).
     * ``n_levels``, ``max_attempts``: checked against the patient network (L >= 2); they set
-      the size of a random patient.
+      the size of a random patient. ``n_levels=6`` on a 7-level patient (the bundled one)
+      gives that patient on the 6-level scale of the original code: Table 1 without the rules
+      reminder (:meth:`caresser_gym.patients.profile.PatientProfile.with_levels`, which keeps
+      any subset).
     * ``reward``: None, a :class:`~caresser_gym.task.mdp.RewardWeights`, or an (S, A) table.
     * ``timeout``: seconds of the timeout, which sets the reaction-time bins.
     * ``render_mode``: ``"ansi"`` (``render()`` returns the frame as text), ``"human"`` (every
@@ -173,7 +178,7 @@ class CaresserEnv(gym.Env):
             ]
             for s in range(layout.n_states)
         ]
-        self._levels = assistance_names(self.model.n_actions)
+        self._levels = assistance_names(self.profile.table1_levels)
         self._n_actions = self.model.n_actions
         self._terminal = layout.terminal
         self._initial = layout.initial
@@ -329,12 +334,13 @@ class CaresserEnv(gym.Env):
         return None
 
 
-def assistance_names(n_levels: int) -> list[str]:
-    """``info["assistance"]`` of each level: Table 1's name (``"rules_reminder"``), or
-    ``"lev_<a>"`` beyond Table 1's seven."""
+def assistance_names(levels: Sequence[int]) -> list[str]:
+    """``info["assistance"]`` of each action, given the Table 1 level of each
+    (``PatientProfile.table1_levels``): Table 1's name (``"rules_reminder"``), or
+    ``"lev_<l>"`` beyond Table 1's seven."""
     return [
-        AssistanceLevel(a).name.lower() if a < len(AssistanceLevel) else f"lev_{a}"
-        for a in range(n_levels)
+        AssistanceLevel(level).name.lower() if level < len(AssistanceLevel) else f"lev_{level}"
+        for level in levels
     ]
 
 

@@ -98,7 +98,7 @@ class CaresserVectorEnv(VectorEnv):
         # The single env's info as records (one field per key, in its order) to gather by
         # the state and by the move: two gathers per step, whatever the number of keys.
         self._state_info = _records([layout.describe(s) for s in range(layout.n_states)])
-        levels = assistance_names(n_actions)
+        levels = assistance_names(profile.table1_levels)
         self._move_info = _records(
             [
                 move_info(pa)

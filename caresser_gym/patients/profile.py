@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import operator
 import os
 from collections.abc import Sequence
 from importlib import resources
@@ -42,6 +43,10 @@ from caresser_gym.task.exercise import (
 
 DEFAULT_RULE = "sort_descending_odd"
 DEFAULT_DIGITS = 3
+OBSERVATIONAL_LEVELS = (0, 1, 3, 4, 5, 6)
+"""Table 1 without the rules reminder (lev_2), which was added after the observational study
+(Sect. 4.1): the 6-level scale of the authors' original code. ``n_levels=6`` on a 7-level
+patient keeps these levels (:meth:`PatientProfile.with_levels`)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,6 +59,8 @@ class PatientProfile:
         rule: the patient's exercise.
         digits: the digit variant of the tokens.
         name: an identifier.
+        levels: which level of Table 1 each of the L actions is (increasing), e.g.
+            :data:`OBSERVATIONAL_LEVELS` after :meth:`with_levels`; None: action a is level a.
     """
 
     patient: PatientModel
@@ -61,10 +68,22 @@ class PatientProfile:
     rule: str = DEFAULT_RULE
     digits: int = DEFAULT_DIGITS
     name: str = "patient"
+    levels: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
         get_rule(self.rule)
         validate_digits(self.digits)
+        if self.levels is not None:
+            try:
+                levels = tuple(operator.index(k) for k in self.levels)
+            except TypeError:
+                levels = ()
+            if len(levels) != self.patient.n_levels or list(levels) != sorted(set(levels)):
+                raise ValueError(
+                    f"levels must be {self.patient.n_levels} increasing Table 1 levels (one per "
+                    f"action), got {self.levels!r}"
+                )
+            object.__setattr__(self, "levels", levels)
         if self.patient.shape_key != self.therapist.shape_key:
             raise ValueError(
                 f"patient network (L={self.patient.n_levels}, K={self.patient.max_attempts}) "
@@ -75,6 +94,59 @@ class PatientProfile:
     @property
     def n_levels(self) -> int:
         return self.patient.n_levels
+
+    @property
+    def table1_levels(self) -> tuple[int, ...]:
+        """The Table 1 level of each action: ``levels``, or 0..L-1."""
+        return self.levels if self.levels is not None else tuple(range(self.n_levels))
+
+    def with_levels(self, keep: Sequence[int]) -> PatientProfile:
+        """This patient on a scale of fewer assistance levels: the actions ``keep`` only.
+
+        The networks are conditioned on the robot giving only those levels. The patient's
+        answer to each kept level, P(PA | TAB = l), is unchanged (so is every row of the exact
+        MDP for that level); P(TAB) is restricted to them and renormalised; the therapist's
+        P(TAB | ES, ATT) is restricted and renormalised in every column, i.e. conditioned on
+        TAB being one of them (a column that gave the kept levels no mass becomes uniform,
+        the limit the questionnaire's mapping takes for equal scores). Action k of the new
+        profile is the old action ``keep[k]``; :attr:`table1_levels` says which level of
+        Table 1 it is, and names it in the env's info.
+
+        Args:
+            keep: at least 2 increasing action indices of this profile, e.g.
+                :data:`OBSERVATIONAL_LEVELS`.
+
+        Raises:
+            ValueError: ``keep`` has fewer than 2 levels, is not increasing, or is out of range.
+        """
+        keep = tuple(int(k) for k in keep)
+        if (
+            len(keep) < 2
+            or list(keep) != sorted(set(keep))
+            or keep[0] < 0
+            or keep[-1] >= self.n_levels
+        ):
+            raise ValueError(
+                f"levels to keep must be at least 2 increasing actions in 0..{self.n_levels - 1}, "
+                f"got {list(keep)}"
+            )
+        index = list(keep)
+        tab = self.patient.tab[index]
+        therapist = self.therapist.tab_given_es_att[index]
+        mass = therapist.sum(axis=0, keepdims=True)
+        therapist = np.where(mass > 0, therapist / np.where(mass > 0, mass, 1), 1 / len(keep))
+        patient = dataclasses.replace(
+            self.patient,
+            tab=tab / tab.sum() if tab.sum() > 0 else np.full(len(keep), 1 / len(keep)),
+            pa_given_tab=self.patient.pa_given_tab[:, index],
+        )
+        levels = tuple(self.table1_levels[k] for k in keep)
+        return dataclasses.replace(
+            self,
+            patient=patient,
+            therapist=dataclasses.replace(self.therapist, tab_given_es_att=therapist),
+            levels=levels,
+        )
 
     @property
     def max_attempts(self) -> int:
@@ -172,7 +244,10 @@ def load_profile(
             ``therapist_session_*.csv`` logs; or a ready :class:`PatientProfile`.
         seed: the seed of a random profile (required for ``"random"``).
         n_levels, max_attempts: L and K. They set the size of a random profile (default 7 and
-            4); for any other profile they are checked against its networks.
+            4); for any other profile they are checked against its networks, except that
+            ``n_levels=6`` on a patient with Table 1's 7 levels gives that patient on the
+            6-level scale of the original code (:data:`OBSERVATIONAL_LEVELS`, by
+            :meth:`PatientProfile.with_levels`).
 
     Raises:
         ValueError: an unknown specification, ``"random"`` without a seed, a bad L or K, or an L
@@ -193,14 +268,21 @@ def load_profile(
             max_attempts=DEFAULT_MAX_ATTEMPTS if max_attempts is None else max_attempts,
         )
     profile = _resolve(spec)
-    for name, wanted, have in (
-        ("n_levels", n_levels, profile.n_levels),
-        ("max_attempts", max_attempts, profile.max_attempts),
-    ):
-        if wanted is not None and wanted != have:
-            raise ValueError(
-                f"{name}={wanted} does not match the patient network, which has {name}={have}"
-            )
+    if n_levels == len(OBSERVATIONAL_LEVELS) and profile.table1_levels == tuple(range(7)):
+        profile = profile.with_levels(OBSERVATIONAL_LEVELS)
+    if n_levels is not None and n_levels != profile.n_levels:
+        raise ValueError(
+            f"n_levels={n_levels} does not match the patient network, which has "
+            f"n_levels={profile.n_levels}; choose the levels to keep with "
+            f"patient=load_profile(...).with_levels([...]) (n_levels=6 on a 7-level patient "
+            f"keeps Table 1 without the rules reminder), or give a questionnaire with "
+            f"{n_levels} levels"
+        )
+    if max_attempts is not None and max_attempts != profile.max_attempts:
+        raise ValueError(
+            f"max_attempts={max_attempts} does not match the patient network, which has "
+            f"max_attempts={profile.max_attempts}"
+        )
     return profile
 
 
@@ -230,21 +312,22 @@ def _resolve(spec: str | os.PathLike | PatientProfile | None) -> PatientProfile:
 
 
 def save_profile(profile: PatientProfile, folder: str | os.PathLike) -> Path:
-    """Write ``patient.bif``, ``therapist.bif`` and ``profile.json`` (exercise, name), atomically."""
+    """Write ``patient.bif``, ``therapist.bif`` and ``profile.json`` (exercise, name, levels),
+    atomically."""
     folder = Path(folder)
     save_bif(profile.patient, folder / "patient.bif")
     save_bif(profile.therapist, folder / "therapist.bif")
-    write_json_atomic(
-        folder / "profile.json",
-        {"rule": profile.rule, "digits": profile.digits, "name": profile.name},
-    )
+    meta = {"rule": profile.rule, "digits": profile.digits, "name": profile.name}
+    if profile.levels is not None:
+        meta["levels"] = list(profile.levels)
+    write_json_atomic(folder / "profile.json", meta)
     return folder
 
 
 def load_profile_folder(folder: str | os.PathLike) -> PatientProfile:
     """Read a folder written by :func:`save_profile` (``profile.json`` is optional)."""
     folder = Path(folder)
-    meta = {"rule": DEFAULT_RULE, "digits": DEFAULT_DIGITS, "name": folder.name}
+    meta = {"rule": DEFAULT_RULE, "digits": DEFAULT_DIGITS, "name": folder.name, "levels": None}
     if (folder / "profile.json").is_file():
         data = read_json(folder / "profile.json", "patient profile")
         if not isinstance(data, dict):
@@ -258,4 +341,5 @@ def load_profile_folder(folder: str | os.PathLike) -> PatientProfile:
         rule=meta["rule"],
         digits=meta["digits"],
         name=str(meta["name"]),
+        levels=meta["levels"],
     )

@@ -5,12 +5,17 @@ assistance level and the patient action of every move. It is the one place where
 session logs (:mod:`caresser_gym.records.logs`) and :class:`irl.Demonstrations` meet:
 :meth:`Episodes.to_log` writes simulated episodes in the session-log schema,
 :meth:`Episodes.from_log` reads therapist demonstrations or robot sessions back, and
-:meth:`Episodes.demonstrations` hands them to :func:`irl.mce_irl`.
+:meth:`Episodes.demonstrations` hands them to :func:`irl.mce_irl`; :meth:`Episodes.to_minari`
+and :meth:`Episodes.from_minari` write and read them as a Minari dataset (the Farama standard
+for offline RL datasets; the ``minari`` extra).
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import dataclasses
+import shutil
+import warnings
+from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -28,7 +33,44 @@ from caresser_gym.task.exercise import (
     PatientAction,
     level_names,
 )
-from caresser_gym.task.mdp import StateLayout
+from caresser_gym.task.mdp import ExerciseMDP, StateLayout
+
+MINARI_INFO_KEYS = ("patient_action", "therapist_placed")
+"""The per-step infos of a Minari dataset of episodes (the first entry is the reset's)."""
+
+
+def check_new_minari_id(dataset_id: str):
+    """The path a new Minari dataset of this id will have.
+
+    Raises:
+        ValueError: the id is not Minari's ``(namespace/)name-v<version>``, or a dataset of
+            that id exists in the Minari datasets path.
+    """
+    _minari()
+    from minari.dataset.minari_dataset import DATASET_ID_RE
+    from minari.storage import get_dataset_path
+
+    match = DATASET_ID_RE.fullmatch(dataset_id) if isinstance(dataset_id, str) else None
+    if match is None or match.group("version") is None:
+        raise ValueError(
+            "a Minari dataset id must be (namespace/)name-v<version>, e.g. "
+            f"'caresser/default-goal-v0', got {dataset_id!r}"
+        )
+    path = get_dataset_path(dataset_id)
+    if path.exists():
+        raise ValueError(f"a Minari dataset {dataset_id!r} already exists in {path}")
+    return path
+
+
+def _minari():
+    """The minari module, or an ImportError that says how to install it."""
+    try:
+        import minari
+    except ImportError as error:
+        raise ImportError(
+            "Minari datasets need minari with h5py: pip install 'caresser-gym[minari]'"
+        ) from error
+    return minari
 
 
 class Episodes(NamedTuple):
@@ -184,6 +226,182 @@ class Episodes(NamedTuple):
         import irl
 
         return irl.Demonstrations(self.states, self.actions, self.mask)
+
+    def to_minari(
+        self,
+        dataset_id: str,
+        mdp: ExerciseMDP,
+        *,
+        env_kwargs: dict[str, Any] | None = None,
+        algorithm_name: str | None = None,
+        description: str | None = None,
+        author: str | None = None,
+        author_email: str | None = None,
+        code_permalink: str | None = None,
+    ):
+        """Write the episodes as a Minari dataset in the Minari datasets path.
+
+        Each episode is one Minari episode, as ``Caresser-v0`` would have recorded it with
+        ``minari.DataCollector``: observations (T + 1,) the MDP states, the first the start
+        state and the last the state after the last move; actions (T,) the levels; rewards
+        (T,) the env's reward of each move, ``mdp.move_reward[s, a, pa]``; terminations True
+        at the move that placed the fifth token; truncations True at the last move of an
+        episode that stopped before (an interrupted session). Infos (T + 1,) each, the first
+        for the reset: ``patient_action``, the PA index (Table 2, -1 before the first move;
+        it is not in the states, which keep only its outcome), and ``therapist_placed``.
+
+        Args:
+            dataset_id: Minari's ``(namespace/)name-v<version>``, e.g.
+                ``"caresser/default-goal-v0"``; a dataset of that id must not exist.
+            mdp: the exercise MDP of the patient and reward (``build_mdp(profile)``).
+            env_kwargs: the ``gym.make("Caresser-v0", **env_kwargs)`` arguments that build the
+                patient's env (JSON values, e.g. ``{"patient": "default"}``): the dataset keeps
+                the env spec, so that ``dataset.recover_environment()`` rebuilds it. None
+                stores only the observation and action spaces.
+            algorithm_name, description, author, author_email, code_permalink: Minari's
+                metadata (the description says what the episodes are by default; Minari's
+                advice to fill in the others is not repeated as warnings).
+
+        Returns:
+            The ``minari.MinariDataset``; ``minari.load_dataset(dataset_id)`` reads it again.
+
+        Raises:
+            ValueError: the episodes do not fit the MDP, an episode has no move, or a dataset
+                of that id exists. A failed write leaves no dataset behind.
+        """
+        import gymnasium as gym
+
+        minari = _minari()
+        if mdp.n_actions != self.n_levels or mdp.horizon != self.states.shape[1]:
+            raise ValueError(
+                f"episodes ({self.n_levels} levels, horizon {self.states.shape[1]}) do not fit "
+                f"the MDP ({mdp.n_actions} levels, horizon {mdp.horizon})"
+            )
+        empty = np.flatnonzero(self.attempts == 0)
+        if len(empty):
+            raise ValueError(f"episode {int(empty[0])} has no move; Minari episodes need one")
+        path = check_new_minari_id(dataset_id)
+        spec = None
+        if env_kwargs is not None:
+            from caresser_gym import ENV_ID
+
+            spec = gym.spec(ENV_ID)
+            spec = dataclasses.replace(spec, kwargs={**spec.kwargs, **env_kwargs})
+        if description is None:
+            description = (
+                f"{self.n_episodes} episodes of the CARESSER sorting exercise (Caresser-v0, "
+                f"{self.n_levels} assistance levels, {mdp.layout.max_attempts} attempts per "
+                "token); infos: patient_action (PA index, -1 at reset), therapist_placed"
+            )
+        try:
+            with warnings.catch_warnings():
+                for advice in (r".* is set to None", r"env_spec is None"):  # documented above
+                    warnings.filterwarnings("ignore", message=advice, module="minari")
+                return minari.create_dataset_from_buffers(
+                    dataset_id,
+                    self._minari_buffers(mdp.move_reward),
+                    env=spec,
+                    observation_space=gym.spaces.Discrete(mdp.n_states),
+                    action_space=gym.spaces.Discrete(mdp.n_actions),
+                    algorithm_name=algorithm_name,
+                    description=description,
+                    author=author,
+                    author_email=author_email,
+                    code_permalink=code_permalink,
+                )
+        except BaseException:
+            shutil.rmtree(path, ignore_errors=True)  # no half-written dataset
+            raise
+
+    def _minari_buffers(self, move_reward: np.ndarray) -> list:
+        """One ``minari.EpisodeBuffer`` per episode (see :meth:`to_minari`)."""
+        from minari.data_collector import EpisodeBuffer
+
+        terminal = StateLayout(self.states.shape[1] // TASK_LENGTH).terminal
+        buffers = []
+        for e, n in enumerate(self.attempts.tolist()):
+            states, actions = self.states[e, :n], self.actions[e, :n]
+            pa, after = self.patient_actions[e, :n], self.next_states[e, :n]
+            terminations = after == terminal
+            truncations = np.zeros(n, dtype=bool)
+            truncations[-1] = not terminations[-1]
+            buffers.append(
+                EpisodeBuffer(
+                    id=e,
+                    observations=np.r_[states, after[-1]].astype(np.int64),
+                    actions=actions.astype(np.int64),
+                    rewards=move_reward[states, actions, pa].astype(np.float64),
+                    terminations=terminations,
+                    truncations=truncations,
+                    infos={
+                        "patient_action": np.r_[-1, pa].astype(np.int64),
+                        "therapist_placed": np.r_[False, self.therapist_placed[e, :n]],
+                    },
+                )
+            )
+        return buffers
+
+    @classmethod
+    def from_minari(cls, dataset: Any) -> Episodes:
+        """Episodes from a Minari dataset written by :meth:`to_minari` (or recorded from
+        ``Caresser-v0`` with those infos): the inverse of :meth:`to_minari`.
+
+        Args:
+            dataset: a ``minari.MinariDataset``, or the id of one in the local datasets path.
+
+        Raises:
+            ValueError: the dataset is not local, its spaces are not ``Caresser-v0``'s, or its
+                episodes lack the infos or break the exercise's rules.
+        """
+        import gymnasium as gym
+
+        minari = _minari()
+        if isinstance(dataset, str):
+            if dataset not in minari.list_local_datasets():
+                raise ValueError(f"Minari dataset {dataset!r} is not in the local datasets path")
+            dataset = minari.load_dataset(dataset)
+        n_states, n_levels = dataset.observation_space, dataset.action_space
+        if not (isinstance(n_states, gym.spaces.Discrete) and (n_states.n - 1) % 15 == 0):
+            raise ValueError(
+                f"Minari dataset {dataset.id!r}: observations must be Discrete(15K + 1) states "
+                f"of Caresser-v0, got {n_states}"
+            )
+        if not isinstance(n_levels, gym.spaces.Discrete):
+            raise ValueError(
+                f"Minari dataset {dataset.id!r}: actions must be Discrete, got {n_levels}"
+            )
+        layout = StateLayout((n_states.n - 1) // 15)
+        shape = (dataset.total_episodes, layout.horizon)
+        arrays = {
+            "states": np.full(shape, layout.terminal),
+            "actions": np.zeros(shape, dtype=np.int64),
+            "next_states": np.full(shape, layout.terminal),
+            "patient_actions": np.full(shape, -1),
+            "mask": np.zeros(shape, dtype=bool),
+            "therapist_placed": np.zeros(shape, dtype=bool),
+        }
+        for e, episode in enumerate(dataset.iterate_episodes()):
+            missing = [key for key in MINARI_INFO_KEYS if key not in episode.infos]
+            n = len(episode.actions)
+            if missing or n > layout.horizon:
+                problem = f"lacks the infos {missing}" if missing else f"has {n} moves"
+                raise ValueError(
+                    f"Minari dataset {dataset.id!r}: episode {episode.id} {problem} "
+                    f"(Caresser-v0 episodes have {MINARI_INFO_KEYS} and <= {layout.horizon} moves)"
+                )
+            obs = np.asarray(episode.observations, dtype=np.int64)
+            pa = np.asarray(episode.infos["patient_action"], dtype=np.int64)[1:]
+            if pa.min() < 0 or not np.array_equal(layout.next_state[obs[:-1], pa], obs[1:]):
+                raise ValueError(
+                    f"Minari dataset {dataset.id!r}: episode {episode.id}'s states do not follow "
+                    "the exercise's rules from its patient actions"
+                )
+            arrays["states"][e, :n], arrays["next_states"][e, :n] = obs[:-1], obs[1:]
+            arrays["actions"][e, :n] = episode.actions
+            arrays["patient_actions"][e, :n] = pa
+            arrays["mask"][e, :n] = True
+            arrays["therapist_placed"][e, :n] = episode.infos["therapist_placed"][1:]
+        return cls(**arrays, n_levels=int(n_levels.n))
 
     def concatenate(self, other: Episodes) -> Episodes:
         """These episodes followed by ``other``'s (same L and horizon)."""

@@ -440,6 +440,24 @@ def test_a_random_patient_sets_the_sizes():
     assert info["assistance"] == "suggest_row"
 
 
+def test_n_levels_6_is_the_bundled_patient_without_the_rules_reminder():
+    # The documented mapping (PatientProfile.with_levels): each kept level's transitions are
+    # the 7-level env's, the levels keep their Table 1 names, and the vector env agrees.
+    six, seven = gym.make("Caresser-v0", n_levels=6).unwrapped, CaresserEnv()
+    kept = [0, 1, 3, 4, 5, 6]
+    assert six.action_space == gym.spaces.Discrete(6)
+    np.testing.assert_array_equal(six.transition_matrix, seven.transition_matrix[:, kept])
+    six.reset(seed=0)
+    names = [six.step(a)[4]["assistance"] for a in range(6)]
+    assert names == [
+        "turn_taking", "encouragement", "suggest_row", "suggest_area", "suggest_token",
+        "offer_token",
+    ]  # fmt: skip
+    vector = gym.make_vec("Caresser-v0", num_envs=6, n_levels=6)
+    vector.reset(seed=0)
+    assert vector.step(np.arange(6))[4]["assistance"].tolist() == names
+
+
 def test_levels_beyond_table_1_are_named_by_index():
     env = CaresserEnv("random", patient_seed=3, n_levels=9)
     env.reset(seed=0)

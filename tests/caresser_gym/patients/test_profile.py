@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 
@@ -13,6 +14,7 @@ from caresser_gym.bn.questionnaire import Questionnaire, questionnaire_cpds
 from caresser_gym.patients.profile import (
     DEFAULT_DIGITS,
     DEFAULT_RULE,
+    OBSERVATIONAL_LEVELS,
     PatientProfile,
     default_patient,
     default_patient_dir,
@@ -299,3 +301,81 @@ def test_profile_sizes_come_from_the_networks():
     patient, therapist = random_networks(0, n_levels=3, max_attempts=5)
     profile = PatientProfile(patient, therapist)
     assert (profile.n_levels, profile.max_attempts) == (3, 5)
+
+
+# --- fewer assistance levels ----------------------------------------------------------------
+
+
+def test_n_levels_6_gives_the_default_patient_without_the_rules_reminder():
+    # Conditioning on the kept levels, checked against pgmpy's exact inference on the full
+    # networks: P(PA | TAB = l, ES, ATT) is unchanged for every kept level l, and
+    # P(TAB | ES, ATT) is the full one restricted to the kept levels and renormalised.
+    from caresser_gym.bn.inference import query_patient, query_therapist
+    from caresser_gym.bn.network import patient_network, therapist_network
+    from caresser_gym.task.exercise import ES_NAMES, attempt_names, level_names
+
+    full, six = default_patient(), load_profile("default", n_levels=6)
+    assert OBSERVATIONAL_LEVELS == (0, 1, 3, 4, 5, 6)
+    assert six.n_levels == 6 and six.levels == six.table1_levels == OBSERVATIONAL_LEVELS
+    assert full.table1_levels == tuple(range(7)) and full.levels is None
+    networks = [patient_network(p.patient) for p in (full, six)] + [
+        therapist_network(p.therapist) for p in (full, six)
+    ]
+    full_patient, six_patient, full_therapist, six_therapist = networks
+    old, new = level_names(7), level_names(6)
+    for es in ES_NAMES:
+        for att in attempt_names(4):
+            for k, level in enumerate(OBSERVATIONAL_LEVELS):
+                np.testing.assert_allclose(
+                    query_patient(six_patient, new[k], es, att),
+                    query_patient(full_patient, old[level], es, att),
+                    atol=1e-12,
+                )
+            kept = query_therapist(full_therapist, es, att)[list(OBSERVATIONAL_LEVELS)]
+            np.testing.assert_allclose(
+                query_therapist(six_therapist, es, att), kept / kept.sum(), atol=1e-12
+            )
+
+
+def test_with_levels_keeps_any_subset_and_a_saved_profile_remembers_it(tmp_path):
+    three = default_patient().with_levels([0, 3, 6])
+    assert three.n_levels == 3 and three.table1_levels == (0, 3, 6)
+    again = three.with_levels([1, 2])  # the kept actions' Table 1 levels carry over
+    assert again.table1_levels == (3, 6)
+    loaded = load_profile(save_profile(three, tmp_path / "three"))
+    assert loaded.levels == (0, 3, 6) and same_networks(loaded, three)
+    assert json.loads((tmp_path / "three" / "profile.json").read_text())["levels"] == [0, 3, 6]
+    assert load_profile(tmp_path / "three", n_levels=3).levels == (0, 3, 6)
+
+
+def test_a_therapist_column_without_mass_on_the_kept_levels_becomes_uniform():
+    profile = default_patient()
+    tab = np.zeros_like(profile.therapist.tab_given_es_att)
+    tab[6] = 1.0  # this therapist only ever offers the token
+    only_offer = dataclasses.replace(
+        profile, therapist=dataclasses.replace(profile.therapist, tab_given_es_att=tab)
+    )
+    kept = only_offer.with_levels([0, 1, 2])
+    np.testing.assert_allclose(kept.therapist.tab_given_es_att, 1 / 3)
+
+
+@pytest.mark.parametrize(
+    ("call", "message"),
+    [
+        (lambda: load_profile("default", n_levels=5), r"n_levels=5 does not match the patient "
+         r"network, which has n_levels=7; choose the levels to keep with patient=load_profile"
+         r"\(\.\.\.\)\.with_levels\(\[\.\.\.\]\)"),
+        (lambda: load_profile("default", n_levels=8), r"n_levels=8 does not match"),
+        (lambda: default_patient().with_levels([3]), r"at least 2 increasing actions in 0\.\.6, "
+         r"got \[3\]"),
+        (lambda: default_patient().with_levels([3, 1]), r"got \[3, 1\]"),
+        (lambda: default_patient().with_levels([0, 7]), r"in 0\.\.6, got \[0, 7\]"),
+        (lambda: PatientProfile(default_patient().patient, default_patient().therapist,
+                                levels=(0, 1)), r"levels must be 7 increasing Table 1 levels"),
+        (lambda: PatientProfile(default_patient().patient, default_patient().therapist,
+                                levels="abcdefg"), r"levels must be 7 increasing Table 1 levels"),
+    ],
+)  # fmt: skip
+def test_bad_level_choices_raise_clear_errors(call, message):
+    with pytest.raises(ValueError, match=message):
+        call()

@@ -121,3 +121,149 @@ def test_concatenate_joins_episodes_and_rejects_other_shapes(scripted_episodes):
     )
     with pytest.raises(ValueError, match="cannot concatenate episodes of different shapes"):
         scripted_episodes.concatenate(other)
+
+
+# --- Minari -----------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def minari_path(tmp_path, monkeypatch):
+    """A temporary, empty Minari datasets path (nothing is downloaded or shared)."""
+    pytest.importorskip("minari")
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    return tmp_path / "minari"
+
+
+@pytest.fixture(scope="module")
+def goal_episodes_with_an_interrupted_one() -> Episodes:
+    """GOAL episodes of the bundled patient; the last one cut after 4 moves (a session that
+    stopped before the exercise ended)."""
+    from caresser_gym.sim.goal import GoalConfig, run_goal
+
+    profile = default_patient()
+    config = GoalConfig(epochs=1, runs=12, mode=Tracker.HELP)
+    episodes = run_goal(profile.patient, profile.therapist, config, np.random.default_rng(0))
+    arrays = [a.copy() for a in episodes[:-1]]
+    states, actions, next_states, patient_actions, mask, placed = arrays
+    terminal = StateLayout(4).terminal
+    for array, padding in ((states, terminal), (next_states, terminal), (actions, 0)):
+        array[-1, 4:] = padding
+    patient_actions[-1, 4:], mask[-1, 4:], placed[-1, 4:] = -1, False, False
+    return Episodes(*arrays, n_levels=episodes.n_levels)
+
+
+def test_goal_episodes_exported_to_minari_load_back_as_the_same_demonstrations(
+    minari_path, goal_episodes_with_an_interrupted_one
+):
+    import gymnasium as gym
+    import minari
+
+    import irl
+    from caresser_gym.task.mdp import build_mdp
+
+    episodes = goal_episodes_with_an_interrupted_one
+    mdp = build_mdp(default_patient())
+    episodes.to_minari("caresser/test-goal-v0", mdp, env_kwargs={"patient": "default"})
+    assert (minari_path / "caresser" / "test-goal-v0").is_dir()
+    dataset = minari.load_dataset("caresser/test-goal-v0")
+    assert dataset.total_episodes == 12 and dataset.total_steps == int(episodes.mask.sum())
+    assert dataset.observation_space == gym.spaces.Discrete(61)
+    assert dataset.action_space == gym.spaces.Discrete(7)
+    assert dataset.env_spec.id == "Caresser-v0" and dataset.env_spec.kwargs["patient"] == "default"
+
+    # The same demonstrations for irl, and the same episodes for caresser_gym.
+    demos, expected = irl.Demonstrations.from_minari(dataset), episodes.demonstrations()
+    width = demos.states.shape[1]
+    assert width == episodes.attempts.max() and not expected.mask[:, width:].any()
+    np.testing.assert_array_equal(demos.mask, expected.mask[:, :width])
+    np.testing.assert_array_equal(demos.states[demos.mask], expected.states[expected.mask])
+    np.testing.assert_array_equal(demos.actions[demos.mask], expected.actions[expected.mask])
+    again = Episodes.from_minari("caresser/test-goal-v0")
+    for field, ours, theirs in zip(Episodes._fields, again, episodes, strict=True):
+        np.testing.assert_array_equal(ours, theirs, err_msg=field)
+
+    # Rewards, terminations and truncations are the env's: each step is one of the
+    # (prob, next_state, reward, terminated) outcomes of the env's toy-text model.
+    env = dataset.recover_environment().unwrapped
+    for episode in dataset.iterate_episodes():
+        obs = episode.observations
+        for t, (s, a, s_next) in enumerate(zip(obs[:-1], episode.actions, obs[1:], strict=True)):
+            rewards = {r for _, nxt, r, _ in env.P[int(s)][int(a)] if nxt == s_next}
+            assert float(episode.rewards[t]) in rewards
+        assert episode.terminations.tolist() == [s == 60 for s in obs[1:].tolist()]
+        ended = bool(episode.terminations[-1])
+        assert episode.truncations.tolist() == [False] * (len(obs) - 2) + [not ended]
+        assert ended == (episode.id != 11)  # only the interrupted episode is truncated
+
+
+def test_a_session_log_goes_to_minari_through_the_env_helper(minari_path, tmp_path, hand_log):
+    # The hand log's session 0 stops after 6 moves, session 1 ends the exercise.
+    import minari
+
+    from caresser_gym.envs.datasets import to_minari
+    from caresser_gym.records.logs import write_log
+
+    write_log(hand_log, tmp_path / "log.csv")
+    to_minari(tmp_path / "log.csv", "caresser/hand-log-v0", author="tests")
+    dataset = minari.load_dataset("caresser/hand-log-v0")
+    lengths = [len(e) for e in dataset.iterate_episodes()]
+    ends = [(bool(e.terminations[-1]), bool(e.truncations[-1])) for e in dataset.iterate_episodes()]
+    assert lengths == [6, 8] and ends == [(False, True), (True, False)]
+    assert dataset.storage.metadata["author"] == {"tests"}
+    logged = Episodes.from_log(hand_log)
+    for ours, theirs in zip(Episodes.from_minari(dataset), logged, strict=True):
+        np.testing.assert_array_equal(ours, theirs)
+
+
+def test_minari_export_validates_before_writing_and_leaves_nothing_behind(
+    minari_path, scripted_episodes
+):
+    from caresser_gym.task.mdp import build_mdp
+
+    mdp = build_mdp(default_patient())
+    with pytest.raises(ValueError, match=r"do not fit the MDP \(7 levels, horizon 20\)"):
+        scripted_episodes.to_minari("caresser/shape-v0", mdp)  # 4 levels
+    ok = scripted_episodes_by_hand(2, n_levels=7)
+    for bad in ("no-version", "a/b-v0", "caresser/x-vx", 3):
+        with pytest.raises(ValueError, match=r"Minari dataset id must be \(namespace/\)name-v"):
+            ok.to_minari(bad, mdp)
+    empty = ok._replace(mask=ok.mask & False)
+    with pytest.raises(ValueError, match=r"episode 0 has no move; Minari episodes need one"):
+        empty.to_minari("caresser/empty-v0", mdp)
+    ok.to_minari("caresser/once-v0", mdp)
+    with pytest.raises(ValueError, match=r"a Minari dataset 'caresser/once-v0' already exists"):
+        ok.to_minari("caresser/once-v0", mdp)
+    assert sorted(p.name for p in (minari_path / "caresser").iterdir()) == [
+        "namespace_metadata.json",
+        "once-v0",
+    ]
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning:minari")  # minari's advice on metadata
+def test_reading_a_foreign_or_inconsistent_minari_dataset_raises_clear_errors(
+    minari_path, scripted_episodes
+):
+    import gymnasium as gym
+    import minari
+
+    from caresser_gym.task.mdp import build_mdp
+
+    collector = minari.DataCollector(gym.make("FrozenLake-v1"))
+    collector.reset(seed=0)
+    collector.step(0)
+    collector.create_dataset(dataset_id="tests/frozenlake-v0")  # Discrete(16): K = 1 fits
+    with pytest.raises(ValueError, match=r"episode 0 lacks the infos \['patient_action'"):
+        Episodes.from_minari("tests/frozenlake-v0")
+    with pytest.raises(ValueError, match=r"'tests/absent-v0' is not in the local datasets path"):
+        Episodes.from_minari("tests/absent-v0")
+    ok = scripted_episodes_by_hand(1, n_levels=7)
+    (buffer,) = ok._minari_buffers(build_mdp(default_patient()).move_reward)
+    buffer.infos["patient_action"][1] = 6  # a timeout where the states say correct
+    minari.create_dataset_from_buffers(
+        "tests/tampered-v0",
+        [buffer],
+        observation_space=gym.spaces.Discrete(61),
+        action_space=gym.spaces.Discrete(7),
+    )
+    with pytest.raises(ValueError, match=r"episode 0's states do not follow the exercise's rules"):
+        Episodes.from_minari("tests/tampered-v0")
