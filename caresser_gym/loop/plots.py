@@ -32,41 +32,122 @@ def save_png(figure, path: str | os.PathLike) -> Path:
     )
 
 
+RUN_STYLE = {
+    "therapist": {"color": "tab:blue", "marker": "o", "label": "therapist sessions"},
+    "robot": {"color": "tab:orange", "marker": "s", "label": "robot sessions"},
+    "goal": {"color": "tab:gray", "marker": "^", "linestyle": "--", "label": "GOAL (simulated)"},
+}
+
+
 def plot_run(summary: pd.DataFrame, path: str | os.PathLike) -> Path:
-    """One patient's study: attempts, ratings, assistance and model error per session."""
-    figure, axes = new_figure(2, 2, (10, 7))
-    therapist = summary[summary["phase"] == "therapist"]
-    robot = summary[summary["phase"] == "robot"]
+    """Write :func:`run_figure` of a study summary as a PNG file (``plots/run.png``)."""
+    return save_png(run_figure(summary), path)
+
+
+def run_figure(summary: pd.DataFrame):
+    """One patient's study, session by session: performance, assistance, the therapist's
+    rating, the patient model's distance to the true patient and the policy's action match
+    with the therapist (a matplotlib Figure).
+
+    Every axis starts at its scale's bottom (0 attempts, level 0, rating 1, distance 0, 0%
+    match), so that the changes are drawn to scale. The legend has a panel of its own and
+    hides no point. With several replications (a ``replication`` column: one
+    :func:`caresser_gym.loop.study.study_summary` per seed, concatenated) each point is
+    their mean with a 95% Student-t interval, and the legend says n; one run has no interval.
+
+    Args:
+        summary: the rows of :func:`caresser_gym.loop.study.study_summary` (one per
+            session; ``phase`` therapist or robot).
+    """
+    figure, axes = new_figure(2, 3, (14, 7.5))
+    replicated = "replication" in summary and summary["replication"].nunique() > 1
+    phase = {name: summary[summary["phase"] == name] for name in ("therapist", "robot")}
+
+    def draw(ax, rows: pd.DataFrame, column: str, style: str, scale: float = 1.0):
+        if column not in rows or rows[column].isna().all():
+            return
+        stats = _by_session(rows, column)
+        x, mean = stats.index.to_numpy(float), scale * stats["mean"].to_numpy(float)
+        kw = RUN_STYLE[style] | {"markersize": 6}
+        if replicated:
+            ax.errorbar(x, mean, yerr=scale * stats["half"].to_numpy(float), capsize=3, **kw)
+        else:
+            ax.plot(x, mean, **kw)
+
     ax = axes[0, 0]
-    _by_phase(ax, therapist, robot, "attempts", " sessions")
-    if "goal_mean_attempts" in robot:
-        ax.plot(robot["session"], robot["goal_mean_attempts"], "^--", label="GOAL (simulated)")
-    ax.set(xlabel="session", ylabel="attempts", title="Performance (fewer is better)")
-    ax.legend()
+    draw(ax, phase["therapist"], "attempts", "therapist")
+    draw(ax, phase["robot"], "attempts", "robot")
+    draw(ax, phase["robot"], "goal_mean_attempts", "goal")
+    ax.axhline(5, color="0.6", linewidth=0.8, linestyle=":")  # five tokens: the fewest moves
+    _session_axes(ax, "attempts per exercise", "Performance (fewer is better; 5 at best)")
     ax = axes[0, 1]
-    if len(robot):
-        ax.plot(robot["session"], robot["rating"], "s-", color="tab:orange")
-    ax.set(
-        xlabel="session",
-        ylabel="rating (1-5)",
-        ylim=(1, 5.2),
-        title="Therapist's rating of the robot (H1)",
-    )
+    draw(ax, phase["therapist"], "mean_level", "therapist")
+    draw(ax, phase["robot"], "mean_level", "robot")
+    _session_axes(ax, "mean assistance level", "Assistance given (0 = turn taking)")
+    ax = axes[0, 2]
+    draw(ax, phase["robot"], "rating", "robot")
+    _session_axes(ax, "rating (1-5)", "Therapist's rating of the robot (H1)", bottom=1, top=5.2)
     ax = axes[1, 0]
-    _by_phase(ax, therapist, robot, "mean_level")
-    ax.set(xlabel="session", ylabel="mean assistance level", title="Assistance given")
-    ax.legend()
+    draw(ax, phase["robot"], "model_distance_to_truth", "robot")
+    _session_axes(ax, "mean TV distance", "Patient model vs. the true patient (lower is better)")
     ax = axes[1, 1]
-    if len(robot):
-        ax.plot(robot["session"], robot["model_distance_to_truth"], "s-", color="tab:green")
-    ax.set(xlabel="session", ylabel="mean TV distance", title="Patient model vs. the true patient")
-    return save_png(figure, path)
+    draw(ax, phase["robot"], "policy_match_therapist", "robot", scale=100)
+    _session_axes(
+        ax,
+        "% of reachable states",
+        "Policy's action match with the therapist (Eq. 2)",
+        top=105,
+    )
+    ax = axes[1, 2]
+    ax.set_axis_off()
+    handles, labels = _legend_entries(axes)
+    n = summary["replication"].nunique() if replicated else 1
+    note = (
+        f"mean and 95% t-interval over {n} replications"
+        if replicated
+        else "one run: no interval (replications give one)"
+    )
+    ax.legend(handles, labels, loc="upper left", title=note, frameon=False, fontsize=11)
+    ax.text(
+        0.0,
+        0.35,
+        "Sessions 1-6: the therapist (demonstrations);\nthen the robot, relearning after each.\n"
+        "GOAL: the mean over the simulated episodes\nthat the session's policy was learnt from.\n"
+        "Action match: of the policy played in\nthat session.",
+        transform=ax.transAxes,
+        va="top",
+        fontsize=10,
+        color="0.25",
+    )
+    return figure
 
 
-def _by_phase(ax, therapist: pd.DataFrame, robot: pd.DataFrame, column: str, suffix: str = ""):
-    """One column against the session number, therapist sessions then robot sessions."""
-    ax.plot(therapist["session"], therapist[column], "o-", label=f"therapist{suffix}")
-    ax.plot(robot["session"], robot[column], "s-", label=f"robot{suffix}")
+def _by_session(rows: pd.DataFrame, column: str) -> pd.DataFrame:
+    """Mean and 95% t-interval half-width of ``column`` per session (half-width 0 with one
+    value), indexed by session."""
+    from scipy import stats
+
+    groups = pd.to_numeric(rows[column]).astype(float).groupby(rows["session"])
+    mean, sem, count = groups.mean(), groups.sem(), groups.count()
+    half = stats.t.ppf(0.975, np.maximum(count - 1, 1)) * sem.fillna(0.0)
+    return pd.DataFrame({"mean": mean, "half": half.where(count > 1, 0.0)})
+
+
+def _session_axes(ax, ylabel: str, title: str, *, bottom: float = 0, top: float | None = None):
+    ax.set(xlabel="session", ylabel=ylabel, title=title)
+    ax.set_ylim(bottom=bottom, top=top)
+    if top is None:
+        ax.set_ylim(top=max(ax.get_ylim()[1], bottom + 1e-9) * 1.08)
+    ax.xaxis.get_major_locator().set_params(integer=True)
+
+
+def _legend_entries(axes) -> tuple[list, list[str]]:
+    """One legend entry per style drawn anywhere in the figure."""
+    entries: dict[str, object] = {}
+    for ax in axes.ravel():
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            entries.setdefault(label, handle)
+    return list(entries.values()), list(entries)
 
 
 def plot_cohort(results: dict, folder: str | os.PathLike) -> list[Path]:

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
+import pytest
 from references import hand_results
 
-from caresser_gym.loop.plots import plot_cohort, plot_run
+from caresser_gym.loop.plots import plot_cohort, plot_run, run_figure
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -24,6 +26,7 @@ def run_summary() -> pd.DataFrame:
             "rating": 4.0 + k / 10,
             "goal_mean_attempts": 9.5,
             "model_distance_to_truth": 0.3 - k / 100,
+            "policy_match_therapist": 0.7 + k / 10,
         }
         for k in (1, 2)
     ]
@@ -35,6 +38,82 @@ def test_plot_run_writes_a_png_and_the_same_summary_gives_the_same_bytes(tmp_pat
     again = plot_run(run_summary(), tmp_path / "b" / "run.png")
     assert first.read_bytes()[:8] == PNG
     assert first.read_bytes() == again.read_bytes()
+
+
+def panels(figure) -> dict[str, object]:
+    """The data panels of a run figure by title (the legend panel has no axis)."""
+    return {ax.get_title(): ax for ax in figure.axes if ax.axison}
+
+
+def test_the_run_figure_draws_every_measure_on_axes_that_start_at_their_scales_bottom():
+    axes = panels(run_figure(run_summary()))
+    bottoms = {
+        "Performance (fewer is better; 5 at best)": 0,
+        "Assistance given (0 = turn taking)": 0,
+        "Therapist's rating of the robot (H1)": 1,
+        "Patient model vs. the true patient (lower is better)": 0,
+        "Policy's action match with the therapist (Eq. 2)": 0,
+    }
+    assert set(axes) == set(bottoms)
+    for title, bottom in bottoms.items():
+        assert axes[title].get_ylim()[0] == bottom, title
+    distance = axes["Patient model vs. the true patient (lower is better)"]
+    (line,) = distance.get_lines()
+    np.testing.assert_allclose(line.get_ydata(), [0.29, 0.28])
+    assert distance.get_ylim()[1] < 0.35  # headroom, not a stretched scale
+    (match,) = axes["Policy's action match with the therapist (Eq. 2)"].get_lines()
+    np.testing.assert_allclose(match.get_xdata(), [7, 8])
+    np.testing.assert_allclose(match.get_ydata(), [80, 90])  # percent of reachable states
+
+
+def test_the_run_figures_legend_has_its_own_panel_and_covers_no_point():
+    figure = run_figure(run_summary())
+    figure.canvas.draw()
+    renderer = figure.canvas.get_renderer()
+    legends = [ax.get_legend() for ax in figure.axes if ax.get_legend() is not None]
+    assert len(legends) == 1
+    box = legends[0].get_window_extent(renderer)
+    labels = [t.get_text() for t in legends[0].get_texts()]
+    assert labels == ["therapist sessions", "robot sessions", "GOAL (simulated)"]
+    for ax in panels(figure).values():
+        assert ax.get_legend() is None
+        for line in ax.get_lines():
+            points = ax.transData.transform(np.column_stack(line.get_data()))
+            assert not any(box.contains(x, y) for x, y in points), ax.get_title()
+
+
+def test_replications_give_each_point_its_mean_and_95_percent_t_interval():
+    # Three replications whose attempts differ: session 7 has 9, 10, 14 attempts, so the
+    # point is their mean 11 and the interval t(0.975, 2) * sd / sqrt(3), with sd =
+    # sqrt(((9-11)^2 + (10-11)^2 + (14-11)^2) / 2) = sqrt(7) and t(0.975, 2) = 4.302653.
+    runs = []
+    for r, attempts in enumerate([(9, 8), (10, 8), (14, 8)]):
+        run = run_summary().assign(replication=r)
+        run.loc[run["phase"] == "robot", "attempts"] = attempts
+        runs.append(run)
+    figure = run_figure(pd.concat(runs, ignore_index=True))
+    ax = panels(figure)["Performance (fewer is better; 5 at best)"]
+    robot = next(c for c in ax.containers if c.get_label() == "robot sessions")
+    np.testing.assert_allclose(robot.lines[0].get_ydata(), [11, 8])
+    (bars,) = robot.lines[2]
+    (low, high), (low8, high8) = [segment[:, 1] for segment in bars.get_segments()]
+    np.testing.assert_allclose(high - 11, 4.302653 * np.sqrt(7) / np.sqrt(3), rtol=1e-6)
+    np.testing.assert_allclose([low, low8, high8], [11 - (high - 11), 8, 8])
+    legend = next(a.get_legend() for a in figure.axes if a.get_legend() is not None)
+    assert legend.get_title().get_text() == "mean and 95% t-interval over 3 replications"
+
+
+def test_one_run_says_it_has_no_interval():
+    figure = run_figure(run_summary())
+    legend = next(a.get_legend() for a in figure.axes if a.get_legend() is not None)
+    assert legend.get_title().get_text().startswith("one run: no interval")
+    assert all(not ax.containers for ax in panels(figure).values())  # no error bars
+
+
+@pytest.mark.parametrize("missing", ["rating", "policy_match_therapist", "goal_mean_attempts"])
+def test_a_summary_without_a_measure_still_plots_the_others(missing, tmp_path):
+    summary = run_summary().drop(columns=missing)
+    assert plot_run(summary, tmp_path / "run.png").read_bytes()[:8] == PNG
 
 
 def test_plot_cohort_writes_figures_8_9_11_and_12(tmp_path):
