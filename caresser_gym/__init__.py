@@ -11,7 +11,8 @@ it lives and how to turn it off (``CARESSER_JAX_CACHE=0``).
 """
 
 import importlib
-from importlib import metadata
+from importlib import metadata, resources
+from pathlib import Path
 
 import gymnasium
 
@@ -61,7 +62,20 @@ _LAZY = {
     "run_cohort": "caresser_gym.loop.cohort",
 }
 
-__all__ = ["ENV_ID", "__version__", *_LAZY]
+__all__ = ["ENV_ID", "__version__", "data_path", *_LAZY]
+
+
+def data_path(*parts: str) -> Path:
+    """A file or folder of the bundled data, from any working directory and in an installed
+    package, e.g. ``data_path("default_patient", "questionnaire.json")``.
+
+    Raises:
+        FileNotFoundError: there is no such bundled file or folder.
+    """
+    path = Path(str(resources.files("caresser_gym").joinpath("data", *parts)))
+    if not path.exists():
+        raise FileNotFoundError(f"caresser_gym has no bundled data {'/'.join(parts)!r} ({path})")
+    return path
 
 
 def __getattr__(name: str):

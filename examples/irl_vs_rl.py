@@ -7,12 +7,15 @@ return is exact (policy evaluation on the env's model). Prints the mean and 95% 
 and writes results.csv / results.json / summary.csv to runs/irl_vs_rl/.
 
 Needs the rl extra for the SB3 methods (pip install "caresser-gym[rl]"); without it only
-Q-learning runs. About a minute on two CPU cores.
+Q-learning runs. About a minute on two CPU cores; --small (or CARESSER_EXAMPLE_BUDGET=small,
+how CI runs it) takes one seed, 10 demonstrations and 1,000 environment steps.
 
-Run: python examples/irl_vs_rl.py
+Run: python examples/irl_vs_rl.py [--small]
 """
 
 import importlib.util
+import os
+import sys
 
 import jax
 
@@ -25,10 +28,11 @@ if importlib.util.find_spec("stable_baselines3") is None:
     print(f"stable-baselines3 is missing ({baselines.INSTALL_HINT}): running Q-learning only")
     methods = ("q_learning",)
 
+small = "--small" in sys.argv or os.environ.get("CARESSER_EXAMPLE_BUDGET") == "small"
 config = baselines.ComparisonConfig(
-    seeds=(0, 1, 2),
-    n_demonstrations=(10, 100),
-    env_steps=(2_000, 20_000),
+    seeds=(0,) if small else (0, 1, 2),
+    n_demonstrations=(10,) if small else (10, 100),
+    env_steps=(1_000,) if small else (2_000, 20_000),
     methods=methods,
 )
 results = baselines.compare(config)

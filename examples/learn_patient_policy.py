@@ -3,18 +3,26 @@
 questionnaire + therapist sessions -> networks (Alg. 1) -> GOAL episodes (Alg. 2) -> MCE-IRL
 reward -> value-iteration policy (Alg. 3); then one online update from a new session log.
 
-Run: python examples/learn_patient_policy.py
+--small (or CARESSER_EXAMPLE_BUDGET=small, how CI runs it) simulates 20 GOAL episodes per
+epoch instead of 50.
+
+Run: python examples/learn_patient_policy.py [--small]
 """
+
+import os
+import sys
 
 import numpy as np
 
-from caresser_gym.loop.caresser import Caresser
+from caresser_gym.loop.caresser import Caresser, CaresserConfig
 from caresser_gym.loop.metrics import action_match
 from caresser_gym.patients.profile import default_patient_dir
 from caresser_gym.patients.virtual import load_virtual
+from caresser_gym.sim.goal import GoalConfig
 
+small = "--small" in sys.argv or os.environ.get("CARESSER_EXAMPLE_BUDGET") == "small"
 folder = default_patient_dir()
-caresser = Caresser.from_folder(folder)
+caresser = Caresser.from_folder(folder, CaresserConfig(goal=GoalConfig(runs=20 if small else 50)))
 print(
     f"patient {caresser.questionnaire.patient}: {len(caresser.therapist_logs)} therapist sessions, "
     f"expected score m_s = {caresser.expected_score:.2f} attempts"

@@ -20,11 +20,11 @@ import functools
 import operator
 import os
 from collections.abc import Sequence
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
+import caresser_gym
 from caresser_gym.bn.inference import patient_outcome_table
 from caresser_gym.bn.learning import fit_networks
 from caresser_gym.bn.models import PatientModel, TherapistModel
@@ -160,7 +160,7 @@ class PatientProfile:
 
 def default_patient_dir() -> Path:
     """The folder of the bundled default patient (questionnaire.json, session_*.csv)."""
-    return Path(str(resources.files("caresser_gym") / "data" / "default_patient"))
+    return caresser_gym.data_path("default_patient")
 
 
 def therapist_log_paths(folder: str | os.PathLike) -> list[Path]:

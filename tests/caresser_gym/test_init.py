@@ -40,3 +40,16 @@ def test_importing_the_package_loads_neither_jax_nor_pgmpy_nor_matplotlib():
         [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
     )
     assert done.stdout.strip() == "[]"
+
+
+def test_data_path_finds_the_bundled_files_from_any_directory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    path = caresser_gym.data_path("default_patient", "questionnaire.json")
+    assert path.is_absolute() and path.is_file()
+    assert caresser_gym.Questionnaire.load(path).patient
+    assert caresser_gym.data_path("default_patient") == path.parent
+
+
+def test_data_path_names_a_missing_file():
+    with pytest.raises(FileNotFoundError, match="no bundled data 'default_patient/nothing.csv'"):
+        caresser_gym.data_path("default_patient", "nothing.csv")

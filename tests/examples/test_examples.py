@@ -1,7 +1,6 @@
-"""The fast examples run end to end and print what they describe.
-
-``examples/cohort_study.py`` and ``examples/irl_vs_rl.py`` take about a minute each and are
-not run here; ``caresser cohort`` and :mod:`caresser_gym.baselines` are tested directly.
+"""Every example runs end to end, from a directory other than the checkout, and prints what
+it describes. They run at their small budgets (``CARESSER_EXAMPLE_BUDGET=small``), as CI runs
+them; quickstart has none.
 """
 
 from __future__ import annotations
@@ -19,7 +18,9 @@ ROOT = Path(__file__).resolve().parents[2]
 def run_example(name: str, cwd: Path) -> str:
     """Run ``examples/<name>`` in ``cwd`` with this checkout first on the path; its stdout."""
     env = dict(
-        os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+        os.environ,
+        PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+        CARESSER_EXAMPLE_BUDGET="small",
     )
     done = subprocess.run(
         [sys.executable, str(ROOT / "examples" / name)],
@@ -47,3 +48,19 @@ def test_learn_patient_policy_runs_the_offline_phase_and_one_update(tmp_path):
     assert "action match with the therapist's preference" in out
     assert "tracker mode" in out
     assert (tmp_path / "policy.json").is_file()
+
+
+@pytest.mark.slow
+def test_cohort_study_runs_the_study_and_writes_the_figures(tmp_path):
+    out = run_example("cohort_study.py", tmp_path)
+    assert "| measure |" in out
+    figures = sorted(p.name for p in (tmp_path / "runs" / "cohort-example" / "plots").iterdir())
+    assert "fig8_ratings.png" in figures and len(figures) == out.count("wrote ")
+
+
+@pytest.mark.slow
+def test_irl_vs_rl_prints_the_comparison_and_writes_the_results(tmp_path):
+    out = run_example("irl_vs_rl.py", tmp_path)
+    assert "optimal return" in out and "mce_irl" in out and "q_learning" in out
+    assert "1,000 steps" in out
+    assert (tmp_path / "runs" / "irl_vs_rl" / "results.csv").is_file()
