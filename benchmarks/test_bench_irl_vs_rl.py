@@ -21,6 +21,8 @@ summary; ``benchmarks/report.py`` renders them. Run everything with::
 
 from __future__ import annotations
 
+import os
+
 import jax
 
 jax.config.update("jax_enable_x64", True)  # float64 IRL, as benchmarks/test_bench_irl.py
@@ -32,9 +34,10 @@ import pytest  # noqa: E402
 from caresser_gym import baselines  # noqa: E402
 from caresser_gym.learning.evaluation import optimal_policy  # noqa: E402
 
-SEEDS = (0, 1, 2)
-N_DEMONSTRATIONS = (3, 10, 30, 100, 300)
-ENV_STEPS = (1_000, 2_000, 5_000, 10_000, 20_000, 50_000)
+SMOKE = os.environ.get("CARESSER_BENCHMARK_SMOKE") == "1"  # benchmarks/conftest.py
+SEEDS = (0,) if SMOKE else (0, 1, 2)
+N_DEMONSTRATIONS = (3, 10) if SMOKE else (3, 10, 30, 100, 300)
+ENV_STEPS = (1_000, 2_000) if SMOKE else (1_000, 2_000, 5_000, 10_000, 20_000, 50_000)
 CONFIG = baselines.ComparisonConfig(
     seeds=SEEDS, n_demonstrations=N_DEMONSTRATIONS, env_steps=ENV_STEPS
 )

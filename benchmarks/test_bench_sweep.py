@@ -39,8 +39,9 @@ import pytest
 from caresser_gym.sweep import load_results, parse_spec, run_sweep
 from caresser_gym.sweep.kinds import run_cell
 
+SMOKE_RUN = os.environ.get("CARESSER_BENCHMARK_SMOKE") == "1"  # benchmarks/conftest.py
 SMOKE = Path(__file__).resolve().parents[1] / "examples" / "sweeps" / "smoke.toml"
-SELFTEST_CELLS = 40
+SELFTEST_CELLS = 4 if SMOKE_RUN else 40
 WORK = 200_000  # SHA-256 rounds: about 0.1 s of one core per cell here
 ENGINES = [
     pytest.param("local", 1, id="local-1"),
@@ -112,7 +113,7 @@ def test_selftest_throughput(benchmark, tmp_path, engine, workers):
 
 
 @pytest.mark.benchmark(group="sweep-throughput")
-@pytest.mark.parametrize(("engine", "workers"), ENGINES)
+@pytest.mark.parametrize(("engine", "workers"), ENGINES[:1] if SMOKE_RUN else ENGINES)
 def test_smoke_throughput(benchmark, tmp_path, engine, workers):
     report, timings = benchmark.pedantic(
         _sweep, args=(SMOKE, tmp_path, engine, workers), rounds=1, iterations=1
@@ -138,6 +139,21 @@ CELLS = {
     },
 }
 """One full-size cell of each kind: the paper's study, the benchmark grid's largest budgets."""
+if SMOKE_RUN:  # the same kinds at smoke.toml's budgets
+    CELLS = {
+        "study-replication": {
+            "kind": "study-replication",
+            "params": {"mci": 1, "mild_dementia": 0, "sessions": 2, "epochs": 1, "runs": 20},
+        },
+        "mce_irl-10": {"kind": "benchmark-cell", "params": {"method": "mce_irl", "budget": 10}},
+        **{
+            f"{method}-1000": {
+                "kind": "benchmark-cell",
+                "params": {"method": method, "budget": 1_000},
+            }
+            for method in ("q_learning", "ppo", "a2c", "dqn")
+        },
+    }
 
 
 @pytest.mark.benchmark(group="sweep-cell-cost")

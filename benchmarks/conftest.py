@@ -1,0 +1,47 @@
+"""The benchmark suites' smoke mode: ``pytest benchmarks --benchmark-disable``.
+
+With timing off, pytest-benchmark runs each benchmarked function once: the suites become
+smoke tests that the benchmarks still run (CI runs them so, in the README's test command). In
+that mode ``CARESSER_BENCHMARK_SMOKE=1`` is set before the suites are imported, so that the
+ones that take minutes shrink their sizes (seeds, budgets, cells; see ``SMOKE`` in each), and
+the parametrizations listed in ``SMOKE_DESELECTED`` are left out: each runs the same code as a
+smaller case of its test that stays in, or as the irl tests, at a size that takes minutes.
+A real benchmark run (``--benchmark-only``) is unchanged.
+"""
+
+from __future__ import annotations
+
+import os
+
+SMOKE_ENV = "CARESSER_BENCHMARK_SMOKE"
+SMOKE_DESELECTED = {
+    # test_bench_irl.py: the 2,000-state cliff (NumPy references take seconds per iteration);
+    # the same functions run on the 90-state cliff.
+    "test_bench_irl.py::test_one_iteration[cliff2000-numpy]": "cliff90 runs",
+    "test_bench_irl.py::test_one_iteration[cliff2000-jax]": "cliff90 runs",
+    "test_bench_irl.py::test_full_solve[cliff2000-numpy]": "cliff90 runs",
+    "test_bench_irl.py::test_full_solve[cliff2000-jax]": "cliff90 runs",
+    "test_bench_irl.py::test_full_solve_cliff2000_to_convergence": "full solves run on cliff90",
+    "test_bench_irl.py::test_one_iteration_one_hot_state_features[100x20-imitation]": "7x4 runs",
+    "test_bench_irl.py::test_one_iteration_one_hot_state_features[100x20-numpy]": "7x4 runs",
+    # Discounted value iteration to convergence takes minutes at this size; the Newton solve
+    # of the same problem runs, and tests/irl covers value iteration.
+    "test_bench_irl.py::test_discounted_cliff90_full_solve[value_iteration]": "newton runs",
+}
+
+
+def pytest_configure(config) -> None:
+    if config.getoption("benchmark_disable", default=False):
+        os.environ[SMOKE_ENV] = "1"
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    if os.environ.get(SMOKE_ENV) != "1":
+        return
+    kept, dropped = [], []
+    for item in items:
+        name = f"{item.path.name}::{item.name}"
+        (dropped if name in SMOKE_DESELECTED else kept).append(item)
+    if dropped:
+        config.hook.pytest_deselected(items=dropped)
+        items[:] = kept
