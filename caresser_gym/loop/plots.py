@@ -39,12 +39,23 @@ RUN_STYLE = {
 }
 
 
-def plot_run(summary: pd.DataFrame, path: str | os.PathLike) -> Path:
+MODEL_PANELS: dict[str, str] = {
+    "model_distance_to_truth": "Patient model vs. the true patient (lower is better)",
+    "model_change": "Patient model change per update",
+}
+"""What the run figure's patient-model panel can show (a summary column, in mean TV
+distance): in simulation, how far the learnt patient model is from the true patient; in situ
+(there is no true patient), how far each update moved the model."""
+
+
+def plot_run(
+    summary: pd.DataFrame, path: str | os.PathLike, *, model: str = "model_distance_to_truth"
+) -> Path:
     """Write :func:`run_figure` of a study summary as a PNG file (``plots/run.png``)."""
-    return save_png(run_figure(summary), path)
+    return save_png(run_figure(summary, model=model), path)
 
 
-def run_figure(summary: pd.DataFrame):
+def run_figure(summary: pd.DataFrame, *, model: str = "model_distance_to_truth"):
     """One patient's study, session by session: performance, assistance, the therapist's
     rating, the patient model's distance to the true patient and the policy's action match
     with the therapist (a matplotlib Figure).
@@ -57,8 +68,14 @@ def run_figure(summary: pd.DataFrame):
 
     Args:
         summary: the rows of :func:`caresser_gym.loop.study.study_summary` (one per
-            session; ``phase`` therapist or robot).
+            session; ``phase`` therapist or robot). A NaN rating (none given) is a gap.
+        model: the patient-model panel's column, a key of ``MODEL_PANELS``.
+
+    Raises:
+        ValueError: ``model`` is not a key of ``MODEL_PANELS``.
     """
+    if model not in MODEL_PANELS:
+        raise ValueError(f"model must be one of {sorted(MODEL_PANELS)}, got {model!r}")
     figure, axes = new_figure(2, 3, (14, 7.5))
     replicated = "replication" in summary and summary["replication"].nunique() > 1
     phase = {name: summary[summary["phase"] == name] for name in ("therapist", "robot")}
@@ -88,8 +105,8 @@ def run_figure(summary: pd.DataFrame):
     draw(ax, phase["robot"], "rating", "robot")
     _session_axes(ax, "rating (1-5)", "Therapist's rating of the robot (H1)", bottom=1, top=5.2)
     ax = axes[1, 0]
-    draw(ax, phase["robot"], "model_distance_to_truth", "robot")
-    _session_axes(ax, "mean TV distance", "Patient model vs. the true patient (lower is better)")
+    draw(ax, phase["robot"], model, "robot")
+    _session_axes(ax, "mean TV distance", MODEL_PANELS[model])
     ax = axes[1, 1]
     draw(ax, phase["robot"], "policy_match_therapist", "robot", scale=100)
     _session_axes(

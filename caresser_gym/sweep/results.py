@@ -10,7 +10,7 @@ Layout::
                     results.csv does not depend on the run)
     errors/cell-<id>.txt   the traceback of a failed cell
     summary.csv, summary.md   mean and 95% CI per group (written at the end)
-    .lock           held (flock) while a sweep writes the directory
+    .lock           held while a sweep writes the directory (caresser_gym.records.lock)
 
 Writes are atomic: each finished cell rewrites ``timings.csv`` then ``results.csv``, each into
 a temporary file in the directory, flushed to disk, then renamed over the old one. A process
@@ -18,28 +18,24 @@ killed at any moment (even ``kill -9`` mid-write) leaves the previous complete f
 temporary file it may leave is deleted by the next run. Rows are kept as the text written, so a
 resumed sweep writes the same bytes as an uninterrupted one.
 
-Lock. ``.lock`` is locked with ``flock`` while a sweep runs and records the holder's pid and
-host. The kernel releases the lock when its process dies, however it dies, so a lock left by a
-dead process is stale by construction and the next run simply takes it; a live holder gives a
-clear error. (Locks on network file systems follow the system's flock emulation.)
+Lock. The runner holds the directory's lock (:mod:`caresser_gym.records.lock`, the file
+``.lock``) while it writes: a second sweep on the same directory is refused with the holder
+named, and a crashed sweep's lock is freed by the kernel, never in the way of the next run.
 """
 
 from __future__ import annotations
 
 import csv
 import datetime
-import fcntl
 import json
 import os
 import shutil
-import socket
-import sys
 import time
-from collections.abc import Iterator, Mapping
-from contextlib import contextmanager
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from caresser_gym.records.lock import LOCK_NAME
 from caresser_gym.sweep.jobs import PACKAGE_VERSION, atomic_path
 from caresser_gym.sweep.kinds import get_kind
 from caresser_gym.sweep.spec import Cell, SweepSpec
@@ -52,7 +48,6 @@ TIMINGS = "timings.csv"
 SUMMARY_CSV = "summary.csv"
 SUMMARY_MD = "summary.md"
 ERRORS = "errors"
-LOCK = ".lock"
 OWNED_FILES = (MARKER, SPEC_COPY, RESULTS, TIMINGS, SUMMARY_CSV, SUMMARY_MD)
 """The files a sweep writes (``--fresh`` deletes these, ``errors/`` and nothing else)."""
 
@@ -84,7 +79,7 @@ def format_value(value: Any) -> str:
 
 def _is_ours(path: Path) -> bool:
     """Files a sweep may leave besides its owned ones: the lock and temporary files."""
-    return path.name == LOCK or (path.name.startswith(".") and path.name.endswith(".tmp"))
+    return path.name == LOCK_NAME or (path.name.startswith(".") and path.name.endswith(".tmp"))
 
 
 def _remove_temporaries(folder: Path) -> None:
@@ -125,42 +120,6 @@ def check_directory(folder: str | os.PathLike, *, fresh: bool) -> None:
         )
 
 
-@contextmanager
-def locked(folder: str | os.PathLike) -> Iterator[None]:
-    """Hold the sweep directory's exclusive lock for the body.
-
-    Raises:
-      ValueError: another live process holds it (its pid and host are named).
-    """
-    path = Path(folder) / LOCK
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        try:
-            holder = json.loads(path.read_text(encoding="utf-8"))
-            who = f"pid {holder['pid']} on {holder['host']}, since {holder['since']}"
-        except (OSError, ValueError, KeyError, TypeError):
-            who = "another process"
-        os.close(fd)
-        raise ValueError(
-            f"sweep directory {str(folder)!r} is locked by a running sweep ({who}); wait for "
-            "it to finish or stop it"
-        ) from None
-    try:
-        holder = {
-            "pid": os.getpid(),
-            "host": socket.gethostname(),
-            "since": datetime.datetime.now().isoformat(timespec="seconds"),
-            "command": " ".join(sys.argv),
-        }
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, (json.dumps(holder) + "\n").encode(), 0)
-        yield
-    finally:
-        os.close(fd)  # releases the lock; the file stays (deleting it would race a new holder)
-
-
 def _difference(old: Mapping[str, Any], new: Mapping[str, Any]) -> str:
     """Where two spec identities (:meth:`SweepSpec.identity`) differ, in words."""
     old_blocks, new_blocks = old.get("blocks", []), new["blocks"]
@@ -193,7 +152,7 @@ def _difference(old: Mapping[str, Any], new: Mapping[str, Any]) -> str:
 class SweepStore:
     """The rows of one sweep directory, kept in memory and rewritten atomically.
 
-    Use under :func:`locked`: :meth:`open` checks (or starts) the directory for a spec, then
+    Use under the directory's lock (:func:`caresser_gym.records.lock.acquire`): :meth:`open` checks (or starts) the directory for a spec, then
     :meth:`record` saves each finished cell.
     """
 
@@ -394,5 +353,4 @@ __all__ = [
     "check_directory",
     "format_value",
     "load_results",
-    "locked",
 ]

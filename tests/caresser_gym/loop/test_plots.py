@@ -116,6 +116,18 @@ def test_a_summary_without_a_measure_still_plots_the_others(missing, tmp_path):
     assert plot_run(summary, tmp_path / "run.png").read_bytes()[:8] == PNG
 
 
+def test_plot_run_shows_an_in_situ_run_by_the_model_change_of_each_update(tmp_path):
+    summary = run_summary().drop(columns="model_distance_to_truth")
+    summary.loc[summary["phase"] == "robot", "model_change"] = [0.05, 0.02]
+    summary.loc[summary["session"] == 8, "rating"] = float("nan")  # no rating given
+    path = plot_run(summary, tmp_path / "run.png", model="model_change")
+    assert path.read_bytes()[:8] == PNG
+    truth = plot_run(run_summary(), tmp_path / "truth.png")
+    assert path.read_bytes() != truth.read_bytes()
+    with pytest.raises(ValueError, match=r"model must be one of .*, got 'rating'"):
+        plot_run(summary, tmp_path / "bad.png", model="rating")
+
+
 def test_plot_cohort_writes_figures_8_9_11_and_12(tmp_path):
     paths = plot_cohort(hand_results(), tmp_path / "plots")
     assert [p.name for p in paths] == [
