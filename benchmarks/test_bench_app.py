@@ -81,7 +81,8 @@ def test_caresser_update(benchmark, loop):
         setup=fresh_state(caresser, root),
         rounds=5,
     )
-    _RESULTS["update"] = benchmark.stats.stats.median
+    if benchmark.stats is not None:  # None under --benchmark-disable (a smoke run)
+        _RESULTS["update"] = benchmark.stats.stats.median
 
 
 def test_learn_after_session(benchmark, loop):
@@ -92,6 +93,8 @@ def test_learn_after_session(benchmark, loop):
         setup=fresh_state(caresser, root),
         rounds=5,
     )
+    if benchmark.stats is None:  # --benchmark-disable: a smoke run, nothing to time
+        return
     median = benchmark.stats.stats.median
     if "update" not in _RESULTS:  # run alone (-k): time the reference here
         times = []
