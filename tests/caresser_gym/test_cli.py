@@ -82,3 +82,25 @@ def test_unknown_options_are_rejected_by_argparse():
     with pytest.raises(SystemExit) as exit_info:
         build_parser().parse_args(["run", "--update", "average"])
     assert exit_info.value.code == 2
+
+
+def test_simulate_writes_the_same_episodes_as_a_minari_dataset(tmp_path, monkeypatch, capsys):
+    minari = pytest.importorskip("minari")
+    from caresser_gym.records.episodes import Episodes
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    out = tmp_path / "episodes.csv"
+    args = ["simulate", "--episodes", "12", "--out", str(out), "--seed", "4"]
+    assert main([*args, "--minari", "caresser/cli-goal-v0"]) == 0
+    assert "Minari dataset caresser/cli-goal-v0 ->" in capsys.readouterr().out
+    dataset = minari.load_dataset("caresser/cli-goal-v0")
+    assert dataset.total_episodes == 12
+    moves = read_log(out).groupby("session").size().to_numpy()
+    again = Episodes.from_minari(dataset)
+    assert again.n_episodes == 12
+    assert [len(episode.rewards) for episode in dataset.iterate_episodes()] == list(moves)
+    # The same id twice, and an id that is not Minari's, are refused before any work.
+    assert main([*args, "--minari", "caresser/cli-goal-v0"]) == 2
+    assert "already exists" in capsys.readouterr().err
+    assert main([*args, "--minari", "no version"]) == 2
+    assert "must be (namespace/)name-v<version>" in capsys.readouterr().err
