@@ -63,7 +63,8 @@ def run_cohort(
         progress: called with the patient's name and each session's metrics.
 
     Returns:
-        For P patients, N therapist sessions and R robot sessions: ``patients`` (P names);
+        For P patients, N therapist sessions and R robot sessions: ``patients`` (P names)
+        and their ``groups`` (P, ``mci`` or ``mild_dementia``);
         ``therapist_attempts`` (P, N), ``robot_attempts`` (P, R), ``goal_attempts`` (P, R,
         GOAL's mean before each robot session) and ``ratings`` (P, R) for Figs. 8 and 9a;
         ``therapist_sd``, ``robot_sd`` (P,) for Fig. 11; ``level_shares`` (2, L), therapist
@@ -73,7 +74,7 @@ def run_cohort(
     people = cohort(np.random.default_rng(np.random.SeedSequence([int(seed), 0])), size=size)
     therapist_attempts, robot_attempts, goal_attempts, ratings = [], [], [], []
     therapist_levels, robot_counts, fig12_therapist, fig12_robot = [], [], [], []
-    names = []
+    names, groups = [], []
     for i, (patient, therapist) in enumerate(people):
         folder = out_dir / "patients" / patient.name
         if not (folder / "truth" / "virtual.json").is_file():
@@ -93,6 +94,7 @@ def run_cohort(
             progress=callback,
         )
         names.append(patient.name)
+        groups.append(patient.group)
         t_rows, r_rows = (
             summary[summary["phase"] == "therapist"],
             summary[summary["phase"] == "robot"],
@@ -128,6 +130,7 @@ def run_cohort(
     robot_total = np.sum(robot_counts, axis=0)
     results = {
         "patients": names,
+        "groups": groups,
         "therapist_attempts": therapist_attempts,
         "robot_attempts": robot_attempts,
         "goal_attempts": goal_attempts,

@@ -167,21 +167,51 @@ def _legend_entries(axes) -> tuple[list, list[str]]:
     return list(entries.values()), list(entries)
 
 
+def _patient_axes(ax, names: list[str], groups: list[str]) -> None:
+    """Label a patient-by-patient matrix with the patients' names, and draw a line between
+    two groups (MCI, mild dementia), each named once on the axis labels."""
+    ticks = np.arange(len(names))
+    ax.set_xticks(ticks, names, rotation=90, fontsize=7)
+    ax.set_yticks(ticks, names, fontsize=7)
+    for k in range(1, len(groups)):
+        if groups[k] != groups[k - 1]:
+            ax.axhline(k - 0.5, color="white", linewidth=1.5)
+            ax.axvline(k - 0.5, color="white", linewidth=1.5)
+    order = list(dict.fromkeys(groups))  # the groups in the cohort's order
+    label = " | ".join(GROUP_NAMES.get(g, g) for g in order)
+    ax.set(xlabel=f"patient ({label})", ylabel=f"patient ({label})")
+
+
+GROUP_NAMES = {"mci": "MCI", "mild_dementia": "mild dementia"}
+
+
 def plot_cohort(results: dict, folder: str | os.PathLike) -> list[Path]:
-    """The cohort figures: Fig. 8 (ratings), 9a (attempts), 9b (levels), 11 (SD), 12 (match).
+    """Write :func:`cohort_figures` as PNG files in ``folder``; their paths."""
+    return [
+        save_png(figure, Path(folder) / name) for name, figure in cohort_figures(results).items()
+    ]
+
+
+def cohort_figures(results: dict) -> dict:
+    """The cohort figures by file name: Fig. 8 (ratings), 9a (attempts), 9b (levels), 11
+    (SD), 12 (action match, patients by name and group); each title says n.
 
     Args:
-        results: the dictionary returned by :func:`caresser_gym.loop.cohort.run_cohort`.
+        results: the dictionary returned by :func:`caresser_gym.loop.cohort.run_cohort`
+            (``groups`` may be missing in results written before it: the name's prefix).
     """
-    folder = Path(folder)
-    paths = []
+    figures = {}
     ratings = np.asarray(results["ratings"])  # (P, N)
+    n = f"n = {ratings.shape[0]} patients"
     figure, axes = new_figure(1, 1, (6, 4))
-    axes[0, 0].boxplot(ratings, tick_labels=[f"S{k + 1}" for k in range(ratings.shape[1])])
+    axes[0, 0].boxplot(ratings, tick_labels=[str(k + 1) for k in range(ratings.shape[1])])
     axes[0, 0].set(
-        ylabel="therapist's rating", ylim=(1, 5.2), title="Fig. 8: rating of the robot per session"
+        xlabel="robot session",
+        ylabel="therapist's rating (1-5, higher is better)",
+        ylim=(0.8, 5.2),
+        title=f"Fig. 8: rating of the robot per session ({n})",
     )
-    paths.append(save_png(figure, folder / "fig8_ratings.png"))
+    figures["fig8_ratings.png"] = figure
 
     figure, axes = new_figure(1, 2, (11, 4))
     attempts = [
@@ -189,7 +219,12 @@ def plot_cohort(results: dict, folder: str | os.PathLike) -> list[Path]:
         for k in ("therapist_attempts", "goal_attempts", "robot_attempts")
     ]
     axes[0, 0].boxplot(attempts, tick_labels=["therapist", "GOAL", "robot"])
-    axes[0, 0].set(ylabel="mean attempts per session", title="Fig. 9a: performance by who assists")
+    axes[0, 0].set_ylim(bottom=0, top=1.08 * max(max(a) for a in attempts))
+    axes[0, 0].set(
+        xlabel="who assists",
+        ylabel="mean attempts per session (fewer is better)",
+        title=f"Fig. 9a: performance by who assists ({n})",
+    )
     shares = np.asarray(results["level_shares"])  # (2, L): therapist, robot
     x = np.arange(shares.shape[1])
     axes[0, 1].bar(x - 0.2, 100 * shares[0], 0.4, label="therapist")
@@ -197,27 +232,34 @@ def plot_cohort(results: dict, folder: str | os.PathLike) -> list[Path]:
     axes[0, 1].set(
         xticks=x,
         xticklabels=[f"lev_{k}" for k in x],
+        xlabel="assistance level",
         ylabel="% of actions",
-        title="Fig. 9b: assistance levels",
+        title=f"Fig. 9b: assistance levels ({n})",
     )
     axes[0, 1].legend()
-    paths.append(save_png(figure, folder / "fig9_performance_levels.png"))
+    figures["fig9_performance_levels.png"] = figure
 
     figure, axes = new_figure(1, 1, (5, 4))
     axes[0, 0].boxplot(
         [results["therapist_sd"], results["robot_sd"]], tick_labels=["therapist", "robot"]
     )
+    axes[0, 0].set_ylim(bottom=0)
     axes[0, 0].set(
-        ylabel="SD of attempts over sessions", title="Fig. 11: keeping performance constant"
+        xlabel="who assists",
+        ylabel="SD of attempts over sessions (lower is steadier)",
+        title=f"Fig. 11: keeping performance constant ({n})",
     )
-    paths.append(save_png(figure, folder / "fig11_sd.png"))
+    figures["fig11_sd.png"] = figure
 
-    figure, axes = new_figure(1, 2, (11, 5))
+    names = list(results["patients"])
+    groups = results.get("groups") or [name.rsplit("-", 1)[0] for name in names]
+    figure, axes = new_figure(1, 2, (13, 6))
     for ax, key, title in zip(
         axes[0], ("therapist_match", "robot_match"), ("therapist", "robot"), strict=True
     ):
         image = ax.imshow(np.asarray(results[key]), vmin=0, vmax=1, cmap="viridis")
-        ax.set(title=f"Fig. 12: action match, {title}", xlabel="patient", ylabel="patient")
-        figure.colorbar(image, ax=ax, shrink=0.8)
-    paths.append(save_png(figure, folder / "fig12_action_match.png"))
-    return paths
+        _patient_axes(ax, names, groups)
+        ax.set_title(f"Fig. 12: action match, {title}'s policies ({len(names)} patients)")
+        figure.colorbar(image, ax=ax, shrink=0.8, label="action match (Eq. 2)")
+    figures["fig12_action_match.png"] = figure
+    return figures

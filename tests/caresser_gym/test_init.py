@@ -51,5 +51,5 @@ def test_data_path_finds_the_bundled_files_from_any_directory(tmp_path, monkeypa
 
 
 def test_data_path_names_a_missing_file():
-    with pytest.raises(FileNotFoundError, match="no bundled data 'default_patient/nothing.csv'"):
+    with pytest.raises(FileNotFoundError, match=r"no bundled data 'default_patient/nothing\.csv'"):
         caresser_gym.data_path("default_patient", "nothing.csv")

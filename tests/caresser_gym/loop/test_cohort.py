@@ -34,6 +34,7 @@ def cohort_run(tmp_path_factory):
 def test_run_cohort_writes_each_patients_study_and_the_measures_of_the_figures(cohort_run):
     out, results = cohort_run
     assert results["patients"] == ["mci-01", "mild_dementia-01"]
+    assert results["groups"] == ["mci", "mild_dementia"]
     assert np.shape(results["therapist_attempts"]) == (2, 6)
     for key in ("robot_attempts", "goal_attempts", "ratings"):
         assert np.shape(results[key]) == (2, 2), key

@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 from references import hand_results
 
-from caresser_gym.loop.plots import plot_cohort, plot_run, run_figure
+from caresser_gym.loop.plots import cohort_figures, plot_cohort, plot_run, run_figure
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -140,3 +140,49 @@ def test_plot_cohort_writes_figures_8_9_11_and_12(tmp_path):
         assert path.read_bytes()[:8] == PNG and path.stat().st_size > 5_000
     again = plot_cohort(hand_results(), tmp_path / "again")
     assert [p.read_bytes() for p in paths] == [p.read_bytes() for p in again]
+
+
+def three_patients() -> dict:
+    """hand_results with a third patient, two MCI then one with mild dementia."""
+    results = hand_results()
+    for key in ("therapist_attempts", "robot_attempts", "goal_attempts", "ratings"):
+        results[key] = [*results[key], results[key][0]]
+    for key in ("therapist_sd", "robot_sd"):
+        results[key] = [*results[key], 1.1]
+    results["patients"] = ["mci-01", "mci-02", "mild_dementia-01"]
+    results["groups"] = ["mci", "mci", "mild_dementia"]
+    for key in ("therapist_match", "robot_match"):
+        results[key] = np.eye(3).tolist()
+    return results
+
+
+def test_the_cohort_figures_label_both_axes_say_n_and_which_way_is_better():
+    figures = cohort_figures(three_patients())
+    (fig8,) = figures["fig8_ratings.png"].axes
+    assert fig8.get_xlabel() == "robot session" and "n = 3 patients" in fig8.get_title()
+    assert [t.get_text() for t in fig8.get_xticklabels()] == ["1", "2"]
+    attempts, levels = figures["fig9_performance_levels.png"].axes
+    assert "fewer is better" in attempts.get_ylabel() and "n = 3" in attempts.get_title()
+    assert attempts.get_ylim()[0] == 0 and attempts.get_xlabel() == "who assists"
+    assert levels.get_xlabel() == "assistance level" and "n = 3" in levels.get_title()
+    (fig11,) = figures["fig11_sd.png"].axes
+    assert "n = 3" in fig11.get_title() and fig11.get_ylim()[0] == 0
+
+
+def test_fig12_ticks_the_patients_by_name_and_separates_the_groups():
+    figure = cohort_figures(three_patients())["fig12_action_match.png"]
+    names = ["mci-01", "mci-02", "mild_dementia-01"]
+    for ax in figure.axes[:2]:  # the therapist's and the robot's (then the colour bars)
+        assert [t.get_text() for t in ax.get_xticklabels()] == names
+        assert [t.get_text() for t in ax.get_yticklabels()] == names
+        assert ax.get_xlabel() == ax.get_ylabel() == "patient (MCI | mild dementia)"
+        horizontal, vertical = ax.get_lines()  # one boundary: after the second patient
+        np.testing.assert_allclose(horizontal.get_ydata(), [1.5, 1.5])
+        np.testing.assert_allclose(vertical.get_xdata(), [1.5, 1.5])
+
+
+def test_fig12_without_groups_takes_them_from_the_names():
+    results = three_patients()
+    del results["groups"]
+    ax = cohort_figures(results)["fig12_action_match.png"].axes[0]
+    assert ax.get_xlabel() == "patient (MCI | mild dementia)"
