@@ -205,15 +205,7 @@ class Episodes(NamedTuple):
         previous = np.where(first, int(Outcome.CORRECT), np.r_[0, PA_TO_OUTCOME[moves.pa[:-1]]])
         states = layout.encode(moves.token, moves.att + 1, previous)
         next_states = layout.next_state[states, moves.pa]
-        shape = (len(sessions), layout.horizon)
-        arrays = {
-            "states": np.full(shape, layout.terminal),
-            "actions": np.zeros(shape, dtype=np.int64),
-            "next_states": np.full(shape, layout.terminal),
-            "patient_actions": np.full(shape, -1),
-            "mask": np.zeros(shape, dtype=bool),
-            "therapist_placed": np.zeros(shape, dtype=bool),
-        }
+        arrays = _padded(len(sessions), layout)
         index = (episode, step)
         arrays["states"][index], arrays["actions"][index] = states, moves.tab
         arrays["next_states"][index], arrays["patient_actions"][index] = next_states, moves.pa
@@ -371,15 +363,7 @@ class Episodes(NamedTuple):
                 f"Minari dataset {dataset.id!r}: actions must be Discrete, got {n_levels}"
             )
         layout = StateLayout((n_states.n - 1) // 15)
-        shape = (dataset.total_episodes, layout.horizon)
-        arrays = {
-            "states": np.full(shape, layout.terminal),
-            "actions": np.zeros(shape, dtype=np.int64),
-            "next_states": np.full(shape, layout.terminal),
-            "patient_actions": np.full(shape, -1),
-            "mask": np.zeros(shape, dtype=bool),
-            "therapist_placed": np.zeros(shape, dtype=bool),
-        }
+        arrays = _padded(dataset.total_episodes, layout)
         for e, episode in enumerate(dataset.iterate_episodes()):
             missing = [key for key in MINARI_INFO_KEYS if key not in episode.infos]
             n = len(episode.actions)
@@ -411,3 +395,17 @@ class Episodes(NamedTuple):
             *(np.concatenate([a, b]) for a, b in zip(self[:-1], other[:-1], strict=True)),
             n_levels=self.n_levels,
         )
+
+
+def _padded(n_episodes: int, layout: StateLayout) -> dict[str, np.ndarray]:
+    """The (n_episodes, H) arrays of :class:`Episodes`, every step padding (the terminal
+    state, masked out) until the caller fills the moves in."""
+    shape = (n_episodes, layout.horizon)
+    return {
+        "states": np.full(shape, layout.terminal),
+        "actions": np.zeros(shape, dtype=np.int64),
+        "next_states": np.full(shape, layout.terminal),
+        "patient_actions": np.full(shape, -1),
+        "mask": np.zeros(shape, dtype=bool),
+        "therapist_placed": np.zeros(shape, dtype=bool),
+    }

@@ -6,15 +6,14 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from processes import checkout_env, run_python
 
 from caresser_gym import _jax
 
-ROOT = Path(__file__).resolve().parents[2]
 OUR_VARIABLES = ("CARESSER_JAX_CACHE", "CARESSER_JAX_CACHE_DIR")
 JAX_VARIABLES = (
     "JAX_COMPILATION_CACHE_DIR",
@@ -37,21 +36,11 @@ print(json.dumps({
 def clean_env(**variables: str) -> dict[str, str]:
     """This process's environment without any cache variable, plus ``variables``."""
     env = {k: v for k, v in os.environ.items() if k not in OUR_VARIABLES + JAX_VARIABLES}
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
-    return env | variables
+    return checkout_env(env, **variables)
 
 
 def python(code: str, env: dict[str, str], cwd: Path | None = None) -> str:
-    done = subprocess.run(
-        [sys.executable, "-c", code],
-        env=env,
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert done.returncode == 0, done.stderr[-3000:]
-    return done.stdout
+    return run_python(["-c", code], env, cwd=cwd)
 
 
 def jax_settings(before: str, env: dict[str, str]) -> dict:
@@ -179,16 +168,7 @@ def test_a_second_learn_process_compiles_nothing_and_no_jax_cache_compiles_again
     )
 
     def learn(*flags: str) -> int:
-        out = subprocess.run(
-            [sys.executable, "-c", LEARN, *flags],
-            env=env,
-            cwd=tmp_path,
-            capture_output=True,
-            text=True,
-            timeout=300,
-        )
-        assert out.returncode == 0, out.stderr[-3000:]
-        return int(out.stdout.splitlines()[-1])
+        return int(run_python(["-c", LEARN, *flags], env, cwd=tmp_path).splitlines()[-1])
 
     first = learn()
     entries = sorted(p.name for p in cache.iterdir())

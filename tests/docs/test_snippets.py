@@ -10,15 +10,11 @@ silently run at its full budget or stop being shrunk.
 
 from __future__ import annotations
 
-import os
 import re
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
+from processes import ROOT, checkout_env, run_python
 
-ROOT = Path(__file__).resolve().parents[2]
 FILES = ["README.md", "irl/README.md"]
 SMALL_BUDGETS = {
     "README.md": [
@@ -53,20 +49,7 @@ def test_every_snippet_runs_in_order_from_another_directory(name, tmp_path):
     code = with_small_budgets(name, "\n\n".join(python_blocks(name)))
     script = tmp_path / "snippets.py"
     script.write_text(code)
-    env = dict(
-        os.environ,
-        PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
-        MINARI_DATASETS_PATH=str(tmp_path / "minari"),
-        MPLBACKEND="Agg",
-    )
-    done = subprocess.run(
-        [sys.executable, str(script)],
-        cwd=tmp_path,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=900,
-    )
-    assert done.returncode == 0, done.stderr[-4000:]
+    env = checkout_env(MINARI_DATASETS_PATH=str(tmp_path / "minari"), MPLBACKEND="Agg")
+    out = run_python([str(script)], env, cwd=tmp_path, timeout=900)
     if name == "irl/README.md":  # the corridor's greedy policy: right, right, (goal)
-        assert done.stdout.splitlines()[-1] == "True [1 1 0]"
+        assert out.splitlines()[-1] == "True [1 1 0]"

@@ -5,33 +5,16 @@ them; quickstart has none.
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[2]
+from processes import ROOT, checkout_env, run_python
 
 
 def run_example(name: str, cwd: Path) -> str:
     """Run ``examples/<name>`` in ``cwd`` with this checkout first on the path; its stdout."""
-    env = dict(
-        os.environ,
-        PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
-        CARESSER_EXAMPLE_BUDGET="small",
-    )
-    done = subprocess.run(
-        [sys.executable, str(ROOT / "examples" / name)],
-        cwd=cwd,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert done.returncode == 0, done.stderr[-3000:]
-    return done.stdout
+    env = checkout_env(CARESSER_EXAMPLE_BUDGET="small")
+    return run_python([str(ROOT / "examples" / name)], env, cwd=cwd, timeout=600)
 
 
 def test_quickstart_plays_an_exercise_and_plans_on_the_exact_model(tmp_path):
