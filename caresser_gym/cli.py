@@ -203,6 +203,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     profile = load_profile(args.patient, seed=args.seed if args.patient == "random" else None)
     if args.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.minari:
+        from caresser_gym.records.episodes import check_new_minari_id
+
+        try:
+            dataset_path = check_new_minari_id(args.minari)  # before any work
+        except ImportError as err:
+            raise ValueError(f"--minari: {err}") from err
     config = GoalConfig(
         epochs=1,
         runs=args.episodes,
@@ -220,6 +227,18 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         f"mean attempts {episodes.attempts.mean():.2f}, mistakes {episodes.mistakes.mean():.2f}, "
         f"timeouts {episodes.timeouts.mean():.2f}"
     )
+    if args.minari:
+        from caresser_gym.envs.datasets import to_minari
+
+        seed = args.seed if args.patient == "random" else None
+        to_minari(
+            episodes,
+            args.minari,
+            patient=args.patient,
+            patient_seed=seed,
+            algorithm_name=f"GOAL ({args.mode}, epsilon {args.epsilon})",
+        )
+        print(f"Minari dataset {args.minari} -> {dataset_path}")
     return 0
 
 
@@ -402,6 +421,12 @@ def build_parser() -> argparse.ArgumentParser:
         description="CARESSER: learn robot assistance for cognitive exercises from a therapist's "
         "knowledge and demonstrations (Andriella et al.).",
     )
+    parser.add_argument(
+        "--no-jax-cache",
+        action="store_true",
+        help="do not use JAX's persistent compilation cache (default: on, in the user's cache "
+        "directory or $CARESSER_JAX_CACHE_DIR; CARESSER_JAX_CACHE=0 also turns it off)",
+    )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     run = commands.add_parser(
@@ -483,6 +508,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="most likely patient action instead of sampling (Alg. 2 as printed)",
     )
     simulate.add_argument("--out", default="episodes.csv", help="output CSV (default episodes.csv)")
+    simulate.add_argument(
+        "--minari",
+        metavar="DATASET_ID",
+        default=None,
+        help="also write the episodes as this Minari dataset, e.g. caresser/default-goal-v0, in "
+        "the Minari datasets path ($MINARI_DATASETS_PATH or ~/.minari/datasets; the minari "
+        "extra) (default: none)",
+    )
     simulate.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     simulate.set_defaults(func=cmd_simulate)
 
@@ -513,6 +546,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.no_jax_cache:  # before the command imports JAX (import caresser_gym turned it on)
+        from caresser_gym._jax import disable_compilation_cache
+
+        disable_compilation_cache()
     try:
         return args.func(args)
     except (ValueError, LockHeld) as err:
