@@ -262,22 +262,23 @@ def feature_model(
         matrix = jnp.swapaxes(phi, 0, 1).reshape(n_actions * n_states, phi.shape[-1])
     n_features = int(matrix.shape[-1])
     if detect and live is not None and _checks.is_concrete(matrix):
-        index = _one_hot_index(np.asarray(matrix))
+        index = one_hot_index(np.asarray(matrix))
         if index is not None:
             kind = "state_index" if kind == "state" else "state_action_index"
             return FeatureModel(kind, None, jnp.asarray(index), n_features, (n_features,))
     return FeatureModel(kind, matrix, None, n_features, (n_features,))
 
 
-def _one_hot_index(matrix: np.ndarray) -> np.ndarray | None:
-    """The column of the single 1 in each row (F for an all-zero row), or None if not one-hot."""
-    if matrix.size == 0 or matrix.shape[1] < 2:
+def one_hot_index(matrix: np.ndarray) -> np.ndarray | None:
+    """The column of the single 1 in each row of (..., R, F) (F for an all-zero row), or None
+    unless every row of every leading index is one-hot (or all zero)."""
+    if matrix.size == 0 or matrix.shape[-1] < 2:
         return None
     ones = matrix == 1
     if not np.all(ones | (matrix == 0)):
         return None
-    counts = ones.sum(axis=1)
+    counts = ones.sum(axis=-1)
     if (counts > 1).any():
         return None
-    index = np.where(counts == 1, np.argmax(ones, axis=1), matrix.shape[1])
+    index = np.where(counts == 1, np.argmax(ones, axis=-1), matrix.shape[-1])
     return index.astype(np.int32)

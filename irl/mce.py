@@ -59,12 +59,13 @@ from irl.demonstrations import (
     demonstration_occupancy,
     host_occupancy,
 )
-from irl.features import TABULAR, FeatureModel, feature_model
+from irl.features import TABULAR, FeatureModel, feature_model, one_hot_index
 from irl.mdp import (
     ActionMajor,
     Predecessors,
     TabularMDP,
     action_major,
+    predecessor_lists,
     predecessors,
     push_action_major,
     stack_mdps,
@@ -362,6 +363,10 @@ def _loop(problem: _Problem, state: _State, controls: _Controls, settings: _Sett
     Each body evaluates the dual at ``theta_k`` (records its gap), decides whether to stop
     (tolerance met, a non-finite dual, or ``k == max_iterations``) and otherwise applies one
     optimiser update, so the graph holds a single planner/occupancy evaluation and no policy.
+    An optimiser whose line search stores the loss and gradient at the point it accepts
+    (L-BFGS's zoom line search) already evaluated the dual at ``theta_k``; with a finite horizon
+    (no warm start to carry) the body takes them from its state instead of evaluating again,
+    which halves the cost of an L-BFGS iteration.
 
     Returns:
         ``(state, gap_history, grad_norm_history, evaluations)``: histories (history_size,) of
@@ -370,6 +375,21 @@ def _loop(problem: _Problem, state: _State, controls: _Controls, settings: _Sett
     optimizer = _transformation(settings)
     size = settings.history_size
     history = jnp.full((size,), jnp.nan, state.theta.dtype)
+    reuse = problem.horizon is not None and _line_search_result(state.opt_state) is not None
+
+    def evaluate(state):
+        if not reuse:
+            return _evaluate(problem, state.theta, controls, state.warm)
+        loss, grad = _line_search_result(state.opt_state)
+
+        def stored(_):
+            gap = grad - controls.l2 * state.theta
+            return _Evaluation(loss, grad, gap, state.warm, jnp.asarray(True))
+
+        def fresh(_):  # the first iteration, or a line search that ended on a non-finite dual
+            return _evaluate(problem, state.theta, controls, state.warm)
+
+        return jax.lax.cond(jnp.isfinite(loss), stored, fresh, None)
 
     def cond(carry):
         state, _, _, count = carry
@@ -377,7 +397,7 @@ def _loop(problem: _Problem, state: _State, controls: _Controls, settings: _Sett
 
     def body(carry):
         state, gaps, norms, count = carry
-        evaluation = _evaluate(problem, state.theta, controls, state.warm)
+        evaluation = evaluate(state)
         finite = jnp.isfinite(evaluation.loss) & jnp.all(jnp.isfinite(evaluation.grad))
         met = _met_tolerance(evaluation.grad, evaluation.gap, controls) & finite
         capped = state.iteration >= controls.max_iterations
@@ -428,6 +448,14 @@ def _loop(problem: _Problem, state: _State, controls: _Controls, settings: _Sett
     carry = (state, history, history, jnp.asarray(0, jnp.int32))
     state, gaps, norms, count = jax.lax.while_loop(cond, body, carry)
     return state, gaps, norms, count
+
+
+def _line_search_result(opt_state: Any) -> tuple[jax.Array, jax.Array] | None:
+    """The (loss, gradient) that an optax line search stored at its accepted point, or None."""
+    loss, grad = optax.tree.get(opt_state, "value"), optax.tree.get(opt_state, "grad")
+    if loss is None or grad is None:
+        return None
+    return loss, grad
 
 
 def _public_policy(problem: _Problem, policy: jax.Array) -> jax.Array:
@@ -1123,7 +1151,7 @@ def mce_irl_batch(
                 f"features must have a leading batch axis of size N = {n_batch}, got shape {shape}"
             )
     dtype = _resolve_dtype(first, features if isinstance(features, str) else features[0], dtype)
-    model = _batch_feature_model(mdps, first, features, dtype)
+    model = _batch_feature_model(mdps, features, dtype)
     one_model = jax.tree.map(lambda x: x[0], model)
     kind, target = _target(
         first, demonstrations, one_model, batch_ndim=1, absorbing=mdps.absorbing, discount=mdps
@@ -1203,32 +1231,30 @@ def mce_irl_batch(
     return result
 
 
-def _batch_feature_model(mdps, first, features, dtype) -> FeatureModel:
-    """Stacked ``FeatureModel`` of the members (one kind for all; one-hot if every member is)."""
-    n_batch = mdps.initial.shape[0]
-    members = [jax.tree.map(lambda leaf, i=i: leaf[i], mdps) for i in range(n_batch)]
+def _batch_feature_model(mdps: TabularMDP, features: Any, dtype: Any) -> FeatureModel:
+    """Stacked ``FeatureModel`` of the members in one vectorised pass (one-hot if every
+    member's features are; a host loop over members cost more than the solve of 1,000 small
+    MDPs)."""
     if isinstance(features, str):
-        models = [feature_model(m, features, dtype) for m in members]
-    else:
-        models = [feature_model(m, features[i], dtype) for i, m in enumerate(members)]
-        kinds = {m.kind for m in models}
-        if len(kinds) > 1:  # mixed one-hot and dense members: keep them all dense
-            models = [
-                feature_model(m, features[i], dtype, detect=False) for i, m in enumerate(members)
-            ]
-    return jax.tree.map(lambda *leaves: jnp.stack(leaves), *models)
+        return jax.vmap(lambda mdp: feature_model(mdp, features, dtype))(mdps)
+    features = jnp.asarray(features)
+    model = jax.vmap(lambda mdp, phi: feature_model(mdp, phi, dtype, detect=False))(mdps, features)
+    index = one_hot_index(np.asarray(model.matrix))
+    if index is None:
+        return model
+    kind = "state_index" if model.kind == "state" else "state_action_index"
+    return FeatureModel(kind, None, jnp.asarray(index), model.n_features, model.theta_shape)
 
 
-def _batch_predecessors(mdps: TabularMDP):
+def _batch_predecessors(mdps: TabularMDP) -> Predecessors | None:
     """Per-member predecessor lists of a sparse stack, padded to one width (None if dense)."""
     if mdps.successors is None:
         return None
-    n_batch = mdps.initial.shape[0]
-    lists = [predecessors(jax.tree.map(lambda leaf, i=i: leaf[i], mdps)) for i in range(n_batch)]
+    successors, transition = np.asarray(mdps.successors), np.asarray(mdps.transition)
+    lists = [predecessor_lists(successors[i], transition[i]) for i in range(successors.shape[0])]
     width = max(p.slots.shape[1] for p in lists)
 
     def pad(array, value):
-        array = np.asarray(array)
         return np.pad(array, ((0, 0), (0, width - array.shape[1])), constant_values=value)
 
     slots = np.stack([pad(p.slots, 0) for p in lists])

@@ -798,17 +798,19 @@ class ActionMajor(NamedTuple):
     """The transition in action-major layout, for the planners' inner loops.
 
     XLA:CPU reduces over a short *major* axis much faster than over a short minor one, so the
-    scans work with Q (A, S) and policies (A, S) and convert at their boundaries. Build it once
-    per solve (``action_major``), outside every loop.
+    scans work with Q (A, S) and policies (A, S) and convert at their boundaries, and the
+    sparse slot arrays put the slot axis first: each slot is then one contiguous (A, S) or
+    (S,) plane (a strided minor-axis slice cost 25% more per forward step on the 2,000-state
+    windy cliff). Build it once per solve (``action_major``), outside every loop.
 
     Attributes:
         flat: dense layout: (A * S, S), row ``a * S + s`` is P(. | s, a); else None.
-        successors: sparse layout: (A, S, B) successor indices; else None.
-        probabilities: sparse layout: (A, S, B) probabilities; else None.
-        sources: sparse layout with predecessor lists: (S, K) flat (A * S) indices of the
+        successors: sparse layout: (B, A, S) successor indices; else None.
+        probabilities: sparse layout: (B, A, S) probabilities; else None.
+        sources: sparse layout with predecessor lists: (K, S) flat (A * S) indices of the
             (a, s) pairs that can lead to each state (padded); else None. Pushing a measure
             forward is then a gather instead of a scatter (much faster on XLA:CPU).
-        source_weights: (S, K) the matching probabilities (0 on padding); else None.
+        source_weights: (K, S) the matching probabilities (0 on padding); else None.
     """
 
     flat: jax.Array | None
@@ -834,24 +836,49 @@ def predecessors(mdp: TabularMDP) -> Predecessors | None:
     """Predecessor lists of a sparse MDP with concrete successors (None otherwise).
 
     For every state s', the slots (a, s, b) with ``successors[s, a, b] == s'``, padded to the
-    largest in-degree K. Computed on the host once per solve; only the index structure is
-    stored, so the probabilities stay differentiable.
+    largest in-degree K (see ``predecessor_lists``). Computed on the host once per solve; only
+    the index structure is stored, so the probabilities stay differentiable; when they are
+    concrete (nothing differentiates them) slots of probability 0 are left out.
     """
     if mdp.successors is None or not _checks.is_concrete(mdp.successors):
         return None
     if mdp.successors.ndim != 3:
         return None  # a stacked batch: built per member by the batched solvers
-    successors = np.swapaxes(np.asarray(mdp.successors), 0, 1).reshape(-1)  # (A * S * B,)
-    order = np.argsort(successors, kind="stable")
-    counts = np.bincount(successors, minlength=mdp.n_states)
+    concrete = _checks.is_concrete(mdp.transition)
+    lists = predecessor_lists(
+        np.asarray(mdp.successors), np.asarray(mdp.transition) if concrete else None
+    )
+    return Predecessors(jnp.asarray(lists.slots), jnp.asarray(lists.valid))
+
+
+def predecessor_lists(
+    successors: np.ndarray, probabilities: np.ndarray | None = None
+) -> Predecessors:
+    """Host-side predecessor lists of one sparse MDP (see ``predecessors``), as NumPy arrays.
+
+    Args:
+        successors: (S, A, B) successor indices.
+        probabilities: (S, A, B) their probabilities; when given, slots of probability 0 are
+            left out. Padding slots often all point at one state (``to_sparse`` pads with the
+            first zero entries), whose in-degree would otherwise set K for every state (the
+            2,000-state windy cliff: K = 442 instead of 11, and a 30x slower forward pass).
+    """
+    n_states = successors.shape[0]
+    flat = np.swapaxes(successors, 0, 1).reshape(-1)  # action-major (A * S * B,)
+    used = np.arange(flat.size)
+    if probabilities is not None:
+        used = used[np.swapaxes(probabilities, 0, 1).reshape(-1) != 0]
+    targets = flat[used]
+    order = np.argsort(targets, kind="stable")
+    counts = np.bincount(targets, minlength=n_states)
     width = max(int(counts.max()), 1)
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    rank = np.arange(successors.size) - starts[successors[order]]
-    slots = np.zeros((mdp.n_states, width), np.int32)
-    valid = np.zeros((mdp.n_states, width), bool)
-    slots[successors[order], rank] = order
-    valid[successors[order], rank] = True
-    return Predecessors(jnp.asarray(slots), jnp.asarray(valid))
+    rank = np.arange(targets.size) - starts[targets[order]]
+    slots = np.zeros((n_states, width), np.int32)
+    valid = np.zeros((n_states, width), bool)
+    slots[targets[order], rank] = used[order]
+    valid[targets[order], rank] = True
+    return Predecessors(slots, valid)
 
 
 def action_major(mdp: TabularMDP, preds: Predecessors | None = None) -> ActionMajor:
@@ -860,20 +887,37 @@ def action_major(mdp: TabularMDP, preds: Predecessors | None = None) -> ActionMa
         n_states, n_actions, _ = mdp.transition.shape
         flat = jnp.swapaxes(mdp.transition, 0, 1).reshape(n_actions * n_states, n_states)
         return ActionMajor(flat, None, None)
-    successors = jnp.swapaxes(mdp.successors, 0, 1)
-    probabilities = jnp.swapaxes(mdp.transition, 0, 1)
+    successors = jnp.transpose(mdp.successors, (2, 1, 0))  # (B, A, S)
+    probabilities = jnp.transpose(mdp.transition, (2, 1, 0))
     if preds is None:
         return ActionMajor(None, successors, probabilities)
-    n_slots = probabilities.shape[-1]
-    weights = jnp.where(preds.valid, probabilities.reshape(-1)[preds.slots], 0)
-    return ActionMajor(None, successors, probabilities, preds.slots // n_slots, weights)
+    n_slots = probabilities.shape[0]
+    slot_probabilities = jnp.swapaxes(mdp.transition, 0, 1).reshape(-1)  # (A * S * B,)
+    weights = jnp.where(preds.valid, slot_probabilities[preds.slots], 0)
+    return ActionMajor(None, successors, probabilities, (preds.slots // n_slots).T, weights.T)
+
+
+def _slot_sum(indices: jax.Array, weights: jax.Array, values: jax.Array) -> jax.Array:
+    """``sum_k weights[k] * values[indices[k]]`` over a leading slot axis K.
+
+    Few slots are unrolled into one fused loop (XLA:CPU otherwise materialises the gather).
+    """
+    if indices.shape[0] > _UNROLL_MAX_SUCCESSORS:
+        return jnp.sum(weights * values.at[indices].get(mode="promise_in_bounds"), axis=0)
+    shape = indices.shape[1:]
+    indices, weights = indices.reshape(indices.shape[0], -1), weights.reshape(weights.shape[0], -1)
+    total = None
+    for k in range(indices.shape[0]):
+        term = weights[k] * values.at[indices[k]].get(mode="promise_in_bounds")
+        total = term if total is None else total + term
+    return total.reshape(shape)
 
 
 def expect_action_major(op: ActionMajor, values: jax.Array) -> jax.Array:
     """``sum_s' P(s' | s, a) values[s']`` as an (A, S) array (see ``expected_next``)."""
     if op.flat is not None:
         return (op.flat @ values).reshape(-1, values.shape[0])
-    return _gather_sum(op.successors, op.probabilities, values)
+    return _slot_sum(op.successors, op.probabilities, values)
 
 
 def push_action_major(op: ActionMajor, measure: jax.Array) -> jax.Array:
@@ -881,8 +925,9 @@ def push_action_major(op: ActionMajor, measure: jax.Array) -> jax.Array:
     if op.flat is not None:
         return measure.reshape(-1) @ op.flat
     if op.sources is not None:
-        return _gather_sum(op.sources, op.source_weights, measure.reshape(-1))
-    return _scatter_sum(op.successors, op.probabilities, measure, measure.shape[-1])
+        return _slot_sum(op.sources, op.source_weights, measure.reshape(-1))
+    out = jnp.zeros((measure.shape[-1],), measure.dtype)
+    return out.at[op.successors].add(measure[None] * op.probabilities, mode="promise_in_bounds")
 
 
 def policy_matrix_action_major(op: ActionMajor, policy: jax.Array) -> jax.Array:
@@ -891,8 +936,8 @@ def policy_matrix_action_major(op: ActionMajor, policy: jax.Array) -> jax.Array:
         n_actions, n_states = policy.shape
         return jnp.einsum("as,asx->sx", policy, op.flat.reshape(n_actions, n_states, n_states))
     n_states = policy.shape[1]
-    weights = policy[..., None] * op.probabilities  # (A, S, B)
-    rows = jnp.broadcast_to(jnp.arange(n_states)[None, :, None], op.successors.shape)
+    weights = policy[None] * op.probabilities  # (B, A, S)
+    rows = jnp.broadcast_to(jnp.arange(n_states)[None, None, :], op.successors.shape)
     return jnp.zeros((n_states, n_states), weights.dtype).at[rows, op.successors].add(weights)
 
 

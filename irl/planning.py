@@ -135,13 +135,17 @@ def resolve_method(method: str, n_states: int) -> str:
 
 # --------------------------------------------------------------------------------- aggregators
 # Inner loops work in action-major layout (see irl.mdp.ActionMajor): an aggregator maps
-# Q (A, S) to (V (S,), policy (A, S)).
+# Q (A, S) to (V (S,), policy (A, S)). ``unroll`` says how to reduce over the few actions: as
+# a chain of (S,) slices when Q is materialised (dense layouts: Q comes from a matmul), with a
+# reduction when Q is a fused gather (sparse layouts), which the slices would recompute once per
+# action. Measured per MCE-IRL iteration: 28-state cliff (dense) 10.7 us unrolled vs 14.5 us
+# reduced; 2,000-state cliff (sparse) 8.7 ms unrolled vs 7.5 ms reduced.
 _UNROLL_MAX_ACTIONS = 16
 
 
-def _over_actions(combine: Callable, reduce: Callable, x: jax.Array) -> jax.Array:
-    """Reduces (A, S) over actions, unrolled for few actions (faster on XLA:CPU)."""
-    if x.shape[0] > _UNROLL_MAX_ACTIONS:
+def _over_actions(combine: Callable, reduce: Callable, x: jax.Array, unroll: bool) -> jax.Array:
+    """Reduces (A, S) over actions: unrolled for few actions of a materialised Q, else reduced."""
+    if not unroll or x.shape[0] > _UNROLL_MAX_ACTIONS:
         return reduce(x, axis=0)
     total = x[0]
     for a in range(1, x.shape[0]):
@@ -149,28 +153,34 @@ def _over_actions(combine: Callable, reduce: Callable, x: jax.Array) -> jax.Arra
     return total
 
 
-def soft_aggregate(q: jax.Array) -> tuple[jax.Array, jax.Array]:
+def soft_aggregate(q: jax.Array, unroll: bool = True) -> tuple[jax.Array, jax.Array]:
     """Eqs. 8-9: V = logsumexp_a Q, pi = exp(Q - V), stable (maximum subtracted)."""
-    peak = jax.lax.stop_gradient(_over_actions(jnp.maximum, jnp.max, q))
+    peak = jax.lax.stop_gradient(_over_actions(jnp.maximum, jnp.max, q, unroll))
     weights = jnp.exp(q - peak)
-    total = _over_actions(jnp.add, jnp.sum, weights)
+    total = _over_actions(jnp.add, jnp.sum, weights, unroll)
     return peak + jnp.log(total), weights / total
 
 
-def _greedy_aggregate(q: jax.Array) -> tuple[jax.Array, jax.Array]:
+def _greedy_aggregate(q: jax.Array, unroll: bool = True) -> tuple[jax.Array, jax.Array]:
     """V = max_a Q; the greedy policy (one-hot, ties to the lowest action index)."""
     best = jnp.argmax(q, axis=0)
     policy = (jnp.arange(q.shape[0])[:, None] == best[None, :]).astype(q.dtype)
-    return _over_actions(jnp.maximum, jnp.max, q), policy
+    return _over_actions(jnp.maximum, jnp.max, q, unroll), policy
 
 
 def _boltzmann_aggregate(temperature: jax.Array) -> Callable:
     """V = max_a Q; the Boltzmann policy softmax(Q / temperature)."""
 
-    def aggregate(q: jax.Array) -> tuple[jax.Array, jax.Array]:
-        return _over_actions(jnp.maximum, jnp.max, q), jax.nn.softmax(q / temperature, axis=0)
+    def aggregate(q: jax.Array, unroll: bool = True) -> tuple[jax.Array, jax.Array]:
+        value = _over_actions(jnp.maximum, jnp.max, q, unroll)
+        return value, jax.nn.softmax(q / temperature, axis=0)
 
     return aggregate
+
+
+def _materialised(op: ActionMajor) -> bool:
+    """Whether backups on ``op`` materialise Q (dense matmul) rather than fuse a gather."""
+    return op.flat is not None
 
 
 # ----------------------------------------------------------------------------- reward forms
@@ -212,13 +222,15 @@ def finite_backward(
         ``(q, v, policy)``: Q (H, A, S) or None, V (H + 1, S) (or V_0 (S,)), policy (H, A, S).
     """
     n_states = reward_as.shape[1]
+    unroll = _materialised(op)
 
     def step(carry, _):
-        # V_{t+1} = v_tp1 + offset_tp1, with max_s v_tp1 = 0 (re-centred).
+        # V_{t+1} = v_tp1 + offset_tp1, with v_tp1[0] = 0 (re-centred on state 0: a max over
+        # states would cost three dependent reductions per step and bound the values no better).
         v_tp1, offset_tp1 = carry
         q_t = reward_as + discount * expect_action_major(op, v_tp1)  # Q_t - discount * offset
-        v_t, pi_t = aggregate(q_t)  # V_t - discount * offset_tp1
-        shift = jax.lax.stop_gradient(jnp.max(v_t))
+        v_t, pi_t = aggregate(q_t, unroll)  # V_t - discount * offset_tp1
+        shift = jax.lax.stop_gradient(v_t[0])
         base = discount * offset_tp1
         outputs = (q_t + base if emit_q else None, v_t + base if emit_v else None, pi_t)
         return (v_t - shift, base + shift), outputs
@@ -292,7 +304,7 @@ def discounted_solve(
     policy0 = jnp.full((n_actions, n_states), 1.0 / n_actions, dtype)
 
     def backup(v):
-        return aggregate(reward_as + discount * expect_action_major(op, v))
+        return aggregate(reward_as + discount * expect_action_major(op, v), _materialised(op))
 
     if method == "value_iteration":
 
@@ -352,13 +364,13 @@ def implicit_values(
         ``(v (S,), policy (A, S))``.
     """
     x = jax.lax.stop_gradient(solution.v)
-    tx, _ = aggregate(reward_as + discount * expect_action_major(op, x))
+    tx, _ = aggregate(reward_as + discount * expect_action_major(op, x), _materialised(op))
     residual = tx - x
     policy = jax.lax.stop_gradient(solution.policy)
     v = x + policy_evaluation_solve(
         jax.lax.stop_gradient(op), policy, jax.lax.stop_gradient(discount), residual, solution.lu
     )
-    _, policy = aggregate(reward_as + discount * expect_action_major(op, v))
+    _, policy = aggregate(reward_as + discount * expect_action_major(op, v), _materialised(op))
     return v, policy
 
 
@@ -512,7 +524,7 @@ def _soft_value_iteration(mdp, reward, *, tol, max_iterations, v0, with_info, me
         )
         v, _ = implicit_values(op, reward_as, mdp.discount, solution)
         q = reward_as + mdp.discount * expect_action_major(op, v)
-        v_out, policy = soft_aggregate(q)
+        v_out, policy = soft_aggregate(q, _materialised(op))
         plan, info = Plan(q.T, v_out, policy.T), solution.info
     return (plan, info) if with_info else plan
 
@@ -606,7 +618,7 @@ def _value_iteration(mdp, reward, *, temperature, tol, max_iterations, with_info
             _greedy_aggregate,
         )
         q = reward_as + mdp.discount * expect_action_major(op, solution.v)
-        v_out, policy = aggregate(q)
+        v_out, policy = aggregate(q, _materialised(op))
         plan, info = Plan(q.T, v_out, policy.T), solution.info
     return (plan, info) if with_info else plan
 
