@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -224,6 +225,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_learn(args: argparse.Namespace) -> int:
+    import irl
     from caresser_gym.learning.policy import learn, save_reward
     from caresser_gym.patients.profile import load_profile
     from caresser_gym.records.episodes import Episodes
@@ -233,7 +235,10 @@ def cmd_learn(args: argparse.Namespace) -> int:
     episodes = Episodes.from_log(
         args.episodes, n_levels=profile.n_levels, max_attempts=profile.max_attempts
     )
-    learned = learn(build_mdp(profile), episodes, _learning_config(args))
+    with warnings.catch_warnings():
+        # Said below in this command's words (irl's warning names irl's arguments).
+        warnings.simplefilter("ignore", irl.ConvergenceWarning)
+        learned = learn(build_mdp(profile), episodes, _learning_config(args))
     out = Path(args.out)
     save_reward(learned.reward, out / "reward.csv")
     learned.policy.save(out / "policy.json")
@@ -242,6 +247,14 @@ def cmd_learn(args: argparse.Namespace) -> int:
         f"MCE-IRL on {episodes.n_episodes} episodes ({status} after {learned.iterations} iterations, "
         f"feature gap {learned.feature_gap:.2e}) -> {out}/reward.csv, {out}/policy.json"
     )
+    if not learned.converged:
+        print(
+            f"caresser learn: warning: MCE-IRL did not converge within --irl-iterations "
+            f"{args.irl_iterations} (final feature gap {learned.feature_gap:.2e}); the reward and "
+            "policy written are the last iterate's. Raise --irl-iterations, or check that the "
+            "episodes come from --patient's exercise.",
+            file=sys.stderr,
+        )
     return 0
 
 

@@ -147,6 +147,12 @@ def save_reward(reward: np.ndarray, path: str | os.PathLike) -> Path:
     return write_atomic(path, lambda tmp: frame.to_csv(tmp))
 
 
+FLOAT64_GRAD_TOL = 1e-4
+"""MCE-IRL's gradient tolerance in float64 (irl's default)."""
+FLOAT32_GRAD_TOL = 1e-3
+"""MCE-IRL's gradient tolerance in float32, above its round-off floor (see LearningConfig)."""
+
+
 @dataclasses.dataclass(frozen=True)
 class LearningConfig:
     """Settings of the learning component (MCE-IRL then value iteration).
@@ -165,6 +171,14 @@ class LearningConfig:
             penalty the dual has no finite optimum (theta grows without bound and MCE-IRL never
             converges); 0.01 gives a bounded reward that still reproduces the demonstrated
             level in every visited state, and L-BFGS then converges in a few dozen iterations.
+        grad_tol: MCE-IRL stops when the gradient's 2-norm is at most this; None (default)
+            picks it for the precision the solve runs in (:func:`jax_float`): 1e-4 in float64,
+            1e-3 in float32. The float32 gradient cannot get below its round-off floor, about
+            2-5e-4 on the bundled patient (a difference of feature expectations of size up to
+            5 accumulated over 5K steps), so a 1e-4 tolerance in float32 is never met: every
+            ``caresser run`` then spent the whole 500-iteration cap and warned, where float64
+            converges in about 23 iterations and float32 at 1e-3 in about 33, to the same
+            greedy policy.
     """
 
     horizon: int | None = None
@@ -176,6 +190,7 @@ class LearningConfig:
     max_iterations: int = 500
     learning_rate: float = 0.1
     l2: float = 1e-2
+    grad_tol: float | None = None
 
     def __post_init__(self) -> None:
         if self.infinite and not 0 < self.discount < 1:
@@ -191,6 +206,14 @@ class LearningConfig:
             raise ValueError(f"optimizer must be 'lbfgs' or 'adam', got {self.optimizer!r}")
         check_number("learning_rate", self.learning_rate, low=0, low_open=True)
         check_number("l2", self.l2, low=0)
+        if self.grad_tol is not None:
+            check_number("grad_tol", self.grad_tol, low=0, low_open=True)
+
+    def gradient_tolerance(self, dtype: Any) -> float:
+        """``grad_tol``, or its default for a solve in ``dtype`` (see the class docstring)."""
+        if self.grad_tol is not None:
+            return self.grad_tol
+        return FLOAT32_GRAD_TOL if np.dtype(dtype).itemsize < 8 else FLOAT64_GRAD_TOL
 
 
 class LearnedPolicy(NamedTuple):
@@ -264,6 +287,7 @@ def fit_reward(mdp: ExerciseMDP, demonstrations, config: LearningConfig = Learni
     """
     import irl
 
+    dtype = jax_float()
     result = irl.mce_irl(
         irl_mdp(mdp, config),
         caresser_features(mdp),
@@ -272,7 +296,8 @@ def fit_reward(mdp: ExerciseMDP, demonstrations, config: LearningConfig = Learni
         max_iterations=config.max_iterations,
         learning_rate=config.learning_rate,
         l2=config.l2,
-        dtype=jax_float(),
+        grad_tol=config.gradient_tolerance(dtype),
+        dtype=dtype,
     )
     return np.asarray(result.reward, dtype=np.float64), result
 

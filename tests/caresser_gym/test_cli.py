@@ -1,6 +1,7 @@
 """Tests of the `caresser` command line."""
 
 import json
+import warnings
 
 import pytest
 
@@ -59,6 +60,24 @@ def test_simulate_then_learn_round_trip(tmp_path, capsys):
     assert policy.probabilities.shape == (61, 7)
     assert (out / "reward.csv").read_text().startswith("state,lev_0")
     assert "MCE-IRL on 40 episodes" in capsys.readouterr().out
+
+
+def test_learn_says_on_stderr_when_mce_irl_does_not_converge(tmp_path, capsys):
+    episodes = tmp_path / "episodes.csv"
+    main(["simulate", "--episodes", "20", "--out", str(episodes), "--seed", "1"])
+    capsys.readouterr()
+    out = tmp_path / "learned"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # irl's own ConvergenceWarning is replaced, not repeated
+        code = main(
+            ["learn", "--episodes", str(episodes), "--out", str(out), "--irl-iterations", "2"]
+        )
+    assert code == 0
+    captured = capsys.readouterr()
+    assert "did not converge after 2 iterations" in captured.out
+    assert "warning: MCE-IRL did not converge within --irl-iterations 2" in captured.err
+    assert "Raise --irl-iterations" in captured.err
+    assert (out / "policy.json").is_file()
 
 
 def test_simulate_is_reproducible_under_a_seed(tmp_path):

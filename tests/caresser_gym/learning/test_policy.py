@@ -2,6 +2,7 @@
 
 import json
 
+import jax
 import numpy as np
 import pytest
 
@@ -93,6 +94,20 @@ def test_learn_reproduces_the_goal_therapist_in_visited_states(profile, mdp):
     assert learned.reward.shape == (61, 7) and np.all(learned.reward[mdp.layout.terminal] == 0)
 
 
+def test_learn_converges_in_float32_to_the_float64_policy(profile, mdp):
+    """The gradient tolerance follows the precision: in float32 (the pipeline's precision with
+    x64 off) a 1e-4 tolerance sits below the gradient's round-off floor and was never met."""
+    episodes = run_goal(profile.patient, profile.therapist, GoalConfig(), np.random.default_rng(0))
+    double = learn(mdp, episodes)
+    with jax.enable_x64(False):
+        single = learn(mdp, episodes)
+    assert single.converged and single.iterations < 100
+    assert np.array_equal(single.policy.levels, double.policy.levels)
+    assert LearningConfig().gradient_tolerance(np.float32) == 1e-3
+    assert LearningConfig().gradient_tolerance(np.float64) == 1e-4
+    assert LearningConfig(grad_tol=1e-2).gradient_tolerance(np.float32) == 1e-2
+
+
 @pytest.mark.slow
 def test_learn_with_a_discounted_infinite_horizon(profile, mdp):
     episodes = run_goal(
@@ -122,6 +137,7 @@ def test_learn_rejects_episodes_of_another_shape(mdp, profile):
         ({"max_iterations": 0}, "max_iterations must be a positive int"),
         ({"optimizer": "sgd"}, "optimizer must be 'lbfgs' or 'adam'"),
         ({"l2": -1.0}, "l2 must be >= 0"),
+        ({"grad_tol": 0.0}, "grad_tol must be > 0"),
     ],
 )
 def test_learning_config_rejects_bad_values(kwargs, message):
