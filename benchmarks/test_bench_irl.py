@@ -148,6 +148,21 @@ def _record(benchmark, group: str, impl: str, **extra) -> None:
             benchmark.extra_info[key + "_of_minima"] = _MINIMA[group][name] / _MINIMA[group][impl]
 
 
+def _per_iteration(benchmark, group: str, impl: str, n_iterations: int) -> None:
+    """Replaces a whole-solve timing by its time per iteration, and the ratios with it."""
+    if benchmark.stats is None:
+        return
+    _MEDIANS[group][impl] /= n_iterations
+    _MINIMA[group][impl] /= n_iterations
+    benchmark.extra_info["per_iteration_s"] = _MEDIANS[group][impl]
+    for name in _REFERENCES:
+        reference = _MEDIANS[group].get(name)
+        if reference is not None:
+            key = "speedup" if name == "numpy" else f"speedup_vs_{name}"
+            benchmark.extra_info[key] = reference / _MEDIANS[group][impl]
+            benchmark.extra_info[key + "_of_minima"] = _MINIMA[group][name] / _MINIMA[group][impl]
+
+
 @pytest.fixture(scope="module", autouse=True)
 def _ratio_table(request):
     yield
@@ -404,13 +419,21 @@ def _cliff_one_hot(name):
     return _CLIFF_ONE_HOT[name]
 
 
-@pytest.mark.parametrize("impl", ["imitation", "numpy", "jax-one-hot", "jax-tabular"])
+IN_LOOP_ITERATIONS = {"7x4": 1000, "100x20": 10}
+
+
+@pytest.mark.parametrize(
+    "impl",
+    ["imitation", "numpy", "jax-one-hot", "jax-tabular", "jax-in-loop", "jax-in-loop-tabular"],
+)
 @pytest.mark.parametrize("name", list(CLIFF_WORLDS))
 def test_one_iteration_one_hot_state_features(benchmark, name, impl):
     """One MCE-IRL iteration on CliffWorld with one-hot state features: imitation's structure
     (scipy logsumexp, (S, F) observation matrix, state occupancy), the lean NumPy reference
     (numpy logsumexp, (S, A, F) features), irl with the one-hot matrix and with
-    ``features="state"``."""
+    ``features="state"`` (one jitted iteration per call, dispatch included), and the same two
+    inside ``mce_irl``'s compiled training loop (``jax-in-loop*``: a fixed number of Adam
+    iterations, the time per iteration recorded; what an iteration costs while training)."""
     transition, initial, observations, demo_state, horizon, mdp = _cliff_one_hot(name)
     n_states = observations.shape[0]
     group = f"iteration-one-hot-cliff{name}"
@@ -433,6 +456,31 @@ def test_one_iteration_one_hot_state_features(benchmark, name, impl):
         grad = benchmark.pedantic(
             lambda: ref.mce_step(problem, theta, state, LEARNING_RATE)[2], **rounds
         )
+    elif impl.startswith("jax-in-loop"):
+        features = "state" if impl.endswith("tabular") else observations
+        n_iterations = IN_LOOP_ITERATIONS[name]
+
+        def solve():
+            result = irl.mce_irl(
+                mdp,
+                features,
+                demo_state,
+                optimizer="adam",
+                l2=0.0,
+                grad_tol=None,
+                gap_tol=None,
+                max_iterations=n_iterations,
+                learning_rate=LEARNING_RATE,
+            )
+            assert int(result.iterations) == n_iterations
+            return jax.block_until_ready(result.feature_gap)
+
+        solve()
+        grad = benchmark.pedantic(solve, rounds=3 if large else 10, iterations=1, warmup_rounds=1)
+        _record(benchmark, group, impl, n_states=n_states, iterations_per_call=n_iterations)
+        _per_iteration(benchmark, group, impl, n_iterations)
+        assert np.all(np.isfinite(np.asarray(grad)))
+        return
     else:
         features = observations if impl == "jax-one-hot" else "state"
         prepared = _prepared(mdp, features, demo_state)
@@ -450,20 +498,40 @@ def test_one_iteration_one_hot_state_features(benchmark, name, impl):
 
 
 # ------------------------------------------------ issue 11: discounted cliff 90, Newton vs VI
+_DISCOUNTED: dict[str, tuple] = {}
+
+
+def _discounted_cliff90():
+    """The windy cliff 15 x 6 at gamma = 0.99 (no horizon), its (x, y, cliff, goal) state
+    features and the feature expectation of a soft expert of the same discounted MDP (a target
+    the learner can meet; the finite-horizon problem's target is not one: its occupancy sums to
+    H = 18, a discounted one to 1 / (1 - gamma) = 100)."""
+    if not _DISCOUNTED:
+        transition, initial, state_features, _ = ref.windy_cliff(15, 6)
+        mdp = irl.TabularMDP(transition, initial, discount=0.99).to_sparse()
+        features = np.repeat(state_features[:, None, :], 4, axis=1)
+        theta_true = np.random.default_rng(0).normal(size=4)
+        expert = irl.soft_value_iteration(mdp, features @ theta_true).policy
+        visits = np.asarray(irl.occupancy_measures(mdp, expert).state_action)
+        target = np.einsum("sa,saf->f", visits, features)
+        _DISCOUNTED["cliff90"] = (mdp, jnp.asarray(features), jnp.asarray(target))
+    return _DISCOUNTED["cliff90"]
+
+
 @pytest.mark.parametrize("impl", ["value_iteration", "newton"])
 def test_discounted_cliff90_full_solve(benchmark, impl):
-    """The windy cliff 15 x 6 at gamma = 0.99, solved to the gap tolerance with Adam: today's
-    inner solver (soft value iteration with MacQueen bounds, warm-started) against Newton."""
-    problem = _problem("cliff90")
-    mdp = problem.mdp.replace(horizon=None, discount=0.99)
+    """The windy cliff 15 x 6 at gamma = 0.99, solved to the gap tolerance with Adam: the
+    previous inner solver (soft value iteration with MacQueen bounds, warm-started) against
+    Newton (soft policy iteration, the occupancy from the last LU)."""
+    mdp, features, target = _discounted_cliff90()
     group = "solve-discounted-cliff90-gamma0.99"
     benchmark.group = group
 
     def run():
         result = irl.mce_irl(
             mdp,
-            problem.phi,
-            problem.target,
+            features,
+            target,
             optimizer="adam",
             l2=0.0,
             grad_tol=None,
@@ -471,12 +539,14 @@ def test_discounted_cliff90_full_solve(benchmark, impl):
             max_iterations=5000,
             method=impl,
         )
-        return jax.block_until_ready(result.theta), int(result.iterations)
+        return jax.block_until_ready(result.theta), int(result.iterations), bool(result.converged)
 
-    run()
-    theta, iterations = benchmark.pedantic(run, rounds=3, iterations=1, warmup_rounds=0)
+    run()  # compile
+    theta, iterations, converged = benchmark.pedantic(run, rounds=2, iterations=1)
     _record(benchmark, group, impl, iterations=iterations)
+    benchmark.extra_info["converged"] = converged
     benchmark.extra_info["theta"] = np.asarray(theta).tolist()
+    assert converged
     assert np.all(np.isfinite(np.asarray(theta)))
 
 
