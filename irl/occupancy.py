@@ -52,6 +52,7 @@ from irl.planning import (
     SolverInfo,
     default_tolerance,
     policy_evaluation_solve,
+    scan_unroll,
 )
 
 _METHODS = ("auto", "solve", "iterate")
@@ -127,7 +128,9 @@ def finite_forward(
             sa_t = d_t[None, :] * pi_t
             return push_action_major(op, sa_t), sa_t
 
-        return jax.lax.scan(step, d0, policy)[1]
+        return jax.lax.scan(step, d0, policy, unroll=scan_unroll(policy[0].size, policy.shape[0]))[
+            1
+        ]
 
     def accumulate(carry, pi_t):
         # Scanning the whole policy (no policy[1:] copy) costs one unused push at the end.
@@ -136,7 +139,9 @@ def finite_forward(
         return (push_action_major(op, sa_t), weight_t * discount, total + weight_t * sa_t), None
 
     init = (d0, jnp.ones((), dtype), jnp.zeros(policy.shape[1:], dtype))
-    (_, _, total), _ = jax.lax.scan(accumulate, init, policy)
+    (_, _, total), _ = jax.lax.scan(
+        accumulate, init, policy, unroll=scan_unroll(policy[0].size, policy.shape[0])
+    )
     return total
 
 

@@ -133,6 +133,21 @@ def resolve_method(method: str, n_states: int) -> str:
     return method
 
 
+# ------------------------------------------------------------------------------ scan unrolling
+# XLA:CPU pays a fixed cost per loop trip (about 1 us: the loop's condition, its carried
+# buffers); on small MDPs that is most of a backup. Short scans over small arrays are unrolled.
+_UNROLL_MAX_STEP_SIZE = 4096  # elements of one step's (A, S) array
+_UNROLL_MAX_STEPS = 32
+
+
+def scan_unroll(step_size: int, length: int) -> int:
+    """How many steps of a finite-horizon scan to unroll: all of a short scan over small arrays
+    (the loop overhead dominates there), else 1 (compile time and code size stay bounded)."""
+    if step_size <= _UNROLL_MAX_STEP_SIZE and length <= _UNROLL_MAX_STEPS:
+        return max(int(length), 1)
+    return 1
+
+
 # --------------------------------------------------------------------------------- aggregators
 # Inner loops work in action-major layout (see irl.mdp.ActionMajor): an aggregator maps
 # Q (A, S) to (V (S,), policy (A, S)). ``unroll`` says how to reduce over the few actions: as
@@ -236,7 +251,9 @@ def finite_backward(
         return (v_t - shift, base + shift), outputs
 
     init = (jnp.zeros((n_states,), reward_as.dtype), jnp.zeros((), reward_as.dtype))
-    (v_0, offset_0), (q, v, policy) = jax.lax.scan(step, init, None, length=horizon, reverse=True)
+    (v_0, offset_0), (q, v, policy) = jax.lax.scan(
+        step, init, None, length=horizon, reverse=True, unroll=scan_unroll(reward_as.size, horizon)
+    )
     if not emit_v:
         return q, v_0 + offset_0, policy
     v = jnp.concatenate([v, jnp.zeros((1, n_states), v.dtype)])  # V[H] = 0
