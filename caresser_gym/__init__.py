@@ -4,12 +4,21 @@ Importing the package registers ``Caresser-v0`` (and its native vector env) with
 ``gym.make("caresser_gym:Caresser-v0")`` works without the import. The names below are
 imported lazily, on first use, so that ``import caresser_gym`` stays fast: pgmpy, JAX and
 matplotlib load only where they are needed.
+
+It also turns on JAX's persistent compilation cache (without importing JAX), so that a
+second process skips compiling what the first compiled: see :mod:`caresser_gym._jax` for where
+it lives and how to turn it off (``CARESSER_JAX_CACHE=0``).
 """
 
 import importlib
-from importlib import metadata
+from importlib import metadata, resources
+from pathlib import Path
 
 import gymnasium
+
+from caresser_gym import _jax
+
+_jax.enable_compilation_cache()
 
 try:
     __version__ = metadata.version("caresser-gym")  # the one place is pyproject.toml
@@ -53,7 +62,20 @@ _LAZY = {
     "run_cohort": "caresser_gym.loop.cohort",
 }
 
-__all__ = ["ENV_ID", "__version__", *_LAZY]
+__all__ = ["ENV_ID", "__version__", "data_path", *_LAZY]
+
+
+def data_path(*parts: str) -> Path:
+    """A file or folder of the bundled data, from any working directory and in an installed
+    package, e.g. ``data_path("default_patient", "questionnaire.json")``.
+
+    Raises:
+        FileNotFoundError: there is no such bundled file or folder.
+    """
+    path = Path(str(resources.files("caresser_gym").joinpath("data", *parts)))
+    if not path.exists():
+        raise FileNotFoundError(f"caresser_gym has no bundled data {'/'.join(parts)!r} ({path})")
+    return path
 
 
 def __getattr__(name: str):

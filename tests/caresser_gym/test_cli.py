@@ -1,6 +1,7 @@
 """Tests of the `caresser` command line."""
 
 import json
+import warnings
 
 import pytest
 
@@ -61,6 +62,24 @@ def test_simulate_then_learn_round_trip(tmp_path, capsys):
     assert "MCE-IRL on 40 episodes" in capsys.readouterr().out
 
 
+def test_learn_says_on_stderr_when_mce_irl_does_not_converge(tmp_path, capsys):
+    episodes = tmp_path / "episodes.csv"
+    main(["simulate", "--episodes", "20", "--out", str(episodes), "--seed", "1"])
+    capsys.readouterr()
+    out = tmp_path / "learned"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # irl's own ConvergenceWarning is replaced, not repeated
+        code = main(
+            ["learn", "--episodes", str(episodes), "--out", str(out), "--irl-iterations", "2"]
+        )
+    assert code == 0
+    captured = capsys.readouterr()
+    assert "did not converge after 2 iterations" in captured.out
+    assert "warning: MCE-IRL did not converge within --irl-iterations 2" in captured.err
+    assert "Raise --irl-iterations" in captured.err
+    assert (out / "policy.json").is_file()
+
+
 def test_simulate_is_reproducible_under_a_seed(tmp_path):
     first, second = tmp_path / "a.csv", tmp_path / "b.csv"
     for path in (first, second):
@@ -82,3 +101,25 @@ def test_unknown_options_are_rejected_by_argparse():
     with pytest.raises(SystemExit) as exit_info:
         build_parser().parse_args(["run", "--update", "average"])
     assert exit_info.value.code == 2
+
+
+def test_simulate_writes_the_same_episodes_as_a_minari_dataset(tmp_path, monkeypatch, capsys):
+    minari = pytest.importorskip("minari")
+    from caresser_gym.records.episodes import Episodes
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    out = tmp_path / "episodes.csv"
+    args = ["simulate", "--episodes", "12", "--out", str(out), "--seed", "4"]
+    assert main([*args, "--minari", "caresser/cli-goal-v0"]) == 0
+    assert "Minari dataset caresser/cli-goal-v0 ->" in capsys.readouterr().out
+    dataset = minari.load_dataset("caresser/cli-goal-v0")
+    assert dataset.total_episodes == 12
+    moves = read_log(out).groupby("session").size().to_numpy()
+    again = Episodes.from_minari(dataset)
+    assert again.n_episodes == 12
+    assert [len(episode.rewards) for episode in dataset.iterate_episodes()] == list(moves)
+    # The same id twice, and an id that is not Minari's, are refused before any work.
+    assert main([*args, "--minari", "caresser/cli-goal-v0"]) == 2
+    assert "already exists" in capsys.readouterr().err
+    assert main([*args, "--minari", "no version"]) == 2
+    assert "must be (namespace/)name-v<version>" in capsys.readouterr().err

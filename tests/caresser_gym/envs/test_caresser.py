@@ -104,6 +104,7 @@ def test_gym_make_with_the_module_prefix_works_without_importing_the_package():
     [
         {},
         {"render_mode": "ansi"},
+        {"render_mode": "human"},
         {"render_mode": "rgb_array"},
         {"patient": "random", "patient_seed": 4, "n_levels": 3, "max_attempts": 2},
     ],
@@ -439,6 +440,24 @@ def test_a_random_patient_sets_the_sizes():
     assert info["assistance"] == "suggest_row"
 
 
+def test_n_levels_6_is_the_bundled_patient_without_the_rules_reminder():
+    # The documented mapping (PatientProfile.with_levels): each kept level's transitions are
+    # the 7-level env's, the levels keep their Table 1 names, and the vector env agrees.
+    six, seven = gym.make("Caresser-v0", n_levels=6).unwrapped, CaresserEnv()
+    kept = [0, 1, 3, 4, 5, 6]
+    assert six.action_space == gym.spaces.Discrete(6)
+    np.testing.assert_array_equal(six.transition_matrix, seven.transition_matrix[:, kept])
+    six.reset(seed=0)
+    names = [six.step(a)[4]["assistance"] for a in range(6)]
+    assert names == [
+        "turn_taking", "encouragement", "suggest_row", "suggest_area", "suggest_token",
+        "offer_token",
+    ]  # fmt: skip
+    vector = gym.make_vec("Caresser-v0", num_envs=6, n_levels=6)
+    vector.reset(seed=0)
+    assert vector.step(np.arange(6))[4]["assistance"].tolist() == names
+
+
 def test_levels_beyond_table_1_are_named_by_index():
     env = CaresserEnv("random", patient_seed=3, n_levels=9)
     env.reset(seed=0)
@@ -556,7 +575,7 @@ def bad_files(tmp_path_factory):
         ),
         (
             {"render_mode": "pictures"},
-            r"render_mode must be one of \['ansi', 'rgb_array'\] or None, got 'pictures'",
+            r"render_mode must be one of \['ansi', 'human', 'rgb_array'\] or None, got 'pictures'",
         ),
         ({"patient": "random"}, r"patient='random' needs a patient_seed \(an int\)"),
         (
@@ -570,15 +589,6 @@ def bad_files(tmp_path_factory):
 def test_bad_kwargs_raise_clear_errors(kwargs, message):
     with pytest.raises(ValueError, match=message):
         gym.make("Caresser-v0", **kwargs)
-
-
-def test_a_human_render_mode_is_rejected_by_the_env():
-    # gym.make turns "human" into rgb_array plus its HumanRendering wrapper; the env itself
-    # has no window.
-    with pytest.raises(
-        ValueError, match=r"render_mode must be one of \['ansi', 'rgb_array'\] or None, got 'human'"
-    ):
-        CaresserEnv(render_mode="human")
 
 
 @pytest.mark.parametrize(
