@@ -5,6 +5,7 @@ and the Ray engine against the local one on those cells."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import warnings
 
 import jax
@@ -147,6 +148,9 @@ def test_a_study_replication_is_the_row_of_the_replication_run_by_itself(tiny_re
     for column, value in expected.items():
         if isinstance(value, float) and np.isnan(value):
             assert np.isnan(row[column]), column
+        elif isinstance(value, str) and isinstance(row[column], (int, float)):
+            # a JSON field holding one number ("2", H1's df) reads back as that number
+            assert json.loads(value) == row[column], column
         else:
             assert row[column] == value, column
     timings = load_results(out, timings=True).set_index("cell_id")
