@@ -1,8 +1,9 @@
 """Validation of scalar arguments, shared by every layer.
 
-Each check returns the value as a plain Python ``int`` or ``float`` or raises a ``ValueError``
-that names the argument, the expectation and the value received (``bool`` is never accepted
-as a number).
+Each check returns the value as a plain Python ``int`` or ``float`` or raises a
+:class:`SettingError` (a ``ValueError``) that names the argument, the expectation and the value
+received (``bool`` is never accepted as a number). The error keeps the argument's name, so that
+a front end can say it in its own words (the CLI names the flag).
 """
 
 from __future__ import annotations
@@ -11,6 +12,20 @@ import math
 from typing import Any
 
 import numpy as np
+
+
+class SettingError(ValueError):
+    """A setting out of its range: a ``ValueError`` that keeps what was checked.
+
+    Attributes:
+        name: the setting's name, as the check was given it (``"threshold"``).
+        expected: what it must be, in words (``"in [0, 1]"``, ``"a positive int"``).
+        value: what was passed.
+    """
+
+    def __init__(self, name: str, expected: str, value: Any) -> None:
+        super().__init__(f"{name} must be {expected}, got {value!r}")
+        self.name, self.expected, self.value = name, expected, value
 
 
 def check_int(name: str, value: Any, *, minimum: int = 1, maximum: int | None = None) -> int:
@@ -26,7 +41,7 @@ def check_int(name: str, value: Any, *, minimum: int = 1, maximum: int | None = 
         ``int(value)``.
 
     Raises:
-        ValueError: ``value`` is not an int (a bool is not) or is out of range.
+        SettingError: ``value`` is not an int (a bool is not) or is out of range.
 
     Example:
         >>> check_int("epochs", 5)
@@ -34,7 +49,7 @@ def check_int(name: str, value: Any, *, minimum: int = 1, maximum: int | None = 
         >>> check_int("epochs", 0)
         Traceback (most recent call last):
         ...
-        ValueError: epochs must be a positive int, got 0
+        caresser_gym._checks.SettingError: epochs must be a positive int, got 0
     """
     ok = isinstance(value, int | np.integer) and not isinstance(value, bool)
     if not ok or value < minimum or (maximum is not None and value > maximum):
@@ -44,7 +59,7 @@ def check_int(name: str, value: Any, *, minimum: int = 1, maximum: int | None = 
             expected = "a positive int"
         else:
             expected = f"an int >= {minimum}"
-        raise ValueError(f"{name} must be {expected}, got {value!r}")
+        raise SettingError(name, expected, value)
     return int(value)
 
 
@@ -72,7 +87,7 @@ def check_number(
         ``float(value)``.
 
     Raises:
-        ValueError: ``value`` is not a real number (a bool is not), is NaN or infinite, or lies
+        SettingError: ``value`` is not a real number (a bool is not), is NaN or infinite, or lies
             outside the interval.
 
     Example:
@@ -81,7 +96,7 @@ def check_number(
         >>> check_number("confidence", 0, low=0, low_open=True)
         Traceback (most recent call last):
         ...
-        ValueError: confidence must be > 0, got 0
+        caresser_gym._checks.SettingError: confidence must be > 0, got 0
     """
     ok = isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
     ok = ok and math.isfinite(value)
@@ -93,7 +108,7 @@ def check_number(
         expected = _interval(low, high, low_open, high_open)
         if unit:
             expected += f" of {unit}" if low is None and high is None else f" {unit}"
-        raise ValueError(f"{name} must be {expected}, got {value!r}")
+        raise SettingError(name, expected, value)
     return float(value)
 
 

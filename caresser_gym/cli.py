@@ -2,15 +2,27 @@
 
 Commands:
   run       the main job: offline phase + robot sessions for one patient (default: bundled)
+  update    fold a real session's log into a run directory
   cohort    the 22-patient study in simulation, with the paper's measures next to ours
   simulate  GOAL episodes for a patient, to a CSV file (session-log schema)
   learn     MCE-IRL + value iteration from an episodes or session-log CSV, to reward and policy
   sweep     a grid of study replications or benchmark cells, on a process pool or Ray
+
+Errors. :func:`main` is the one place where errors become what the user sees: a bad input or
+setting (a ``ValueError``) prints one line ``caresser COMMAND: error: ...`` naming the file or
+the flag and exits 2, as argparse does for a bad option; an operating-system error (a path that
+cannot be written, a directory locked by another run) prints one line and exits 1; Ctrl-C exits
+130 (saying so, and that rerunning resumes where the command resumes). Settings are parsed as
+ASCII numbers (finite floats, integers) here and checked for their range where they are used
+(the configs of :mod:`caresser_gym.loop`, :mod:`caresser_gym.sim`, :mod:`caresser_gym.learning`,
+through :mod:`caresser_gym._checks`); a range error names the flag.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import re
 import sys
 import time
 from collections.abc import Sequence
@@ -21,6 +33,7 @@ import numpy as np
 SUMMARY_COLUMNS = [
     "phase",
     "session",
+    "policy",
     "attempts",
     "mistakes",
     "timeouts",
@@ -32,6 +45,67 @@ SUMMARY_COLUMNS = [
     "model_distance_to_truth",
     "tracker_mode",
 ]
+
+FIELD_FLAGS = {"max_iterations": "--irl-iterations", "n_episodes": "--episodes"}
+"""Settings whose flag is not ``--`` + the setting's name with dashes."""
+
+RESUMABLE = ("run", "cohort", "sweep")
+"""Commands that a rerun resumes after an interruption."""
+
+
+# --- parsing -------------------------------------------------------------------------------
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (the usage is one ``--help`` away)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+class _Help(argparse.HelpFormatter):
+    """Every option's help ends with its default, unless the help already says it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if action.required:
+            return f"{text} (required)"
+        if (
+            "default" in text
+            or default in (None, argparse.SUPPRESS)
+            or isinstance(default, bool)
+            or not action.option_strings
+        ):
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+_INTEGER = re.compile(r"-?[0-9]+\Z")
+_DECIMAL = re.compile(r"[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][-+]?[0-9]+)?\Z")
+
+
+def _integer(text: str) -> int:
+    """An integer option: ASCII digits with an optional minus (``int()`` would also take
+    ``1_000``, `` 7`` and other scripts' digits)."""
+    if not _INTEGER.match(text) or len(text) > 19:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}")
+    return int(text)
+
+
+def _seed(text: str) -> int:
+    value = _integer(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"a seed must be an integer >= 0, got {text!r}")
+    return value
+
+
+def _number(text: str) -> float:
+    """A real option: an ASCII decimal that is finite (no ``inf``, ``nan``, ``1e999``)."""
+    value = float(text) if _DECIMAL.match(text) else math.nan
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
 
 
 def _config(args: argparse.Namespace):
@@ -48,55 +122,44 @@ def _config(args: argparse.Namespace):
     )
 
 
-def _add_loop_options(parser: argparse.ArgumentParser) -> None:
+def _add_loop_options(parser: argparse.ArgumentParser, *, sessions: int = 6) -> None:
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     group = parser.add_argument_group("CARESSER loop")
-    group.add_argument("--sessions", type=int, default=6, help="robot sessions to play (default 6)")
-    group.add_argument("--epochs", type=int, default=5, help="GOAL epochs N (default 5)")
-    group.add_argument("--runs", type=int, default=50, help="GOAL runs per epoch M (default 50)")
+    group.add_argument("--sessions", type=_integer, default=sessions, help="robot sessions to play")
+    group.add_argument("--epochs", type=_integer, default=5, help="GOAL epochs N")
+    group.add_argument("--runs", type=_integer, default=50, help="GOAL runs per epoch M")
     group.add_argument(
-        "--epsilon",
-        type=float,
-        default=0.3,
-        help="GOAL's starting reshaping probability (default 0.3)",
+        "--epsilon", type=_number, default=0.3, help="GOAL's starting reshaping probability"
     )
     group.add_argument(
-        "--threshold",
-        type=float,
-        default=1.0,
-        help="tracker threshold thr, in attempts (default 1)",
+        "--threshold", type=_number, default=1.0, help="tracker threshold thr, in attempts"
     )
     group.add_argument(
         "--update",
         choices=["blend", "dirichlet"],
         default="blend",
-        help="network update: Alg. 1 blend or Dirichlet (default blend)",
+        help="network update: Alg. 1 blend or Dirichlet",
     )
-    group.add_argument(
-        "--alpha", type=float, default=0.6, help="Alg. 1 learning rate (default 0.6)"
-    )
+    group.add_argument("--alpha", type=_number, default=0.6, help="Alg. 1 learning rate")
     _add_learning_options(group)
 
 
 def _add_learning_options(group) -> None:
     group.add_argument(
         "--discount",
-        type=float,
+        type=_number,
         default=1.0,
-        help="gamma; < 1 plans over an infinite horizon (default 1: the finite horizon 5K)",
+        help="gamma; < 1 plans over an infinite horizon (1: the finite horizon 5K)",
     )
     group.add_argument(
         "--stochastic", action="store_true", help="Boltzmann policy instead of greedy"
     )
     group.add_argument(
-        "--temperature",
-        type=float,
-        default=1.0,
-        help="temperature of the Boltzmann policy (default 1)",
+        "--temperature", type=_number, default=1.0, help="temperature of the Boltzmann policy"
     )
     group.add_argument(
-        "--irl-iterations", type=int, default=500, help="cap on MCE-IRL iterations (default 500)"
+        "--irl-iterations", type=_integer, default=500, help="cap on MCE-IRL iterations"
     )
 
 
@@ -113,33 +176,46 @@ def _learning_config(args: argparse.Namespace):
 
 
 def _print_table(frame, columns: list[str]) -> None:
+    """A table with two decimals; a cell a row does not have (a therapist session's rating,
+    a real session's distance to the truth) prints as ``-``, never NaN."""
     import pandas as pd
 
-    shown = frame[[c for c in columns if c in frame]]
-    with pd.option_context(
-        "display.width", 200, "display.max_columns", 30, "display.float_format", "{:.2f}".format
-    ):
-        print(shown.to_string(index=False))
+    shown = frame[[c for c in columns if c in frame]].copy()
+    for column in shown:
+        if not pd.api.types.is_float_dtype(shown[column]) and shown[column].isna().any():
+            shown[column] = [("-" if pd.isna(v) else v) for v in shown[column]]
+    with pd.option_context("display.width", 200, "display.max_columns", 30):
+        print(shown.to_string(index=False, na_rep="-", float_format="{:.2f}".format))
+
+
+def _progress(total: int, desc: str, quiet: bool):
+    """A progress bar on stderr (silenced by ``--quiet``)."""
+    from tqdm import tqdm
+
+    # Shown after a second: a command that fails on its inputs prints only its error.
+    return tqdm(total=total, desc=desc, unit="session", disable=quiet, file=sys.stderr, delay=1)
+
+
+# --- commands ------------------------------------------------------------------------------
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from caresser_gym.loop.plots import plot_run
-    from caresser_gym.loop.study import run_study
+    from caresser_gym.loop.study import RUN_DIRECTORY, run_steps, run_study
     from caresser_gym.patients.profile import default_patient_dir
+    from caresser_gym.records.folders import check_folder
 
+    check_folder(args.out, RUN_DIRECTORY, fresh=args.fresh, name="--out")
     patient = Path(args.patient) if args.patient else default_patient_dir()
+    if not patient.is_dir():
+        raise ValueError(
+            f"--patient {str(patient)!r} is not a patient folder (questionnaire.json, "
+            "therapist_session_*.csv, truth/)"
+        )
     out = Path(args.out)
     config = _config(args)
     start = time.perf_counter()
-    with tqdm(
-        total=config.sessions + 1,
-        desc="CARESSER sessions",
-        unit="session",
-        disable=args.quiet,
-        file=sys.stderr,
-    ) as bar:
+    with _progress(config.sessions + 1, "CARESSER sessions", args.quiet) as bar:
         summary = run_study(
             patient,
             out,
@@ -147,40 +223,58 @@ def cmd_run(args: argparse.Namespace) -> int:
             config=config,
             resume=not args.fresh,
             overwrite=args.fresh,
-            progress=lambda metrics: bar.update(1),
+            progress=lambda step: bar.update(1),
         )
     if not args.no_plots:
         plot_run(summary, out / "plots" / "run.png")
     print(f"CARESSER run for {patient} (seed {args.seed}) -> {out}")
     _print_table(summary, SUMMARY_COLUMNS)
+    steps = run_steps(out)
     print(
-        f"done in {time.perf_counter() - start:.1f} s; artefacts in {out}/session_*/, summary.csv"
+        f"done in {time.perf_counter() - start:.1f} s; steps in {out}/{steps[0].name}/"
+        + (f" .. {steps[-1].name}/" if len(steps) > 1 else "")
+        + ", summary.csv"
         + ("" if args.no_plots else ", plots/run.png")
     )
     return 0
 
 
-def cmd_cohort(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
+def cmd_update(args: argparse.Namespace) -> int:
+    from caresser_gym.loop.plots import plot_run
+    from caresser_gym.loop.study import update_run
 
-    from caresser_gym.loop.cohort import cohort_table, run_cohort
+    start = time.perf_counter()
+    result = update_run(args.run_dir, args.log)
+    if not args.no_plots:
+        plot_run(result.summary, Path(args.run_dir) / "plots" / "run.png")
+    _print_table(result.summary.tail(1), SUMMARY_COLUMNS)
+    print(
+        f"session {int(result.summary['session'].iloc[-1])} folded in "
+        f"({time.perf_counter() - start:.1f} s) -> {result.step}/; the next session's policy: "
+        f"{result.step / 'policy.json'}"
+    )
+    return 0
+
+
+def cmd_cohort(args: argparse.Namespace) -> int:
+    from caresser_gym.loop.cohort import COHORT_DIRECTORY, cohort_table, run_cohort
     from caresser_gym.loop.plots import plot_cohort
+    from caresser_gym.records.folders import check_folder
     from caresser_gym.records.io import markdown_table, write_text_atomic
 
+    check_folder(args.out, COHORT_DIRECTORY, fresh=False, name="--out")
     out = Path(args.out)
     size = {"mci": args.mci, "mild_dementia": args.mild_dementia}
     config = _config(args)
     start = time.perf_counter()
-    total = (args.mci + args.mild_dementia) * (config.sessions + 1)
-    with tqdm(
-        total=total, desc="cohort sessions", unit="session", disable=args.quiet, file=sys.stderr
-    ) as bar:
+    total = max(args.mci + args.mild_dementia, 0) * (config.sessions + 1)
+    with _progress(total, "cohort sessions", args.quiet) as bar:
         results = run_cohort(
             out,
             seed=args.seed,
             config=config,
             size=size,
-            progress=lambda name, metrics: bar.update(1),
+            progress=lambda name, step: bar.update(1),
         )
     table = cohort_table(results)
     write_text_atomic(out / "cohort_table.md", markdown_table(table))
@@ -193,13 +287,15 @@ def cmd_cohort(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    from caresser_gym._checks import check_int
     from caresser_gym.patients.profile import load_profile
+    from caresser_gym.records.io import check_output_file
     from caresser_gym.records.logs import write_log
     from caresser_gym.sim.goal import GoalConfig, Tracker, run_goal
 
+    check_output_file(args.out, "--out")
+    check_int("episodes", args.episodes)
     profile = load_profile(args.patient, seed=args.seed if args.patient == "random" else None)
-    if args.episodes < 1:
-        raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
     config = GoalConfig(
         epochs=1,
         runs=args.episodes,
@@ -224,14 +320,18 @@ def cmd_learn(args: argparse.Namespace) -> int:
     from caresser_gym.learning.policy import learn, save_reward
     from caresser_gym.patients.profile import load_profile
     from caresser_gym.records.episodes import Episodes
+    from caresser_gym.records.io import check_output_dir, check_output_file
     from caresser_gym.task.mdp import build_mdp
 
+    out = check_output_dir(args.out, "--out")
+    for name in ("reward.csv", "policy.json"):
+        check_output_file(out / name, "--out")
+    config = _learning_config(args)
     profile = load_profile(args.patient, seed=args.seed if args.patient == "random" else None)
     episodes = Episodes.from_log(
         args.episodes, n_levels=profile.n_levels, max_attempts=profile.max_attempts
     )
-    learned = learn(build_mdp(profile), episodes, _learning_config(args))
-    out = Path(args.out)
+    learned = learn(build_mdp(profile), episodes, config)
     save_reward(learned.reward, out / "reward.csv")
     learned.policy.save(out / "policy.json")
     status = "converged" if learned.converged else "did not converge"
@@ -316,7 +416,7 @@ def _add_sweep_parser(commands) -> None:
     )
     sweep.add_argument(
         "--workers",
-        type=int,
+        type=_integer,
         default=None,
         help="worker processes / Ray CPUs (default: the CPUs available; with --address, the "
         "cluster's CPUs)",
@@ -340,100 +440,127 @@ def _add_sweep_parser(commands) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    from caresser_gym import __version__
+
+    parser = _Parser(
         prog="caresser",
+        formatter_class=_Help,
         description="CARESSER: learn robot assistance for cognitive exercises from a therapist's "
         "knowledge and demonstrations (Andriella et al.).",
+        epilog="Exit status: 0 done; 1 an operating-system error (a path that cannot be "
+        "written, a directory another run holds); 2 a bad input or option; 130 interrupted.",
     )
+    parser.add_argument("--version", action="version", version=f"caresser {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    run = commands.add_parser(
+    def command(name: str, **kw) -> argparse.ArgumentParser:
+        return commands.add_parser(name, formatter_class=_Help, **kw)
+
+    run = command(
         "run",
         help="offline phase + robot sessions for one patient (the main job)",
-        description="Run the CARESSER loop (Alg. 3) for one patient in simulation: the offline phase "
-        "from the questionnaire and therapist sessions, then robot sessions played by the patient's "
-        "hidden true model, relearning after each. Prints one row per session and writes every "
-        "session's networks, episodes, reward, policy, log and metrics to --out.",
+        description="Run the CARESSER loop (Alg. 3) for one patient in simulation: the offline "
+        "phase from the questionnaire and therapist sessions, then robot sessions played by the "
+        "patient's hidden true model, relearning after each. Prints one row per session and "
+        "writes every step's networks, episodes, reward, policy, log and measures to --out "
+        "(offline_to_policy_01/, session_<played>_to_policy_<produced>/: see the README). A "
+        "rerun with the same options resumes; --sessions 0 runs the offline phase only, for a "
+        "real patient whose sessions 'caresser update' folds in.",
     )
     run.add_argument(
         "--patient",
         default=None,
-        help="patient folder (questionnaire.json, therapist_session_*.csv, truth/); default: the bundled patient",
+        help="patient folder (questionnaire.json, therapist_session_*.csv, truth/) (default: "
+        "the bundled patient)",
     )
-    run.add_argument("--out", default="runs/default", help="run directory (default runs/default)")
+    run.add_argument("--out", default="runs/default", help="run directory")
     run.add_argument(
         "--seed",
-        type=int,
+        type=_seed,
         default=0,
-        help="seed; the same seed gives identical policies and logs (default 0)",
+        help="seed; the same seed gives identical policies and logs",
     )
     run.add_argument(
         "--fresh",
         action="store_true",
-        help="delete an existing run directory instead of resuming it",
+        help="start again: delete what caresser run wrote in --out (only in a run directory; "
+        "other files are kept)",
     )
     _add_loop_options(run)
     run.set_defaults(func=cmd_run)
 
-    cohort = commands.add_parser(
+    update = command(
+        "update",
+        help="fold a real session's log into a run directory",
+        description="Fold the log of a real robot session into a run directory: validate it "
+        "(it must be the run's next session, numbered after the therapist sessions and the "
+        "robot sessions so far), update the networks (Alg. 1), rerun GOAL and MCE-IRL, and "
+        "write the step session_<N+k>_to_policy_<k+1>/ with the policy for the next session. "
+        "Nothing in the run changes if anything is wrong.",
+    )
+    update.add_argument("run_dir", metavar="RUN_DIR", help="a run directory (from caresser run)")
+    update.add_argument("log", metavar="LOG.csv", help="the session's log (session-log schema)")
+    update.add_argument("--no-plots", action="store_true", help="do not redraw plots/run.png")
+    update.set_defaults(func=cmd_update)
+
+    cohort = command(
         "cohort",
         help="the 22-patient study in simulation",
         description="Simulate the paper's study: virtual patients (10 MCI, 12 mild dementia) and "
         "their therapist; six therapist sessions then six robot sessions each. Prints the paper's "
-        "measures next to this run's and writes results.json, cohort_table.md and plots.",
+        "measures next to this run's and writes results.json, cohort_table.md and plots. A "
+        "rerun with the same options resumes.",
+    )
+    cohort.add_argument("--out", default="runs/cohort", help="cohort directory")
+    cohort.add_argument("--seed", type=_seed, default=0, help="seed")
+    cohort.add_argument(
+        "--mci", type=_integer, default=10, help="patients with mild cognitive impairment"
     )
     cohort.add_argument(
-        "--out", default="runs/cohort", help="output directory (default runs/cohort)"
-    )
-    cohort.add_argument("--seed", type=int, default=0, help="seed (default 0)")
-    cohort.add_argument(
-        "--mci", type=int, default=10, help="patients with mild cognitive impairment (default 10)"
-    )
-    cohort.add_argument(
-        "--mild-dementia", type=int, default=12, help="patients with mild dementia (default 12)"
+        "--mild-dementia", type=_integer, default=12, help="patients with mild dementia"
     )
     _add_loop_options(cohort)
     cohort.set_defaults(func=cmd_cohort)
 
-    simulate = commands.add_parser(
+    simulate = command(
         "simulate",
         help="GOAL episodes to a CSV file",
-        description="Generate therapist-patient episodes with GOAL (Alg. 2) and write them in the session-log schema.",
+        description="Generate therapist-patient episodes with GOAL (Alg. 2) and write them in "
+        "the session-log schema.",
     )
     simulate.add_argument(
         "--patient",
         default="default",
         help="'default', 'random' (uses --seed), a questionnaire .json or a patient folder",
     )
-    simulate.add_argument(
-        "--episodes", type=int, default=250, help="number of exercises (default 250)"
-    )
+    simulate.add_argument("--episodes", type=_integer, default=250, help="number of exercises")
     simulate.add_argument(
         "--mode",
         choices=["neutral", "help", "challenge"],
         default="neutral",
-        help="performance tracker mode (default neutral)",
+        help="performance tracker mode",
     )
     simulate.add_argument(
         "--epsilon",
-        type=float,
+        type=_number,
         default=0.3,
-        help="reshaping probability in help/challenge mode (default 0.3)",
+        help="reshaping probability in help/challenge mode",
     )
     simulate.add_argument(
         "--argmax",
         action="store_true",
         help="most likely patient action instead of sampling (Alg. 2 as printed)",
     )
-    simulate.add_argument("--out", default="episodes.csv", help="output CSV (default episodes.csv)")
-    simulate.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    simulate.add_argument("--out", default="episodes.csv", help="output CSV")
+    simulate.add_argument("--seed", type=_seed, default=0, help="seed")
     simulate.set_defaults(func=cmd_simulate)
 
-    learn = commands.add_parser(
+    learn = command(
         "learn",
         help="MCE-IRL + value iteration from episodes to a reward and policy",
-        description="Learn a reward R(s, a) by MCE-IRL from an episodes or session-log CSV on the patient's "
-        "exact MDP, and the policy by value iteration; writes reward.csv and policy.json.",
+        description="Learn a reward R(s, a) by MCE-IRL from an episodes or session-log CSV on "
+        "the patient's exact MDP, and the policy by value iteration; writes reward.csv and "
+        "policy.json.",
     )
     learn.add_argument(
         "--episodes",
@@ -441,25 +568,57 @@ def build_parser() -> argparse.ArgumentParser:
         help="episodes or session-log CSV (e.g. from 'caresser simulate')",
     )
     learn.add_argument(
-        "--patient", default="default", help="the patient whose MDP to use (as for simulate)"
+        "--patient",
+        default="default",
+        help="the patient whose MDP to use (as for simulate)",
     )
-    learn.add_argument("--out", default="learned", help="output folder (default learned)")
-    learn.add_argument("--seed", type=int, default=0, help="seed of a 'random' patient (default 0)")
+    learn.add_argument("--out", default="learned", help="output folder")
+    learn.add_argument("--seed", type=_seed, default=0, help="seed of a 'random' patient")
     _add_learning_options(learn.add_argument_group("learning"))
     learn.set_defaults(func=cmd_learn)
 
     _add_sweep_parser(commands)
+    for name, sub in commands.choices.items():
+        sub.formatter_class = _Help
+        flags = frozenset(flag for action in sub._actions for flag in action.option_strings)
+        sub.set_defaults(resumable=name in RESUMABLE, flags=flags)
     return parser
 
 
+def _setting_message(err, flags: set[str]) -> str:
+    """A setting's range error in the CLI's words: ``--threshold must be >= 0, got -1``."""
+    names = [FIELD_FLAGS.get(n, "--" + n.replace("_", "-")) for n in err.name.split(" + ")]
+    if not all(name in flags for name in names):
+        return str(err)
+    return f"{' + '.join(names)} must be {err.expected}, got {err.value!r}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; the one place where errors become one-line messages."""
+    from caresser_gym._checks import SettingError
+    from caresser_gym.records.folders import LockHeld
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    prefix = f"caresser {args.command}: "
     try:
         return args.func(args)
+    except KeyboardInterrupt:
+        hint = "; rerun the same command to resume" if args.resumable else ""
+        print(f"{prefix}interrupted{hint}", file=sys.stderr)
+        return 130
+    except SettingError as err:
+        message, code = _setting_message(err, args.flags), 2
     except ValueError as err:
-        print(f"caresser {args.command}: error: {err}", file=sys.stderr)
-        return 2
+        message, code = str(err), 2
+    except LockHeld as err:
+        message, code = str(err), 1
+    except OSError as err:
+        where = f": {err.filename!r}" if err.filename else ""
+        also = f" -> {err.filename2!r}" if getattr(err, "filename2", None) else ""
+        message, code = f"{err.strerror or err}{where}{also}", 1
+    print(f"{prefix}error: {' '.join(message.split())}", file=sys.stderr)
+    return code
 
 
 if __name__ == "__main__":

@@ -64,7 +64,7 @@ from caresser_gym._checks import check_number
 from caresser_gym.bn.cpd import smooth
 from caresser_gym.bn.inference import ImpossibleEvidenceError, patient_outcome_table
 from caresser_gym.bn.models import PatientModel, TherapistModel
-from caresser_gym.records.io import read_json, write_json_atomic
+from caresser_gym.records.io import check_schema, read_json, write_json_atomic
 from caresser_gym.task.exercise import (
     ES_NAMES,
     PA_TO_OUTCOME,
@@ -105,6 +105,8 @@ class Questionnaire:
     def __post_init__(self) -> None:
         get_rule(self.rule)
         validate_digits(self.digits)
+        if not isinstance(self.patient, str):
+            raise ValueError(f"patient must be a string (an identifier), got {self.patient!r}")
         k = len(np.atleast_1d(self.correct_at_attempt))
         n = len(np.atleast_1d(self.correct_after_level))
         if n < 2:
@@ -148,7 +150,13 @@ class Questionnaire:
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "questionnaire") -> Questionnaire:
-        """Parse the JSON structure described in the module docstring."""
+        """Parse the JSON structure described in the module docstring.
+
+        The document must also satisfy ``caresser_gym/data/questionnaire.schema.json``.
+
+        Raises:
+            ValueError: naming ``source`` and the field.
+        """
         if not isinstance(data, dict):
             raise ValueError(f"{source} must be a JSON object, got {type(data).__name__}")
         if data.get("format") != FORMAT:
@@ -164,6 +172,10 @@ class Questionnaire:
             raise ValueError(
                 f"{source}: exercise must be an object with only rule and digits, got {exercise!r}"
             )
+        for key, kind, label in (("rule", str, "a string"), ("digits", int, "an int")):
+            value = exercise.get(key)
+            if value is not None and (not isinstance(value, kind) or isinstance(value, bool)):
+                raise ValueError(f"{source}: exercise.{key} must be {label}, got {value!r}")
         attempts = _keys(data["correct_at_attempt"], "att", 1, f"{source}: correct_at_attempt")
         levels = _keys(data["correct_after_level"], "lev", 0, f"{source}: correct_after_level")
         offer = data["offer_level"]
@@ -173,7 +185,7 @@ class Questionnaire:
                 f"{source}: offer_level must have one entry per attempt {attempts}, got {got}"
             )
         try:
-            return cls(
+            questionnaire = cls(
                 correct_at_attempt=_values(
                     data["correct_at_attempt"], attempts, f"{source}: correct_at_attempt"
                 ),
@@ -188,8 +200,12 @@ class Questionnaire:
                 ),
                 rule=exercise.get("rule", cls.rule),
                 digits=exercise.get("digits", cls.digits),
-                patient=str(data.get("patient", cls.patient)),
+                patient=data.get("patient", cls.patient),
             )
+            # The hand-written checks above give the clearer messages; the schema is the net
+            # for anything they do not look at.
+            check_schema(data, "questionnaire", source)
+            return questionnaire
         except ValueError as err:
             message = str(err)
             raise ValueError(

@@ -28,12 +28,14 @@ import pandas as pd
 
 from caresser_gym._checks import check_int, check_number
 from caresser_gym.records.episodes import Episodes
-from caresser_gym.records.io import read_json, write_atomic, write_json_atomic
+from caresser_gym.records.io import check_schema, read_json, write_atomic, write_json_atomic
 from caresser_gym.task.exercise import level_names
 from caresser_gym.task.features import caresser_features
 from caresser_gym.task.mdp import ExerciseMDP, StateLayout
 
 POLICY_FORMAT = "caresser-policy/1"
+STATE_INDEX = "(tokens_placed * max_attempts + attempt - 1) * 3 + previous_outcome; terminal last"
+"""How a policy file explains its state indices (its ``state_index`` field)."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -61,7 +63,7 @@ class Policy:
         worst = int(np.argmax(np.abs(probs.sum(axis=1) - 1)))
         if abs(probs[worst].sum() - 1) > 1e-6:
             raise ValueError(
-                f"policy probabilities of state {worst} sum to {probs[worst].sum()!r}, not 1"
+                f"policy probabilities of state {worst} sum to {float(probs[worst].sum())!r}, not 1"
             )
         probs.flags.writeable = False
         object.__setattr__(self, "probabilities", probs)
@@ -110,7 +112,7 @@ class Policy:
             "n_levels": self.n_levels,
             "max_attempts": self.max_attempts,
             "deterministic": self.deterministic,
-            "state_index": "(tokens_placed * max_attempts + attempt - 1) * 3 + previous_outcome; terminal last",
+            "state_index": STATE_INDEX,
             "states": states,
         }
 
@@ -119,18 +121,79 @@ class Policy:
         return write_json_atomic(path, self.to_dict())
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> Policy:
-        """Read a policy JSON file written by :meth:`save`."""
-        source = f"policy file {str(path)!r}"
-        data = read_json(path, "policy")
-        if not isinstance(data, dict) or data.get("format") != POLICY_FORMAT:
-            raise ValueError(f"{source} must be a JSON object with format {POLICY_FORMAT!r}")
+    def from_dict(cls, data: Any, source: str = "policy") -> Policy:
+        """Parse and check the JSON structure :meth:`to_dict` writes.
+
+        The document must satisfy ``caresser_gym/data/policy.schema.json`` and agree with
+        itself: one entry per state ``0 .. n_states - 1`` (each exactly once, in any order),
+        ``n_states = 15 max_attempts + 1``, ``n_levels`` probabilities per state that sum to 1,
+        each ``level`` the most likely one (the lowest on ties), ``deterministic`` true exactly
+        when every state puts probability 1 on one level, and the decoded fields of a state
+        (``terminal`` .. ``paper_state``), where given, those of its index.
+
+        Raises:
+            ValueError: naming ``source`` and the first field that is wrong.
+        """
+        check_schema(data, "policy", source)
+        max_attempts, n_states, n_levels = data["max_attempts"], data["n_states"], data["n_levels"]
+        layout = StateLayout(max_attempts)
+        if n_states != layout.n_states:
+            raise ValueError(
+                f"{source}: n_states is {n_states}, but max_attempts={max_attempts} has "
+                f"15 x {max_attempts} + 1 = {layout.n_states} states"
+            )
+        if data.get("state_index", STATE_INDEX) != STATE_INDEX:
+            raise ValueError(f"{source}: state_index must be {STATE_INDEX!r}")
+        entries: dict[int, dict[str, Any]] = {}
+        for i, entry in enumerate(data["states"]):
+            state = entry["state"]
+            if state in entries:
+                raise ValueError(f"{source}: states[{i}] repeats state {state}")
+            if state >= n_states:
+                raise ValueError(
+                    f"{source}: states[{i}].state is {state}, not in 0..{n_states - 1}"
+                )
+            entries[state] = entry
+        missing = sorted(set(range(n_states)) - set(entries))
+        if missing:
+            raise ValueError(f"{source}: states lacks the state(s) {missing[:10]}")
+        for state, entry in sorted(entries.items()):
+            where = f"{source}: state {state}"
+            if len(entry["probabilities"]) != n_levels:
+                raise ValueError(
+                    f"{where}: probabilities has {len(entry['probabilities'])} entries, "
+                    f"n_levels is {n_levels}"
+                )
+            for key, value in layout.describe(state).items():
+                if key in entry and entry[key] != value:
+                    raise ValueError(
+                        f"{where}: {key} is {entry[key]!r}, the state index gives {value!r}"
+                    )
         try:
-            rows = {int(entry["state"]): entry["probabilities"] for entry in data["states"]}
-            probs = [rows[s] for s in range(int(data["n_states"]))]
-            return cls(np.array(probs, dtype=np.float64), int(data["max_attempts"]))
-        except (KeyError, TypeError, ValueError) as err:
-            raise ValueError(f"{source} is malformed: {err}") from None
+            policy = cls(
+                np.array([entries[s]["probabilities"] for s in range(n_states)], dtype=np.float64),
+                max_attempts,
+            )
+        except ValueError as err:
+            raise ValueError(f"{source}: {err}") from None
+        levels = policy.levels
+        for state in range(n_states):
+            if entries[state]["level"] != levels[state]:
+                raise ValueError(
+                    f"{source}: state {state}: level is {entries[state]['level']}, but its most "
+                    f"likely level is {int(levels[state])}"
+                )
+        if "deterministic" in data and data["deterministic"] != policy.deterministic:
+            raise ValueError(
+                f"{source}: deterministic is {data['deterministic']}, but the probabilities "
+                f"{'are' if policy.deterministic else 'are not'} one-hot in every state"
+            )
+        return policy
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> Policy:
+        """Read a policy JSON file written by :meth:`save` (checked as by :meth:`from_dict`)."""
+        return cls.from_dict(read_json(path, "policy"), f"policy file {str(path)!r}")
 
 
 def save_reward(reward: np.ndarray, path: str | os.PathLike) -> Path:
@@ -178,11 +241,11 @@ class LearningConfig:
     l2: float = 1e-2
 
     def __post_init__(self) -> None:
+        check_number("discount", self.discount, low=0, high=1, low_open=True)
         if self.infinite and not 0 < self.discount < 1:
             raise ValueError(
                 f"an infinite horizon needs a discount in (0, 1), got {self.discount!r}"
             )
-        check_number("discount", self.discount, low=0, high=1, low_open=True)
         if self.horizon is not None:
             check_int("horizon", self.horizon)
         check_number("temperature", self.temperature, low=0, low_open=True)

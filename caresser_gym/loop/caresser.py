@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from caresser_gym._checks import check_int, check_number
+from caresser_gym._checks import SettingError, check_int, check_number
 from caresser_gym.bn.learning import DEFAULT_ALPHA, dirichlet_posterior, update_bn_model
 from caresser_gym.bn.questionnaire import Questionnaire, questionnaire_cpds
 from caresser_gym.learning.policy import LearnedPolicy, LearningConfig, learn
@@ -69,7 +69,8 @@ class CaresserConfig:
         min_episode_fraction: the validation loop needs this fraction of GOAL's episodes within
             ``threshold`` of the expected score (n = fraction x N x M).
         max_retries: of the validation loop.
-        sessions: robot sessions to play.
+        sessions: robot sessions to simulate (0: the offline phase only, for a real patient
+            whose sessions are folded in one log at a time).
         floor: uniform mixing applied to the questionnaire's CPDs.
         timeout: seconds (reaction-time bins and simulated logs).
     """
@@ -102,8 +103,10 @@ class CaresserConfig:
         check_number(
             "min_episode_fraction", self.min_episode_fraction, low=0, high=1, low_open=True
         )
+        if not isinstance(self.update_therapist, bool):
+            raise SettingError("update_therapist", "True or False", self.update_therapist)
         check_int("max_retries", self.max_retries, minimum=0)
-        check_int("sessions", self.sessions)
+        check_int("sessions", self.sessions, minimum=0)
         check_number("floor", self.floor, low=0, high=1, high_open=True)
         check_number("timeout", self.timeout, low=0, low_open=True, unit="seconds")
 
@@ -198,7 +201,13 @@ class Caresser:
     def _validated(self, log: LogSource, source: str) -> SessionLog:
         """The one validation of a log (a file is named by its path in messages)."""
         q = self.questionnaire
-        return session_log(log, n_levels=q.n_levels, max_attempts=q.max_attempts, source=source)
+        return session_log(
+            log,
+            n_levels=q.n_levels,
+            max_attempts=q.max_attempts,
+            timeout=self.config.timeout,
+            source=source,
+        )
 
     def offline_profile(self, logs: Sequence[SessionLog] | None = None) -> PatientProfile:
         """Step 3: the questionnaire's networks with therapist sessions folded in.

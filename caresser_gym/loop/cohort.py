@@ -9,6 +9,7 @@ paper's (:data:`PAPER`).
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -17,14 +18,30 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from caresser_gym._checks import check_int
 from caresser_gym.bn.inference import preferred_levels, therapist_level_table
 from caresser_gym.learning.policy import Policy
 from caresser_gym.loop.caresser import Caresser, CaresserConfig
 from caresser_gym.loop.metrics import action_match_matrix, level_distribution, performance_sd
-from caresser_gym.loop.study import run_study, session_dir
-from caresser_gym.patients.virtual import cohort, write_study_folder
+from caresser_gym.loop.study import run_steps, run_study
+from caresser_gym.patients.virtual import STUDY_SIZE, cohort, write_study_folder
+from caresser_gym.records.folders import FolderKind, claim
 from caresser_gym.records.io import read_json, write_json_atomic
 from caresser_gym.task.mdp import StateLayout
+
+COHORT_FORMAT = "caresser-cohort/1"
+COHORT_DIRECTORY = FolderKind(
+    what="cohort directory",
+    marker="cohort.json",
+    format=COHORT_FORMAT,
+    schema="cohort",
+    owned=("cohort.json", "patients", "runs", "results.json", "cohort_table.md", "plots"),
+    command="caresser cohort",
+)
+"""What makes a directory a cohort directory: ``cohort.json`` (the seed, the group sizes and
+the settings), then ``patients/<name>/`` (each virtual patient's folder, truth included),
+``runs/<name>/`` (each one's run directory), ``results.json``, ``cohort_table.md`` and
+``plots/``."""
 
 PAPER = {
     "therapist_mean_attempts": 11.55,
@@ -56,10 +73,13 @@ def run_cohort(
     ``out_dir/results.json``.
 
     Args:
-        out_dir: where everything goes; a second call with the same arguments resumes.
+        out_dir: where everything goes: a new or empty directory, or a cohort directory
+            (``COHORT_DIRECTORY``) with the same settings, which is resumed. It is held
+            locked while the cohort runs.
         seed: draws the cohort and seeds every patient's study.
         config: the loop's settings (``config.sessions >= 2``: the SD of Fig. 11 needs two).
-        size: patients per group (default 10 MCI and 12 mild dementia).
+        size: patients per group (default 10 MCI and 12 mild dementia); counts >= 0, at least
+            one patient.
         progress: called with the patient's name and each session's metrics.
 
     Returns:
@@ -70,7 +90,22 @@ def run_cohort(
         then robot, for Fig. 9b; ``therapist_match``, ``robot_match`` (P, P) for Fig. 12.
     """
     out_dir = Path(out_dir)
-    people = cohort(np.random.default_rng(np.random.SeedSequence([int(seed), 0])), size=size)
+    seed = check_int("seed", seed, minimum=0)
+    check_int("sessions", config.sessions, minimum=2)  # the SD of Fig. 11 needs two
+    size = dict(STUDY_SIZE if size is None else size)
+    people = cohort(np.random.default_rng(np.random.SeedSequence([seed, 0])), size=size)
+    meta = {"format": COHORT_FORMAT, "seed": seed, "size": size, "config": config.to_dict()}
+    with claim(out_dir, COHORT_DIRECTORY, json.loads(json.dumps(meta))):
+        return _run_cohort(out_dir, people, seed, config, progress)
+
+
+def _run_cohort(
+    out_dir: Path,
+    people: list,
+    seed: int,
+    config: CaresserConfig,
+    progress: Callable[[str, dict[str, Any]], None] | None,
+) -> dict[str, Any]:
     therapist_attempts, robot_attempts, goal_attempts, ratings = [], [], [], []
     therapist_levels, robot_counts, fig12_therapist, fig12_robot = [], [], [], []
     names = []
@@ -101,23 +136,19 @@ def run_cohort(
         robot_attempts.append(r_rows["attempts"].to_list())
         goal_attempts.append(r_rows["goal_mean_attempts"].to_list())
         ratings.append(r_rows["rating"].to_list())
-        run = out_dir / "runs" / patient.name
+        steps = run_steps(out_dir / "runs" / patient.name)[: config.sessions + 1]
         robot_counts.append(
             np.sum(
                 [
-                    read_json(session_dir(run, k) / "metrics.json", "metrics")["level_counts"]
-                    for k in range(1, config.sessions + 1)
+                    read_json(step / "played.json", "played session")["level_counts"]
+                    for step in steps[1:]
                 ],
                 axis=0,
             )
         )
+        # The policies played in robot sessions 1..R: those of steps 0..R-1.
         fig12_robot.append(
-            np.stack(
-                [
-                    Policy.load(session_dir(run, k) / "policy.json").levels
-                    for k in range(config.sessions)
-                ]
-            )
+            np.stack([Policy.load(step / "policy.json").levels for step in steps[:-1]])
         )
         caresser = Caresser.from_folder(folder, config)
         therapist_levels.append(np.concatenate([log.tab for log in caresser.therapist_logs]))

@@ -1,102 +1,200 @@
-"""The study for one patient in simulation, in a resumable run directory.
+"""One patient's study in a run directory: simulated sessions, real session logs folded in.
 
-:func:`run_study` plays the whole study against a virtual patient and therapist
+:func:`run_study` plays the study against a virtual patient and therapist
 (:mod:`caresser_gym.patients.virtual`): the offline phase of :class:`caresser_gym.loop.caresser.
 Caresser`, then ``config.sessions`` robot sessions, each played by the virtual patient under
-the current policy and followed by :meth:`Caresser.update`. Every session's artefacts go to a
-run directory, and an interrupted run resumes from its last completed session with the same
-result as an uninterrupted one (each session's randomness is derived from the seed and the
-session number only).
+the current policy and followed by :meth:`Caresser.update`. :func:`update_run` folds a real
+session's log into a run the same way (``caresser update``). An interrupted run resumes from
+its last completed step with the same result as an uninterrupted one (each step's randomness
+is derived from the seed and the robot session's number only).
 
-Run directory::
+Run directory (format ``caresser-run/2``), for a patient with N therapist sessions::
 
-    config.json                the settings (a resumed run must match them)
-    session_00/                offline phase
-    session_<k>/               after robot session k = 1..sessions
-        log.csv                the robot session's log (not in session_00)
-        patient.bif, therapist.bif, profile.json   the networks after the update
-        episodes.csv           GOAL's episodes, in the session-log schema
-        reward.csv             the learnt R(s, a)
-        policy.json            the policy for the next session
-        metrics.json           the session's measures; written last, it marks completion
-    summary.csv                one row per session (therapist and robot)
-    plots/*.png
+    config.json                 the marker: format, the patient folder, the seed, the settings
+    patient/                    the loop's inputs as the run read them: questionnaire.json and
+                                therapist_session_<n>.csv, n = 1..N
+    offline_to_policy_01/       the offline phase (Steps 1-6) on therapist sessions 1..N; it
+                                produced policy 1
+    session_<N+k>_to_policy_<k+1>/
+                                robot session k, which is session N + k of the patient: played
+                                with policy k, then the update that produced policy k + 1
+    summary.csv                 one row per session (therapist, then robot)
+    plots/run.png
+    .lock                       held while a process writes the directory
+
+With the bundled patient (N = 6) the steps are ``offline_to_policy_01``,
+``session_07_to_policy_02``, ``session_08_to_policy_03``, ... In every step folder::
+
+    log.csv                     the session's log; its session column is N + k (not offline)
+    played.json                 what was played: session N + k, robot session k, policy k and
+                                the session's measures (not offline)
+    patient.bif, therapist.bif, profile.json   the networks after folding the session in
+    episodes.csv                GOAL's episodes for the next policy, in the session-log schema
+    reward.csv                  the learnt R(s, a)
+    policy.json                 policy k + 1, for session N + k + 1
+    learned.json                the learning step's measures (GOAL, MCE-IRL, the new policy's
+                                match with the therapist, the networks' distance to the truth)
+
+A step folder is written whole into a temporary folder and renamed into place, so it is there
+complete or not at all; a run killed at any moment leaves only temporary entries
+(``.NAME.XXXXXXXX.tmp``), which the next run removes. Run directories of the previous layout
+(``caresser-run/1``: ``session_00``, ``session_01``, ...) are refused with a message; ``--fresh``
+starts them again.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import shutil
-from collections.abc import Callable, Sequence
+import re
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
 
+from caresser_gym._checks import check_int
 from caresser_gym.bn.inference import patient_outcome_table
 from caresser_gym.learning.policy import Policy, save_reward
 from caresser_gym.loop.caresser import Caresser, CaresserConfig, SessionResult
 from caresser_gym.loop.metrics import action_match, model_distance
-from caresser_gym.patients.profile import (
-    load_profile_folder,
-    save_profile,
-)
+from caresser_gym.patients.profile import load_profile_folder, save_profile
 from caresser_gym.patients.virtual import VirtualPatient, VirtualTherapist, load_virtual
 from caresser_gym.records.episodes import Episodes
-from caresser_gym.records.io import read_json, write_atomic, write_json_atomic
-from caresser_gym.records.logs import SessionLog, write_log
+from caresser_gym.records.folders import FolderKind, claim
+from caresser_gym.records.io import (
+    atomic_folder,
+    read_json,
+    write_atomic,
+    write_json_atomic,
+)
+from caresser_gym.records.logs import LogSource, SessionLog, session_log, write_log
 
-RUN_FORMAT = "caresser-run/1"
+RUN_FORMAT = "caresser-run/2"
+OFFLINE = "offline_to_policy_01"
+"""The offline phase's step folder."""
+PATIENT = "patient"
+"""The folder of the loop's inputs inside a run directory."""
+
+RUN_DIRECTORY = FolderKind(
+    what="run directory",
+    marker="config.json",
+    format=RUN_FORMAT,
+    schema="run-config",
+    owned=(
+        "config.json",
+        PATIENT,
+        OFFLINE,
+        "session_*_to_policy_*",
+        "summary.csv",
+        "plots",
+    ),
+    older={"caresser-run/1": ("config.json", "session_[0-9][0-9]*", "summary.csv", "plots")},
+    command="caresser run",
+)
+"""What makes a directory a run directory, and what ``--fresh`` may delete there."""
+
+_STEP = re.compile(r"session_([0-9]+)_to_policy_([0-9]+)\Z")
+
+
+class RunConfig(NamedTuple):
+    """A run directory's settings, as its ``config.json`` records them."""
+
+    patient: str
+    """The patient folder the run was started from."""
+    seed: int
+    config: CaresserConfig
 
 
 def session_rng(seed: int, session: int, stream: int) -> np.random.Generator:
-    """The generator of one session's stream (0 = learning, 1 = the played session)."""
+    """The generator of one robot session's stream (0 = learning, 1 = the played session,
+    2 = the episodes' logged times); session 0 is the offline phase."""
     return np.random.default_rng(np.random.SeedSequence([int(seed), int(session), int(stream)]))
 
 
-def session_dir(run_dir: Path, session: int) -> Path:
-    return run_dir / f"session_{session:02d}"
+def step_name(session: int, policy: int) -> str:
+    """The step folder of the session played (N + k) and the policy it produced (k + 1)."""
+    return f"session_{session:02d}_to_policy_{policy:02d}"
 
 
-def _write_session(
-    folder: Path,
+def _meta(patient_dir: Path, seed: int, config: CaresserConfig) -> dict[str, Any]:
+    meta = {"format": RUN_FORMAT, "patient": str(patient_dir), "seed": seed}
+    return json.loads(json.dumps(meta | {"config": config.to_dict()}))
+
+
+def _run_config(meta: dict[str, Any], source: str) -> RunConfig:
+    try:
+        config = CaresserConfig.from_dict(meta["config"])
+    except ValueError as err:
+        raise ValueError(f"{source}: config: {err}") from None
+    return RunConfig(meta["patient"], meta["seed"], config)
+
+
+def read_run_config(run_dir: str | os.PathLike) -> RunConfig:
+    """The settings of a run directory, from its ``config.json``.
+
+    The file must satisfy ``caresser_gym/data/run-config.schema.json`` (format
+    ``caresser-run/2``), and the settings must be valid :class:`CaresserConfig` settings.
+
+    Raises:
+        ValueError: naming the file and the field.
+    """
+    path = Path(run_dir) / RUN_DIRECTORY.marker
+    meta = read_json(path, "run configuration", schema=RUN_DIRECTORY.schema)
+    return _run_config(meta, f"run configuration file {str(path)!r}")
+
+
+def run_steps(run_dir: str | os.PathLike) -> list[Path]:
+    """The completed steps of a run, in order: the offline phase, then each robot session's.
+
+    Raises:
+        ValueError: a step folder out of sequence or with a name that is not a step's.
+    """
+    run_dir = Path(run_dir)
+    found: dict[int, Path] = {}
+    for path in sorted(run_dir.glob("session_*_to_policy_*")):
+        match = _STEP.match(path.name)
+        if match is None or not path.is_dir():
+            raise ValueError(
+                f"run directory {str(run_dir)!r} holds {path.name!r}, which is not a step folder "
+                "(session_<played>_to_policy_<produced>/)"
+            )
+        found[int(match[2])] = path
+    if not (run_dir / OFFLINE).is_dir():
+        if found:
+            raise ValueError(f"run directory {str(run_dir)!r} has robot sessions but no {OFFLINE}")
+        return []
+    steps = [run_dir / OFFLINE]
+    while len(steps) + 1 in found:
+        steps.append(found.pop(len(steps) + 1))
+    if found:
+        names = [p.name for p in found.values()]
+        raise ValueError(
+            f"run directory {str(run_dir)!r} has step folder(s) {names} out of sequence after "
+            f"{steps[-1].name}"
+        )
+    return steps
+
+
+def completed_sessions(run_dir: str | os.PathLike) -> int:
+    """The number of robot sessions a run has completed (0: the offline phase only; -1: none)."""
+    return len(run_steps(run_dir)) - 1
+
+
+# --- measures --------------------------------------------------------------------------------
+
+
+def _learned_metrics(
+    policy: int,
+    for_session: int,
     result: SessionResult,
-    metrics: dict[str, Any],
-    log: SessionLog | None,
-    rng: np.random.Generator,
-    timeout: float,
-) -> None:
-    folder.mkdir(parents=True, exist_ok=True)
-    if log is not None:
-        write_log(log, folder / "log.csv")
-    save_profile(result.profile, folder)
-    episodes_log = result.episodes.to_log(rng, timeout=timeout)
-    write_log(
-        episodes_log,
-        folder / "episodes.csv",
-        n_levels=result.profile.n_levels,
-        max_attempts=result.profile.max_attempts,
-    )
-    save_reward(result.learned.reward, folder / "reward.csv")
-    result.learned.policy.save(folder / "policy.json")
-    write_json_atomic(folder / "metrics.json", metrics)  # last: marks the session complete
-
-
-def _session_metrics(
-    session: int,
-    result: SessionResult,
-    truth: VirtualPatient,
-    therapist: VirtualTherapist,
-    played: Episodes | None,
+    truth: tuple[VirtualPatient, VirtualTherapist] | None,
 ) -> dict[str, Any]:
-    profile = result.profile
-    layout = result.learned.policy.layout
-    live = np.flatnonzero(layout.reachable)
-    truth_table = patient_outcome_table(truth.at_session(max(session, 1)))
+    """What a learning step produced: the new policy and how it was learnt."""
     metrics: dict[str, Any] = {
-        "session": session,
+        "policy": policy,
+        "for_session": for_session,
         "tracker_mode": result.mode.value,
         "epsilon": result.epsilon,
         "validation": result.validation,
@@ -104,51 +202,182 @@ def _session_metrics(
         "irl_converged": result.learned.converged,
         "irl_iterations": result.learned.iterations,
         "irl_feature_gap": result.learned.feature_gap,
-        "policy_match_therapist": action_match(
-            result.learned.policy.levels, therapist.preferred_levels(layout), live
-        ),
-        "model_distance_to_truth": model_distance(
-            patient_outcome_table(profile.patient), truth_table
-        ),
+        "policy_match_therapist": None,
+        "model_distance_to_truth": None,
     }
-    if played is not None:
-        real = played.mask[0]
-        ratings = therapist.rate(layout, played.states[0, real], played.actions[0, real])
-        metrics |= {
-            "attempts": int(played.attempts[0]),
-            "mistakes": int(played.mistakes[0]),
-            "timeouts": int(played.timeouts[0]),
-            "tokens_by_therapist": int(played.tokens_by_therapist[0]),
-            "rating": float(ratings.mean()),
-            "level_counts": played.level_counts[0].tolist(),
-        }
+    if truth is not None:  # a simulated patient: compare with the hidden truth
+        patient, therapist = truth
+        layout = result.learned.policy.layout
+        live = np.flatnonzero(layout.reachable)
+        metrics["policy_match_therapist"] = action_match(
+            result.learned.policy.levels, therapist.preferred_levels(layout), live
+        )
+        metrics["model_distance_to_truth"] = model_distance(
+            patient_outcome_table(result.profile.patient),
+            patient_outcome_table(patient.at_session(max(policy - 1, 1))),
+        )
     return metrics
 
 
-def _check_run_dir(run_dir: Path, meta: dict[str, Any], resume: bool) -> None:
-    config_file = run_dir / "config.json"
-    if config_file.is_file():
-        existing = read_json(config_file, "run configuration")
-        if existing != meta:
-            raise ValueError(
-                f"run directory {str(run_dir)!r} holds a run with other settings; pass another "
-                "directory or overwrite=True"
-            )
-        if not resume:
-            raise ValueError(
-                f"run directory {str(run_dir)!r} already holds a run; resume it or pass overwrite=True"
-            )
-    run_dir.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(config_file, meta)
+def _played_metrics(
+    session: int,
+    robot_session: int,
+    played: Episodes,
+    source: str,
+    ratings: np.ndarray | None,
+) -> dict[str, Any]:
+    """What a robot session played: its number, the policy it used, its measures."""
+    return {
+        "session": session,
+        "robot_session": robot_session,
+        "policy": robot_session,
+        "source": source,
+        "attempts": int(played.attempts[0]),
+        "mistakes": int(played.mistakes[0]),
+        "timeouts": int(played.timeouts[0]),
+        "tokens_by_therapist": int(played.tokens_by_therapist[0]),
+        "rating": None if ratings is None else float(ratings.mean()),
+        "level_counts": played.level_counts[0].tolist(),
+    }
 
 
-def completed_sessions(run_dir: str | os.PathLike) -> int:
-    """The number of the last completed session in a run directory (-1 if none)."""
-    last = -1
+# --- writing ---------------------------------------------------------------------------------
+
+
+def _copy_patient(caresser: Caresser, folder: Path) -> None:
+    """The loop's inputs, as validated, into the run directory (written whole or not at all)."""
+    with atomic_folder(folder) as tmp:
+        caresser.questionnaire.save(tmp / "questionnaire.json")
+        for i, log in enumerate(caresser.therapist_logs, start=1):
+            write_log(log, tmp / f"therapist_session_{i}.csv")
+
+
+def _write_step(
+    folder: Path,
+    result: SessionResult,
+    learned: dict[str, Any],
+    *,
+    log: SessionLog | None,
+    played: dict[str, Any] | None,
+    rng: np.random.Generator,
+    timeout: float,
+) -> Path:
+    """One step folder, filled in a temporary folder and renamed into place."""
+    profile = result.profile
+    with atomic_folder(folder) as tmp:
+        if log is not None:
+            write_log(log, tmp / "log.csv")
+            write_json_atomic(tmp / "played.json", played)
+        save_profile(profile, tmp)
+        write_log(
+            result.episodes.to_log(rng, timeout=timeout),
+            tmp / "episodes.csv",
+            n_levels=profile.n_levels,
+            max_attempts=profile.max_attempts,
+            timeout=timeout,
+        )
+        save_reward(result.learned.reward, tmp / "reward.csv")
+        result.learned.policy.save(tmp / "policy.json")
+        write_json_atomic(tmp / "learned.json", learned)
+    return folder
+
+
+# --- reading ---------------------------------------------------------------------------------
+
+
+def _restore(run_dir: Path, config: CaresserConfig) -> tuple[Caresser, list[Path], Policy | None]:
+    """The loop's state after a run's completed steps, from the run directory alone."""
+    caresser = Caresser.from_folder(run_dir / PATIENT, config)
+    steps = run_steps(run_dir)
+    n = len(caresser.therapist_logs)
+    for k, step in enumerate(steps[1:], start=1):
+        if step.name != step_name(n + k, k + 1):
+            raise ValueError(
+                f"run directory {str(run_dir)!r}: robot session {k} of a patient with {n} "
+                f"therapist sessions is {step_name(n + k, k + 1)}, not {step.name}"
+            )
+    if not steps:
+        return caresser, steps, None
+    caresser.restore(load_profile_folder(steps[-1]), [s / "log.csv" for s in steps[1:]])
+    for k, log in enumerate(caresser.robot_logs, start=1):
+        if set(log.session.tolist()) != {n + k}:
+            raise ValueError(
+                f"session log {str(steps[k] / 'log.csv')!r} must hold session {n + k} only, "
+                f"got sessions {sorted(set(log.session.tolist()))}"
+            )
+    return caresser, steps, Policy.load(steps[-1] / "policy.json")
+
+
+def _step_json(path: Path, what: str) -> dict[str, Any]:
+    return read_json(path, what, schema=what.replace(" ", "-"))
+
+
+def _summary(run_dir: Path, caresser: Caresser, steps: list[Path]) -> pd.DataFrame:
+    """One row per session: the therapist sessions from their logs, the robot's from the
+    steps (``goal_mean_attempts`` and ``policy_match_therapist`` are those of the policy the
+    session played; ``model_distance_to_truth`` that of the networks after it)."""
+    q = caresser.questionnaire
+    layout_kw = {"n_levels": q.n_levels, "max_attempts": q.max_attempts}
+    rows: list[dict[str, Any]] = []
+    for i, log in enumerate(caresser.therapist_logs, start=1):
+        episodes = Episodes.from_log(log, **layout_kw)
+        rows.append(
+            {
+                "phase": "therapist",
+                "session": i,
+                "policy": None,
+                "attempts": int(episodes.attempts[0]),
+                "mistakes": int(episodes.mistakes[0]),
+                "timeouts": int(episodes.timeouts[0]),
+                "tokens_by_therapist": int(episodes.tokens_by_therapist[0]),
+                "mean_level": float(episodes.actions[episodes.mask].mean()),
+            }
+        )
+    learned = [_step_json(step / "learned.json", "learned step") for step in steps]
+    for k in range(1, len(steps)):
+        played = _step_json(steps[k] / "played.json", "played session")
+        counts = np.asarray(played["level_counts"])
+        rows.append(
+            {
+                "phase": "robot",
+                "session": played["session"],
+                "policy": played["policy"],
+                "attempts": played["attempts"],
+                "mistakes": played["mistakes"],
+                "timeouts": played["timeouts"],
+                "tokens_by_therapist": played["tokens_by_therapist"],
+                "mean_level": float(counts @ np.arange(len(counts)) / max(counts.sum(), 1)),
+                "rating": played["rating"],
+                "goal_mean_attempts": learned[k - 1]["goal_mean_attempts"],
+                "policy_match_therapist": learned[k - 1]["policy_match_therapist"],
+                "model_distance_to_truth": learned[k]["model_distance_to_truth"],
+                "tracker_mode": learned[k]["tracker_mode"],
+                "source": played["source"],
+            }
+        )
+    frame = pd.DataFrame(rows)
+    frame["policy"] = frame["policy"].astype("Int64")
+    for column in ("rating", "goal_mean_attempts", "policy_match_therapist"):
+        if column in frame:
+            frame[column] = frame[column].astype("float64")
+    if "model_distance_to_truth" in frame:
+        frame["model_distance_to_truth"] = frame["model_distance_to_truth"].astype("float64")
+    return frame
+
+
+def study_summary(run_dir: str | os.PathLike) -> pd.DataFrame:
+    """The summary table of a run directory (one row per session), read from its files."""
     run_dir = Path(run_dir)
-    while (session_dir(run_dir, last + 1) / "metrics.json").is_file():
-        last += 1
-    return last
+    run = read_run_config(run_dir)
+    caresser, steps, _ = _restore(run_dir, run.config)
+    return _summary(run_dir, caresser, steps)
+
+
+def _write_summary(run_dir: Path, summary: pd.DataFrame) -> None:
+    write_atomic(run_dir / "summary.csv", lambda tmp: summary.to_csv(tmp, index=False))
+
+
+# --- the study -------------------------------------------------------------------------------
 
 
 def run_study(
@@ -165,125 +394,177 @@ def run_study(
 ) -> pd.DataFrame:
     """Play the study for one patient in simulation: offline phase, then ``config.sessions``.
 
+    Every input (the patient folder, its truth, the settings, the run directory) is checked
+    before the run directory is touched; the directory is then held locked.
+
     Args:
         patient_dir: the patient's folder: questionnaire.json, therapist_session_*.csv, and the
-            hidden truth in ``truth/`` (unless ``truth`` is given).
-        run_dir: where the artefacts go.
-        seed: the run's seed; the same seed gives byte-identical policies and logs.
-        resume: continue from the last completed session of an existing run with the same
-            settings.
-        overwrite: delete an existing run directory first.
-        stop_after: stop after this session (for tests of interruption).
-        progress: called with each session's metrics.
+            hidden truth in ``truth/`` (unless ``truth`` is given; not needed with
+            ``config.sessions = 0``, the offline phase only).
+        run_dir: where the artefacts go: a new or empty directory, or a run directory.
+        seed: the run's seed (an int >= 0); the same seed gives byte-identical artefacts.
+        resume: continue from the last completed step of an existing run with the same
+            settings (else such a run is refused).
+        overwrite: start again: delete what a run wrote in ``run_dir`` (only in a run
+            directory; other files are kept).
+        stop_after: stop after this robot session (for tests of interruption).
+        progress: called with each step's measures (``played`` and ``learned``).
 
     Returns:
         The summary table, one row per session (therapist sessions, then robot sessions).
+
+    Raises:
+        ValueError: a bad input or a run directory that cannot be used (nothing is written).
+        LockHeld: another process is writing ``run_dir``.
     """
+    if os.fspath(run_dir) == "":
+        raise ValueError("run_dir must name a directory, got ''")
     patient_dir, run_dir = Path(patient_dir), Path(run_dir)
-    if overwrite and run_dir.exists():
-        shutil.rmtree(run_dir)
+    seed = check_int("seed", seed, minimum=0)
     caresser = Caresser.from_folder(patient_dir, config)
-    virtual_patient, virtual_therapist = (
-        truth if truth is not None else load_virtual(patient_dir / "truth")
-    )
-    meta = {
-        "format": RUN_FORMAT,
-        "patient": str(patient_dir),
-        "seed": int(seed),
-        "config": config.to_dict(),
-    }
-    meta = json.loads(json.dumps(meta))
-    _check_run_dir(run_dir, meta, resume)
-    done = completed_sessions(run_dir)
-    last = config.sessions if stop_after is None else min(stop_after, config.sessions)
-    # Rebuild the state of a resumed run from its saved artefacts.
-    if done >= 0:
-        caresser.restore(
-            load_profile_folder(session_dir(run_dir, done)),
-            [session_dir(run_dir, k) / "log.csv" for k in range(1, done + 1)],
+    if truth is None and (patient_dir / "truth").is_dir():
+        truth = load_virtual(patient_dir / "truth")
+    if truth is None and config.sessions > 0:
+        raise ValueError(
+            f"patient folder {str(patient_dir)!r} has no truth/ (the virtual patient who plays "
+            "the simulated sessions); run only the offline phase (sessions=0) and fold real "
+            "session logs in with caresser update"
         )
-        policy = Policy.load(session_dir(run_dir, done) / "policy.json")
-    for session in range(done + 1, last + 1):
-        if session == 0:
-            result = caresser.offline(session_rng(seed, 0, 0))
-            played = log = None
-        else:
-            played, frame = virtual_patient.play(
-                policy.probabilities,
-                session_rng(seed, session, 1),
-                session=len(caresser.therapist_logs) + session,
-                timeout=config.timeout,
+    with claim(
+        run_dir, RUN_DIRECTORY, _meta(patient_dir, seed, config), fresh=overwrite, resume=resume
+    ):
+        if not (run_dir / PATIENT).is_dir():
+            _copy_patient(caresser, run_dir / PATIENT)
+        caresser, steps, policy = _restore(run_dir, config)
+        n = len(caresser.therapist_logs)
+        last = config.sessions if stop_after is None else min(stop_after, config.sessions)
+        for k in range(len(steps), last + 1):
+            if k == 0:
+                result = caresser.offline(session_rng(seed, 0, 0))
+                name, log, played = OFFLINE, None, None
+            else:
+                virtual_patient, virtual_therapist = truth
+                episodes, frame = virtual_patient.play(
+                    policy.probabilities,
+                    session_rng(seed, k, 1),
+                    session=n + k,
+                    timeout=config.timeout,
+                )
+                result = caresser.update(frame, session_rng(seed, k, 0))
+                log = caresser.robot_logs[-1]  # the log as update() validated it
+                real = episodes.mask[0]
+                ratings = virtual_therapist.rate(
+                    policy.layout, episodes.states[0, real], episodes.actions[0, real]
+                )
+                name = step_name(n + k, k + 1)
+                played = _played_metrics(n + k, k, episodes, "simulated", ratings)
+            learned = _learned_metrics(k + 1, n + k + 1, result, truth)
+            steps.append(
+                _write_step(
+                    run_dir / name,
+                    result,
+                    learned,
+                    log=log,
+                    played=played,
+                    rng=session_rng(seed, k, 2),
+                    timeout=config.timeout,
+                )
             )
-            result = caresser.update(frame, session_rng(seed, session, 0))
-            log = caresser.robot_logs[-1]  # the log as update() validated it
-        metrics = _session_metrics(session, result, virtual_patient, virtual_therapist, played)
-        _write_session(
-            session_dir(run_dir, session),
-            result,
-            metrics,
-            log,
-            session_rng(seed, session, 2),
-            config.timeout,
-        )
-        policy = result.learned.policy
-        if progress is not None:
-            progress(metrics)
-    summary = study_summary(
-        run_dir, caresser.therapist_logs, virtual_therapist, caresser.questionnaire.max_attempts
-    )
-    write_atomic(run_dir / "summary.csv", lambda tmp: summary.to_csv(tmp, index=False))
+            policy = result.learned.policy
+            if progress is not None:
+                progress({"played": played, "learned": learned})
+        summary = _summary(run_dir, caresser, steps)
+        _write_summary(run_dir, summary)
     return summary
 
 
-def study_summary(
-    run_dir: str | os.PathLike,
-    therapist_logs: Sequence[SessionLog],
-    therapist: VirtualTherapist,
-    max_attempts: int,
-) -> pd.DataFrame:
-    """One row per session: the therapist sessions from their logs, the robot's from metrics."""
-    rows = []
-    layout_kw = {"n_levels": therapist.model.n_levels, "max_attempts": max_attempts}
-    for i, log in enumerate(therapist_logs, start=1):
-        episodes = Episodes.from_log(log, **layout_kw)
-        rows.append(
-            {
-                "phase": "therapist",
-                "session": i,
-                "attempts": int(episodes.attempts[0]),
-                "mistakes": int(episodes.mistakes[0]),
-                "timeouts": int(episodes.timeouts[0]),
-                "tokens_by_therapist": int(episodes.tokens_by_therapist[0]),
-                "mean_level": float(episodes.actions[episodes.mask].mean()),
-            }
-        )
+class UpdateResult(NamedTuple):
+    """What :func:`update_run` did."""
+
+    step: Path
+    """The new step folder, ``session_<N+k>_to_policy_<k+1>``."""
+    summary: pd.DataFrame
+    """The run's summary table, the new session included."""
+    policy: Policy
+    """Policy k + 1, for the next session."""
+
+
+def update_run(run_dir: str | os.PathLike, log: LogSource) -> UpdateResult:
+    """Fold a real session's log into a run: update the networks, relearn, write the step.
+
+    The session is the run's next one: robot session k = (completed robot sessions) + 1,
+    played with policy k, which is session N + k of the patient; the log must hold that
+    session only. A simulated run must have played all its ``sessions`` first. Randomness
+    comes from the run's seed and k, as in :func:`run_study`.
+
+    Args:
+        run_dir: a run directory (``caresser run``; ``--sessions 0`` makes one with the
+            offline phase only).
+        log: the session's log, a CSV file or a DataFrame in the session-log schema.
+
+    Returns:
+        The new step, the run's summary and the next policy.
+
+    Raises:
+        ValueError: not a run directory, a run not ready for real sessions, or a log that is
+            not valid or not the next session; nothing in the run directory changes.
+        LockHeld: another process is writing ``run_dir``.
+    """
     run_dir = Path(run_dir)
-    for k in range(1, completed_sessions(run_dir) + 1):
-        m = read_json(session_dir(run_dir, k) / "metrics.json", "session metrics")
-        prev = read_json(session_dir(run_dir, k - 1) / "metrics.json", "session metrics")
-        counts = np.asarray(m["level_counts"])
-        rows.append(
-            {
-                "phase": "robot",
-                "session": len(therapist_logs) + k,
-                "attempts": m["attempts"],
-                "mistakes": m["mistakes"],
-                "timeouts": m["timeouts"],
-                "tokens_by_therapist": m["tokens_by_therapist"],
-                "mean_level": float(counts @ np.arange(len(counts)) / counts.sum()),
-                "rating": m["rating"],
-                "goal_mean_attempts": prev["goal_mean_attempts"],
-                "policy_match_therapist": prev["policy_match_therapist"],
-                "model_distance_to_truth": m["model_distance_to_truth"],
-                "tracker_mode": m["tracker_mode"],
-            }
+    with claim(run_dir, RUN_DIRECTORY, None, name="run directory") as meta:
+        run = _run_config(meta, f"run configuration file {str(run_dir / 'config.json')!r}")
+        caresser, steps, _ = _restore(run_dir, run.config)
+        if not steps:
+            raise ValueError(
+                f"run directory {str(run_dir)!r} has no offline phase yet; finish it with "
+                f"caresser run --out {str(run_dir)!r} first"
+            )
+        done = len(steps) - 1
+        if done < run.config.sessions:
+            raise ValueError(
+                f"run directory {str(run_dir)!r} has played {done} of its "
+                f"{run.config.sessions} simulated sessions; finish them with caresser run "
+                "first (or make the run with --sessions 0 for real sessions only)"
+            )
+        n, k = len(caresser.therapist_logs), done + 1
+        q = caresser.questionnaire
+        kw = {"n_levels": q.n_levels, "max_attempts": q.max_attempts}
+        validated = session_log(log, **kw, timeout=run.config.timeout)
+        sessions = sorted(set(validated.session.tolist()))
+        if sessions != [n + k]:
+            where = f"{str(log)!r}" if isinstance(log, str | os.PathLike) else "the log"
+            raise ValueError(
+                f"session log {where} holds session(s) {sessions}; the run's next session is "
+                f"{n + k} (robot session {k}, after {n} therapist sessions), one per log"
+            )
+        result = caresser.update(validated, session_rng(run.seed, k, 0))
+        episodes = Episodes.from_log(validated, **kw)
+        step = _write_step(
+            run_dir / step_name(n + k, k + 1),
+            result,
+            _learned_metrics(k + 1, n + k + 1, result, None),
+            log=validated,
+            played=_played_metrics(n + k, k, episodes, "log", None),
+            rng=session_rng(run.seed, k, 2),
+            timeout=run.config.timeout,
         )
-    return pd.DataFrame(rows)
+        summary = _summary(run_dir, caresser, [*steps, step])
+        _write_summary(run_dir, summary)
+    return UpdateResult(step, summary, result.learned.policy)
 
 
 __all__ = [
+    "OFFLINE",
+    "RUN_DIRECTORY",
+    "RUN_FORMAT",
+    "RunConfig",
+    "UpdateResult",
     "completed_sessions",
+    "read_run_config",
+    "run_steps",
     "run_study",
     "session_rng",
+    "step_name",
     "study_summary",
+    "update_run",
 ]

@@ -65,6 +65,8 @@ class PatientProfile:
     def __post_init__(self) -> None:
         get_rule(self.rule)
         validate_digits(self.digits)
+        if not isinstance(self.name, str):
+            raise ValueError(f"name must be a string, got {self.name!r}")
         if self.patient.shape_key != self.therapist.shape_key:
             raise ValueError(
                 f"patient network (L={self.patient.n_levels}, K={self.patient.max_attempts}) "
@@ -241,21 +243,35 @@ def save_profile(profile: PatientProfile, folder: str | os.PathLike) -> Path:
     return folder
 
 
+def read_profile_json(path: str | os.PathLike) -> dict[str, object]:
+    """The exercise and name in a ``profile.json`` (what :func:`save_profile` writes).
+
+    Returns:
+        ``rule``, ``digits`` and ``name`` as the file gives them (each optional).
+
+    Raises:
+        ValueError: naming the file: it cannot be read (a directory, say), is not strict JSON,
+            or does not satisfy ``profile.schema.json`` (an unknown key, a rule that is not a
+            sorting rule, digits not 2, 3 or 4, a name that is not a string).
+    """
+    return read_json(path, "patient profile", schema="profile")
+
+
 def load_profile_folder(folder: str | os.PathLike) -> PatientProfile:
-    """Read a folder written by :func:`save_profile` (``profile.json`` is optional)."""
+    """Read a folder written by :func:`save_profile`.
+
+    ``profile.json`` is optional (without it: the default exercise and the folder's name);
+    where it is there it is read by :func:`read_profile_json`.
+    """
     folder = Path(folder)
     meta = {"rule": DEFAULT_RULE, "digits": DEFAULT_DIGITS, "name": folder.name}
-    if (folder / "profile.json").is_file():
-        data = read_json(folder / "profile.json", "patient profile")
-        if not isinstance(data, dict):
-            raise ValueError(
-                f"patient profile {str(folder / 'profile.json')!r} must be a JSON object"
-            )
-        meta |= {k: data[k] for k in meta if k in data}
+    path = folder / "profile.json"
+    if path.exists() or path.is_symlink():
+        meta |= read_profile_json(path)
     return PatientProfile(
         load_patient_bif(folder / "patient.bif"),
         load_therapist_bif(folder / "therapist.bif"),
         rule=meta["rule"],
         digits=meta["digits"],
-        name=str(meta["name"]),
+        name=meta["name"],
     )

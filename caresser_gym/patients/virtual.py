@@ -277,6 +277,9 @@ def cohort(
     unknown = sorted(set(size) - set(GROUPS))
     if unknown:
         raise ValueError(f"unknown group(s) {unknown}; known: {sorted(GROUPS)}")
+    for group, count in size.items():
+        check_int(group, count, minimum=0)
+    check_int(" + ".join(size), sum(size.values()), minimum=1)
     people = []
     for group, count in size.items():
         spec = GROUPS[group]

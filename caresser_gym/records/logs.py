@@ -12,9 +12,17 @@ exercise_state  ``beginning`` / ``middle`` / ``end``; must match ``token`` (0-1,
 attempt         attempt on this token, 1..max_attempts
 assistance      assistance level given before the move, ``lev_0`` .. ``lev_{L-1}``
 outcome         the PA state of Table 2: ``correct_fast`` ... ``wrong_slow``, ``timeout``
-reaction_time   seconds from the assistance to picking a token (finite, >= 0)
-elapsed_time    seconds from picking to placing the token (finite, >= 0; 0 for a timeout)
+reaction_time   seconds from the assistance to picking a token: in the outcome's
+                reaction-time bin of the timeout T (``*_fast`` in [0, T/3), ``*_medium``
+                in [T/3, 2T/3), ``*_slow`` in [2T/3, T)); exactly T for a timeout
+elapsed_time    seconds from picking to placing the token, in [0, 3600]; 0 for a timeout
 ==============  =====================================================================
+
+Cells are parsed strictly: integers are ASCII digits with an optional minus sign (no
+``+``, spaces, ``_`` separators or other scripts' digits), times are ASCII decimal numbers
+(``12.5``, ``1e-3``); names are matched exactly. A header names each column once (other columns are ignored;
+:func:`caresser_gym.records.io.read_csv_strings` reads the file), and a log has at least one
+move.
 
 On read every row is checked, and so is each session's sequence against the exercise rules
 (:func:`caresser_gym.task.exercise.advance`): after a correct move the next token starts at
@@ -32,6 +40,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import re
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -39,14 +48,17 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from caresser_gym.records.io import write_atomic
+from caresser_gym._checks import check_number
+from caresser_gym.records.io import read_csv_strings, write_atomic
 from caresser_gym.task.exercise import (
     DEFAULT_MAX_ATTEMPTS,
     DEFAULT_N_LEVELS,
+    DEFAULT_TIMEOUT,
     ES_NAMES,
     PA_NAMES,
     PA_TO_OUTCOME,
     TASK_LENGTH,
+    Outcome,
     advance,
     exercise_state,
     level_names,
@@ -66,6 +78,11 @@ LOG_COLUMNS: tuple[str, ...] = (
 )
 _INT_COLUMNS = ("session", "step", "token", "attempt")
 _FLOAT_COLUMNS = ("reaction_time", "elapsed_time")
+MAX_ELAPSED_TIME = 3600.0
+"""The longest time from picking a token to placing it that a log may record (seconds): an
+hour, longer than any session; a larger value is a logging error."""
+_INT_TEXT = re.compile(r"-?[0-9]+\Z")
+_FLOAT_TEXT = re.compile(r"[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][-+]?[0-9]+)?\Z")
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -123,9 +140,18 @@ def validate_log(
     *,
     n_levels: int = DEFAULT_N_LEVELS,
     max_attempts: int = DEFAULT_MAX_ATTEMPTS,
+    timeout: float = DEFAULT_TIMEOUT,
     source: str = "session log",
 ) -> pd.DataFrame:
     """Check a log against the schema and the exercise rules; return a typed copy.
+
+    Args:
+        log: the log, one row per move, with the columns ``LOG_COLUMNS`` in any order, each
+            once (other columns are ignored).
+        n_levels, max_attempts: L and K.
+        timeout: T, the seconds after which no move is a timeout (it sets the reaction-time
+            bins).
+        source: how messages name the log.
 
     Raises:
         ValueError: naming the column, the row and the offending value.
@@ -133,13 +159,20 @@ def validate_log(
     if not isinstance(log, pd.DataFrame):
         raise TypeError(f"{source} must be a pandas DataFrame, got {type(log).__name__}")
     validate_max_attempts(max_attempts)
+    check_number("timeout", timeout, low=0, low_open=True, unit="seconds")
     levels = level_names(n_levels)
-    missing = [c for c in LOG_COLUMNS if c not in log.columns]
+    columns = [str(c) for c in log.columns]
+    repeated = sorted({c for c in columns if columns.count(c) > 1})
+    if repeated:
+        raise ValueError(f"{source} has the column(s) {repeated} more than once")
+    missing = [c for c in LOG_COLUMNS if c not in columns]
     if missing:
         raise ValueError(
             f"{source} lacks column(s) {missing}; expected columns {list(LOG_COLUMNS)}, "
-            f"got {list(log.columns)}"
+            f"got {columns}"
         )
+    if len(log) == 0:
+        raise ValueError(f"{source} has no moves (a header and no rows)")
     log = log.loc[:, list(LOG_COLUMNS)].reset_index(drop=True)
     out = {}
     for column in LOG_COLUMNS:
@@ -158,6 +191,7 @@ def validate_log(
             ) from None
     typed = pd.DataFrame(out)
     _check_ranges(typed, max_attempts, source)
+    _check_times(typed, float(timeout), source)
     _check_sequences(typed, max_attempts, source)
     return typed
 
@@ -167,6 +201,7 @@ def session_log(
     *,
     n_levels: int = DEFAULT_N_LEVELS,
     max_attempts: int = DEFAULT_MAX_ATTEMPTS,
+    timeout: float = DEFAULT_TIMEOUT,
     source: str = "session log",
 ) -> SessionLog:
     """Validate a log once and return it with its index arrays.
@@ -175,6 +210,7 @@ def session_log(
         log: a DataFrame in the schema, a CSV file (str or path), or a :class:`SessionLog`,
             which is returned as it is (it was validated when it was made).
         n_levels, max_attempts: L and K to check against.
+        timeout: T in seconds, which bounds the reaction times (see :func:`validate_log`).
         source: how error messages name the log (a file is named by its path).
 
     Raises:
@@ -191,7 +227,9 @@ def session_log(
         return log
     if isinstance(log, str | os.PathLike):
         log, source = _read_csv(log)
-    table = validate_log(log, n_levels=n_levels, max_attempts=max_attempts, source=source)
+    table = validate_log(
+        log, n_levels=n_levels, max_attempts=max_attempts, timeout=timeout, source=source
+    )
     index = {
         "exercise_state": {name: k for k, name in enumerate(ES_NAMES)},
         "assistance": {name: k for k, name in enumerate(level_names(n_levels))},
@@ -216,21 +254,17 @@ def read_log(
     *,
     n_levels: int = DEFAULT_N_LEVELS,
     max_attempts: int = DEFAULT_MAX_ATTEMPTS,
+    timeout: float = DEFAULT_TIMEOUT,
 ) -> pd.DataFrame:
     """Read and validate a session-log CSV (the typed table of :func:`session_log`)."""
-    return session_log(path, n_levels=n_levels, max_attempts=max_attempts).table
+    kw = {"n_levels": n_levels, "max_attempts": max_attempts, "timeout": timeout}
+    return session_log(path, **kw).table
 
 
 def _read_csv(path: str | os.PathLike) -> tuple[pd.DataFrame, str]:
     """The cells of a log CSV as strings, and the log's name for messages."""
-    path = Path(path)
     source = f"session log {str(path)!r}"
-    try:
-        return pd.read_csv(path, dtype=str, keep_default_na=False), source
-    except FileNotFoundError:
-        raise ValueError(f"{source} does not exist") from None
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
-        raise ValueError(f"{source} is not a readable CSV file: {err}") from None
+    return read_csv_strings(path, source), source
 
 
 def write_log(
@@ -239,15 +273,18 @@ def write_log(
     *,
     n_levels: int = DEFAULT_N_LEVELS,
     max_attempts: int = DEFAULT_MAX_ATTEMPTS,
+    timeout: float = DEFAULT_TIMEOUT,
 ) -> Path:
     """Write a log as CSV atomically (floats round-trip exactly).
 
-    A DataFrame is validated first; a :class:`SessionLog` was validated when it was made.
+    A DataFrame is validated first (for L, K and the timeout T); a :class:`SessionLog` was
+    validated when it was made.
     """
     if isinstance(log, SessionLog):
         table = log.table
     else:
-        table = validate_log(log, n_levels=n_levels, max_attempts=max_attempts)
+        kw = {"n_levels": n_levels, "max_attempts": max_attempts, "timeout": timeout}
+        table = validate_log(log, **kw)
     return write_atomic(path, lambda tmp: table.to_csv(tmp, index=False))
 
 
@@ -258,26 +295,54 @@ def _allowed(column: str, levels: tuple[str, ...]) -> tuple[str, ...]:
     return {"exercise_state": ES_NAMES, "assistance": levels, "outcome": PA_NAMES}[column]
 
 
-def _as_numbers(values: pd.Series, dtype, valid, expected: str) -> np.ndarray:
+def _as_numbers(values: pd.Series, dtype, parse, expected: str) -> np.ndarray:
     """Parse a column cell by cell, raising a row-numbered error for the first bad cell."""
     out = np.empty(len(values), dtype=dtype)
     for row, value in enumerate(values):
-        try:
-            number = float(value)
-        except (TypeError, ValueError):
-            number = float("nan")
-        if not (np.isfinite(number) and valid(number)):
-            raise _RowError(row, f"expected {expected}, got {value!r}")
+        number = parse(value)
+        if number is None:
+            raise _RowError(row, f"expected {expected}, got {_shown(value)}")
         out[row] = number
     return out
 
 
+def _shown(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else f"{text[:37]}... ({len(str(value))} characters)"
+
+
+def _int_cell(value: object) -> int | None:
+    """An integer from ASCII digits, an int, or an integral float; None for anything else."""
+    if isinstance(value, str):
+        number = int(value) if _INT_TEXT.match(value) and len(value) <= 19 else None
+    elif isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_):
+        number = int(value)
+    elif isinstance(value, float | np.floating) and np.isfinite(value) and value == int(value):
+        number = int(value)
+    else:
+        return None
+    return number if number is not None and abs(number) < 2**63 else None
+
+
+def _float_cell(value: object) -> float | None:
+    """A finite number >= 0 from an ASCII decimal or a real number; None for anything else."""
+    if isinstance(value, str):
+        number = float(value) if _FLOAT_TEXT.match(value) else None
+    elif isinstance(value, int | float | np.integer | np.floating) and not isinstance(
+        value, bool | np.bool_
+    ):
+        number = float(value)
+    else:
+        return None
+    return number if number is not None and np.isfinite(number) and number >= 0 else None
+
+
 def _as_int(values: pd.Series) -> np.ndarray:
-    return _as_numbers(values, np.int64, lambda x: x == int(x) and abs(x) < 2**63, "an integer")
+    return _as_numbers(values, np.int64, _int_cell, "an integer")
 
 
 def _as_float(values: pd.Series) -> np.ndarray:
-    return _as_numbers(values, np.float64, lambda x: x >= 0, "a finite number of seconds >= 0")
+    return _as_numbers(values, np.float64, _float_cell, "a finite number of seconds >= 0")
 
 
 def _as_names(values: pd.Series, allowed: tuple[str, ...]) -> np.ndarray:
@@ -311,6 +376,38 @@ def _check_ranges(log: pd.DataFrame, max_attempts: int, source: str) -> None:
             f"{source} row {row} (CSV line {row + 2}), exercise_state: token "
             f"{log['token'].iloc[row]} is in the {str(expected_es[row])!r} state, got "
             f"{log['exercise_state'].iloc[row]!r}"
+        )
+
+
+def _check_times(log: pd.DataFrame, timeout: float, source: str) -> None:
+    """Reaction times in the outcome's bin of the timeout, elapsed times in range."""
+    pa = log["outcome"].map({name: k for k, name in enumerate(PA_NAMES)}).to_numpy(np.int64)
+    is_timeout = PA_TO_OUTCOME[pa] == Outcome.TIMEOUT
+    rt_bin = pa % 3  # fast, medium, slow (PatientAction's order)
+    reaction, elapsed = log["reaction_time"].to_numpy(), log["elapsed_time"].to_numpy()
+    low, high = rt_bin * timeout / 3, (rt_bin + 1) * timeout / 3
+    in_bin = np.where(is_timeout, reaction == timeout, (reaction >= low) & (reaction < high))
+    for row in np.flatnonzero(~in_bin)[:1]:
+        outcome = log["outcome"].iloc[row]
+        if is_timeout[row]:
+            need = f"a timeout is logged with reaction_time = the timeout, {timeout:g}"
+        else:
+            need = (
+                f"outcome {outcome!r} needs a reaction time in [{low[row]:g}, {high[row]:g}) s "
+                f"(timeout {timeout:g} s)"
+            )
+        raise ValueError(
+            f"{source} row {row} (CSV line {row + 2}), reaction_time: {need}, got {float(reaction[row])!r}"
+        )
+    ok = np.where(is_timeout, elapsed == 0, elapsed <= MAX_ELAPSED_TIME)
+    for row in np.flatnonzero(~ok)[:1]:
+        need = (
+            "a timeout has no elapsed time (0)"
+            if is_timeout[row]
+            else (f"must be at most {MAX_ELAPSED_TIME:g} s")
+        )
+        raise ValueError(
+            f"{source} row {row} (CSV line {row + 2}), elapsed_time: {need}, got {float(elapsed[row])!r}"
         )
 
 

@@ -1,60 +1,271 @@
-"""Tests of the `caresser` command line."""
+"""Tests of the `caresser` command line: help and version, one-line errors for every class of
+bad input, Ctrl-C, printed tables, and the commands end to end."""
 
+import argparse
 import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import pytest
 
+from caresser_gym import __version__, cli
 from caresser_gym.cli import build_parser, main
 from caresser_gym.learning.policy import Policy
-from caresser_gym.records.logs import read_log
+from caresser_gym.records.logs import LOG_COLUMNS, read_log
 
 FAST = ["--epochs", "1", "--runs", "20", "--irl-iterations", "200"]
+TINY = ["--epochs", "1", "--runs", "5", "--irl-iterations", "20", "--no-plots", "--quiet"]
+ROOT = Path(__file__).resolve().parents[2]
 
 
-@pytest.mark.parametrize("command", ["run", "cohort", "simulate", "learn"])
-def test_every_command_has_help_that_mentions_seed(command, capsys):
+def one_line_error(capsys, command: str) -> str:
+    """The command's stderr, which must be exactly one line ``caresser CMD: error: ...``."""
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(f"caresser {command}: error: "), lines[0]
+    return lines[0]
+
+
+def subcommands() -> dict[str, argparse.ArgumentParser]:
+    parser = build_parser()
+    action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(action.choices)
+
+
+# --- help and version ------------------------------------------------------------------------
+
+
+def test_version_prints_the_package_version(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--version"])
+    assert exit_info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"caresser {__version__}"
+
+
+@pytest.mark.parametrize("command", sorted(subcommands()))
+def test_every_option_of_every_command_shows_its_default(command, capsys):
     with pytest.raises(SystemExit) as exit_info:
         main([command, "--help"])
     assert exit_info.value.code == 0
-    assert "--seed" in capsys.readouterr().out
+    sub = subcommands()[command]
+    for action in sub._actions:
+        if not action.option_strings or action.nargs == 0:  # positionals, flags, --help
+            continue
+        shown = " ".join(sub._get_formatter()._format_action(action).split())
+        assert "(default" in shown or "(required)" in shown, (command, shown)
+
+
+def test_run_help_shows_the_bundled_patient_and_numeric_defaults(capsys):
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "(default: the bundled patient)" in text and "(default: runs/default)" in text
+    assert "robot sessions to play (default: 6)" in text
+
+
+# --- one-line errors -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (
+            ["run", "--threshold", "inf"],
+            r"argument --threshold: expected a finite number, got 'inf'",
+        ),
+        (["run", "--temperature", "nan"], r"argument --temperature: expected a finite number"),
+        (["run", "--alpha", "1e999"], r"argument --alpha: expected a finite number"),
+        (["run", "--epochs", "٣"], r"argument --epochs: expected an integer, got '٣'"),
+        (["run", "--runs", "1_0"], r"argument --runs: expected an integer, got '1_0'"),
+        (["run", "--sessions", " 2"], r"argument --sessions: expected an integer"),
+        (["run", "--seed", "-1"], r"argument --seed: a seed must be an integer >= 0"),
+        (["run", "--update", "average"], r"argument --update: invalid choice: 'average'"),
+        (["cohort", "--mci", "x"], r"argument --mci: expected an integer, got 'x'"),
+        (["simulate", "--epsilon=-inf"], r"argument --epsilon: expected a finite number"),
+    ],
+)
+def test_a_malformed_option_is_a_one_line_error_naming_the_flag(argv, message, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 2
+    line = one_line_error(capsys, argv[0])
+    assert re.search(message, line), line
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["run", "--sessions", "-1"], "--sessions must be an int >= 0, got -1"),
+        (["run", "--alpha", "2"], r"--alpha must be in \[0, 1\], got 2.0"),
+        (["run", "--threshold", "-1"], "--threshold must be >= 0, got -1.0"),
+        (["run", "--irl-iterations", "0"], "--irl-iterations must be a positive int, got 0"),
+        (["run", "--temperature", "0", "--stochastic"], "--temperature must be > 0, got 0.0"),
+        (["run", "--discount", "1.5"], r"--discount must be in \(0, 1\], got 1.5"),
+        (["run", "--epsilon", "1.1"], r"--epsilon must be in \[0, 1\], got 1.1"),
+        (["cohort", "--mci", "-1"], "--mci must be an int >= 0, got -1"),
+        (
+            ["cohort", "--mci", "0", "--mild-dementia", "0"],
+            r"--mci \+ --mild-dementia must be a positive int, got 0",
+        ),
+        (["cohort", "--sessions", "1"], "--sessions must be an int >= 2, got 1"),
+        (["simulate", "--episodes", "0"], "--episodes must be a positive int, got 0"),
+    ],
+)
+def test_a_setting_out_of_range_is_a_one_line_error_naming_the_flag(
+    argv, message, tmp_path, capsys
+):
+    out = tmp_path / ("x.csv" if argv[0] == "simulate" else "out")
+    assert main([*argv, "--out", str(out)]) == 2
+    line = one_line_error(capsys, argv[0])
+    assert re.search(message, line), line
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_output_paths_that_cannot_be_written_are_one_line_errors(tmp_path, capsys):
+    a_file = tmp_path / "file"
+    a_file.write_text("keep")
+    a_dir = tmp_path / "dir"
+    a_dir.mkdir()
+    cases = [
+        (["run", "--out", ""], "--out must name a directory, got ''"),
+        (["run", "--out", str(a_file)], f"--out '{a_file}' is a file, not a directory"),
+        (["run", "--out", str(a_file / "sub")], "cannot be created: .* is a file"),
+        (["run", "--out", "/proc/caresser/run"], "--out '/proc/caresser/run' cannot be written"),
+        (["cohort", "--out", str(a_file)], "is a file, not a directory"),
+        (["simulate", "--out", ""], "--out must name a file, got ''"),
+        (["simulate", "--out", str(a_dir)], f"--out '{a_dir}' is a directory, not a file"),
+        (["learn", "--episodes", "e.csv", "--out", str(a_file)], "is a file, not a directory"),
+        (["learn", "--episodes", "e.csv", "--out", ""], "--out must name a directory"),
+    ]
+    for argv, message in cases:
+        assert main(argv) == 2, argv
+        line = one_line_error(capsys, argv[0])
+        assert re.search(message, line), (argv, line)
+    assert a_file.read_text() == "keep" and list(a_dir.iterdir()) == []
+
+
+def test_bad_input_files_are_one_line_errors_naming_the_file(tmp_path, capsys):
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"format": "caresser-questionnaire/1"}))
+    assert main(["simulate", "--patient", str(bad), "--out", str(tmp_path / "x.csv")]) == 2
+    assert "lacks the question group" in one_line_error(capsys, "simulate")
+    assert main(["learn", "--episodes", str(tmp_path / "missing.csv")]) == 2
+    assert "missing.csv' does not exist" in one_line_error(capsys, "learn")
+    assert main(["learn", "--episodes", str(tmp_path)]) == 2
+    assert "is a directory, not a file" in one_line_error(capsys, "learn")
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000)
+    assert main(["simulate", "--patient", str(deep), "--out", str(tmp_path / "x.csv")]) == 2
+    assert "deep.json' nests arrays or objects deeper than 32" in one_line_error(capsys, "simulate")
+    assert main(["run", "--patient", str(tmp_path / "nowhere"), "--out", str(tmp_path / "r")]) == 2
+    assert "--patient '" in one_line_error(capsys, "run")
+
+
+def test_learn_on_a_header_only_log_fails_and_overwrites_nothing(tmp_path, capsys):
+    header_only = tmp_path / "header.csv"
+    header_only.write_text(",".join(LOG_COLUMNS) + "\n")
+    out = tmp_path / "learned"
+    out.mkdir()
+    (out / "reward.csv").write_text("previous reward")
+    (out / "policy.json").write_text("previous policy")
+    assert main(["learn", "--episodes", str(header_only), "--out", str(out)]) == 2
+    assert "header.csv' has no moves" in one_line_error(capsys, "learn")
+    assert (out / "reward.csv").read_text() == "previous reward"
+    assert (out / "policy.json").read_text() == "previous policy"
+
+
+def test_an_operating_system_error_is_one_line_and_exit_code_1(monkeypatch, tmp_path, capsys):
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "Permission denied", str(tmp_path / "run" / "x"))
+
+    monkeypatch.setattr("caresser_gym.loop.study.run_study", refuse)
+    assert main(["run", "--out", str(tmp_path / "run")]) == 1
+    assert one_line_error(capsys, "run").endswith(f"Permission denied: '{tmp_path}/run/x'")
+
+
+def test_ctrl_c_exits_130_saying_whether_a_rerun_resumes(monkeypatch, tmp_path, capsys):
+    def interrupt(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("caresser_gym.loop.study.run_study", interrupt)
+    assert main(["run", "--out", str(tmp_path / "run"), "--quiet"]) == 130
+    assert capsys.readouterr().err.splitlines() == [
+        "caresser run: interrupted; rerun the same command to resume"
+    ]
+    monkeypatch.setattr("caresser_gym.sim.goal.run_goal", interrupt)
+    assert main(["simulate", "--out", str(tmp_path / "e.csv")]) == 130
+    assert capsys.readouterr().err.splitlines() == ["caresser simulate: interrupted"]
+
+
+def test_printed_tables_show_a_dash_where_a_row_has_no_value(capsys):
+    import pandas as pd
+
+    frame = pd.DataFrame(
+        {
+            "phase": ["therapist", "robot"],
+            "session": [1, 2],
+            "policy": pd.array([None, 1], dtype="Int64"),
+            "rating": [float("nan"), 4.5],
+        }
+    )
+    cli._print_table(frame, cli.SUMMARY_COLUMNS)
+    text = capsys.readouterr().out
+    assert "NaN" not in text and "<NA>" not in text
+    assert text.splitlines()[1].split() == ["therapist", "1", "-", "-"]
+    assert text.splitlines()[2].split() == ["robot", "2", "1", "4.50"]
+
+
+# --- the commands end to end -----------------------------------------------------------------
 
 
 @pytest.mark.slow
-def test_run_prints_the_session_table_and_writes_artefacts_and_plots(tmp_path, capsys):
+def test_run_prints_the_session_table_and_writes_steps_and_plots(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["run", "--out", str(out), "--sessions", "2", "--quiet", *FAST]) == 0
     printed = capsys.readouterr().out
     assert "therapist" in printed and "robot" in printed and "rating" in printed
+    assert "NaN" not in printed and "<NA>" not in printed
     assert (out / "plots" / "run.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert (out / "session_02" / "policy.json").is_file()
+    assert (out / "session_08_to_policy_03" / "policy.json").is_file()
     assert (out / "summary.csv").is_file()
+    assert "offline_to_policy_01/ .. session_08_to_policy_03/" in printed
+
+
+@pytest.mark.slow
+def test_update_folds_a_log_into_an_offline_run_and_refuses_the_same_session_twice(
+    tmp_path, capsys
+):
+    simulated, real = tmp_path / "simulated", tmp_path / "real"
+    assert main(["run", "--out", str(simulated), "--sessions", "1", *TINY]) == 0
+    assert main(["run", "--out", str(real), "--sessions", "0", *TINY]) == 0
+    capsys.readouterr()
+    log = simulated / "session_07_to_policy_02" / "log.csv"
+    assert main(["update", str(real), str(log), "--no-plots"]) == 0
+    printed = capsys.readouterr().out
+    assert "session 7 folded in" in printed and "session_07_to_policy_02/policy.json" in printed
+    assert "NaN" not in printed
+    step = real / "session_07_to_policy_02"
+    assert (step / "policy.json").read_bytes() == (log.parent / "policy.json").read_bytes()
+    before = {p: p.read_bytes() for p in real.rglob("*") if p.is_file()}
+    assert main(["update", str(real), str(log)]) == 2
+    assert "the run's next session is 8" in one_line_error(capsys, "update")
+    assert {p: p.read_bytes() for p in real.rglob("*") if p.is_file()} == before
 
 
 def test_simulate_then_learn_round_trip(tmp_path, capsys):
     episodes = tmp_path / "episodes.csv"
-    assert (
-        main(
-            [
-                "simulate",
-                "--episodes",
-                "40",
-                "--mode",
-                "help",
-                "--out",
-                str(episodes),
-                "--seed",
-                "3",
-            ]
-        )
-        == 0
-    )
+    argv = ["simulate", "--episodes", "40", "--mode", "help", "--out", str(episodes)]
+    assert main([*argv, "--seed", "3"]) == 0
     log = read_log(episodes)
     assert log["session"].nunique() == 40
     out = tmp_path / "learned"
-    assert (
-        main(["learn", "--episodes", str(episodes), "--out", str(out), "--irl-iterations", "200"])
-        == 0
-    )
+    argv = ["learn", "--episodes", str(episodes), "--out", str(out), "--irl-iterations", "200"]
+    assert main(argv) == 0
     policy = Policy.load(out / "policy.json")
     assert policy.probabilities.shape == (61, 7)
     assert (out / "reward.csv").read_text().startswith("state,lev_0")
@@ -68,17 +279,58 @@ def test_simulate_is_reproducible_under_a_seed(tmp_path):
     assert first.read_bytes() == second.read_bytes()
 
 
-def test_bad_input_gives_an_error_message_and_exit_code_2(tmp_path, capsys):
-    bad = tmp_path / "bad.json"
-    bad.write_text(json.dumps({"format": "caresser-questionnaire/1"}))
-    assert main(["simulate", "--patient", str(bad), "--out", str(tmp_path / "x.csv")]) == 2
-    err = capsys.readouterr().err
-    assert "caresser simulate: error:" in err and "lacks the question group" in err
-    assert main(["learn", "--episodes", str(tmp_path / "missing.csv")]) == 2
-    assert "does not exist" in capsys.readouterr().err
+# --- processes: interrupted, killed, side by side --------------------------------------------
 
 
-def test_unknown_options_are_rejected_by_argparse():
-    with pytest.raises(SystemExit) as exit_info:
-        build_parser().parse_args(["run", "--update", "average"])
-    assert exit_info.value.code == 2
+def caresser(*argv: str, **kwargs) -> subprocess.Popen:
+    env = os.environ | {"PYTHONPATH": str(ROOT)}
+    return subprocess.Popen(
+        [sys.executable, "-m", "caresser_gym.cli", *argv],
+        cwd=kwargs.pop("cwd", ROOT),
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kwargs,
+    )
+
+
+def wait_for(path: Path, process: subprocess.Popen, timeout: float = 300) -> None:
+    deadline = time.monotonic() + timeout
+    while not path.exists():
+        assert process.poll() is None, process.communicate()
+        assert time.monotonic() < deadline, f"{path} did not appear"
+        time.sleep(0.05)
+
+
+@pytest.mark.slow
+def test_ctrl_c_during_run_exits_130_in_one_line_and_the_rerun_resumes(tmp_path):
+    out = tmp_path / "run"
+    process = caresser("run", "--out", str(out), "--sessions", "2", *TINY)
+    wait_for(out / "offline_to_policy_01", process)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=120)
+    assert process.returncode == 130, err
+    lines = [
+        line for line in err.splitlines() if "Warning" not in line and "irl.mce_irl" not in line
+    ]
+    assert lines[-1] == "caresser run: interrupted; rerun the same command to resume"
+    assert "Traceback" not in err
+    rerun = caresser("run", "--out", str(out), "--sessions", "2", *TINY)
+    _, err = rerun.communicate(timeout=600)
+    assert rerun.returncode == 0, err
+    assert (out / "session_08_to_policy_03" / "learned.json").is_file()
+    assert not [p for p in out.rglob("*") if p.name.endswith(".tmp") or p.name == ".lock"]
+
+
+@pytest.mark.slow
+def test_two_runs_into_one_directory_the_second_is_refused_naming_the_first(tmp_path):
+    out = tmp_path / "dup"
+    first = caresser("run", "--out", str(out), "--sessions", "1", *TINY)
+    wait_for(out / ".lock", first)
+    second = caresser("run", "--out", str(out), "--sessions", "1", *TINY)
+    _, err = second.communicate(timeout=300)
+    assert second.returncode == 1
+    assert f"caresser run: error: directory '{out}' is locked by process {first.pid}" in err
+    _, err = first.communicate(timeout=600)
+    assert first.returncode == 0, err

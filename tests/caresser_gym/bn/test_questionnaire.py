@@ -18,6 +18,8 @@ from hypothesis import strategies as st
 
 from caresser_gym.bn.inference import patient_outcome_table
 from caresser_gym.bn.questionnaire import FORMAT, Questionnaire, questionnaire_cpds
+from caresser_gym.patients.profile import default_patient_dir
+from caresser_gym.records.io import schema_path
 from caresser_gym.task.exercise import PA_NAMES
 
 CORRECT, WRONG, TIMEOUT = slice(0, 3), slice(3, 6), 6  # PA index groups (PA_NAMES order)
@@ -463,7 +465,7 @@ def test_load_names_the_file_of_malformed_json(tmp_path):
         ValueError, match=r"questionnaire file '.*bad\.json' is not valid JSON: .* at line 1"
     ):
         Questionnaire.load(path)
-    with pytest.raises(ValueError, match=r"cannot read questionnaire file '.*absent\.json'"):
+    with pytest.raises(ValueError, match=r"questionnaire file '.*absent\.json' does not exist"):
         Questionnaire.load(tmp_path / "absent.json")
 
 
@@ -514,3 +516,31 @@ def test_random_questionnaires_reproduce_under_a_seed_and_check_the_ability():
     assert len(PA_NAMES) == 7
     with pytest.raises(ValueError, match=r"ability must be in \[0, 1\], got 1\.5"):
         Questionnaire.random(np.random.default_rng(0), ability=1.5)
+
+
+def test_the_patient_must_be_a_string_and_keys_must_not_repeat(tmp_path):
+    data = Questionnaire.load(default_patient_dir() / "questionnaire.json").to_dict()
+    path = tmp_path / "q.json"
+    path.write_text(json.dumps(data | {"patient": {"name": "alice"}}))
+    with pytest.raises(
+        ValueError, match=r"q\.json': patient must be a string \(an identifier\), got \{"
+    ):
+        Questionnaire.load(path)
+    text = json.dumps(data)
+    path.write_text(text.replace('"att_1": ', '"att_1": 0, "att_1": ', 1))
+    with pytest.raises(ValueError, match=r"q\.json' repeats the key 'att_1' in one object"):
+        Questionnaire.load(path)
+    path.write_text(json.dumps(data).replace('"digits": 3', '"digits": "3"'))
+    with pytest.raises(ValueError, match=r"exercise\.digits must be an int, got '3'"):
+        Questionnaire.load(path)
+
+
+def test_every_questionnaire_read_satisfies_the_shipped_schema(tmp_path):
+    import jsonschema
+
+    schema = json.loads(schema_path("questionnaire").read_text())
+    data = Questionnaire.load(default_patient_dir() / "questionnaire.json").to_dict()
+    jsonschema.validate(data, schema)
+    # What only the schema looks at is refused through it, naming the field.
+    with pytest.raises(ValueError, match=r"questionnaire: format must be"):
+        Questionnaire.from_dict(data | {"format": "caresser-questionnaire/2"})

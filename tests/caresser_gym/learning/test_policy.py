@@ -46,7 +46,7 @@ def test_policy_rejects_bad_tables(tmp_path):
     with pytest.raises(ValueError, match="caresser-policy/1"):
         Policy.load(tmp_path / "p.json")
     (tmp_path / "q.json").write_text('{"format": "caresser-policy/1", "states": []}')
-    with pytest.raises(ValueError, match="malformed"):
+    with pytest.raises(ValueError, match="'n_states' is a required property"):
         Policy.load(tmp_path / "q.json")
 
 
@@ -141,3 +141,92 @@ def test_save_reward_writes_a_state_column_and_one_column_per_level(tmp_path):
     np.testing.assert_array_equal(table.drop(columns="state").to_numpy(), reward)
     with pytest.raises(ValueError, match=r"reward must be an \(S, L\) table, got shape \(61,\)"):
         save_reward(reward[:, 0], tmp_path / "bad.csv")
+
+
+def policy_document() -> dict:
+    probs = np.full((61, 7), 0.0)
+    probs[:, 2] = 1.0
+    probs[5] = [0.5, 0.5, 0, 0, 0, 0, 0]
+    return Policy(probs).to_dict()
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (
+            lambda d: d["states"].__setitem__(3, dict(d["states"][4])),
+            r"states\[4\] repeats state 4",
+        ),
+        (
+            lambda d: d["states"][0].__setitem__("state", 0.7),
+            r"states\[0\]\.state: 0\.7 is not of type 'integer'",
+        ),
+        (lambda d: d.__setitem__("n_states", "61"), r"n_states: '61' is not of type 'integer'"),
+        (
+            lambda d: d.__setitem__("n_states", 46),
+            r"n_states is 46, but max_attempts=4 has 15 x 4 \+ 1 = 61",
+        ),
+        (
+            lambda d: d.__setitem__("n_levels", 6),
+            r"state 0: probabilities has 7 entries, n_levels is 6",
+        ),
+        (
+            lambda d: d["states"][9].__setitem__("level", 3),
+            r"state 9: level is 3, but its most likely level is 2",
+        ),
+        (
+            lambda d: d["states"][5].__setitem__("level", 1),
+            r"state 5: level is 1, but its most likely level is 0",
+        ),
+        (
+            lambda d: d.__setitem__("deterministic", True),
+            r"deterministic is True, but the probabilities are not one-hot",
+        ),
+        (
+            lambda d: d["states"][32].__setitem__("attempt", 2),
+            r"state 32: attempt is 2, the state index gives 3",
+        ),
+        (
+            lambda d: d["states"][60].__setitem__("terminal", False),
+            r"state 60: terminal is False, the state index gives True",
+        ),
+        (
+            lambda d: d["states"][1].__setitem__("state", 61),
+            r"states\[1\]\.state is 61, not in 0\.\.60",
+        ),
+        (lambda d: d["states"].pop(), r"states lacks the state\(s\) \[60\]"),
+        (lambda d: d["states"][7].__setitem__("probabilities", [0.5] * 7), r"policy probabilities of state 7 sum to 3\.5, not 1"),
+        (
+            lambda d: d["states"][7].__setitem__("extra", 1),
+            r"states\[7\]: Additional properties are not allowed",
+        ),
+        (lambda d: d.__setitem__("state_index", "mine"), r"state_index must be"),
+    ],
+)
+def test_a_policy_file_must_agree_with_itself(tmp_path, edit, message):
+    document = policy_document()
+    edit(document)
+    path = tmp_path / "policy.json"
+    path.write_text(json.dumps(document))
+    with pytest.raises(ValueError, match=rf"^policy file '.*policy\.json': {message}"):
+        Policy.load(path)
+
+
+def test_a_policy_file_with_a_repeated_key_is_refused(tmp_path):
+    text = json.dumps(policy_document())
+    path = tmp_path / "policy.json"
+    path.write_text(text.replace('{"state": 4,', '{"state": 4, "state": 5,', 1))
+    with pytest.raises(ValueError, match=r"policy\.json' repeats the key 'state' in one object"):
+        Policy.load(path)
+
+
+def test_policy_states_may_come_in_any_order_and_round_trip(tmp_path):
+    document = policy_document()
+    document["states"].reverse()
+    path = tmp_path / "policy.json"
+    path.write_text(json.dumps(document))
+    policy = Policy.load(path)
+    np.testing.assert_array_equal(
+        policy.probabilities, Policy.from_dict(policy_document()).probabilities
+    )
+    assert not policy.deterministic and policy.levels[5] == 0

@@ -1,20 +1,29 @@
-"""Tests of caresser_gym.loop.study: a simulated study's artefacts, reproducibility, resumption
-and its run directory."""
+"""Tests of caresser_gym.loop.study: a simulated study's run directory (its layout, bytes,
+resumption, lock and refusals) and real session logs folded into a run."""
 
 from __future__ import annotations
 
 import dataclasses
-import filecmp
 import json
 from pathlib import Path
 
 import pandas as pd
 import pytest
 
-from caresser_gym.learning.policy import LearningConfig
+from caresser_gym.learning.policy import LearningConfig, Policy
 from caresser_gym.loop.caresser import CaresserConfig
-from caresser_gym.loop.study import completed_sessions, run_study, session_dir
+from caresser_gym.loop.study import (
+    OFFLINE,
+    completed_sessions,
+    read_run_config,
+    run_steps,
+    run_study,
+    step_name,
+    study_summary,
+    update_run,
+)
 from caresser_gym.patients.profile import default_patient_dir
+from caresser_gym.records._lock import LockHeld, acquire
 from caresser_gym.records.logs import read_log
 from caresser_gym.sim.goal import GoalConfig
 
@@ -25,6 +34,24 @@ SMALL = CaresserConfig(
     learning=LearningConfig(max_iterations=200),
     sessions=3,
 )
+STEP_FILES = {
+    "patient.bif",
+    "therapist.bif",
+    "profile.json",
+    "episodes.csv",
+    "reward.csv",
+    "policy.json",
+    "learned.json",
+}
+
+
+def tree(folder: Path) -> dict[str, bytes]:
+    """Every file under ``folder`` (relative path -> bytes), the lock file excluded."""
+    return {
+        str(p.relative_to(folder)): p.read_bytes()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file() and p.name != ".lock"
+    }
 
 
 @pytest.fixture(scope="module")
@@ -34,88 +61,237 @@ def full_run(tmp_path_factory):
     return out, summary
 
 
-def test_a_run_writes_every_session_artefact_and_a_summary(full_run):
+def test_step_folders_say_which_session_was_played_and_which_policy_it_produced(full_run):
     out, summary = full_run
+    names = [p.name for p in run_steps(out)]
+    assert names == [
+        "offline_to_policy_01",
+        "session_07_to_policy_02",
+        "session_08_to_policy_03",
+        "session_09_to_policy_04",
+    ]
     assert completed_sessions(out) == SMALL.sessions
-    for k in range(SMALL.sessions + 1):
-        names = {p.name for p in session_dir(out, k).iterdir()}
-        expected = {
-            "patient.bif",
-            "therapist.bif",
-            "profile.json",
-            "episodes.csv",
-            "reward.csv",
-            "policy.json",
-            "metrics.json",
-        }
-        assert expected | ({"log.csv"} if k else set()) == names
+    assert {p.name for p in (out / OFFLINE).iterdir()} == STEP_FILES
+    for k, step in enumerate(run_steps(out)[1:], start=1):
+        assert {p.name for p in step.iterdir()} == STEP_FILES | {"log.csv", "played.json"}
+        # The log, the played measures and the learnt ones agree on the numbering.
+        assert set(read_log(step / "log.csv")["session"]) == {6 + k}
+        played = json.loads((step / "played.json").read_text())
+        assert (played["session"], played["robot_session"], played["policy"]) == (6 + k, k, k)
+        learned = json.loads((step / "learned.json").read_text())
+        assert (learned["policy"], learned["for_session"]) == (k + 1, 7 + k)
+        assert played["attempts"] == len(read_log(step / "log.csv"))
+    assert sorted(p.name for p in (out / "patient").iterdir()) == ["questionnaire.json"] + [
+        f"therapist_session_{i}.csv" for i in range(1, 7)
+    ]
     assert list(summary["phase"]) == ["therapist"] * 6 + ["robot"] * SMALL.sessions
     assert list(summary["session"]) == list(range(1, 7 + SMALL.sessions))
-    # The robot session logs are valid logs numbered after the six therapist sessions.
-    log = read_log(session_dir(out, 2) / "log.csv")
-    assert set(log["session"]) == {8}
-    assert (out / "summary.csv").is_file()
-    metrics = json.loads((session_dir(out, 1) / "metrics.json").read_text())
-    assert {
-        "attempts",
-        "rating",
-        "tracker_mode",
-        "policy_match_therapist",
-        "model_distance_to_truth",
-    } <= set(metrics)
-    assert 1 <= metrics["rating"] <= 5
+    robot = summary[summary["phase"] == "robot"]
+    assert list(robot["policy"]) == [1, 2, 3]
+    # A robot row's GOAL and match numbers are those of the policy it played.
+    offline = json.loads((out / OFFLINE / "learned.json").read_text())
+    assert robot["goal_mean_attempts"].iloc[0] == offline["goal_mean_attempts"]
+    assert robot["policy_match_therapist"].iloc[0] == offline["policy_match_therapist"]
+    assert summary["policy"].isna().sum() == 6 and robot["rating"].between(1, 5).all()
+    pd.testing.assert_frame_equal(study_summary(out), summary)
+    assert read_run_config(out).config == SMALL and read_run_config(out).seed == 7
 
 
-def test_the_same_seed_gives_byte_identical_policies_and_logs(full_run, tmp_path):
+def test_the_same_seed_gives_byte_identical_run_directories(full_run, tmp_path):
     out, _ = full_run
     again = tmp_path / "again"
     run_study(default_patient_dir(), again, seed=7, config=SMALL)
-    for k in range(SMALL.sessions + 1):
-        names = ["policy.json", "reward.csv", "episodes.csv", "patient.bif", "metrics.json"] + (
-            ["log.csv"] if k else []
-        )
-        for name in names:
-            assert filecmp.cmp(
-                session_dir(out, k) / name, session_dir(again, k) / name, shallow=False
-            ), (k, name)
+    assert tree(again) == tree(out)
     other = tmp_path / "other"
     run_study(default_patient_dir(), other, seed=8, config=dataclasses.replace(SMALL, sessions=1))
-    assert not filecmp.cmp(
-        session_dir(out, 1) / "log.csv", session_dir(other, 1) / "log.csv", shallow=False
-    )
+    log = "session_07_to_policy_02/log.csv"
+    assert tree(other)[log] != tree(out)[log]
 
 
-def test_resuming_an_interrupted_run_gives_the_uninterrupted_result(full_run, tmp_path):
+def test_a_resumed_run_equals_the_uninterrupted_one_and_removes_temporaries(full_run, tmp_path):
     out, summary = full_run
     resumed = tmp_path / "resumed"
     run_study(default_patient_dir(), resumed, seed=7, config=SMALL, stop_after=1)
     assert completed_sessions(resumed) == 1
-    # An interruption in the middle of session 2 leaves files but no metrics.json.
-    (session_dir(resumed, 2)).mkdir()
-    (session_dir(resumed, 2) / "log.csv").write_text("garbage")
+    # What a writer killed in the middle of the next step leaves: temporaries only.
+    (resumed / ".session_08_to_policy_03.k1ll3d_x.tmp").mkdir()
+    (resumed / ".session_08_to_policy_03.k1ll3d_x.tmp" / "log.csv").write_text("garbage")
+    (resumed / ".summary.csv.abcdefgh.tmp").write_bytes(b"")
     summary_resumed = run_study(default_patient_dir(), resumed, seed=7, config=SMALL)
     pd.testing.assert_frame_equal(summary, summary_resumed)
-    for k in range(SMALL.sessions + 1):
-        for path in sorted(session_dir(out, k).iterdir()):
-            assert filecmp.cmp(path, session_dir(resumed, k) / path.name, shallow=False), (
-                k,
-                path.name,
-            )
+    assert tree(resumed) == tree(out)
+    assert not [p for p in resumed.rglob("*") if p.name.endswith(".tmp")]
 
 
-def test_a_run_directory_with_other_settings_is_refused(full_run):
+def test_a_run_directory_with_other_settings_is_refused_and_left_as_it_was(full_run):
     out, _ = full_run
-    with pytest.raises(ValueError, match="other settings"):
+    before = tree(out)
+    with pytest.raises(ValueError, match=r"was made with other settings \(seed: 7 -> 8\)"):
         run_study(default_patient_dir(), out, seed=8, config=SMALL)
+    with pytest.raises(ValueError, match=r"config\.goal\.runs: 25 -> 5"):
+        config = dataclasses.replace(SMALL, goal=GoalConfig(epochs=2, runs=5))
+        run_study(default_patient_dir(), out, seed=7, config=config)
     with pytest.raises(ValueError, match="already holds a run"):
         run_study(default_patient_dir(), out, seed=7, config=SMALL, resume=False)
+    assert tree(out) == before
 
 
-def test_overwrite_starts_the_run_again(tmp_path):
+def test_overwrite_deletes_only_what_the_run_wrote(tmp_path):
     out = tmp_path / "run"
     small = dataclasses.replace(SMALL, sessions=1)
     run_study(default_patient_dir(), out, seed=1, config=small)
-    (out / "stale.txt").write_text("old")
+    (out / "notes.txt").write_text("mine")
     run_study(default_patient_dir(), out, seed=2, config=small, overwrite=True)
-    assert not (out / "stale.txt").exists()
-    assert json.loads((Path(out) / "config.json").read_text())["seed"] == 2
+    assert (out / "notes.txt").read_text() == "mine"
+    assert read_run_config(out).seed == 2
+
+
+def test_a_directory_that_is_not_a_run_directory_is_never_written_or_cleared(tmp_path):
+    folder = tmp_path / "thesis"
+    folder.mkdir()
+    (folder / "thesis.txt").write_text("keep")
+    (folder / "config.json").write_text('{"format": "someone-elses/1"}')
+    before = tree(folder)
+    for overwrite in (False, True):
+        with pytest.raises(ValueError, match=r"'.*thesis'.*not a run directory|clears only"):
+            run_study(default_patient_dir(), folder, config=SMALL, overwrite=overwrite)
+    assert tree(folder) == before and sorted(p.name for p in folder.iterdir()) == [
+        "config.json",
+        "thesis.txt",
+    ]
+    a_file = tmp_path / "file"
+    a_file.write_text("x")
+    with pytest.raises(ValueError, match=r"'.*file' is a file, not a directory"):
+        run_study(default_patient_dir(), a_file, config=SMALL, overwrite=True)
+    with pytest.raises(ValueError, match="run_dir must name a directory, got ''"):
+        run_study(default_patient_dir(), "", config=SMALL, overwrite=True)
+
+
+def test_bad_inputs_are_refused_before_an_existing_run_is_touched(full_run, tmp_path):
+    out, _ = full_run
+    before = tree(out)
+    with pytest.raises(ValueError, match=r"questionnaire file '.*nowhere.*' does not exist"):
+        run_study(tmp_path / "nowhere", out, seed=7, config=SMALL, overwrite=True)
+    with pytest.raises(ValueError, match="seed must be an int >= 0, got -1"):
+        run_study(default_patient_dir(), out, seed=-1, config=SMALL, overwrite=True)
+    assert tree(out) == before
+
+
+def test_an_old_layout_run_directory_is_refused_and_fresh_clears_only_its_files(tmp_path):
+    old = tmp_path / "old"
+    (old / "session_00").mkdir(parents=True)
+    (old / "session_00" / "metrics.json").write_text("{}")
+    (old / "config.json").write_text('{"format": "caresser-run/1", "seed": 0}')
+    (old / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match=r"older version \(format caresser-run/1\).*--fresh"):
+        run_study(default_patient_dir(), old, config=SMALL)
+    small = dataclasses.replace(SMALL, sessions=1)
+    run_study(default_patient_dir(), old, config=small, overwrite=True)
+    assert sorted(p.name for p in old.iterdir()) == [
+        "config.json",
+        "notes.txt",
+        "offline_to_policy_01",
+        "patient",
+        "session_07_to_policy_02",
+        "summary.csv",
+    ]
+
+
+def test_a_run_directory_held_by_another_process_is_refused(tmp_path):
+    out = tmp_path / "held"
+    with acquire(out), pytest.raises(LockHeld, match=rf"'{out}' is locked by process \d+"):
+        run_study(default_patient_dir(), out, config=SMALL)
+    assert sorted(p.name for p in out.iterdir()) == []  # the lock went with its holder
+
+
+def test_a_step_folder_out_of_sequence_is_refused(full_run, tmp_path):
+    out, _ = full_run
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    for name, data in tree(out).items():
+        (broken / name).parent.mkdir(parents=True, exist_ok=True)
+        (broken / name).write_bytes(data)
+    (broken / "session_08_to_policy_03").rename(broken / "session_08_to_policy_05")
+    message = r"\['session_08_to_policy_05', 'session_09_to_policy_04'\] out of sequence after s"
+    with pytest.raises(ValueError, match=message):
+        run_study(default_patient_dir(), broken, seed=7, config=SMALL)
+
+
+# --- real sessions ---------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def offline_run(tmp_path_factory, full_run):
+    """A run of the offline phase only (a real patient's), with the settings of full_run."""
+    out = tmp_path_factory.mktemp("real") / "run"
+    run_study(default_patient_dir(), out, seed=7, config=dataclasses.replace(SMALL, sessions=0))
+    return out
+
+
+def test_a_real_log_folded_in_gives_what_the_simulated_loop_learnt_from_it(
+    full_run, offline_run, tmp_path
+):
+    simulated, _ = full_run
+    real = tmp_path / "real"
+    real.mkdir()
+    for name, data in tree(offline_run).items():
+        (real / name).parent.mkdir(parents=True, exist_ok=True)
+        (real / name).write_bytes(data)
+    for k in (1, 2):
+        name = step_name(6 + k, k + 1)
+        result = update_run(real, simulated / name / "log.csv")
+        assert result.step == real / name
+        for file in ("log.csv", "patient.bif", "therapist.bif", "policy.json", "reward.csv"):
+            assert (real / name / file).read_bytes() == (simulated / name / file).read_bytes()
+        assert (
+            result.policy.levels.tolist()
+            == Policy.load(simulated / name / "policy.json").levels.tolist()
+        )
+    played = json.loads((real / step_name(8, 3) / "played.json").read_text())
+    assert played["source"] == "log" and played["rating"] is None
+    robot = result.summary[result.summary["phase"] == "robot"]
+    assert list(robot["session"]) == [7, 8] and robot["rating"].isna().all()
+    assert robot["model_distance_to_truth"].isna().all()
+    pd.testing.assert_frame_equal(study_summary(real), result.summary)
+
+
+def test_a_bad_or_misnumbered_log_leaves_the_run_as_it_was(full_run, offline_run, tmp_path):
+    simulated, _ = full_run
+    before = tree(offline_run)
+    with pytest.raises(ValueError, match=r"holds session\(s\) \[8\]; the run's next session is 7"):
+        update_run(offline_run, simulated / step_name(8, 3) / "log.csv")
+    bad = tmp_path / "bad.csv"
+    text = (simulated / step_name(7, 2) / "log.csv").read_text().splitlines()
+    bad.write_text("\n".join([*text[:2], text[2].replace(",1,", ",9,", 1), *text[3:]]) + "\n")
+    with pytest.raises(ValueError, match=r"session log '.*bad\.csv' row 1"):
+        update_run(offline_run, bad)
+    header_only = tmp_path / "header.csv"
+    header_only.write_text(text[0] + "\n")
+    with pytest.raises(ValueError, match="has no moves"):
+        update_run(offline_run, header_only)
+    assert tree(offline_run) == before
+
+
+def test_update_refuses_an_unfinished_simulated_run_and_what_is_not_a_run(full_run, tmp_path):
+    simulated, _ = full_run
+    unfinished = tmp_path / "unfinished"
+    run_study(default_patient_dir(), unfinished, seed=7, config=SMALL, stop_after=1)
+    with pytest.raises(ValueError, match="has played 1 of its 3 simulated sessions"):
+        update_run(unfinished, simulated / step_name(8, 3) / "log.csv")
+    with pytest.raises(ValueError, match="does not exist"):
+        update_run(tmp_path / "nowhere", simulated / step_name(8, 3) / "log.csv")
+    with pytest.raises(ValueError, match=r"is not a run directory of this version"):
+        update_run(tmp_path, simulated / step_name(8, 3) / "log.csv")
+
+
+def test_a_run_of_a_patient_without_a_truth_needs_sessions_0(tmp_path):
+    patient = tmp_path / "patient"
+    patient.mkdir()
+    for path in default_patient_dir().glob("*.*"):
+        (patient / path.name).write_bytes(path.read_bytes())
+    with pytest.raises(ValueError, match=r"has no truth/ .*sessions=0"):
+        run_study(patient, tmp_path / "run", config=SMALL)
+    summary = run_study(patient, tmp_path / "run", config=dataclasses.replace(SMALL, sessions=0))
+    assert list(summary["phase"]) == ["therapist"] * 6
+    learned = json.loads((tmp_path / "run" / OFFLINE / "learned.json").read_text())
+    assert learned["policy_match_therapist"] is None

@@ -229,7 +229,7 @@ def test_a_garbled_bif_file_is_rejected(saved_profile, tmp_path):
 
 @pytest.mark.parametrize(
     ("content", "message"),
-    [("[1, 2]", "must be a JSON object"), ("{broken", "is not valid JSON")],
+    [("[1, 2]", "is not of type 'object'"), ("{broken", "is not valid JSON")],
 )
 def test_a_bad_profile_json_is_rejected(saved_profile, tmp_path, content, message):
     _, folder = saved_profile
@@ -270,7 +270,7 @@ def test_a_malformed_questionnaire_file_is_rejected(tmp_path, questionnaire):
     (tmp_path / "broken.json").write_text("{", encoding="utf-8")
     with pytest.raises(ValueError, match=r"questionnaire file '.*broken\.json' is not valid JSON"):
         load_profile(tmp_path / "broken.json")
-    with pytest.raises(ValueError, match=r"cannot read questionnaire file '.*missing\.json'"):
+    with pytest.raises(ValueError, match=r"questionnaire file '.*missing\.json' does not exist"):
         load_profile(tmp_path / "missing.json")
 
 
@@ -299,3 +299,37 @@ def test_profile_sizes_come_from_the_networks():
     patient, therapist = random_networks(0, n_levels=3, max_attempts=5)
     profile = PatientProfile(patient, therapist)
     assert (profile.n_levels, profile.max_attempts) == (3, 5)
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (
+            '{"rule": "sort_ascending", "colour": "red"}',
+            r"Additional properties are not allowed \('colour'",
+        ),
+        ('{"name": {"first": "a"}}', r"name: \{'first': 'a'\} is not of type 'string'"),
+        ('{"digits": 3.0}', r"digits: 3\.0 is not of type 'integer'"),
+        ('{"name": "a", "name": "b"}', r"repeats the key 'name'"),
+    ],
+)
+def test_a_profile_json_with_unknown_or_mistyped_fields_is_refused(
+    saved_profile, tmp_path, content, message
+):
+    _, folder = saved_profile
+    for name in ("patient.bif", "therapist.bif"):
+        shutil.copy(folder / name, tmp_path / name)
+    (tmp_path / "profile.json").write_text(content, encoding="utf-8")
+    with pytest.raises(ValueError, match=rf"patient profile file '.*profile\.json'.*{message}"):
+        load_profile(tmp_path)
+
+
+def test_a_profile_json_that_is_a_directory_is_refused(saved_profile, tmp_path):
+    _, folder = saved_profile
+    for name in ("patient.bif", "therapist.bif"):
+        shutil.copy(folder / name, tmp_path / name)
+    (tmp_path / "profile.json").mkdir()
+    with pytest.raises(ValueError, match=r"profile\.json' is a directory, not a file"):
+        load_profile(tmp_path)
+    (tmp_path / "profile.json").rmdir()
+    assert load_profile(tmp_path).name == tmp_path.name  # absent: the folder's name

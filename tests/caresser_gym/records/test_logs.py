@@ -7,6 +7,8 @@ column, the value and the row (0-based data row, CSV line = row + 2).
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -95,7 +97,7 @@ def test_session_log_gives_the_hand_indexed_variables(hand_log):
 
 def test_write_then_read_returns_the_same_log_exactly(tmp_path, hand_log):
     log = hand_log.copy()
-    log.loc[3, "reaction_time"] = 0.1 + 0.2  # 0.30000000000000004: needs 17 digits
+    log.loc[3, "reaction_time"] = 10 + 1 / 3  # 10.333333333333334: needs 17 digits
     log.loc[4, "elapsed_time"] = 1 / 3
     path = write_log(log, tmp_path / "logs" / "session.csv")
     pd.testing.assert_frame_equal(read_log(path), validate_log(log), check_exact=True)
@@ -107,13 +109,13 @@ def test_simulated_logs_pass_validation_and_round_trip(tmp_path, simulate_log):
     pd.testing.assert_frame_equal(read_log(path, n_levels=5, max_attempts=3), log, check_exact=True)
 
 
-def test_an_empty_log_is_valid(tmp_path):
-    empty = make_log([])
-    assert len(validate_log(empty)) == 0
-    assert session_log(empty).pa.shape == (0,)
+def test_an_empty_log_is_refused(tmp_path):
+    with pytest.raises(ValueError, match=r"session log has no moves \(a header and no rows\)"):
+        validate_log(make_log([]))
     path = tmp_path / "empty.csv"
     path.write_text(",".join(LOG_COLUMNS) + "\n")
-    assert len(read_log(path)) == 0
+    with pytest.raises(ValueError, match=r"session log '.*empty\.csv' has no moves"):
+        read_log(path)
 
 
 def test_extra_columns_are_dropped_and_the_columns_reordered(hand_log):
@@ -288,7 +290,7 @@ def test_read_log_names_a_missing_or_unreadable_file(tmp_path):
         read_log(ragged)
     binary = tmp_path / "binary.csv"
     binary.write_bytes(b"\xff\xfe\x00\x81")
-    with pytest.raises(ValueError, match=r"binary\.csv' is not a readable CSV file"):
+    with pytest.raises(ValueError, match=r"binary\.csv' is not UTF-8 text"):
         read_log(binary)
 
 
@@ -336,3 +338,100 @@ def test_write_log_writes_a_validated_log_as_it_was_read(tmp_path, hand_log):
     path = write_log(moves, tmp_path / "again.csv")
     pd.testing.assert_frame_equal(read_log(path), moves.table, check_exact=True)
     assert isinstance(session_log(path), SessionLog)
+
+
+# --- strict cells and physical ranges --------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "value",
+    [
+        "\uff11",
+        "\u0661",
+        "0_1",
+        " 1",
+        "1 ",
+        "+1",
+        "1.0",
+        "0x1",
+        "1e0",
+        "\u00b9",
+        "99999999999999999999",
+    ],
+)
+def test_an_integer_cell_must_be_ascii_digits(write_csv, hand_log_csv, value):
+    path = write_csv(edit_cell(hand_log_csv, 4, "step", value))
+    message = rf"row 4 \(CSV line 6\), step: expected an integer, got {re.escape(repr(value))}"
+    with pytest.raises(ValueError, match=message):
+        read_log(path)
+
+
+@pytest.mark.parametrize("value", ["\uff17.0", "7.5s", "1_0", "NaN", "inf", "  "])
+def test_a_time_cell_must_be_an_ascii_decimal(write_csv, hand_log_csv, value):
+    path = write_csv(edit_cell(hand_log_csv, 5, "reaction_time", value))
+    with pytest.raises(ValueError, match=r"row 5 \(CSV line 7\), reaction_time: expected a finite"):
+        read_log(path)
+
+
+@pytest.mark.parametrize(
+    ("row", "column", "value", "message"),
+    [
+        (
+            3,
+            "reaction_time",
+            "1e300",
+            r"reaction_time: outcome 'correct_slow' needs a reaction time in \[10, 15\) s \(timeout 15 s\), got 1e\+300",
+        ),
+        (
+            3,
+            "reaction_time",
+            "15",
+            r"reaction_time: outcome 'correct_slow' needs a reaction time in \[10, 15\)",
+        ),
+        (
+            0,
+            "reaction_time",
+            "7.5",
+            r"reaction_time: outcome 'correct_fast' needs a reaction time in \[0, 5\)",
+        ),
+        (
+            2,
+            "reaction_time",
+            "14.9",
+            r"reaction_time: a timeout is logged with reaction_time = the timeout, 15, got 14\.9",
+        ),
+        (2, "elapsed_time", "2.5", r"elapsed_time: a timeout has no elapsed time \(0\), got 2\.5"),
+        (1, "elapsed_time", "3601", r"elapsed_time: must be at most 3600 s, got 3601\.0"),
+    ],
+)
+def test_times_must_lie_in_their_physical_range(
+    write_csv, hand_log_csv, row, column, value, message
+):
+    path = write_csv(edit_cell(hand_log_csv, row, column, value))
+    with pytest.raises(ValueError, match=rf"row {row} \(CSV line {row + 2}\), {message}"):
+        read_log(path)
+
+
+def test_the_timeout_sets_the_reaction_time_bins(hand_log):
+    with pytest.raises(
+        ValueError, match=r"row 1 .*'wrong_medium' needs a reaction time in \[10, 20\)"
+    ):
+        validate_log(hand_log, timeout=30.0)
+    with pytest.raises(ValueError, match="timeout must be > 0 seconds, got inf"):
+        validate_log(hand_log, timeout=float("inf"))
+
+
+def test_a_repeated_column_is_refused_in_a_file_and_in_a_data_frame(
+    write_csv, hand_log_csv, hand_log
+):
+    lines = hand_log_csv.splitlines()
+    doubled = "\n".join(f"{line},{line.split(',')[7]}" for line in lines) + "\n"
+    with pytest.raises(
+        ValueError, match=r"the header has the column 'reaction_time' twice \(columns 8 and 10\)"
+    ):
+        read_log(write_csv(doubled))
+    frame = pd.concat([hand_log, hand_log[["reaction_time"]]], axis=1)
+    with pytest.raises(
+        ValueError, match=r"session log has the column\(s\) \['reaction_time'\] more than once"
+    ):
+        validate_log(frame)
