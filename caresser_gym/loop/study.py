@@ -434,6 +434,11 @@ def run_study(
         run_dir, RUN_DIRECTORY, _meta(patient_dir, seed, config), fresh=overwrite, resume=resume
     ):
         if not (run_dir / PATIENT).is_dir():
+            if run_steps(run_dir):  # its record of the inputs is gone: refuse, do not guess
+                raise ValueError(
+                    f"run directory {str(run_dir)!r} has steps but no {PATIENT}/ (the inputs it "
+                    "was run with), so it cannot be resumed; pass --fresh to start it again"
+                )
             _copy_patient(caresser, run_dir / PATIENT)
         caresser, steps, policy = _restore(run_dir, config)
         n = len(caresser.therapist_logs)

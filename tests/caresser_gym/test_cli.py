@@ -328,9 +328,62 @@ def test_two_runs_into_one_directory_the_second_is_refused_naming_the_first(tmp_
     out = tmp_path / "dup"
     first = caresser("run", "--out", str(out), "--sessions", "1", *TINY)
     wait_for(out / ".lock", first)
-    second = caresser("run", "--out", str(out), "--sessions", "1", *TINY)
-    _, err = second.communicate(timeout=300)
+    first.send_signal(signal.SIGSTOP)  # holding the lock, whatever the machine's speed
+    try:
+        second = caresser("run", "--out", str(out), "--sessions", "1", *TINY)
+        _, err = second.communicate(timeout=300)
+    finally:
+        first.send_signal(signal.SIGCONT)
     assert second.returncode == 1
     assert f"caresser run: error: directory '{out}' is locked by process {first.pid}" in err
     _, err = first.communicate(timeout=600)
     assert first.returncode == 0, err
+
+
+def files(folder: Path) -> dict[str, bytes]:
+    return {
+        str(p.relative_to(folder)): p.read_bytes()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file() and p.name != ".lock"
+    }
+
+
+def temporaries(folder: Path) -> list[Path]:
+    return [p for p in folder.rglob("*") if p.name.endswith(".tmp")]
+
+
+@pytest.mark.slow
+def test_runs_killed_at_random_points_resume_to_the_uninterrupted_bytes(tmp_path):
+    import random
+
+    argv = ["run", "--sessions", "2", "--seed", "3", *TINY]
+    reference = tmp_path / "reference"
+    start = time.monotonic()
+    process = caresser(*argv, "--out", str(reference))
+    _, err = process.communicate(timeout=600)
+    assert process.returncode == 0, err
+    duration = time.monotonic() - start
+    rng = random.Random(0)
+    out = tmp_path / "killed"
+    left_behind = 0
+    for trial in range(6):
+        process = caresser(*argv, "--out", str(out))
+        if trial % 2:  # at a random moment
+            deadline = time.monotonic() + rng.uniform(0.5, duration)
+            while time.monotonic() < deadline and process.poll() is None:
+                time.sleep(0.02)
+        else:  # in the middle of a write: as soon as a temporary entry appears
+            while process.poll() is None and not (out.is_dir() and temporaries(out)):
+                time.sleep(0.005)
+        process.kill()
+        process.communicate()
+        left_behind += len(temporaries(out)) if out.is_dir() else 0
+        if out.is_dir():  # every step folder there is complete: written whole or not at all
+            for step in [*out.glob("offline_*"), *out.glob("session_*")]:
+                assert (step / "learned.json").is_file(), step
+    rerun = caresser(*argv, "--out", str(out))
+    _, err = rerun.communicate(timeout=600)
+    assert rerun.returncode == 0, err
+    assert files(out) == files(reference)
+    assert temporaries(out) == [] and not (out / ".lock").exists()
+    assert left_behind > 0  # some kill did land in a write, so removal was exercised

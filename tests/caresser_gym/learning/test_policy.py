@@ -195,7 +195,10 @@ def policy_document() -> dict:
             r"states\[1\]\.state is 61, not in 0\.\.60",
         ),
         (lambda d: d["states"].pop(), r"states lacks the state\(s\) \[60\]"),
-        (lambda d: d["states"][7].__setitem__("probabilities", [0.5] * 7), r"policy probabilities of state 7 sum to 3\.5, not 1"),
+        (
+            lambda d: d["states"][7].__setitem__("probabilities", [0.5] * 7),
+            r"policy probabilities of state 7 sum to 3\.5, not 1",
+        ),
         (
             lambda d: d["states"][7].__setitem__("extra", 1),
             r"states\[7\]: Additional properties are not allowed",

@@ -3,6 +3,7 @@ therapist policies, and the paper's table."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -104,3 +105,35 @@ def test_cohort_table_sets_the_papers_measures_next_to_the_means_over_patients()
     assert table.loc["share of lev_6, therapist", "paper"] == PAPER["therapist_level_shares"][6]
     assert np.isnan(table.loc["share of lev_7, robot", "paper"])  # beyond the paper's levels
     assert len(table) == 5 + 2 + 2 * 8
+
+
+@pytest.mark.parametrize(
+    ("size", "config", "message"),
+    [
+        (
+            {"mci": 0, "mild_dementia": 0},
+            SMALL,
+            r"mci \+ mild_dementia must be a positive int, got 0",
+        ),
+        ({"mci": -1, "mild_dementia": 2}, SMALL, "mci must be an int >= 0, got -1"),
+        ({"mci": 1, "severe": 1}, SMALL, r"unknown group\(s\) \['severe'\]"),
+        (SIZE, dataclasses.replace(SMALL, sessions=1), "sessions must be an int >= 2, got 1"),
+    ],
+)
+def test_bad_cohort_settings_are_refused_before_anything_is_written(
+    tmp_path, size, config, message
+):
+    with pytest.raises(ValueError, match=message):
+        run_cohort(tmp_path / "out", seed=0, config=config, size=size)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+def test_a_cohort_directory_is_marked_resumed_as_it_is_and_refused_with_other_settings(cohort_run):
+    out, results = cohort_run
+    marker = json.loads((out / "cohort.json").read_text())
+    assert marker["format"] == "caresser-cohort/1" and marker["size"] == SIZE
+    assert run_cohort(out, seed=3, config=SMALL, size=SIZE) == results
+    with pytest.raises(ValueError, match=r"was made with other settings \(seed: 3 -> 4\)"):
+        run_cohort(out, seed=4, config=SMALL, size=SIZE)
+    assert not (out / ".lock").exists()

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 from pathlib import Path
 
 import pandas as pd
@@ -206,11 +207,7 @@ def test_a_run_directory_held_by_another_process_is_refused(tmp_path):
 
 def test_a_step_folder_out_of_sequence_is_refused(full_run, tmp_path):
     out, _ = full_run
-    broken = tmp_path / "broken"
-    broken.mkdir()
-    for name, data in tree(out).items():
-        (broken / name).parent.mkdir(parents=True, exist_ok=True)
-        (broken / name).write_bytes(data)
+    broken = shutil.copytree(out, tmp_path / "broken")
     (broken / "session_08_to_policy_03").rename(broken / "session_08_to_policy_05")
     message = r"\['session_08_to_policy_05', 'session_09_to_policy_04'\] out of sequence after s"
     with pytest.raises(ValueError, match=message):
@@ -232,11 +229,7 @@ def test_a_real_log_folded_in_gives_what_the_simulated_loop_learnt_from_it(
     full_run, offline_run, tmp_path
 ):
     simulated, _ = full_run
-    real = tmp_path / "real"
-    real.mkdir()
-    for name, data in tree(offline_run).items():
-        (real / name).parent.mkdir(parents=True, exist_ok=True)
-        (real / name).write_bytes(data)
+    real = shutil.copytree(offline_run, tmp_path / "real")
     for k in (1, 2):
         name = step_name(6 + k, k + 1)
         result = update_run(real, simulated / name / "log.csv")

@@ -1,0 +1,986 @@
+"""The hostile-input harness: every reproducer of issue 10 and a few hundred generated bad
+inputs, through the CLI and the readers, each outcome classified.
+
+Run it from the repository root (it takes a few minutes; ``--quick`` skips the subprocess
+trials and generates fewer inputs)::
+
+    python tests/hostile/harness.py [--quick] [--seed 0] [--out hostile.md]
+
+It prints one row per category::
+
+    category | inputs tried | clear error | traceback | silently accepted | data lost
+
+* clear error: the command exits non-zero with exactly one line ``caresser CMD: error: ...``
+  (or ``... interrupted ...`` with exit 130) that names the file or flag, or the Python reader
+  raises a one-line ``ValueError`` naming the file (a setting's name, for the API);
+  for the interruption rows, the documented outcome (exit 130 and the resume hint; a second
+  run refused naming the first; a killed run resumed to the bytes of an uninterrupted one).
+* traceback: any other exception, or a traceback printed.
+* silently accepted: exit 0 (or a value returned) for an input that is invalid by construction.
+* data lost: a file that existed before (the user's, or a run's) changed or disappeared.
+
+A non-zero exit whose message is not one line naming the file or flag is listed below the
+table as unclear (and makes the harness fail). Every generated input is invalid by
+construction (a repeated key, a wrong type where the schema has none, a number out of range,
+a broken sequence ...), so no valid input is counted. The exit status is 0 only if the last
+three columns and the unclear count are all zero.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import io
+import json
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+from caresser_gym.cli import main  # noqa: E402
+from caresser_gym.patients.profile import default_patient_dir  # noqa: E402
+
+REF_SESSIONS = 2
+"""Robot sessions of the reference run that tampered copies resume."""
+TINY = ["--epochs", "1", "--runs", "5", "--irl-iterations", "20", "--no-plots", "--quiet"]
+OUTCOMES = ("clear error", "traceback", "silently accepted", "data lost")
+
+
+@dataclasses.dataclass
+class Tally:
+    tried: int = 0
+    counts: dict[str, int] = dataclasses.field(default_factory=lambda: dict.fromkeys(OUTCOMES, 0))
+    problems: list[str] = dataclasses.field(default_factory=list)
+
+
+class Harness:
+    def __init__(self, work: Path, rng: random.Random, quick: bool) -> None:
+        self.work, self.rng, self.quick = work, rng, quick
+        self.tallies: dict[str, Tally] = {}
+        self.unclear: list[str] = []
+        self._n = 0
+
+    def folder(self, name: str = "case") -> Path:
+        self._n += 1
+        path = self.work / f"{self._n:05d}-{name}"
+        path.mkdir(parents=True)
+        return path
+
+    def record(self, category: str, outcome: str, what: str, detail: str = "") -> None:
+        tally = self.tallies.setdefault(category, Tally())
+        tally.tried += 1
+        if outcome == "unclear":
+            self.unclear.append(f"{category}: {what}: {detail}")
+            return
+        tally.counts[outcome] += 1
+        if outcome != "clear error":
+            tally.problems.append(f"{what}: {outcome}: {detail}"[:400])
+
+    # --- the two ways in --------------------------------------------------------------------
+
+    def cli(
+        self,
+        category: str,
+        argv: list[str],
+        names: str,
+        *,
+        protect: list[Path] = (),
+        cwd: Path | None = None,
+        what: str | None = None,
+    ) -> None:
+        """Run ``caresser ARGV`` in this process; ``names`` must appear in the error line."""
+        before = snapshot(protect)
+        out, err = io.StringIO(), io.StringIO()
+        outcome, detail = None, ""
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), chdir(cwd):
+            try:
+                code = main(argv)
+            except SystemExit as exit_:
+                code = exit_.code
+            except BaseException as exc:
+                outcome, detail = "traceback", f"{type(exc).__name__}: {exc}"[:300]
+        if outcome is None:
+            outcome, detail = classify_cli(code, err.getvalue(), names)
+        if snapshot(protect) != before:
+            outcome, detail = "data lost", f"{detail}; protected files changed"
+        self.record(category, outcome, what or " ".join(argv), detail)
+
+    def reader(
+        self, category: str, read: Callable[[], Any], names: str, *, what: str, protect=()
+    ) -> None:
+        """Call a reader; it must raise a one-line ValueError whose message has ``names``."""
+        before = snapshot(protect)
+        try:
+            read()
+            outcome, detail = "silently accepted", "returned a value"
+        except ValueError as exc:
+            message = str(exc)
+            clear = "\n" not in message and names in message and len(message) < 2000
+            outcome, detail = ("clear error" if clear else "unclear"), message[:300]
+        except BaseException as exc:
+            outcome, detail = "traceback", f"{type(exc).__name__}: {exc}"[:300]
+        if snapshot(protect) != before:
+            outcome = "data lost"
+        self.record(category, outcome, what, detail)
+
+    def table(self) -> str:
+        lines = [
+            "| category | inputs tried | clear error | traceback | silently accepted | data lost |",
+            "|---|---|---|---|---|---|",
+        ]
+        total = Tally()
+        for category, tally in self.tallies.items():
+            lines.append(
+                f"| {category} | {tally.tried} | "
+                + " | ".join(str(tally.counts[o]) for o in OUTCOMES)
+                + " |"
+            )
+            total.tried += tally.tried
+            for o in OUTCOMES:
+                total.counts[o] += tally.counts[o]
+        lines.append(
+            f"| **all** | **{total.tried}** | "
+            + " | ".join(f"**{total.counts[o]}**" for o in OUTCOMES)
+            + " |"
+        )
+        lines.append("")
+        lines.append(
+            f"unclear errors (non-zero exit, not one line naming the file or flag): {len(self.unclear)}"
+        )
+        for category, tally in self.tallies.items():
+            lines += [f"- {category}: {p}" for p in tally.problems]
+        lines += [f"- unclear: {u}" for u in self.unclear]
+        return "\n".join(lines) + "\n"
+
+    def failed(self) -> bool:
+        bad = sum(t.counts[o] for t in self.tallies.values() for o in OUTCOMES[1:])
+        return bool(bad or self.unclear)
+
+
+def classify_cli(code: Any, stderr: str, names: str) -> tuple[str, str]:
+    if "Traceback" in stderr:
+        return "traceback", stderr[-300:]
+    if code == 0:
+        return "silently accepted", "exit 0"
+    lines = [line for line in stderr.splitlines() if line.startswith("caresser ")]
+    line = lines[-1] if lines else stderr.strip()[-300:]
+    one = len(lines) == 1 and (": error: " in line or ": interrupted" in line)
+    if isinstance(code, int) and code != 0 and one and names in line:
+        return "clear error", line
+    return "unclear", f"exit {code}: {line}"
+
+
+def snapshot(paths) -> dict[str, bytes | None]:
+    out: dict[str, bytes | None] = {}
+    for path in paths:
+        path = Path(path)
+        if path.is_dir():
+            for p in sorted(path.rglob("*")):
+                if p.is_file() and p.name != ".lock" and not p.name.endswith(".tmp"):
+                    out[str(p)] = p.read_bytes()
+            out[str(path)] = b"<dir>"
+        else:
+            out[str(path)] = path.read_bytes() if path.is_file() else None
+    return out
+
+
+@contextlib.contextmanager
+def chdir(path: Path | None):
+    if path is None:
+        yield
+        return
+    old = os.getcwd()
+    os.chdir(path)
+    try:
+        yield
+    finally:
+        os.chdir(old)
+
+
+def copy_run(run: Path, folder: Path) -> Path:
+    target = folder / "run"
+    shutil.copytree(run, target)
+    return target
+
+
+# --- inputs invalid by construction ----------------------------------------------------------
+
+
+def leaves(document: Any, prefix: tuple = ()) -> list[tuple]:
+    """Paths of the scalar leaves of a JSON document."""
+    if isinstance(document, dict):
+        return [p for k, v in document.items() for p in leaves(v, (*prefix, k))]
+    if isinstance(document, list):
+        return [p for i, v in enumerate(document) for p in leaves(v, (*prefix, i))]
+    return [prefix]
+
+
+def objects(document: Any, prefix: tuple = ()) -> list[tuple]:
+    """Paths of the objects of a JSON document (the root included)."""
+    out = [prefix] if isinstance(document, dict) else []
+    if isinstance(document, dict):
+        for k, v in document.items():
+            out += objects(v, (*prefix, k))
+    elif isinstance(document, list):
+        for i, v in enumerate(document):
+            out += objects(v, (*prefix, i))
+    return out
+
+
+def at(document: Any, path: tuple) -> Any:
+    for key in path:
+        document = document[key]
+    return document
+
+
+def bad_json(
+    valid: dict, rng: random.Random, *, optional: frozenset = frozenset()
+) -> tuple[str, str]:
+    """(text, how) of a document that no strict reader may accept (``optional``: keys that
+    may be left out, so never dropped)."""
+    doc = json.loads(json.dumps(valid))
+    how = rng.choice(
+        [
+            "truncate",
+            "repeat-key",
+            "non-finite",
+            "huge-int",
+            "deep",
+            "retype",
+            "unknown-key",
+            "drop-key",
+        ]
+    )
+    text = json.dumps(doc)
+    if how == "truncate":
+        return text[: rng.randrange(1, len(text) - 1)], how
+    if how == "repeat-key":
+        path = rng.choice(objects(doc))
+        obj = at(doc, path)
+        key = rng.choice(list(obj))
+        inner = json.dumps(obj)
+        dup = "{" + json.dumps(key) + ": " + json.dumps(obj[key]) + ", " + inner[1:]
+        return text.replace(inner, dup, 1), how
+    numbers = [p for p in leaves(doc) if type(at(doc, p)) in (int, float)]
+    if how in ("non-finite", "huge-int") and numbers:
+        path = rng.choice(numbers)
+        marker = "__HOSTILE__"
+        at(doc, path[:-1])[path[-1]] = marker
+        value = (
+            rng.choice(["NaN", "Infinity", "-Infinity", "1e999"])
+            if how == "non-finite"
+            else "9" * rng.choice([20, 400, 5000])
+        )
+        return json.dumps(doc).replace(f'"{marker}"', value), how
+    if how == "deep":
+        depth = rng.choice([33, 100, 5000, 200_000])
+        path = rng.choice(leaves(doc))
+        marker = "__HOSTILE__"
+        at(doc, path[:-1])[path[-1]] = marker
+        return json.dumps(doc).replace(f'"{marker}"', "[" * depth + "]" * depth), how
+    droppable = [(p, k) for p in objects(doc) for k in at(doc, p) if k not in optional]
+    if how == "drop-key" and droppable:
+        path, key = rng.choice(droppable)
+        del at(doc, path)[key]
+        return json.dumps(doc), how
+    if how == "drop-key":
+        return text[:-1], "truncate"
+    if how == "unknown-key":
+        path = rng.choice(objects(doc))
+        at(doc, path)["hostile_" + str(rng.randrange(1000))] = rng.choice([1, "x", None, [1]])
+        return json.dumps(doc), how
+    # retype: a leaf replaced by a value of a type no schema here allows in its place
+    path = rng.choice(leaves(doc))
+    old = at(doc, path)
+    choices = [[1, 2], {"a": 1}] + ([] if isinstance(old, str) else ["text"])
+    choices += [] if isinstance(old, bool) else [True]
+    at(doc, path[:-1])[path[-1]] = rng.choice(choices)
+    return json.dumps(doc), "retype"
+
+
+LOG_TEXT = (default_patient_dir() / "therapist_session_1.csv").read_text()
+
+
+def bad_log(rng: random.Random, session: int | None = None) -> tuple[str, str]:
+    """(text, how) of a session log that no strict reader may accept."""
+    lines = LOG_TEXT.splitlines()
+    if session is not None:
+        lines = [lines[0]] + [f"{session}," + line.split(",", 1)[1] for line in lines[1:]]
+    header = lines[0].split(",")
+    rows = [line.split(",") for line in lines[1:]]
+    how = rng.choice(
+        [
+            "int-cell",
+            "time-range",
+            "bin",
+            "timeout-row",
+            "dup-column",
+            "drop-column",
+            "header-only",
+            "ragged",
+            "sequence",
+            "name",
+            "blank-line",
+            "binary",
+        ]
+    )
+    r = rng.randrange(len(rows))
+    if how == "int-cell":
+        c = rng.choice([0, 1, 2, 4])
+        rows[r][c] = rng.choice(
+            ["\uff11", "\u0661", "0_1", " 1", "1 ", "+1", "1.0", "", "x", "1e3"]
+        )
+    elif how == "time-range":
+        c = rng.choice([7, 8])
+        rows[r][c] = rng.choice(["1e300", "-1", "nan", "inf", "-0.5", "\uff13", "1_0", "3601"])
+        if c == 8 and rows[r][c] == "3601" and rows[r][6] == "timeout":
+            rows[r][c] = "-1"
+    elif how == "bin":
+        r = next(i for i, row in enumerate(rows) if row[6] != "timeout")
+        bins = {"fast": (7.0, 12.0), "medium": (1.0, 12.0), "slow": (1.0, 7.0)}
+        rows[r][7] = str(rng.choice(bins[rows[r][6].split("_")[1]]))
+    elif how == "timeout-row":
+        r = next(i for i, row in enumerate(rows) if row[6] == "timeout")
+        if rng.random() < 0.5:
+            rows[r][8] = rng.choice(["0.5", "2.0"])
+        else:
+            rows[r][7] = rng.choice(["14.0", "15.5", "0"])
+    elif how == "dup-column":
+        c = rng.randrange(len(header))
+        header.append(header[c])
+        for row in rows:
+            row.append(row[c])
+    elif how == "drop-column":
+        c = rng.randrange(len(header))
+        del header[c]
+        for row in rows:
+            del row[c]
+    elif how == "header-only":
+        rows = []
+    elif how == "ragged":
+        rows[r] = rows[r][: rng.randrange(1, len(header))]
+    elif how == "sequence":
+        c = rng.choice([1, 2, 4])
+        rows[r][c] = str(int(rows[r][c]) + rng.choice([1, 2, 5]))
+    elif how == "name":
+        c = rng.choice([3, 5, 6])
+        rows[r][c] = rng.choice(["Beginning", "lev_9", "correct", "lev_1 ", "LEV_1", "wrong_quick"])
+    elif how == "blank-line":
+        return "\n".join([lines[0], *lines[1:3], "", *lines[3:]]) + "\n", how
+    else:
+        return "\xff\xfe" + LOG_TEXT[:20], how
+    return "\n".join([",".join(header)] + [",".join(row) for row in rows]) + "\n", how
+
+
+# --- the categories --------------------------------------------------------------------------
+
+
+def small_run(h: Harness, sessions: int) -> Path:
+    run = h.work / f"reference-run-{sessions}"
+    if not run.exists():
+        with contextlib.redirect_stdout(io.StringIO()):
+            code = main(["run", "--out", str(run), "--sessions", str(sessions), *TINY])
+        assert code == 0, "the reference run failed"
+    return run
+
+
+def destructive(h: Harness, run: Path) -> None:
+    c = "destructive operations"
+    f = h.folder("thesis")
+    (f / "thesis.txt").write_text("keep")
+    h.cli(c, ["run", "--out", str(f), "--fresh", *TINY], "--fresh", protect=[f])
+    h.cli(c, ["run", "--out", str(f), *TINY], "--out", protect=[f])
+    cwd = h.folder("cwd")
+    (cwd / "notes.txt").write_text("keep")
+    h.cli(c, ["run", "--out", "", "--fresh", *TINY], "--out", protect=[cwd], cwd=cwd)
+    for argv, names in [
+        (["--patient", "/nonexistent"], "--patient"),
+        (["--threshold", "-1"], "--threshold"),
+        (["--epochs", "0"], "--epochs"),
+        (["--seed=-1"], "--seed"),
+    ]:
+        target = copy_run(run, h.folder("fresh"))
+        h.cli(c, ["run", "--out", str(target), "--fresh", *TINY, *argv], names, protect=[target])
+    target = copy_run(run, h.folder("other-settings"))
+    h.cli(c, ["run", "--out", str(target), *TINY, "--sessions", "5"], str(target), protect=[target])
+    foreign = h.folder("foreign")
+    (foreign / "config.json").write_text('{"format": "mine/1", "lr": 0.1}')
+    h.cli(c, ["run", "--out", str(foreign), "--fresh"], "--fresh", protect=[foreign])
+    h.cli(
+        c, ["cohort", "--out", str(f), "--mci", "1", "--mild-dementia", "0"], "--out", protect=[f]
+    )
+    h.cli(
+        c,
+        ["cohort", "--out", str(run), "--mci", "1", "--mild-dementia", "0"],
+        "--out",
+        protect=[run],
+    )
+    learned = h.folder("learned")
+    (learned / "reward.csv").write_text("previous")
+    (learned / "policy.json").write_text("previous")
+    header = learned / "header.csv"
+    header.write_text(LOG_TEXT.splitlines()[0] + "\n")
+    h.cli(
+        c,
+        ["learn", "--episodes", str(header), "--out", str(learned)],
+        "header.csv",
+        protect=[learned],
+    )
+    h.cli(
+        c,
+        ["learn", "--episodes", str(learned), "--out", str(learned)],
+        str(learned),
+        protect=[learned],
+    )
+    episodes = learned / "episodes.csv"
+    episodes.write_text("previous")
+    bad = learned / "bad.json"
+    bad.write_text("{")
+    h.cli(
+        c,
+        ["simulate", "--patient", str(bad), "--out", str(episodes)],
+        "bad.json",
+        protect=[episodes],
+    )
+    from caresser_gym.records._lock import acquire
+
+    target = copy_run(run, h.folder("held"))
+    with acquire(target):
+        h.cli(
+            c,
+            ["run", "--out", str(target), "--fresh", *TINY],
+            "is locked by process",
+            protect=[target],
+        )
+
+
+def output_paths(h: Harness) -> None:
+    c = "output paths"
+    f = h.folder("paths")
+    a_file = f / "file"
+    a_file.write_text("keep")
+    a_dir = f / "dir"
+    a_dir.mkdir()
+    (a_dir / "x").write_text("keep")
+    targets = [
+        ("", "--out"),
+        (str(a_file), "--out"),
+        (str(a_file / "sub"), "--out"),
+        ("/proc/caresser/out", "--out"),
+        ("/sys/caresser", "--out"),
+    ]
+    for out, names in targets:
+        for argv in (
+            ["run", *TINY],
+            ["cohort", "--mci", "1", "--mild-dementia", "0", *TINY],
+            ["learn", "--episodes", str(a_file)],
+        ):
+            h.cli(c, [*argv, "--out", out], names, protect=[a_file, a_dir])
+    for out in ["", str(a_dir), "/proc/caresser.csv", str(a_file / "x.csv")]:
+        h.cli(c, ["simulate", "--episodes", "2", "--out", out], "--out", protect=[a_file, a_dir])
+    h.cli(c, ["learn", "--episodes", str(a_dir)], str(a_dir), protect=[a_dir])
+    h.cli(c, ["update", str(a_file), str(a_file)], str(a_file), protect=[a_file])
+    h.cli(c, ["update", str(f / "nowhere"), str(a_file)], "nowhere")
+
+
+NUMERIC = {
+    "run": {
+        "--sessions": "-1",
+        "--epochs": "0",
+        "--runs": "0",
+        "--epsilon": "1.5",
+        "--threshold": "-1",
+        "--alpha": "1.5",
+        "--discount": "1.5",
+        "--temperature": "0",
+        "--irl-iterations": "0",
+        "--seed": "-1",
+    },
+    "cohort": {
+        "--mci": "-1",
+        "--mild-dementia": "-1",
+        "--sessions": "1",
+        "--epochs": "0",
+        "--alpha": "-0.1",
+        "--seed": "-1",
+    },
+    "simulate": {"--episodes": "0", "--epsilon": "2", "--seed": "-1"},
+    "learn": {"--discount": "0", "--temperature": "-1", "--irl-iterations": "-5", "--seed": "-1"},
+}
+MALFORMED = ["inf", "-inf", "nan", "1e999", "\u0663", "\uff13", "1_0", " 1", "", "0x10", "two"]
+
+
+def settings(h: Harness) -> None:
+    c = "settings (CLI)"
+    f = h.folder("settings")
+    log = f / "e.csv"
+    log.write_text(LOG_TEXT)
+    extra = {
+        "learn": ["--episodes", str(log)],
+        "simulate": ["--episodes", "2"],
+        "run": TINY,
+        "cohort": TINY,
+    }
+    for command, flags in NUMERIC.items():
+        for flag, out_of_range in flags.items():
+            values = [out_of_range, *h.rng.sample(MALFORMED, 3 if h.quick else len(MALFORMED))]
+            for value in values:
+                out = str(f / f"out-{h.rng.randrange(10**9)}") + (
+                    ".csv" if command == "simulate" else ""
+                )
+                argv = [command, *extra[command], f"{flag}={value}", "--out", out]
+                h.cli(c, argv, flag)
+    h.cli(c, ["cohort", "--mci", "0", "--mild-dementia", "0", "--out", str(f / "c")], "--mci")
+    c = "settings (Python API)"
+    import gymnasium as gym
+
+    import caresser_gym  # noqa: F401
+    from caresser_gym.learning.policy import LearningConfig
+    from caresser_gym.loop.caresser import CaresserConfig
+    from caresser_gym.sim.goal import GoalConfig
+
+    cases = [
+        (
+            "timeout",
+            lambda v: gym.make("Caresser-v0", timeout=v),
+            [float("inf"), float("nan"), -1.0, 0.0, "15", True],
+        ),
+        ("threshold", lambda v: CaresserConfig(threshold=v), [float("inf"), -1.0, "1", None]),
+        ("alpha", lambda v: CaresserConfig(alpha=v), [float("nan"), 1.5, "0.6"]),
+        ("sessions", lambda v: CaresserConfig(sessions=v), [-1, 2.0, True, 10**3 + 0.5]),
+        ("update_therapist", lambda v: CaresserConfig(update_therapist=v), ["yes", 1, None]),
+        ("temperature", lambda v: LearningConfig(temperature=v), [float("inf"), 0.0, -1.0]),
+        ("discount", lambda v: LearningConfig(discount=v), [0.0, 1.5, float("nan")]),
+        ("max_iterations", lambda v: LearningConfig(max_iterations=v), [0, 1.5, "500"]),
+        ("epochs", lambda v: GoalConfig(epochs=v), [0, -1, 2.5, True]),
+        ("epsilon", lambda v: GoalConfig(epsilon=v), [float("inf"), -0.1, 1.1]),
+    ]
+    for name, make, values in cases:
+        for value in values:
+            h.reader(c, lambda make=make, value=value: make(value), name, what=f"{name}={value!r}")
+    from caresser_gym.loop.cohort import run_cohort
+
+    for size, name in [
+        ({"mci": 0, "mild_dementia": 0}, "mci + mild_dementia"),
+        ({"mci": -1, "mild_dementia": 1}, "mci"),
+        ({"mci": 1.5}, "mci"),
+        ({"severe": 1}, "severe"),
+    ]:
+        h.reader(
+            c,
+            lambda size=size: run_cohort(f / "api-cohort", size=size),
+            name,
+            what=f"run_cohort(size={size})",
+        )
+
+
+def json_reader(
+    h: Harness, category: str, valid: dict, name: str, read_cli, read_api, n: int, optional=()
+) -> None:
+    for _ in range(n):
+        text, how = bad_json(valid, h.rng, optional=frozenset(optional))
+        f = h.folder(category.split()[0])
+        path = f / name
+        path.write_text(text)
+        cli_argv, protect = read_cli(f, path)
+        if cli_argv is not None:
+            h.cli(category, cli_argv, str(path.parent.name), protect=protect, what=f"{how} via CLI")
+        h.reader(
+            category,
+            lambda path=path: read_api(path),
+            str(path.parent.name),
+            what=f"{how} via reader",
+        )
+    for special in ("directory", "empty", "binary"):
+        f = h.folder(special)
+        path = f / name
+        if special == "directory":
+            path.mkdir()
+        else:
+            path.write_bytes(b"" if special == "empty" else b"\xff\xfe\x00{")
+        h.reader(category, lambda path=path: read_api(path), str(path.parent.name), what=special)
+
+
+def questionnaires(h: Harness, n: int) -> None:
+    from caresser_gym.bn.questionnaire import Questionnaire
+
+    valid = json.loads((default_patient_dir() / "questionnaire.json").read_text())
+    c = "questionnaire JSON"
+    # The issue's reproducers first.
+    f = h.folder("q-repro")
+    for label, text in [
+        ("patient object", json.dumps(valid | {"patient": {"name": "x"}})),
+        ("duplicate key", json.dumps(valid).replace('"att_1": ', '"att_1": 5, "att_1": ', 1)),
+        ("deep nesting", "[" * 100_000 + "]" * 100_000),
+        (
+            "5000-digit score",
+            json.dumps(
+                valid | {"correct_at_attempt": valid["correct_at_attempt"] | {"att_1": "__5000__"}}
+            ).replace('"__5000__"', "9" * 5000),
+        ),
+    ]:
+        path = f / f"{label.replace(' ', '_')}.json"
+        path.write_text(text)
+        h.cli(
+            c,
+            ["simulate", "--patient", str(path), "--out", str(f / "x.csv")],
+            path.name,
+            what=label,
+        )
+        h.reader(c, lambda path=path: Questionnaire.load(path), path.name, what=label)
+
+    def via_cli(folder, path):
+        return ["simulate", "--patient", str(path), "--out", str(folder / "x.csv")], []
+
+    optional = ("patient", "exercise", "rule", "digits")
+    json_reader(h, c, valid, "questionnaire.json", via_cli, Questionnaire.load, n, optional)
+
+
+def profiles(h: Harness, n: int, run: Path) -> None:
+    from caresser_gym.patients.profile import load_profile_folder
+
+    c = "profile JSON"
+    step = run / "offline_to_policy_01"
+
+    def via_cli(folder, path):
+        for bif in ("patient.bif", "therapist.bif"):
+            shutil.copy(step / bif, folder / bif)
+        return ["simulate", "--patient", str(folder), "--out", str(folder / "x.csv")], []
+
+    def read(path):
+        for bif in ("patient.bif", "therapist.bif"):
+            if not (path.parent / bif).exists():
+                shutil.copy(step / bif, path.parent / bif)
+        return load_profile_folder(path.parent)
+
+    valid = {"rule": "sort_descending_odd", "digits": 3, "name": "p"}
+    json_reader(h, c, valid, "profile.json", via_cli, read, n, optional=("rule", "digits", "name"))
+
+
+def policies(h: Harness, n: int, run: Path) -> None:
+    from caresser_gym.learning.policy import Policy
+
+    c = "policy JSON"
+    last = sorted(run.glob("session_*"))[-1]
+    valid = json.loads((last / "policy.json").read_text())
+    # Reproducers: a repeated state, a fractional state, n_states as a string, contradictions.
+    variants = []
+    doc = json.loads(json.dumps(valid))
+    doc["states"][3] = dict(doc["states"][4])
+    variants.append(("repeated state", doc))
+    for label, edit in [
+        ("state 0.7", lambda d: d["states"][0].__setitem__("state", 0.7)),
+        ('n_states "61"', lambda d: d.__setitem__("n_states", "61")),
+        ("n_levels contradicts", lambda d: d.__setitem__("n_levels", 6)),
+        (
+            "level contradicts",
+            lambda d: d["states"][10].__setitem__("level", (d["states"][10]["level"] + 1) % 7),
+        ),
+        (
+            "deterministic contradicts",
+            lambda d: d.__setitem__("deterministic", not d["deterministic"]),
+        ),
+    ]:
+        doc = json.loads(json.dumps(valid))
+        edit(doc)
+        variants.append((label, doc))
+    for label, doc in variants:
+        target = copy_run(run, h.folder("policy-repro"))
+        path = sorted(target.glob("session_*"))[-1] / "policy.json"
+        path.write_text(json.dumps(doc))
+        h.cli(
+            c,
+            ["run", "--out", str(target), "--sessions", str(REF_SESSIONS), *TINY],
+            "policy.json",
+            protect=[target],
+            what=f"{label} (resume)",
+        )
+        h.reader(c, lambda path=path: Policy.load(path), "policy.json", what=label)
+
+    def via_cli(folder, path):
+        if h.rng.random() < 0.25:  # a tampered run directory, resumed
+            target = copy_run(run, folder)
+            shutil.copy(path, sorted(target.glob("session_*"))[-1] / "policy.json")
+            return ["run", "--out", str(target), "--sessions", str(REF_SESSIONS), *TINY], [target]
+        return None, []
+
+    optional = (
+        "deterministic",
+        "state_index",
+        "terminal",
+        "tokens_placed",
+        "exercise_state",
+        "attempt",
+        "previous_outcome",
+        "paper_state",
+    )
+    json_reader(h, c, valid, "policy.json", via_cli, Policy.load, n, optional)
+
+
+def run_configs(h: Harness, n: int, run: Path, log: Path) -> None:
+    from caresser_gym.loop.study import read_run_config
+
+    c = "run config JSON"
+    valid = json.loads((run / "config.json").read_text())
+    target = copy_run(run, h.folder("config-deep"))
+    (target / "config.json").write_text("[" * 100_000 + "]" * 100_000)
+    h.cli(
+        c,
+        ["run", "--out", str(target), "--sessions", str(REF_SESSIONS), *TINY],
+        "config.json",
+        protect=[target],
+        what="deep nesting (resume)",
+    )
+
+    def via_cli(folder, path):
+        target = copy_run(run, folder)
+        shutil.copy(path, target / "config.json")
+        if h.rng.random() < 0.5:
+            return ["update", str(target), str(log)], [target]
+        return ["run", "--out", str(target), "--sessions", str(REF_SESSIONS), *TINY], [target]
+
+    for _ in range(n):
+        text, how = bad_json(valid, h.rng)
+        f = h.folder("config")
+        path = f / "config.json"
+        path.write_text(text)
+        argv, protect = via_cli(f, path)
+        h.cli(c, argv, str(f), protect=protect, what=f"{how} via CLI")
+        h.reader(c, lambda f=f: read_run_config(f), "config.json", what=f"{how} via reader")
+
+
+def session_logs(h: Harness, n: int, offline_run: Path) -> None:
+    from caresser_gym.records.logs import session_log
+
+    c = "session-log CSV"
+    # Reproducers: full-width / Arabic-Indic digits, 0_1, padding, 1e300, a timeout with an
+    # elapsed time, a duplicated column, a header only.
+    for i in range(n):
+        text, how = bad_log(h.rng, session=7 if i % 3 == 0 else None)
+        f = h.folder("log")
+        path = f / "log.csv"
+        path.write_bytes(text.encode("latin-1" if how == "binary" else "utf-8"))
+        if i % 3 == 0:
+            target = copy_run(offline_run, f)
+            h.cli(
+                c,
+                ["update", str(target), str(path)],
+                "log.csv",
+                protect=[target],
+                what=f"{how} via update",
+            )
+        else:
+            out = f / "learned"
+            h.cli(
+                c,
+                ["learn", "--episodes", str(path), "--out", str(out)],
+                "log.csv",
+                what=f"{how} via learn",
+            )
+        h.reader(c, lambda path=path: session_log(path), "log.csv", what=f"{how} via reader")
+
+
+def run_state(h: Harness, run: Path) -> None:
+    c = "run directory state"
+    tampering = [
+        (
+            "step out of sequence",
+            lambda t: sorted(t.glob("session_*"))[-1].rename(t / "session_09_to_policy_07"),
+        ),
+        ("foreign step name", lambda t: (t / "session_xx_to_policy_02").mkdir()),
+        (
+            "step without policy",
+            lambda t: (sorted(t.glob("session_*"))[-1] / "policy.json").unlink(),
+        ),
+        (
+            "step log renumbered",
+            lambda t: (sorted(t.glob("session_*"))[-1] / "log.csv").write_text(
+                (sorted(t.glob("session_*"))[-1] / "log.csv").read_text().replace("\n8,", "\n9,")
+            ),
+        ),
+        (
+            "played.json broken",
+            lambda t: (sorted(t.glob("session_*"))[-1] / "played.json").write_text(
+                '{"session": 1e999}'
+            ),
+        ),
+        (
+            "learned.json repeated key",
+            lambda t: (t / "offline_to_policy_01" / "learned.json").write_text(
+                '{"policy": 1, "policy": 1}'
+            ),
+        ),
+        ("patient copy removed", lambda t: shutil.rmtree(t / "patient")),
+        (
+            "temporaries and a foreign file",
+            lambda t: (
+                (t / "notes.txt").write_text("mine"),
+                (t / ".summary.csv.abcdefgh.tmp").write_text(""),
+                (t / "session_08_to_policy_03" / "policy.json").write_text("{}"),
+            ),
+        ),
+        (
+            "profile.json a directory",
+            lambda t: (
+                (sorted(t.glob("session_*"))[-1] / "profile.json").unlink(),
+                (sorted(t.glob("session_*"))[-1] / "profile.json").mkdir(),
+            ),
+        ),
+        (
+            "profile.json unknown key",
+            lambda t: (sorted(t.glob("session_*"))[-1] / "profile.json").write_text(
+                '{"name": "x", "age": 80}'
+            ),
+        ),
+        ("old layout", lambda t: (t / "config.json").write_text('{"format": "caresser-run/1"}')),
+    ]
+    for label, tamper in tampering:
+        target = copy_run(run, h.folder("state"))
+        tamper(target)
+        argv = ["run", "--out", str(target), "--sessions", str(REF_SESSIONS), *TINY]
+        h.cli(c, argv, str(target), protect=[target], what=label)
+
+
+def processes(h: Harness, run_args: list[str]) -> None:
+    """Ctrl-C, two runs side by side, kill -9 at random moments: in real processes."""
+    env = os.environ | {"PYTHONPATH": str(ROOT)}
+
+    def start(out: Path) -> subprocess.Popen:
+        return subprocess.Popen(
+            [sys.executable, "-m", "caresser_gym.cli", "run", "--out", str(out), *run_args],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+
+    def wait(path: Path, process: subprocess.Popen) -> None:
+        while not path.exists() and process.poll() is None:
+            time.sleep(0.02)
+
+    reference = h.work / "process-reference"
+    p = start(reference)
+    p.communicate()
+    c = "interruption (processes)"
+    # Ctrl-C
+    out = h.folder("sigint") / "run"
+    p = start(out)
+    wait(out / "offline_to_policy_01", p)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate()
+    outcome, detail = classify_cli(p.returncode, err, "rerun the same command to resume")
+    if p.returncode != 130:
+        outcome = "unclear"
+    h.record(c, outcome, "Ctrl-C during run", detail)
+    # two runs into one directory
+    out = h.folder("dup") / "run"
+    first = start(out)
+    wait(out / ".lock", first)
+    first.send_signal(signal.SIGSTOP)  # holding the lock, whatever the machine's speed
+    second = start(out)
+    _, err = second.communicate()
+    first.send_signal(signal.SIGCONT)
+    first.communicate()
+    h.record(
+        c,
+        *classify_cli(second.returncode, err, f"locked by process {first.pid}"),
+        "two runs, one directory",
+    )
+    # kill -9 at random moments, then resume
+    out = h.folder("kill") / "run"
+    for trial in range(2 if h.quick else 8):
+        p = start(out)
+        if trial % 2:
+            deadline = time.monotonic() + h.rng.uniform(0.5, 30)
+            while time.monotonic() < deadline and p.poll() is None:
+                time.sleep(0.02)
+        else:
+            while p.poll() is None and not (
+                out.is_dir() and any(x.name.endswith(".tmp") for x in out.rglob("*"))
+            ):
+                time.sleep(0.005)
+        p.kill()
+        p.communicate()
+        rerun = start(out)
+        _, err = rerun.communicate()
+        same = _same(out, reference)
+        left = [x for x in out.rglob("*") if x.name.endswith(".tmp")]
+        if rerun.returncode != 0:
+            h.record(c, "unclear", f"kill -9 #{trial}, resume", err[-300:])
+        elif not same or left:
+            h.record(
+                c,
+                "data lost",
+                f"kill -9 #{trial}, resume",
+                f"differs: {not same}, temporaries: {left}",
+            )
+        else:
+            h.record(c, "clear error", f"kill -9 #{trial}, resume")
+        shutil.rmtree(out)
+
+
+def _same(a: Path, b: Path) -> bool:
+    def files(root: Path) -> dict[str, bytes]:
+        return {
+            str(p.relative_to(root)): p.read_bytes()
+            for p in sorted(root.rglob("*"))
+            if p.is_file() and p.name != ".lock"
+        }
+
+    return files(a) == files(b)
+
+
+def run_all(work: Path, *, seed: int, quick: bool) -> Harness:
+    h = Harness(work, random.Random(seed), quick)
+    n = 12 if quick else 40
+    run = small_run(h, sessions=REF_SESSIONS)
+    offline = work / "offline-run"
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert main(["run", "--out", str(offline), "--sessions", "0", *TINY]) == 0
+    log = run / "session_07_to_policy_02" / "log.csv"
+    destructive(h, run)
+    output_paths(h)
+    settings(h)
+    questionnaires(h, n)
+    profiles(h, n, run)
+    policies(h, n, run)
+    run_configs(h, n, run, log)
+    session_logs(h, n, offline)
+    run_state(h, run)
+    if not quick:
+        processes(h, ["--sessions", "2", "--seed", "5", *TINY])
+    return h
+
+
+def cli_main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="fewer inputs, no subprocesses")
+    parser.add_argument(
+        "--seed", type=int, default=0, help="seed of the generated inputs (default 0)"
+    )
+    parser.add_argument("--out", default=None, help="also write the table to this file")
+    args = parser.parse_args(argv)
+    start = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="caresser-hostile-") as work:
+        h = run_all(Path(work), seed=args.seed, quick=args.quick)
+    table = h.table()
+    table += f"\n{sum(t.tried for t in h.tallies.values())} inputs in {time.perf_counter() - start:.0f} s (seed {args.seed}{', quick' if args.quick else ''})\n"
+    print(table)
+    if args.out:
+        Path(args.out).write_text(table)
+    return 1 if h.failed() else 0
+
+
+if __name__ == "__main__":
+    sys.exit(cli_main())
