@@ -328,29 +328,19 @@ def save_virtual(
 
 
 def load_virtual(folder: str | os.PathLike) -> tuple[VirtualPatient, VirtualTherapist]:
-    """Read a hidden truth written by :func:`save_virtual`."""
+    """Read a hidden truth written by :func:`save_virtual` (``virtual.json`` must satisfy
+    ``virtual.schema.json``)."""
     folder = Path(folder)
-    meta = read_json(folder / "virtual.json", "virtual patient")
-    if not isinstance(meta, dict):
-        raise ValueError(
-            f"virtual patient file {str(folder / 'virtual.json')!r} must be a JSON object"
-        )
-    try:
-        patient = VirtualPatient(
-            model=load_patient_bif(folder / "patient.bif"),
-            drift=float(meta["drift"]),
-            rule=str(meta["rule"]),
-            digits=int(meta["digits"]),
-            group=str(meta["group"]),
-            name=str(meta["name"]),
-        )
-        therapist = VirtualTherapist(
-            load_therapist_bif(folder / "therapist.bif"), float(meta["answer_noise"])
-        )
-    except KeyError as err:
-        raise ValueError(
-            f"virtual patient file {str(folder / 'virtual.json')!r} lacks the field {err}"
-        ) from None
+    meta = read_json(folder / "virtual.json", "virtual patient", schema="virtual")
+    patient = VirtualPatient(
+        model=load_patient_bif(folder / "patient.bif"),
+        drift=float(meta["drift"]),
+        rule=meta["rule"],
+        digits=meta["digits"],
+        group=meta["group"],
+        name=meta["name"],
+    )
+    therapist = VirtualTherapist(load_therapist_bif(folder / "therapist.bif"), meta["answer_noise"])
     return patient, therapist
 
 

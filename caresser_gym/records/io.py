@@ -161,15 +161,17 @@ def read_text(path: str | os.PathLike, source: str) -> str:
         size = path.stat().st_size
         if path.is_dir():
             raise IsADirectoryError(21, "Is a directory")
-        if size > MAX_FILE_BYTES:
-            raise ValueError(f"{source} is too large ({size} bytes; at most {MAX_FILE_BYTES})")
-        data = path.read_bytes()
+        data = path.read_bytes() if size <= MAX_FILE_BYTES else None
     except FileNotFoundError:
         raise ValueError(f"{source} does not exist") from None
     except IsADirectoryError:
         raise ValueError(f"{source} is a directory, not a file") from None
     except OSError as err:
         raise ValueError(f"cannot read {source}: {err.strerror or err}") from None
+    except ValueError as err:  # a path with a NUL byte
+        raise ValueError(f"{source} is not a valid path: {err}") from None
+    if data is None:
+        raise ValueError(f"{source} is too large ({size} bytes; at most {MAX_FILE_BYTES})")
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as err:

@@ -791,6 +791,10 @@ def session_logs(h: Harness, n: int, offline_run: Path) -> None:
         h.reader(c, lambda path=path: session_log(path), "log.csv", what=f"{how} via reader")
 
 
+def last(run: Path) -> Path:
+    return sorted(run.glob("session_*"))[-1]
+
+
 def run_state(h: Harness, run: Path) -> None:
     c = "run directory state"
     tampering = [
@@ -844,12 +848,73 @@ def run_state(h: Harness, run: Path) -> None:
             ),
         ),
         ("old layout", lambda t: (t / "config.json").write_text('{"format": "caresser-run/1"}')),
+        (
+            "patient.bif cut",
+            lambda t: (last(t) / "patient.bif").write_text(
+                (last(t) / "patient.bif").read_text()[:300]
+            ),
+        ),
+        (
+            "therapist.bif a directory",
+            lambda t: ((last(t) / "therapist.bif").unlink(), (last(t) / "therapist.bif").mkdir()),
+        ),
+        (
+            "step log a directory",
+            lambda t: ((last(t) / "log.csv").unlink(), (last(t) / "log.csv").mkdir()),
+        ),
     ]
     for label, tamper in tampering:
         target = copy_run(run, h.folder("state"))
         tamper(target)
         argv = ["run", "--out", str(target), "--sessions", str(REF_SESSIONS), *TINY]
         h.cli(c, argv, str(target), protect=[target], what=label)
+
+
+def patient_folders(h: Harness) -> None:
+    c = "patient folder"
+    source = default_patient_dir()
+    log1 = "therapist_session_1.csv"
+    tampering = [
+        (
+            "truth/virtual.json drift as text",
+            "truth/virtual.json",
+            lambda t: t.write_text(t.read_text().replace('"drift": 0.05', '"drift": "0.05"')),
+        ),
+        (
+            "truth/virtual.json unknown key",
+            "virtual.json",
+            lambda t: t.write_text('{"name": "x", "extra": 1}'),
+        ),
+        ("truth/ removed", "truth", lambda t: shutil.rmtree(t)),
+        (
+            "therapist logs removed",
+            "therapist_session_*.csv",
+            lambda t: [p.unlink() for p in t.parent.glob("therapist_session_*.csv")],
+        ),
+        (
+            "a therapist log out of its bin",
+            log1,
+            lambda t: t.write_text(
+                t.read_text().replace(",correct_slow,11.228,", ",correct_slow,1.228,")
+            ),
+        ),
+        (
+            "a therapist log with Arabic-Indic digits",
+            log1,
+            lambda t: t.write_text(t.read_text().replace("\n1,1,", "\n\u0661,1,", 1)),
+        ),
+        ("questionnaire removed", "questionnaire.json", lambda t: t.unlink()),
+        ("questionnaire a directory", "questionnaire.json", lambda t: (t.unlink(), t.mkdir())),
+    ]
+    for label, names, tamper in tampering:
+        folder = h.folder("patient")
+        patient = Path(shutil.copytree(source, folder / "patient"))
+        target = patient / names if "*" not in names else patient / log1
+        if names == "virtual.json":
+            target = patient / "truth" / "virtual.json"
+        tamper(target)
+        argv = ["run", "--patient", str(patient), "--out", str(folder / "run"), *TINY]
+        h.cli(c, argv, str(folder), protect=[patient], what=label)
 
 
 def processes(h: Harness, run_args: list[str]) -> None:
@@ -958,6 +1023,7 @@ def run_all(work: Path, *, seed: int, quick: bool) -> Harness:
     run_configs(h, n, run, log)
     session_logs(h, n, offline)
     run_state(h, run)
+    patient_folders(h)
     if not quick:
         processes(h, ["--sessions", "2", "--seed", "5", *TINY])
     return h

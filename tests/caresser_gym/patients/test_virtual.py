@@ -246,7 +246,7 @@ def test_save_and_load_virtual_round_trip(pair, tmp_path):
 @pytest.mark.parametrize(
     ("meta", "message"),
     [
-        ([1, 2], "must be a JSON object"),
+        ([1, 2], "is not of type 'object'"),
         (
             {
                 "name": "x",
@@ -255,7 +255,29 @@ def test_save_and_load_virtual_round_trip(pair, tmp_path):
                 "digits": 2,
                 "answer_noise": 0.5,
             },
-            "lacks the field 'drift'",
+            "'drift' is a required property",
+        ),
+        (
+            {
+                "name": "x",
+                "group": "mci",
+                "rule": "sort_ascending",
+                "digits": 2,
+                "drift": "0.1",
+                "answer_noise": 0.5,
+            },
+            r"drift: '0\.1' is not of type 'number'",
+        ),
+        (
+            {
+                "name": ["x"],
+                "group": "mci",
+                "rule": "sort_ascending",
+                "digits": 2,
+                "drift": 0.1,
+                "answer_noise": 0.5,
+            },
+            r"name: \['x'\] is not of type 'string'",
         ),
     ],
 )

@@ -178,6 +178,11 @@ def test_read_json_names_a_directory_and_a_file_too_large(tmp_path, monkeypatch)
         read_json(path, "x")
 
 
+def test_read_json_names_a_path_with_a_nul_byte(tmp_path):
+    with pytest.raises(ValueError, match=r"^questionnaire file '.*' is not a valid path"):
+        read_json(tmp_path / "a\x00b.json", "questionnaire")
+
+
 def test_check_schema_names_the_field_and_counts_only_ints_as_integers():
     with pytest.raises(ValueError, match=r"^doc: format must be 'caresser-policy/1', got 'other'"):
         check_schema({"format": "other"}, "policy", "doc")
