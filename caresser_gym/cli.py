@@ -7,6 +7,7 @@ Commands:
   simulate  GOAL episodes for a patient, to a CSV file (session-log schema)
   learn     MCE-IRL + value iteration from an episodes or session-log CSV, to reward and policy
   sweep     a grid of study replications or benchmark cells, on a process pool or Ray
+  app       the session app: questionnaire, therapist and robot sessions in a browser
 
 Errors. :func:`main` is the one place where errors become what the user sees: a bad input or
 setting (a ``ValueError``) prints one line ``caresser COMMAND: error: ...`` naming the file or
@@ -29,6 +30,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+
+from caresser_gym.records.lock import LockHeld
 
 SUMMARY_COLUMNS = [
     "phase",
@@ -72,7 +75,7 @@ class _Help(argparse.HelpFormatter):
         if action.required:
             return f"{text} (required)"
         if (
-            "default" in text
+            "(default" in text
             or default in (None, argparse.SUPPRESS)
             or isinstance(default, bool)
             or not action.option_strings
@@ -97,6 +100,13 @@ def _seed(text: str) -> int:
     value = _integer(text)
     if value < 0:
         raise argparse.ArgumentTypeError(f"a seed must be an integer >= 0, got {text!r}")
+    return value
+
+
+def _port(text: str) -> int:
+    value = _integer(text)
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"a port must be in 0..65535, got {text!r}")
     return value
 
 
@@ -424,8 +434,8 @@ def _add_sweep_parser(commands) -> None:
     sweep.add_argument(
         "--address",
         default=None,
-        help="join this Ray cluster (e.g. 'auto' or HOST:6379, from 'ray start --head'); "
-        "default: a local Ray for the sweep",
+        help="join this Ray cluster (e.g. 'auto' or HOST:6379, from 'ray start --head') "
+        "(default: a local Ray for the sweep)",
     )
     sweep.add_argument(
         "--fresh",
@@ -437,6 +447,50 @@ def _add_sweep_parser(commands) -> None:
         "--kinds", action="store_true", help="list the job kinds and their parameters, and exit"
     )
     sweep.set_defaults(func=cmd_sweep)
+
+
+def cmd_app(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from caresser_gym.app.server import serve
+
+    config = dataclasses.replace(_config(args), timeout=args.timeout)
+    # An OSError (the port taken, say) is a one-line error in main().
+    serve(args.run, host=args.host, port=args.port, seed=args.seed, config=config, quiet=args.quiet)
+    return 0
+
+
+def _add_app_parser(commands) -> None:
+    app = commands.add_parser(
+        "app",
+        help="the session app: questionnaire, therapist and robot sessions in a browser",
+        description="Serve the in-situ session app (needs the 'app' extra): the therapist's page "
+        "(questionnaire, therapist sessions, robot sessions with ratings, history and plots) and "
+        "the patient's page (the board on a tablet). After each robot session Alg. 3 updates the "
+        "policy; every version is kept in --run (the app's layout: caresser_gym.app.rundir).",
+    )
+    app.add_argument(
+        "--run", default="runs/app", help="run directory of one patient (default runs/app)"
+    )
+    app.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="address to listen on (default 127.0.0.1); any other needs the printed access token",
+    )
+    app.add_argument(
+        "--port", type=_port, default=8000, help="port; 0 picks a free one (default 8000)"
+    )
+    app.add_argument(
+        "--seed", type=_seed, default=0, help="seed of the run's boards and learning (default 0)"
+    )
+    app.add_argument(
+        "--timeout",
+        type=_number,
+        default=15.0,
+        help="seconds without a move before it counts as a failed attempt (default 15)",
+    )
+    _add_loop_options(app)
+    app.set_defaults(func=cmd_app)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -578,6 +632,7 @@ def build_parser() -> argparse.ArgumentParser:
     learn.set_defaults(func=cmd_learn)
 
     _add_sweep_parser(commands)
+    _add_app_parser(commands)
     for name, sub in commands.choices.items():
         sub.formatter_class = _Help
         flags = frozenset(flag for action in sub._actions for flag in action.option_strings)
@@ -596,7 +651,6 @@ def _setting_message(err, flags: set[str]) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; the one place where errors become one-line messages."""
     from caresser_gym._checks import SettingError
-    from caresser_gym.records.folders import LockHeld
 
     parser = build_parser()
     args = parser.parse_args(argv)

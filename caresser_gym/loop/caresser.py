@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +44,17 @@ from caresser_gym.sim.goal import (
 )
 from caresser_gym.task.exercise import DEFAULT_TIMEOUT
 from caresser_gym.task.mdp import build_mdp
+
+STAGES: dict[str, str] = {
+    "networks": "the patient and therapist networks (Step 3: the questionnaire and the logs)",
+    "goal": "GOAL's episodes in the tracker's mode, with its validation loop (Steps 4-5, Alg. 2)",
+    "irl": "the MCE-IRL reward and the value-iteration policy (Step 6)",
+}
+"""The stages of one pass of Alg. 3, in order, as :meth:`Caresser.offline` and
+:meth:`Caresser.update` report them to their ``progress`` callback."""
+
+Progress = Callable[[str], None]
+"""A progress callback: called with each stage's name (a key of ``STAGES``) as it starts."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -241,10 +252,15 @@ class Caresser:
         self.profile = profile
 
     def _learn(
-        self, profile: PatientProfile, mode: Tracker, rng: np.random.Generator
+        self,
+        profile: PatientProfile,
+        mode: Tracker,
+        rng: np.random.Generator,
+        progress: Progress | None,
     ) -> SessionResult:
         config = self.config
         goal = dataclasses.replace(config.goal, mode=mode)
+        _report(progress, "goal")
         if mode is Tracker.NEUTRAL:
             episodes = run_goal(profile.patient, profile.therapist, goal, rng)
             epsilon, validation = goal.epsilon, "neutral mode: no reshaping to validate"
@@ -260,17 +276,26 @@ class Caresser:
                 max_retries=config.max_retries,
             )
             epsilon, validation = report.epsilon, report.message
+        _report(progress, "irl")
         learned = learn(build_mdp(profile), episodes, config.learning)
         self.profile = profile
         return SessionResult(profile, episodes, learned, mode, epsilon, validation)
 
-    def offline(self, rng: np.random.Generator) -> SessionResult:
-        """Steps 1-6: networks from the questionnaire and therapist logs, GOAL, MCE-IRL, policy."""
+    def offline(self, rng: np.random.Generator, progress: Progress | None = None) -> SessionResult:
+        """Steps 1-6: networks from the questionnaire and therapist logs, GOAL, MCE-IRL, policy.
+
+        Args:
+            rng: the randomness of GOAL's episodes.
+            progress: called with each stage's name as it starts (see ``STAGES``).
+        """
+        _report(progress, "networks")
         profile = self.offline_profile()
         self.robot_logs = []
-        return self._learn(profile, Tracker.NEUTRAL, rng)
+        return self._learn(profile, Tracker.NEUTRAL, rng, progress)
 
-    def update(self, log: LogSource, rng: np.random.Generator) -> SessionResult:
+    def update(
+        self, log: LogSource, rng: np.random.Generator, progress: Progress | None = None
+    ) -> SessionResult:
         """Steps 3-6 after a robot session: update the networks with its log, relearn.
 
         Args:
@@ -279,11 +304,14 @@ class Caresser:
                 a bad log raises and leaves the current model untouched. Afterwards it is
                 ``robot_logs[-1]``.
             rng: the randomness of GOAL's episodes.
+            progress: called with each stage's name as it starts (see ``STAGES``), e.g. to
+                show an update's progress while a patient waits.
         """
         if self.profile is None:
             raise ValueError("run offline() before update(): there is no model to update yet")
         c = self.config
         log = self._validated(log, "robot session log")
+        _report(progress, "networks")
         robot_logs = [*self.robot_logs, log]
         if c.update == "blend":
             patient = update_bn_model(self.profile.patient, log, c.alpha, c.log_prior_weight)
@@ -299,10 +327,26 @@ class Caresser:
             therapist = dirichlet_posterior(prior.therapist, therapist_history, c.confidence)
         mode = tracker_mode(self.expected_score, score(log), c.threshold)
         result = self._learn(
-            dataclasses.replace(self.profile, patient=patient, therapist=therapist), mode, rng
+            dataclasses.replace(self.profile, patient=patient, therapist=therapist),
+            mode,
+            rng,
+            progress,
         )
         self.robot_logs = robot_logs
         return result
 
 
-__all__ = ["Caresser", "CaresserConfig", "SessionResult", "mean_score", "score"]
+def _report(progress: Progress | None, stage: str) -> None:
+    if progress is not None:
+        progress(stage)
+
+
+__all__ = [
+    "STAGES",
+    "Caresser",
+    "CaresserConfig",
+    "Progress",
+    "SessionResult",
+    "mean_score",
+    "score",
+]

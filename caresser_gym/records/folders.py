@@ -26,7 +26,6 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-from caresser_gym.records._lock import LOCK_NAME, LockHeld, acquire
 from caresser_gym.records.io import (
     TEMPORARY,
     check_output_dir,
@@ -36,6 +35,7 @@ from caresser_gym.records.io import (
     remove_temporaries,
     write_json_atomic,
 )
+from caresser_gym.records.lock import LOCK_NAME, LockHeld, acquire
 
 
 @dataclasses.dataclass(frozen=True)
@@ -134,12 +134,14 @@ def _clear(folder: Path, patterns: tuple[str, ...]) -> None:
                 path.unlink(missing_ok=True)
 
 
-def _difference(old: Any, new: Any, where: str = "") -> list[str]:
+def settings_difference(old: Any, new: Any, where: str = "") -> list[str]:
     """Where two settings documents differ, as ``field: old -> new`` lines."""
     if isinstance(old, dict) and isinstance(new, dict):
         out = []
         for key in [*old, *(k for k in new if k not in old)]:
-            out += _difference(old.get(key), new.get(key), f"{where}.{key}" if where else key)
+            out += settings_difference(
+                old.get(key), new.get(key), f"{where}.{key}" if where else key
+            )
         return out
     return [] if old == new else [f"{where}: {old!r} -> {new!r}"]
 
@@ -207,7 +209,7 @@ def claim(
             return
         existing = read_json(marker, kind.what + " marker", schema=kind.schema)
         if meta is not None and existing != dict(meta):
-            changes = _difference(existing, dict(meta))
+            changes = settings_difference(existing, dict(meta))
             shown = "; ".join(changes[:4]) + ("; ..." if len(changes) > 4 else "")
             raise ValueError(
                 f"{name} {str(folder)!r} was made with other settings ({shown}); rerun with "
@@ -221,4 +223,4 @@ def claim(
         yield existing
 
 
-__all__ = ["FolderKind", "LockHeld", "check_folder", "claim"]
+__all__ = ["FolderKind", "LockHeld", "check_folder", "claim", "settings_difference"]

@@ -142,6 +142,7 @@ def validate_log(
     max_attempts: int = DEFAULT_MAX_ATTEMPTS,
     timeout: float = DEFAULT_TIMEOUT,
     source: str = "session log",
+    allow_empty: bool = False,
 ) -> pd.DataFrame:
     """Check a log against the schema and the exercise rules; return a typed copy.
 
@@ -152,6 +153,8 @@ def validate_log(
         timeout: T, the seconds after which no move is a timeout (it sets the reaction-time
             bins).
         source: how messages name the log.
+        allow_empty: accept a log with no moves (the journal of a session just started);
+            otherwise a header without rows is refused.
 
     Raises:
         ValueError: naming the column, the row and the offending value.
@@ -171,7 +174,7 @@ def validate_log(
             f"{source} lacks column(s) {missing}; expected columns {list(LOG_COLUMNS)}, "
             f"got {columns}"
         )
-    if len(log) == 0:
+    if len(log) == 0 and not allow_empty:
         raise ValueError(f"{source} has no moves (a header and no rows)")
     log = log.loc[:, list(LOG_COLUMNS)].reset_index(drop=True)
     out = {}
@@ -203,6 +206,7 @@ def session_log(
     max_attempts: int = DEFAULT_MAX_ATTEMPTS,
     timeout: float = DEFAULT_TIMEOUT,
     source: str = "session log",
+    allow_empty: bool = False,
 ) -> SessionLog:
     """Validate a log once and return it with its index arrays.
 
@@ -212,6 +216,7 @@ def session_log(
         n_levels, max_attempts: L and K to check against.
         timeout: T in seconds, which bounds the reaction times (see :func:`validate_log`).
         source: how error messages name the log (a file is named by its path).
+        allow_empty: accept a log with no moves (see :func:`validate_log`).
 
     Raises:
         ValueError: naming the column, the row and the offending value (see
@@ -228,7 +233,12 @@ def session_log(
     if isinstance(log, str | os.PathLike):
         log, source = _read_csv(log)
     table = validate_log(
-        log, n_levels=n_levels, max_attempts=max_attempts, timeout=timeout, source=source
+        log,
+        n_levels=n_levels,
+        max_attempts=max_attempts,
+        timeout=timeout,
+        source=source,
+        allow_empty=allow_empty,
     )
     index = {
         "exercise_state": {name: k for k, name in enumerate(ES_NAMES)},
@@ -255,9 +265,11 @@ def read_log(
     n_levels: int = DEFAULT_N_LEVELS,
     max_attempts: int = DEFAULT_MAX_ATTEMPTS,
     timeout: float = DEFAULT_TIMEOUT,
+    allow_empty: bool = False,
 ) -> pd.DataFrame:
     """Read and validate a session-log CSV (the typed table of :func:`session_log`)."""
     kw = {"n_levels": n_levels, "max_attempts": max_attempts, "timeout": timeout}
+    kw |= {"allow_empty": allow_empty}
     return session_log(path, **kw).table
 
 
@@ -274,16 +286,18 @@ def write_log(
     n_levels: int = DEFAULT_N_LEVELS,
     max_attempts: int = DEFAULT_MAX_ATTEMPTS,
     timeout: float = DEFAULT_TIMEOUT,
+    allow_empty: bool = False,
 ) -> Path:
     """Write a log as CSV atomically (floats round-trip exactly).
 
-    A DataFrame is validated first (for L, K and the timeout T); a :class:`SessionLog` was
-    validated when it was made.
+    A DataFrame is validated first (for L, K and the timeout T; ``allow_empty`` as for
+    :func:`validate_log`); a :class:`SessionLog` was validated when it was made.
     """
     if isinstance(log, SessionLog):
         table = log.table
     else:
         kw = {"n_levels": n_levels, "max_attempts": max_attempts, "timeout": timeout}
+        kw |= {"allow_empty": allow_empty}
         table = validate_log(log, **kw)
     return write_atomic(path, lambda tmp: table.to_csv(tmp, index=False))
 

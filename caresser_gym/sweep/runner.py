@@ -26,6 +26,7 @@ from typing import Any
 
 import pandas as pd
 
+from caresser_gym.records.lock import acquire
 from caresser_gym.sweep.engines import make_engine
 from caresser_gym.sweep.results import (
     RESULTS,
@@ -34,7 +35,6 @@ from caresser_gym.sweep.results import (
     SweepStore,
     check_directory,
     load_results,
-    locked,
 )
 from caresser_gym.sweep.spec import SweepSpec, load_spec
 from caresser_gym.sweep.summary import summarise, summary_markdown
@@ -100,8 +100,9 @@ def run_sweep(
       A :class:`SweepReport`.
 
     Raises:
-      ValueError: a bad spec, engine, directory or worker count; a changed spec; a locked
-        directory; Ray missing for ``engine="ray"``.
+      ValueError: a bad spec, engine, directory or worker count; a changed spec; Ray missing
+        for ``engine="ray"``.
+      caresser_gym.records.lock.LockHeld: another process (named) is writing the directory.
       KeyboardInterrupt: interrupted; finished cells are saved.
     """
     from tqdm import tqdm
@@ -114,7 +115,7 @@ def run_sweep(
     folder = Path(out)
     check_directory(folder, fresh=fresh)
     folder.mkdir(parents=True, exist_ok=True)
-    with locked(folder):
+    with acquire(folder):
         store = SweepStore(folder, spec)
         store.open(fresh=fresh, spec_text=spec_text)
         cells = spec.cells()

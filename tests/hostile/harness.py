@@ -453,7 +453,7 @@ def destructive(h: Harness, run: Path) -> None:
         "bad.json",
         protect=[episodes],
     )
-    from caresser_gym.records._lock import acquire
+    from caresser_gym.records.lock import acquire
 
     target = copy_run(run, h.folder("held"))
     with acquire(target):

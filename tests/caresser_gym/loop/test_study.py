@@ -24,7 +24,7 @@ from caresser_gym.loop.study import (
     update_run,
 )
 from caresser_gym.patients.profile import default_patient_dir
-from caresser_gym.records._lock import LockHeld, acquire
+from caresser_gym.records.lock import LockHeld, acquire
 from caresser_gym.records.logs import read_log
 from caresser_gym.sim.goal import GoalConfig
 

@@ -7,8 +7,8 @@ import json
 
 import pytest
 
-from caresser_gym.records._lock import LockHeld, acquire
 from caresser_gym.records.folders import FolderKind, check_folder, claim
+from caresser_gym.records.lock import LockHeld, acquire
 
 KIND = FolderKind(
     what="test directory",

@@ -116,6 +116,10 @@ def test_an_empty_log_is_refused(tmp_path):
     path.write_text(",".join(LOG_COLUMNS) + "\n")
     with pytest.raises(ValueError, match=r"session log '.*empty\.csv' has no moves"):
         read_log(path)
+    # ... unless asked for: the journal of a session without a move yet (the session app).
+    assert len(read_log(path, allow_empty=True)) == 0
+    write_log(make_log([]), tmp_path / "journal.csv", allow_empty=True)
+    assert len(read_log(tmp_path / "journal.csv", allow_empty=True)) == 0
 
 
 def test_extra_columns_are_dropped_and_the_columns_reordered(hand_log):
