@@ -917,6 +917,120 @@ def patient_folders(h: Harness) -> None:
         h.cli(c, argv, str(folder), protect=[patient], what=label)
 
 
+def irl_boundary(h: Harness) -> None:
+    """The public functions of ``irl`` on non-finite, unnormalised or empty inputs (issue 10,
+    items 2 and 3): each must raise a one-line ValueError naming the argument."""
+    import warnings
+
+    import numpy as np
+
+    import irl
+
+    c = "irl boundary (Python API)"
+    rng = np.random.default_rng(0)
+    n_s, n_a, horizon = 5, 3, 4
+    # float32 throughout: the harness runs with jax's default precision (x64 off)
+    transition = rng.dirichlet(np.ones(n_s), size=(n_s, n_a)).astype(np.float32)
+    initial = np.full(n_s, 1 / n_s, dtype=np.float32)
+    mdp = irl.TabularMDP(transition, initial, horizon=horizon)
+    discounted = irl.TabularMDP(transition, initial, discount=0.9)
+    features = rng.random((n_s, n_a, 2), dtype=np.float32)
+    uniform = np.full((n_s, n_a), 1 / n_a, dtype=np.float32)
+    demos = irl.Demonstrations(
+        rng.integers(0, n_s, (3, horizon)), rng.integers(0, n_a, (3, horizon))
+    )
+
+    def with_entry(array, value, index=(1, 1)):
+        out = np.array(array, dtype=np.float32)
+        out[index] = value
+        return out
+
+    cases = []
+    for value in (np.nan, np.inf, -np.inf, 3e38):
+        reward = with_entry(np.zeros((n_s, n_a)), value)
+        for name, planner in [
+            ("soft_value_iteration", irl.soft_value_iteration),
+            ("value_iteration", irl.value_iteration),
+            ("log_partition", irl.log_partition),
+        ]:
+            for m, label in ((mdp, "finite"), (discounted, "discounted")):
+                cases.append(
+                    (f"{name}({label}) reward[1, 1] = {value}", "reward", planner, (m, reward))
+                )
+    for label, policy in [
+        ("rows summing to 5", uniform * 5),
+        ("a NaN", with_entry(uniform, np.nan)),
+        ("an inf", with_entry(uniform, np.inf)),
+        ("a negative entry", with_entry(uniform, -0.5, (0, 0))),
+    ]:
+        for m, kind in ((mdp, "finite"), (discounted, "discounted")):
+            cases.append(
+                (
+                    f"occupancy_measures({kind}) policy with {label}",
+                    "policy",
+                    irl.occupancy_measures,
+                    (m, policy),
+                )
+            )
+    for label, bad in [
+        ("a NaN", with_entry(transition, np.nan, (1, 0, 0))),
+        ("rows summing to 2", transition * 2),
+        ("a negative entry", with_entry(transition, -0.1, (0, 0, 0))),
+    ]:
+        cases.append(
+            (f"TabularMDP transition with {label}", "transition", irl.TabularMDP, (bad, initial, 4))
+        )
+    cases.append(
+        (
+            "TabularMDP initial summing to 1.4",
+            "initial",
+            irl.TabularMDP,
+            (transition, np.full(n_s, 1.4 / n_s), 4),
+        )
+    )
+    cases.append(
+        (
+            "TabularMDP initial with a NaN",
+            "initial",
+            irl.TabularMDP,
+            (transition, with_entry(initial, np.nan, 0), 4),
+        )
+    )
+    empty = irl.Demonstrations(np.zeros((0, horizon), int), np.zeros((0, horizon), int))
+    padding = irl.Demonstrations(
+        np.zeros((3, horizon), int), np.zeros((3, horizon), int), lengths=[0, 0, 0]
+    )
+    out_of_range = irl.Demonstrations(np.full((2, horizon), n_s), np.zeros((2, horizon), int))
+    for label, d, names in [
+        ("zero demonstrations", empty, "demonstrations"),
+        ("padding-only demonstrations", padding, "demonstrations"),
+        ("a state out of range", out_of_range, "demonstrations"),
+    ]:
+        cases.append((f"mce_irl with {label}", names, irl.mce_irl, (mdp, features, d)))
+    for value in (np.nan, np.inf):
+        cases.append(
+            (
+                f"mce_irl features[1, 1, 0] = {value}",
+                "features",
+                irl.mce_irl,
+                (mdp, with_entry(features, value, (1, 1, 0)), demos),
+            )
+        )
+    for name, value in [("l2", -1.0), ("learning_rate", float("nan")), ("max_iterations", 0)]:
+        cases.append(
+            (
+                f"mce_irl {name}={value}",
+                name,
+                lambda *a, name=name, value=value: irl.mce_irl(*a, **{name: value}),
+                (mdp, features, demos),
+            )
+        )
+    for what, names, function, args in cases:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            h.reader(c, lambda f=function, a=args: f(*a), names, what=what)
+
+
 def processes(h: Harness, run_args: list[str]) -> None:
     """Ctrl-C, two runs side by side, kill -9 at random moments: in real processes."""
     env = os.environ | {"PYTHONPATH": str(ROOT)}
@@ -1024,6 +1138,7 @@ def run_all(work: Path, *, seed: int, quick: bool) -> Harness:
     session_logs(h, n, offline)
     run_state(h, run)
     patient_folders(h)
+    irl_boundary(h)
     if not quick:
         processes(h, ["--sessions", "2", "--seed", "5", *TINY])
     return h
