@@ -31,7 +31,7 @@ config = baselines.ComparisonConfig(
     env_steps=(2_000, 20_000),
     methods=methods,
 )
-results = baselines.compare(config)
+results = baselines.compare(config, progress=True)
 summary = baselines.summarise(results)
 
 print(

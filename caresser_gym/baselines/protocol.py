@@ -387,21 +387,37 @@ def run_rl(
     ]
 
 
-def compare(config: ComparisonConfig = ComparisonConfig()) -> pd.DataFrame:
+def compare(
+    config: ComparisonConfig = ComparisonConfig(), *, progress: bool = False
+) -> pd.DataFrame:
     """Run the whole comparison: references, MCE-IRL and every RL method, for every seed.
+
+    Args:
+        config: the protocol's settings.
+        progress: show a progress bar on stderr (one step per seed and method).
 
     Returns:
         The tidy table (:data:`RESULT_COLUMNS`), one row per method x seed x budget. IRL times
         exclude JAX's one-off compilation (``df.attrs["irl_compile_s"]``).
     """
+    import sys
+
+    from tqdm import tqdm
+
     setup = make_setup(config)
     compile_s = warm_up_irl(setup, config)
     rows = []
-    for seed in config.seeds:
-        rows += run_references(setup, seed)
-        rows += run_irl(setup, seed, config)
-        for method in config.methods:
-            rows += run_rl(setup, method, seed, config)
+    total = len(config.seeds) * (1 + len(config.methods))
+    with tqdm(total=total, desc="comparison", disable=not progress, file=sys.stderr) as bar:
+        for seed in config.seeds:
+            bar.set_postfix_str(f"seed {seed}: irl")
+            rows += run_references(setup, seed)
+            rows += run_irl(setup, seed, config)
+            bar.update()
+            for method in config.methods:
+                bar.set_postfix_str(f"seed {seed}: {method}")
+                rows += run_rl(setup, method, seed, config)
+                bar.update()
     table = pd.DataFrame(rows, columns=RESULT_COLUMNS)
     table.attrs.update(
         irl_compile_s=compile_s,

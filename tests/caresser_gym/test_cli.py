@@ -387,3 +387,164 @@ def test_runs_killed_at_random_points_resume_to_the_uninterrupted_bytes(tmp_path
     assert files(out) == files(reference)
     assert temporaries(out) == [] and not (out / ".lock").exists()
     assert left_behind > 0  # some kill did land in a write, so removal was exercised
+
+
+# --- the reproducers of the hardening issue: each exits non-zero with one line and leaves
+# --- every file as it was
+
+
+def snapshot(*paths: Path) -> dict[str, bytes | None]:
+    """The bytes of every file under ``paths`` (the lock and temporaries aside)."""
+    out: dict[str, bytes | None] = {}
+    for path in paths:
+        if path.is_dir():
+            out |= {str(p): p.read_bytes() for p in sorted(path.rglob("*")) if p.is_file()}
+            out[str(path)] = b"<dir>"
+        else:
+            out[str(path)] = path.read_bytes() if path.is_file() else None
+    return {k: v for k, v in out.items() if not k.endswith((".lock", ".tmp"))}
+
+
+def refused(capsys, argv: list[str], names: str, *protect: Path) -> str:
+    """Run ``caresser ARGV``: a non-zero exit, one error line naming ``names``, files intact."""
+    before = snapshot(*protect)
+    try:
+        code = main(argv)
+    except SystemExit as exit_info:  # argparse's own errors
+        code = exit_info.code
+    assert code not in (0, None), argv
+    line = one_line_error(capsys, argv[0])
+    assert names in line, (argv, line)
+    assert snapshot(*protect) == before, argv
+    return line
+
+
+def test_fresh_on_a_directory_that_is_not_a_run_deletes_nothing(tmp_path, capsys):
+    thesis = tmp_path / "x"
+    thesis.mkdir()
+    (thesis / "thesis.txt").write_text("keep")
+    refused(capsys, ["run", "--out", str(thesis), "--fresh", *TINY], "--fresh", thesis)
+    refused(capsys, ["run", "--out", str(thesis), *TINY], "--out", thesis)
+
+
+def test_fresh_with_an_empty_out_deletes_nothing_in_the_current_directory(
+    tmp_path, capsys, monkeypatch
+):
+    (tmp_path / "notes.txt").write_text("keep")
+    monkeypatch.chdir(tmp_path)
+    refused(capsys, ["run", "--out", "", "--fresh", *TINY], "--out", tmp_path)
+
+
+def test_paths_that_cannot_be_used_are_one_line_errors_that_change_nothing(tmp_path, capsys):
+    a_file = tmp_path / "file"
+    a_file.write_text("keep")
+    a_dir = tmp_path / "dir"
+    a_dir.mkdir()
+    (a_dir / "x").write_text("keep")
+    cases = [
+        (["run", "--out", str(a_file), *TINY], "--out"),  # was FileExistsError
+        (["run", "--out", "/proc/caresser/run", *TINY], "--out"),  # was FileNotFoundError
+        (["run", "--out", "/sys/caresser", *TINY], "--out"),  # was PermissionError
+        (["run", "--out", str(a_file / "sub"), *TINY], "--out"),
+        (["simulate", "--episodes", "2", "--out", str(a_dir)], "--out"),
+        (["simulate", "--episodes", "2", "--out", ""], "--out"),
+        (["learn", "--episodes", str(a_dir)], str(a_dir)),  # was IsADirectoryError
+        (["update", str(a_file), str(a_file)], str(a_file)),
+    ]
+    for argv, names in cases:
+        refused(capsys, argv, names, a_file, a_dir)
+
+
+def test_deeply_nested_or_huge_json_is_a_one_line_error_naming_the_file(tmp_path, capsys):
+    from caresser_gym.patients.profile import default_patient_dir
+
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000)  # was RecursionError
+    out = tmp_path / "x.csv"
+    refused(capsys, ["simulate", "--patient", str(deep), "--out", str(out)], "deep.json", out)
+    answers = json.loads((default_patient_dir() / "questionnaire.json").read_text())
+    answers["correct_at_attempt"]["att_1"] = "__HUGE__"
+    huge = tmp_path / "huge.json"
+    huge.write_text(json.dumps(answers).replace('"__HUGE__"', "9" * 5000))
+    refused(capsys, ["simulate", "--patient", str(huge), "--out", str(out)], "huge.json", out)
+
+
+def test_a_cohort_of_no_patient_or_a_negative_count_is_refused(tmp_path, capsys):
+    out = tmp_path / "c"
+    refused(capsys, ["cohort", "--mci", "0", "--mild-dementia", "0", "--out", str(out)], "--mci")
+    refused(capsys, ["cohort", "--mci", "-1", "--out", str(out)], "--mci")
+    refused(capsys, ["cohort", "--mild-dementia", "-2", "--out", str(out)], "--mild-dementia")
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_infinite_settings_are_refused_naming_the_flag(tmp_path, capsys):
+    out = tmp_path / "r"
+    for flag in ("--threshold", "--temperature", "--alpha", "--epsilon", "--discount"):
+        refused(capsys, ["run", flag, "inf", "--out", str(out), *TINY], flag)
+    assert not out.exists()
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """A run directory of one robot session at tiny budgets, to be copied and tampered with."""
+    out = tmp_path_factory.mktemp("tiny") / "run"
+    assert main(["run", "--out", str(out), "--sessions", "1", *TINY]) == 0
+    return out
+
+
+def copy_of(run: Path, tmp_path: Path) -> Path:
+    import shutil
+
+    return Path(shutil.copytree(run, tmp_path / "run"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "argv",
+    [["--patient", "/nonexistent"], ["--threshold", "-1"], ["--epochs", "0"], ["--seed=-1"]],
+)
+def test_fresh_with_a_bad_input_leaves_the_earlier_run_as_it_was(tiny_run, tmp_path, capsys, argv):
+    run = copy_of(tiny_run, tmp_path)
+    names = argv[0].split("=")[0]
+    refused(capsys, ["run", "--out", str(run), "--fresh", *TINY, *argv], names, run)
+
+
+@pytest.mark.slow
+def test_tampered_run_files_are_one_line_errors_naming_the_file_and_nothing_changes(
+    tiny_run, tmp_path, capsys
+):
+    deep = "[" * 100_000 + "]" * 100_000
+    step = "session_07_to_policy_02"
+    for name, text in [
+        ("config.json", deep),
+        (f"{step}/policy.json", deep),
+        (f"{step}/profile.json", deep),
+        (f"{step}/profile.json", '{"name": "x", "age": 80}'),
+        (f"{step}/played.json", '{"session": 1e999}'),
+    ]:
+        run = copy_of(tiny_run, tmp_path / name.replace("/", "-") / str(len(text)))
+        (run / name).write_text(text)
+        argv = ["run", "--out", str(run), "--sessions", "1", *TINY]
+        refused(capsys, argv, Path(name).name, run)
+    # A policy file that disagrees with itself: a repeated state (on resume the last one won
+    # and changed the session played), a fractional state, n_states as text.
+    policy = json.loads((tiny_run / step / "policy.json").read_text())
+    repeated = json.loads(json.dumps(policy))
+    repeated["states"][3] = dict(repeated["states"][4])
+    fractional = json.loads(json.dumps(policy))
+    fractional["states"][0]["state"] = 0.7
+    text_count = policy | {"n_states": str(policy["n_states"])}
+    for i, document in enumerate([repeated, fractional, text_count]):
+        run = copy_of(tiny_run, tmp_path / f"policy-{i}")
+        (run / step / "policy.json").write_text(json.dumps(document))
+        refused(capsys, ["run", "--out", str(run), "--sessions", "1", *TINY], "policy.json", run)
+
+
+@pytest.mark.slow
+def test_a_run_directory_held_by_another_run_is_refused_in_one_line(tiny_run, tmp_path, capsys):
+    from caresser_gym.records.lock import acquire
+
+    run = copy_of(tiny_run, tmp_path)
+    with acquire(run, command="caresser run"):
+        line = refused(capsys, ["run", "--out", str(run), "--fresh", *TINY], str(run), run)
+    assert f"is locked by process {os.getpid()} (caresser run)" in line

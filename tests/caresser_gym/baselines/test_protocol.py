@@ -136,7 +136,13 @@ def test_no_learner_beats_the_value_iteration_upper_bound(tiny_results):
 
 
 @pytest.mark.slow
-def test_compare_reproduces_its_results_under_fixed_seeds(tiny_results):
-    again = baselines.compare(TINY)
+def test_compare_reproduces_its_results_under_fixed_seeds_and_shows_its_progress(
+    tiny_results, capsys
+):
+    capsys.readouterr()
+    again = baselines.compare(TINY, progress=True)
+    bar = capsys.readouterr().err
+    cells = len(TINY.seeds) * (1 + len(TINY.methods))
+    assert "comparison" in bar and f"{cells}/{cells}" in bar, bar
     columns = [c for c in baselines.RESULT_COLUMNS if c != "wall_clock_s"]
     pd.testing.assert_frame_equal(tiny_results[columns], again[columns])
