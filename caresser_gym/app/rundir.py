@@ -1,8 +1,8 @@
-"""The run directory of an in-situ run: one patient, in the layout ``caresser run`` writes.
+"""The run directory of an in-situ run: one patient, one folder per session.
 
 ::
 
-    config.json                   format caresser-run/1, the seed and the loop's settings
+    config.json                   format caresser-app-run/1, the seed and the loop's settings
     patient/questionnaire.json    the therapist's answers (Fig. 6)
     patient/therapist_session_<n>.csv   the therapist sessions, in the session-log schema
     session_00/                   the offline phase (Steps 1-6): networks, episodes, reward,
@@ -18,9 +18,10 @@
     .lock                         held while an app serves the directory
                                   (caresser_gym.records.lock)
 
-The loop itself is :class:`caresser_gym.loop.caresser.Caresser` and the layout's shared part is
-:mod:`caresser_gym.loop.study`'s, both reached through :mod:`caresser_gym.app.core`; this
-module keeps the app's own files.
+The loop itself is :class:`caresser_gym.loop.caresser.Caresser` and the session folders are
+written by :mod:`caresser_gym.app.core`; this module keeps the app's own files. The layout is
+the app's (its own ``format``), not ``caresser run``'s step folders (:mod:`caresser_gym.loop.
+study`): ``caresser run`` and ``caresser update`` refuse an app's directory.
 """
 
 from __future__ import annotations
