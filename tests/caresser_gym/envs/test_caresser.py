@@ -564,6 +564,8 @@ def bad_files(tmp_path_factory):
             "patient must be 'default', 'random', a questionnaire .json file, a patient folder",
         ),
         ({"timeout": 0.0}, "timeout must be > 0 seconds, got 0.0"),
+        ({"timeout": float("inf")}, "timeout must be > 0 seconds, got inf"),
+        ({"timeout": float("nan")}, "timeout must be > 0 seconds, got nan"),
     ],
 )
 @pytest.mark.filterwarnings("ignore:.*not in the possible render_modes:UserWarning")
