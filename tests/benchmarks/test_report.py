@@ -141,7 +141,7 @@ def test_malformed_benchmark_json_raises_a_value_error(tmp_path, content, match)
 
 
 def test_missing_benchmark_json_raises_a_value_error_naming_it(tmp_path):
-    with pytest.raises(ValueError, match=r"cannot read benchmark JSON file .*nothing\.json"):
+    with pytest.raises(ValueError, match=r"benchmark JSON file '.*nothing\.json' does not exist"):
         report.render_report(tmp_path / "nothing.json", tmp_path)
 
 

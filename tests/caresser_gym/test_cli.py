@@ -226,8 +226,10 @@ def test_printed_tables_show_a_dash_where_a_row_has_no_value(capsys):
 @pytest.mark.slow
 def test_run_prints_the_session_table_and_writes_steps_and_plots(tmp_path, capsys):
     out = tmp_path / "run"
-    assert main(["run", "--out", str(out), "--sessions", "2", "--quiet", *FAST]) == 0
-    printed = capsys.readouterr().out
+    assert main(["run", "--out", str(out), "--sessions", "2", *FAST]) == 0
+    captured = capsys.readouterr()
+    printed = captured.out
+    assert "CARESSER sessions" in captured.err and "3/3" in captured.err  # the progress bar
     assert "therapist" in printed and "robot" in printed and "rating" in printed
     assert "NaN" not in printed and "<NA>" not in printed
     assert (out / "plots" / "run.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -243,7 +245,7 @@ def test_update_folds_a_log_into_an_offline_run_and_refuses_the_same_session_twi
     simulated, real = tmp_path / "simulated", tmp_path / "real"
     assert main(["run", "--out", str(simulated), "--sessions", "1", *TINY]) == 0
     assert main(["run", "--out", str(real), "--sessions", "0", *TINY]) == 0
-    capsys.readouterr()
+    assert "CARESSER sessions" not in capsys.readouterr().err  # --quiet: no progress bar
     log = simulated / "session_07_to_policy_02" / "log.csv"
     assert main(["update", str(real), str(log), "--no-plots"]) == 0
     printed = capsys.readouterr().out

@@ -286,9 +286,11 @@ def test_update_bn_model_keeps_the_old_values_of_unvisited_columns(
     np.testing.assert_allclose(new_t.tab_given_es_att[:, 0, 1], expected)
 
 
-def test_update_bn_model_with_an_empty_log_changes_nothing(hand_log, table3_questionnaire):
+def test_update_bn_model_refuses_an_empty_log(hand_log, table3_questionnaire):
+    # A session has at least one move: a log without one is a broken file, not a session.
     old, _ = questionnaire_cpds(table3_questionnaire)
-    assert update_bn_model(old, hand_log.iloc[:0]).allclose(old, atol=0.0)
+    with pytest.raises(ValueError, match=r"session log has no moves \(a header and no rows\)"):
+        update_bn_model(old, hand_log.iloc[:0])
 
 
 def test_update_bn_model_rejects_an_invalid_log_or_one_with_other_levels(hand_log):

@@ -588,7 +588,7 @@ def test_a_human_render_mode_is_rejected_by_the_env():
     [
         ("broken.json", r"questionnaire file '.*broken\.json' is not valid JSON: .* at line 1"),
         ("bad_scores.json", r"correct_at_attempt\.att_1 must be a score in 0\.\.5, got 7"),
-        ("missing.json", r"cannot read questionnaire file '.*missing\.json'"),
+        ("missing.json", r"questionnaire file '.*missing\.json' does not exist"),
         ("only_patient", r"BIF file '.*therapist\.bif' does not exist"),
         ("empty", r"patient folder '.*empty' has neither patient\.bif nor questionnaire\.json"),
     ],

@@ -193,8 +193,9 @@ def test_config_rejects_bad_values():
         CaresserConfig(update="average")
     with pytest.raises(ValueError, match="alpha must be in"):
         CaresserConfig(alpha=1.5)
-    with pytest.raises(ValueError, match="sessions must be a positive int"):
-        CaresserConfig(sessions=0)
+    with pytest.raises(ValueError, match="sessions must be an int >= 0, got -1"):
+        CaresserConfig(sessions=-1)
+    assert CaresserConfig(sessions=0).sessions == 0  # the offline phase only (a real patient)
 
 
 def test_config_round_trips_through_a_dict():
