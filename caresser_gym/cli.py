@@ -26,6 +26,7 @@ import math
 import re
 import sys
 import time
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -306,6 +307,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     check_output_file(args.out, "--out")
     check_int("episodes", args.episodes)
     profile = load_profile(args.patient, seed=args.seed if args.patient == "random" else None)
+    if args.minari:
+        from caresser_gym.records.episodes import check_new_minari_id
+
+        try:
+            dataset_path = check_new_minari_id(args.minari)  # before any work
+        except ImportError as err:
+            raise ValueError(f"--minari: {err}") from err
     config = GoalConfig(
         epochs=1,
         runs=args.episodes,
@@ -323,10 +331,23 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         f"mean attempts {episodes.attempts.mean():.2f}, mistakes {episodes.mistakes.mean():.2f}, "
         f"timeouts {episodes.timeouts.mean():.2f}"
     )
+    if args.minari:
+        from caresser_gym.envs.datasets import to_minari
+
+        seed = args.seed if args.patient == "random" else None
+        to_minari(
+            episodes,
+            args.minari,
+            patient=args.patient,
+            patient_seed=seed,
+            algorithm_name=f"GOAL ({args.mode}, epsilon {args.epsilon})",
+        )
+        print(f"Minari dataset {args.minari} -> {dataset_path}")
     return 0
 
 
 def cmd_learn(args: argparse.Namespace) -> int:
+    import irl
     from caresser_gym.learning.policy import learn, save_reward
     from caresser_gym.patients.profile import load_profile
     from caresser_gym.records.episodes import Episodes
@@ -341,7 +362,10 @@ def cmd_learn(args: argparse.Namespace) -> int:
     episodes = Episodes.from_log(
         args.episodes, n_levels=profile.n_levels, max_attempts=profile.max_attempts
     )
-    learned = learn(build_mdp(profile), episodes, config)
+    with warnings.catch_warnings():
+        # Said below in this command's words (irl's warning names irl's arguments).
+        warnings.simplefilter("ignore", irl.ConvergenceWarning)
+        learned = learn(build_mdp(profile), episodes, config)
     save_reward(learned.reward, out / "reward.csv")
     learned.policy.save(out / "policy.json")
     status = "converged" if learned.converged else "did not converge"
@@ -349,6 +373,14 @@ def cmd_learn(args: argparse.Namespace) -> int:
         f"MCE-IRL on {episodes.n_episodes} episodes ({status} after {learned.iterations} iterations, "
         f"feature gap {learned.feature_gap:.2e}) -> {out}/reward.csv, {out}/policy.json"
     )
+    if not learned.converged:
+        print(
+            f"caresser learn: warning: MCE-IRL did not converge within --irl-iterations "
+            f"{args.irl_iterations} (final feature gap {learned.feature_gap:.2e}); the reward and "
+            "policy written are the last iterate's. Raise --irl-iterations, or check that the "
+            "episodes come from --patient's exercise.",
+            file=sys.stderr,
+        )
     return 0
 
 
@@ -505,6 +537,12 @@ def build_parser() -> argparse.ArgumentParser:
         "written, a directory another run holds); 2 a bad input or option; 130 interrupted.",
     )
     parser.add_argument("--version", action="version", version=f"caresser {__version__}")
+    parser.add_argument(
+        "--no-jax-cache",
+        action="store_true",
+        help="do not use JAX's persistent compilation cache (default: on, in the user's cache "
+        "directory or $CARESSER_JAX_CACHE_DIR; CARESSER_JAX_CACHE=0 also turns it off)",
+    )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def command(name: str, **kw) -> argparse.ArgumentParser:
@@ -606,6 +644,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="most likely patient action instead of sampling (Alg. 2 as printed)",
     )
     simulate.add_argument("--out", default="episodes.csv", help="output CSV")
+    simulate.add_argument(
+        "--minari",
+        metavar="DATASET_ID",
+        default=None,
+        help="also write the episodes as this Minari dataset, e.g. caresser/default-goal-v0, in "
+        "the Minari datasets path ($MINARI_DATASETS_PATH or ~/.minari/datasets; the minari "
+        "extra) (default: none)",
+    )
     simulate.add_argument("--seed", type=_seed, default=0, help="seed")
     simulate.set_defaults(func=cmd_simulate)
 
@@ -654,6 +700,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.no_jax_cache:  # before the command imports JAX (import caresser_gym turned it on)
+        from caresser_gym._jax import disable_compilation_cache
+
+        disable_compilation_cache()
     prefix = f"caresser {args.command}: "
     try:
         return args.func(args)
