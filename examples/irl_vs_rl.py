@@ -35,7 +35,7 @@ config = baselines.ComparisonConfig(
     env_steps=(1_000,) if small else (2_000, 20_000),
     methods=methods,
 )
-results = baselines.compare(config)
+results = baselines.compare(config, progress=True)
 summary = baselines.summarise(results)
 
 print(

@@ -1,8 +1,8 @@
-"""The run directory of an in-situ run: one patient, in the layout ``caresser run`` writes.
+"""The run directory of an in-situ run: one patient, one folder per session.
 
 ::
 
-    config.json                   format caresser-run/1, the seed and the loop's settings
+    config.json                   format caresser-app-run/1, the seed and the loop's settings
     patient/questionnaire.json    the therapist's answers (Fig. 6)
     patient/therapist_session_<n>.csv   the therapist sessions, in the session-log schema
     session_00/                   the offline phase (Steps 1-6): networks, episodes, reward,
@@ -18,9 +18,10 @@
     .lock                         held while an app serves the directory
                                   (caresser_gym.records.lock)
 
-The loop itself is :class:`caresser_gym.loop.caresser.Caresser` and the layout's shared part is
-:mod:`caresser_gym.loop.study`'s, both reached through :mod:`caresser_gym.app.core`; this
-module keeps the app's own files.
+The loop itself is :class:`caresser_gym.loop.caresser.Caresser` and the session folders are
+written by :mod:`caresser_gym.app.core`; this module keeps the app's own files. The layout is
+the app's (its own ``format``), not ``caresser run``'s step folders (:mod:`caresser_gym.loop.
+study`): ``caresser run`` and ``caresser update`` refuse an app's directory.
 """
 
 from __future__ import annotations
@@ -173,6 +174,8 @@ class Run:
             self.live_dir / "log.csv",
             n_levels=s.n_levels,
             max_attempts=s.max_attempts,
+            timeout=s.timeout,
+            allow_empty=True,  # the journal of a session without a move yet
         )
 
     def live_status(self) -> str:
@@ -208,7 +211,9 @@ class Run:
             raise ValueError("only a finished therapist session can be stored")
         s = session.setup
         path = self.patient_dir / f"therapist_session_{s.session}.csv"
-        core.write_log(session.log(), path, n_levels=s.n_levels, max_attempts=s.max_attempts)
+        core.write_log(
+            session.log(), path, n_levels=s.n_levels, max_attempts=s.max_attempts, timeout=s.timeout
+        )
         self.clear_live()
         return path
 
@@ -264,7 +269,11 @@ class Run:
 
     def _live_log(self, setup: Setup) -> pd.DataFrame:
         return core.read_log(
-            self.live_dir / "log.csv", n_levels=setup.n_levels, max_attempts=setup.max_attempts
+            self.live_dir / "log.csv",
+            n_levels=setup.n_levels,
+            max_attempts=setup.max_attempts,
+            timeout=setup.timeout,
+            allow_empty=True,
         )
 
     def _policy(self, meta: dict[str, Any]) -> core.Policy | None:
@@ -337,6 +346,7 @@ class Run:
         if q is None:
             return []
         kw = {"n_levels": q.n_levels, "max_attempts": q.max_attempts}
+        kw |= {"timeout": self.config.timeout}
         logs = self.therapist_logs()
         rows = core.therapist_rows([core.session_log(path, **kw) for path in logs])
         for k in range(1, self.completed() + 1):

@@ -321,7 +321,7 @@ def test_a_therapist_session_played_through_the_pages_is_logged_move_for_move(ap
         patient_moves(app, number, step, keyboard=step == 1)  # move 3 waits out the timeout
         made.append((number, level))
         step += 1
-    log = read_log(app["run_dir"] / "patient" / "therapist_session_1.csv")
+    log = read_log(app["run_dir"] / "patient" / "therapist_session_1.csv", timeout=SMALL.timeout)
     assert logged(log) == replayed(numbers, made)
     assert log.loc[2, "outcome"] == "timeout"
     check_times(log)
@@ -395,7 +395,7 @@ def check_learnt(app, folder: Path, numbers, made, ratings) -> None:
     """After the update: the session's log is the moves made, its ratings the ones given."""
     state = app["server"].wait_job()
     assert state["job"]["status"] == "done", state["job"]
-    log = read_log(folder / "log.csv")
+    log = read_log(folder / "log.csv", timeout=SMALL.timeout)
     assert logged(log) == replayed(numbers, [(n, lev) for n, lev, _ in made])
     check_times(log)
     stored = pd.read_csv(folder / "ratings.csv", keep_default_na=False)
