@@ -12,7 +12,10 @@ the compilation of MCE-IRL ahead of the first update.
 
 from __future__ import annotations
 
+import json
+import os
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -20,33 +23,26 @@ import numpy as np
 import pandas as pd
 
 from caresser_gym.bn.questionnaire import MAX_SCORE, Questionnaire, questionnaire_cpds
-from caresser_gym.learning.policy import Policy, learn
+from caresser_gym.learning.policy import Policy, learn, save_reward
 from caresser_gym.loop.caresser import STAGES, Caresser, CaresserConfig, Progress, SessionResult
 from caresser_gym.loop.metrics import model_distance
 from caresser_gym.loop.plots import plot_run
-from caresser_gym.loop.study import (
-    check_run_dir,
-    completed_sessions,
-    exercise_measures,
-    learning_metrics,
-    restore_run,
-    run_meta,
-    session_dir,
-    session_rng,
-    summary_measures,
-    therapist_rows,
-    write_session,
-)
+from caresser_gym.loop.study import session_rng
 from caresser_gym.patients.profile import (
     default_patient_dir,
+    load_profile_folder,
     profile_from_questionnaire,
+    save_profile,
     therapist_log_paths,
 )
 from caresser_gym.records.episodes import Episodes
+from caresser_gym.records.folders import settings_difference
 from caresser_gym.records.io import read_json, write_atomic, write_json_atomic
+from caresser_gym.records.lock import LOCK_NAME
 from caresser_gym.records.lock import acquire as acquire_lock
 from caresser_gym.records.logs import (
     LOG_COLUMNS,
+    SessionLog,
     make_log,
     read_log,
     session_log,
@@ -108,6 +104,184 @@ def move_rng(seed: int, session: int, step: int, stream: int) -> np.random.Gener
     return np.random.default_rng(
         np.random.SeedSequence([int(seed), int(session), int(step), stream])
     )
+
+
+# --- the app's run directory ----------------------------------------------------------------
+# The app keeps one folder per session (session_00 the offline phase, session_<k> after robot
+# session k; metrics.json, written last, marks a session complete), with its own format in
+# config.json, so that `caresser run` and `caresser update` refuse an app's directory instead
+# of taking it for theirs (their layout is caresser_gym.loop.study's).
+
+APP_RUN_FORMAT = "caresser-app-run/1"
+"""The ``format`` of an app run directory's ``config.json``."""
+
+
+def session_dir(run_dir: str | os.PathLike, session: int) -> Path:
+    """The folder of one session: ``session_00`` (offline phase), ``session_<k>``."""
+    return Path(run_dir) / f"session_{session:02d}"
+
+
+def run_meta(patient: str, seed: int, config: CaresserConfig) -> dict[str, Any]:
+    """An app run directory's ``config.json``: the format, the patient folder, the seed and the
+    loop's settings, as JSON reads them back (so that a resumed run compares equal)."""
+    meta = {"format": APP_RUN_FORMAT, "patient": patient, "seed": int(seed)}
+    return json.loads(json.dumps(meta | {"config": config.to_dict()}))
+
+
+def check_run_dir(run_dir: str | os.PathLike, meta: dict[str, Any], *, resume: bool) -> None:
+    """Start a run directory with ``meta`` (its ``config.json``), or check that it holds it.
+
+    A missing or empty directory is started; a directory with this ``config.json`` is resumed
+    (with ``resume``). The lock file (``.lock``) does not count.
+
+    Raises:
+        ValueError: the directory is a file, holds other files but no app run, holds a run with
+            other settings (the first difference is named, e.g. ``seed: 0 -> 1``), or holds a
+            run and ``resume`` is False.
+    """
+    run_dir = Path(run_dir)
+    config_file = run_dir / "config.json"
+    if run_dir.exists() and not run_dir.is_dir():
+        raise ValueError(f"run directory {str(run_dir)!r} is a file")
+    if config_file.is_file():
+        existing = read_json(config_file, "run configuration")
+        if existing != meta:
+            raise ValueError(
+                f"run directory {str(run_dir)!r} holds a run with other settings "
+                f"({settings_difference(existing, meta)[0]}); use the same settings or another "
+                "directory"
+            )
+        if not resume:
+            raise ValueError(
+                f"run directory {str(run_dir)!r} already holds a run; resume it or pass overwrite=True"
+            )
+    elif run_dir.is_dir() and any(p.name != LOCK_NAME for p in run_dir.iterdir()):
+        raise ValueError(
+            f"{str(run_dir)!r} is not empty and holds no CARESSER app run (no config.json); "
+            "choose a new or empty directory"
+        )
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(config_file, meta)
+
+
+def completed_sessions(run_dir: str | os.PathLike) -> int:
+    """The number of the last completed session in a run directory (-1 if none)."""
+    last = -1
+    while (session_dir(run_dir, last + 1) / "metrics.json").is_file():
+        last += 1
+    return last
+
+
+def restore_run(caresser: Caresser, run_dir: str | os.PathLike) -> tuple[int, Policy | None]:
+    """Bring a fresh loop to where a run directory stopped: after its last completed session.
+
+    The networks are read from that session's folder and the robot sessions' logs from
+    ``session_<k>/log.csv`` (validated once, by :meth:`Caresser.restore`); nothing is
+    relearnt, so a resumed run goes on exactly as an uninterrupted one.
+
+    Returns:
+        The last completed session (-1: none, 0: the offline phase, k: robot session k) and
+        the policy it learnt for the next session (None when there is none yet).
+    """
+    done = completed_sessions(run_dir)
+    if done < 0:
+        return done, None
+    caresser.restore(
+        load_profile_folder(session_dir(run_dir, done)),
+        [session_dir(run_dir, k) / "log.csv" for k in range(1, done + 1)],
+    )
+    return done, Policy.load(session_dir(run_dir, done) / "policy.json")
+
+
+def write_session(
+    run_dir: str | os.PathLike,
+    session: int,
+    result: SessionResult,
+    metrics: dict[str, Any],
+    log: SessionLog | None,
+    *,
+    seed: int,
+    timeout: float,
+) -> Path:
+    """Write one session's artefacts to ``session_<session>``; ``metrics.json`` goes last and
+    marks the session complete.
+
+    Args:
+        run_dir: the run directory.
+        session: 0 (the offline phase) or k (robot session k).
+        result: what Alg. 3 learnt after the session.
+        metrics: the session's measures (``metrics.json``).
+        log: the robot session's log (None for the offline phase).
+        seed: the run's seed; GOAL's episodes get their reaction times from its stream 2.
+        timeout: seconds (the reaction-time bins of the episodes' log).
+
+    Returns:
+        The session's folder.
+    """
+    folder = session_dir(run_dir, session)
+    folder.mkdir(parents=True, exist_ok=True)
+    if log is not None:
+        write_log(log, folder / "log.csv")
+    save_profile(result.profile, folder)
+    episodes_log = result.episodes.to_log(session_rng(seed, session, 2), timeout=timeout)
+    write_log(
+        episodes_log,
+        folder / "episodes.csv",
+        n_levels=result.profile.n_levels,
+        max_attempts=result.profile.max_attempts,
+        timeout=timeout,
+    )
+    save_reward(result.learned.reward, folder / "reward.csv")
+    result.learned.policy.save(folder / "policy.json")
+    write_json_atomic(folder / "metrics.json", metrics)  # last: marks the session complete
+    return folder
+
+
+def learning_metrics(session: int, result: SessionResult) -> dict[str, Any]:
+    """What one pass of Alg. 3 did: the tracker's mode, GOAL's epsilon and validation, the
+    episodes' mean attempts, and how MCE-IRL ended."""
+    return {
+        "session": session,
+        "tracker_mode": result.mode.value,
+        "epsilon": result.epsilon,
+        "validation": result.validation,
+        "goal_mean_attempts": float(result.episodes.attempts.mean()),
+        "irl_converged": result.learned.converged,
+        "irl_iterations": result.learned.iterations,
+        "irl_feature_gap": result.learned.feature_gap,
+    }
+
+
+def exercise_measures(played: Episodes) -> dict[str, Any]:
+    """The exercise measures of one played session (its first episode; Sect. 6.8): attempts,
+    mistakes, timeouts, tokens the therapist placed, and how often each level was given."""
+    return {
+        "attempts": int(played.attempts[0]),
+        "mistakes": int(played.mistakes[0]),
+        "timeouts": int(played.timeouts[0]),
+        "tokens_by_therapist": int(played.tokens_by_therapist[0]),
+        "level_counts": played.level_counts[0].tolist(),
+    }
+
+
+def summary_measures(measures: dict[str, Any]) -> dict[str, Any]:
+    """A summary row's exercise columns from a session's :func:`exercise_measures` (or its
+    ``metrics.json``): the counts as they are, and the mean level instead of the level counts."""
+    counts = np.asarray(measures["level_counts"])
+    return {k: measures[k] for k in ("attempts", "mistakes", "timeouts", "tokens_by_therapist")} | {
+        "mean_level": float(counts @ np.arange(len(counts)) / max(counts.sum(), 1))
+    }
+
+
+def therapist_rows(therapist_logs: Sequence[SessionLog]) -> list[dict[str, Any]]:
+    """The summary rows of the therapist sessions (numbered 1..T in play order)."""
+    rows = []
+    for i, log in enumerate(therapist_logs, start=1):
+        played = Episodes.from_log(log, n_levels=log.n_levels, max_attempts=log.max_attempts)
+        rows.append(
+            {"phase": "therapist", "session": i} | summary_measures(exercise_measures(played))
+        )
+    return rows
 
 
 # --- the loop of Alg. 3 on a run directory --------------------------------------------------

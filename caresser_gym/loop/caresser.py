@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from caresser_gym._checks import check_int, check_number
+from caresser_gym._checks import SettingError, check_int, check_number
 from caresser_gym.bn.inference import therapist_level_table
 from caresser_gym.bn.learning import (
     DEFAULT_ALPHA,
@@ -127,7 +127,8 @@ class CaresserConfig:
         min_episode_fraction: the paper's criterion needs this fraction of GOAL's episodes
             within ``threshold`` of the expected score (n = fraction x N x M).
         max_retries: of the validation loop.
-        sessions: robot sessions to play.
+        sessions: robot sessions to simulate (0: the offline phase only, for a real patient
+            whose sessions are folded in one log at a time).
         floor: uniform mixing applied to the questionnaire's CPDs.
         timeout: seconds (reaction-time bins and simulated logs).
     """
@@ -157,7 +158,7 @@ class CaresserConfig:
                     f"{name} must be one of {list(allowed)}, got {getattr(self, name)!r}"
                 )
         if not isinstance(self.tracker, bool):
-            raise ValueError(f"tracker must be True or False, got {self.tracker!r}")
+            raise SettingError("tracker", "True or False", self.tracker)
         check_number("correction_weight", self.correction_weight, low=0, low_open=True)
         check_number("alpha", self.alpha, low=0, high=1)
         check_number("log_prior_weight", self.log_prior_weight, low=0)
@@ -167,7 +168,7 @@ class CaresserConfig:
             "min_episode_fraction", self.min_episode_fraction, low=0, high=1, low_open=True
         )
         check_int("max_retries", self.max_retries, minimum=0)
-        check_int("sessions", self.sessions)
+        check_int("sessions", self.sessions, minimum=0)
         check_number("floor", self.floor, low=0, high=1, high_open=True)
         check_number("timeout", self.timeout, low=0, low_open=True, unit="seconds")
 
@@ -326,7 +327,13 @@ class Caresser:
     def _validated(self, log: LogSource, source: str) -> SessionLog:
         """The one validation of a log (a file is named by its path in messages)."""
         q = self.questionnaire
-        return session_log(log, n_levels=q.n_levels, max_attempts=q.max_attempts, source=source)
+        return session_log(
+            log,
+            n_levels=q.n_levels,
+            max_attempts=q.max_attempts,
+            timeout=self.config.timeout,
+            source=source,
+        )
 
     def offline_profile(self, logs: Sequence[SessionLog] | None = None) -> PatientProfile:
         """Step 3: the questionnaire's networks with therapist sessions folded in.
