@@ -274,7 +274,12 @@ def test_a_real_log_folded_in_gives_what_the_simulated_loop_learnt_from_it(
     assert played["source"] == "log" and played["rating"] is None
     robot = result.summary[result.summary["phase"] == "robot"]
     assert list(robot["session"]) == [7, 8] and robot["rating"].isna().all()
-    assert robot["model_distance_to_truth"].isna().all()
+    # A row's distance is that of the model it was played with: session 7's is the offline
+    # phase's (run with the bundled patient's truth at hand), session 8's one update_run learnt
+    # from a real log (no truth to compare with).
+    offline = json.loads((real / OFFLINE / "learned.json").read_text())
+    assert robot["model_distance_to_truth"].iloc[0] == offline["model_distance_to_truth"]
+    assert robot["model_distance_to_truth"].iloc[1:].isna().all()
     pd.testing.assert_frame_equal(study_summary(real), result.summary)
 
 
