@@ -13,6 +13,8 @@ The pieces, one concept per module:
   Minari) and feature expectation (Eq. 5), ``sample_demonstrations``.
 * :mod:`irl.mce`: ``mce_solve`` (pure: jit / vmap / grad), ``mce_irl`` and ``mce_irl_batch``
   (Eq. 12), ``mce_gradient``.
+* :mod:`irl.epic`: ``epic_distance`` between two rewards (Gleave et al. 2021), exact on the
+  tabular MDP, and its pieces ``canonicalize_reward`` and ``pearson_distance``.
 
 float64 needs ``jax.config.update("jax_enable_x64", True)`` before arrays are created; every
 function follows the dtype of its inputs (or an explicit ``dtype=``) and also works in float32.
@@ -27,6 +29,7 @@ from irl.demonstrations import (
     demonstration_occupancy,
     sample_demonstrations,
 )
+from irl.epic import canonicalize_reward, epic_distance, pearson_distance
 from irl.features import (
     linear_reward,
     one_hot_features,
@@ -61,9 +64,11 @@ __all__ = [
     "PrecisionWarning",
     "SolverInfo",
     "TabularMDP",
+    "canonicalize_reward",
     "check_demonstrations",
     "demonstration_feature_expectation",
     "demonstration_occupancy",
+    "epic_distance",
     "expected_return",
     "linear_reward",
     "log_partition",
@@ -73,6 +78,7 @@ __all__ = [
     "mce_solve",
     "occupancy_measures",
     "one_hot_features",
+    "pearson_distance",
     "sample_demonstrations",
     "soft_value_iteration",
     "stack_mdps",
