@@ -10,15 +10,14 @@ JSON that::
 writes, and produces in ``DIR``:
 
 * ``benchmarks.md``: the IRL-versus-RL results (from the ``extra_info["rows"]`` of the
-  ``irl-vs-rl`` benchmarks, :mod:`benchmarks.test_bench_irl_vs_rl`): a final-budget table
-  (return, normalised return, action match, environment steps, demonstrated transitions and
-  wall-clock per method, mean +- 95% CI over seeds) and the full learning-curve table; then one
-  table of every benchmark in the file (group, name, median time, rounds, and the scalar
-  ``extra_info`` each records: throughputs, speed-ups, ratios);
-* ``learning_curves.png``: return against environment steps for each RL method with 95% CI
-  bands, MCE-IRL's return against the number of demonstrations, and the value-iteration upper
-  bound, the expert and the random policy as horizontal lines (when the file has IRL-vs-RL
-  results);
+  ``irl-vs-rl`` benchmarks, :mod:`benchmarks.test_bench_irl_vs_rl`: rows of
+  :data:`caresser_gym.baselines.RESULT_COLUMNS`), one table per setting as ``caresser benchmark``
+  writes them (:func:`caresser_gym.baselines.report.setting_table`); then one table of every
+  benchmark in the file (group, name, median time, rounds, and the scalar ``extra_info`` each
+  records: throughputs, speed-ups, ratios);
+* ``return_vs_env_steps.png``, ``return_vs_demonstrations.png``, ``epic_vs_demonstrations.png``:
+  the benchmark's plots (:func:`caresser_gym.baselines.report.plot_benchmark`; when the file
+  has IRL-vs-RL results);
 * ``speed_ratios.png``: a bar chart of every ``ratio_vs_*`` and ``speedup*`` value of
   ``extra_info`` (when there is one).
 
@@ -41,22 +40,13 @@ import numpy as np
 import pandas as pd
 
 from caresser_gym.baselines.protocol import RESULT_COLUMNS
+from caresser_gym.baselines.report import plot_benchmark, setting_table
 from caresser_gym.baselines.stats import summarise
 from caresser_gym.loop.plots import new_figure, save_png
 from caresser_gym.records.io import markdown_table, read_json, write_text_atomic
 
 SUITE = "irl-vs-rl"
 RATIO_PREFIXES = ("ratio_vs_", "speedup")
-METHOD_LABELS = {
-    "ppo": "PPO",
-    "a2c": "A2C",
-    "dqn": "DQN",
-    "q_learning": "Q-learning",
-    "mce_irl": "MCE-IRL",
-    "optimal": "value iteration (optimal)",
-    "expert": "expert",
-    "random": "random",
-}
 
 
 # --- reading ------------------------------------------------------------------------------------
@@ -155,7 +145,8 @@ def irl_vs_rl_results(data: dict[str, Any]) -> pd.DataFrame:
                 )
             rows.append(record)
     table = pd.DataFrame(rows, columns=RESULT_COLUMNS)
-    return table.astype({"normalised_return": float, "return": float, "action_match": float})
+    numeric = ("return", "normalised_return", "regret", "epic", "action_match", "train_seconds")
+    return table.astype(dict.fromkeys(numeric, float))
 
 
 def speed_ratios(data: dict[str, Any]) -> list[tuple[str, float]]:
@@ -196,73 +187,23 @@ def _format_value(value: Any) -> str:
     return str(value)
 
 
-def _mean_ci(mean: float, half: float, digits: int = 3) -> str:
-    if half is None or not math.isfinite(half):
-        return f"{mean:.{digits}f}"
-    return f"{mean:.{digits}f} ± {half:.{digits}f}"
-
-
 def _markdown_table(header: list[str], rows: list[list[str]]) -> str:
     """Pre-formatted string cells as one Markdown table (no trailing newline)."""
     return markdown_table(pd.DataFrame(rows, columns=header)).rstrip("\n")
 
 
-def _label(method: str) -> str:
-    return METHOD_LABELS.get(method, method)
-
-
-def _budget(row: pd.Series) -> str:
-    if row["kind"] == "rl":
-        return f"{int(row['budget']):,} env steps"
-    if row["kind"] == "irl":
-        return f"{int(row['budget']):,} demonstrations"
-    return "exact model"
-
-
 def results_tables(results: pd.DataFrame) -> str:
-    """Markdown: the final-budget table, then every budget, of the IRL-versus-RL results."""
+    """Markdown: one table per setting (task, ground truth, expert) of the IRL-versus-RL rows."""
     summary = summarise(results)
-    n_seeds = int(summary["n_seeds"].max())
-    header = [
-        "method",
-        "budget",
-        "return",
-        "normalised return",
-        "action match",
-        "env steps",
-        "demo transitions",
-        "wall-clock (s)",
-    ]
-
-    def line(row: pd.Series) -> list[str]:
-        return [
-            _label(row["method"]),
-            _budget(row),
-            _mean_ci(row["return_mean"], row["return_ci95"]),
-            _mean_ci(row["normalised_return_mean"], row["normalised_return_ci95"]),
-            _mean_ci(row["action_match_mean"], row["action_match_ci95"], 2),
-            f"{row['env_steps']:,.0f}",
-            f"{row['demo_transitions']:,.0f}",
-            _mean_ci(row["wall_clock_s_mean"], row["wall_clock_s_ci95"], 2),
-        ]
-
-    order = {name: i for i, name in enumerate(METHOD_LABELS)}
-    final = summary.sort_values("budget").groupby("method").tail(1)
-    final = final.sort_values("method", key=lambda m: m.map(lambda x: order.get(x, len(order))))
     parts = [
-        f"Mean ± 95% CI (Student t) over {n_seeds} seeds. Return: exact expected return under "
-        "the true reward; normalised: random policy 0, optimal 1; action match: Eq. 2 against "
-        "the expert's greedy policy over reachable states; wall-clock: training or fitting "
-        "seconds per seed (evaluation excluded).",
-        "",
-        "### At the largest budget",
-        "",
-        _markdown_table(header, [line(row) for _, row in final.iterrows()]),
-        "",
-        "### Every budget (learning curves)",
-        "",
-        _markdown_table(header, [line(row) for _, row in summary.iterrows()]),
+        f"Mean ± 95% CI (Student t) over up to {int(summary['n_seeds'].max())} seeds, as "
+        '`caresser benchmark` reports them (README "IRL versus RL").',
     ]
+    for (task, truth, expert), group in summary.groupby(
+        ["task", "ground_truth", "expert"], sort=False
+    ):
+        parts += ["", f"### {task}: ground truth {truth}, expert {expert}", ""]
+        parts += [markdown_table(setting_table(group)).rstrip("\n")]
     return "\n".join(parts)
 
 
@@ -320,67 +261,6 @@ def render_markdown(data: dict[str, Any], plots: list[Path]) -> str:
 # --- plots --------------------------------------------------------------------------------------
 
 
-def _band(ax, x, mean, half, label, **style) -> None:
-    x, mean = np.asarray(x, float), np.asarray(mean, float)
-    (line,) = ax.plot(x, mean, marker="o", label=label, **style)
-    half = np.nan_to_num(np.asarray(half, float), nan=0.0)
-    ax.fill_between(x, mean - half, mean + half, color=line.get_color(), alpha=0.2, linewidth=0)
-
-
-def plot_learning_curves(results: pd.DataFrame, path: str | os.PathLike) -> Path:
-    """Return vs env steps (RL) and vs demonstrations (MCE-IRL), with the reference lines.
-
-    Args:
-        results: the tidy IRL-versus-RL rows (:func:`irl_vs_rl_results`).
-        path: the PNG file to write.
-    """
-    summary = summarise(results)
-    figure, axes = new_figure(1, 2, (12, 4.8))
-    left, right = axes[0, 0], axes[0, 1]
-    for method, group in summary[summary["kind"] == "rl"].groupby("method", sort=False):
-        group = group.sort_values("budget")
-        _band(left, group["budget"], group["return_mean"], group["return_ci95"], _label(method))
-    irl = summary[summary["kind"] == "irl"].sort_values("budget")
-    if len(irl):
-        _band(
-            right,
-            irl["budget"],
-            irl["return_mean"],
-            irl["return_ci95"],
-            _label("mce_irl"),
-            color="tab:purple",
-        )
-    references = summary[summary["kind"] == "reference"].set_index("method")["return_mean"]
-    styles = {
-        "optimal": {"color": "black", "linestyle": "--"},
-        "expert": {"color": "tab:green", "linestyle": ":"},
-        "random": {"color": "grey", "linestyle": "-."},
-    }
-    for ax in (left, right):
-        for name, style in styles.items():
-            if name in references:
-                ax.axhline(references[name], label=_label(name), linewidth=1.2, **style)
-        ax.set_xscale("log")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8, loc="lower right")
-    n_seeds = int(summary["n_seeds"].max())
-    left.set(
-        xlabel="environment steps",
-        ylabel="expected return (exact)",
-        title=f"RL: return vs environment steps (mean, 95% CI, {n_seeds} seeds)",
-    )
-    right.set(
-        xlabel="expert demonstrations (0 environment steps)",
-        ylabel="expected return (exact)",
-        title="MCE-IRL: return vs number of demonstrations",
-    )
-    low = min(left.get_ylim()[0], right.get_ylim()[0])
-    high = max(left.get_ylim()[1], right.get_ylim()[1])
-    left.set_ylim(low, high)
-    right.set_ylim(low, high)
-    return save_png(figure, path)
-
-
 def plot_speed_ratios(ratios: list[tuple[str, float]], path: str | os.PathLike) -> Path:
     """A horizontal bar chart (log scale) of speed ratios, with the parity line at 1."""
     if not ratios:
@@ -420,7 +300,7 @@ def render_report(json_path: str | os.PathLike, out_dir: str | os.PathLike) -> l
     plots = []
     results = irl_vs_rl_results(data)
     if len(results):
-        plots.append(plot_learning_curves(results, out / "learning_curves.png"))
+        plots += plot_benchmark(summarise(results), out)
     ratios = speed_ratios(data)
     if ratios:
         plots.append(plot_speed_ratios(ratios, out / "speed_ratios.png"))
@@ -461,7 +341,6 @@ __all__ = [
     "irl_vs_rl_results",
     "load_benchmarks",
     "main",
-    "plot_learning_curves",
     "plot_speed_ratios",
     "render_markdown",
     "render_report",

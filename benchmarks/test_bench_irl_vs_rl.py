@@ -1,18 +1,15 @@
-"""IRL versus RL on Caresser-v0 at a small budget (issue 6; protocol in the README).
+"""IRL versus RL: the cost of one benchmark cell per method and regime (issue 13; README
+"IRL versus RL").
 
-Group ``irl-vs-rl``, one benchmark per method, each timing one round over all seeds:
-
-* ``test_value_iteration_upper_bound``: the optimal policy by value iteration on the exact model
-  (with the expert and the uniform random policy as the other references);
-* ``test_mce_irl_from_demonstrations``: MCE-IRL from N expert demonstrations (N in
-  ``N_DEMONSTRATIONS``), then the greedy planned policy; JAX's compilation is done beforehand;
-* ``test_rl_baseline[<method>]``: PPO, A2C and DQN (stable-baselines3) and tabular Q-learning,
-  each one training run per seed evaluated at the ``ENV_STEPS`` checkpoints.
-
-Every return is exact (finite-horizon policy evaluation on the model). ``extra_info`` holds the
-tidy result rows (``rows``: method, seed, env_steps, n_demonstrations, return, normalised
-return, action match, wall-clock), the curve means and 95% CIs (``curve``) and the final-budget
-summary; ``benchmarks/report.py`` renders them. Run everything with::
+Group ``irl-vs-rl``, one benchmark per method x regime on ``caresser-default`` (env reward,
+soft-optimal expert), each timing one round over ``SEEDS`` of
+:func:`caresser_gym.baselines.run_cell` at one budget (``BUDGETS``). The reference measured in
+the same run is value iteration on the exact model (``test_value_iteration_reference``): every
+other benchmark records its time per cell as ``plans_per_cell`` (how many exact plans one cell
+costs) next to its mean normalised return. ``extra_info["rows"]`` holds the rows
+(:data:`caresser_gym.baselines.RESULT_COLUMNS`), which ``benchmarks/report.py`` renders as
+``caresser benchmark`` does. The full grid is ``caresser benchmark`` itself; this suite is its
+per-cell cost model. Run everything with::
 
     mkdir -p bench-results  # pytest-benchmark does not create the folder
     python -m pytest benchmarks --benchmark-only --benchmark-json=bench-results/benchmarks.json
@@ -23,91 +20,79 @@ from __future__ import annotations
 
 import jax
 
-jax.config.update("jax_enable_x64", True)  # float64 IRL, as benchmarks/test_bench_irl.py
+jax.config.update("jax_enable_x64", True)  # float64, as the benchmark's cells
+
+import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import pytest  # noqa: E402
 
 from caresser_gym import baselines  # noqa: E402
-from caresser_gym.learning.evaluation import optimal_policy  # noqa: E402
+from caresser_gym.baselines.protocol import warm_up  # noqa: E402
+from caresser_gym.baselines.regimes import greedy_first_step  # noqa: E402
 
+TASK = "caresser-default"
 SEEDS = (0, 1, 2)
-N_DEMONSTRATIONS = (3, 10, 30, 100, 300)
-ENV_STEPS = (1_000, 2_000, 5_000, 10_000, 20_000, 50_000)
-CONFIG = baselines.ComparisonConfig(
-    seeds=SEEDS, n_demonstrations=N_DEMONSTRATIONS, env_steps=ENV_STEPS
-)
+CELLS = {
+    "mce_irl-exact-model": ("mce_irl", "exact-model", 100),
+    "mce_irl-demo-model": ("mce_irl", "demo-model", 100),
+    "mce_irl-explored-model": ("mce_irl", "explored-model", 10_000),
+    "bc-demonstrations": ("bc", "demonstrations", 100),
+    **{f"{m}-env-steps": (m, "env-steps", 10_000) for m in baselines.RL_METHODS},
+}
 SUITE = "irl-vs-rl"
 
 
+def _records(rows: list[dict]) -> list[dict]:
+    return baselines.to_records(pd.DataFrame(rows, columns=baselines.RESULT_COLUMNS))
+
+
 @pytest.fixture(scope="module")
-def setup():
-    setup = baselines.make_setup(CONFIG)
-    baselines.warm_up_irl(setup, CONFIG)
-    return setup
+def task():
+    task = baselines.make_task(TASK)
+    warm_up(task, baselines.CellSettings().irl)
+    return task
 
 
-def record(benchmark, setup, method: str, rows: list[dict]) -> None:
-    """Store the rows, ``method``'s curve (mean and 95% CI per budget) and its final summary."""
-    summary = baselines.summarise(_frame(rows))
-    summary = summary[summary["method"] == method]
-    final = summary.iloc[-1]  # the largest budget
+@pytest.fixture(scope="module")
+def planning_seconds(task):
+    """Median seconds of one exact plan (value iteration on the true model), the reference."""
+    greedy_first_step(task.mdp, task.reward)
+    times = []
+    for _ in range(20):
+        began = time.perf_counter()
+        greedy_first_step(task.mdp, task.reward)
+        times.append(time.perf_counter() - began)
+    return float(np.median(times))
+
+
+def test_value_iteration_reference(benchmark, task):
+    benchmark.group = SUITE
+    benchmark.pedantic(greedy_first_step, args=(task.mdp, task.reward), rounds=20, warmup_rounds=1)
+    rows = [baselines.run_cell(TASK, "optimal", 0, seed) for seed in SEEDS]
+    benchmark.extra_info.update(suite=SUITE, method="optimal", rows=_records(rows))
+
+
+@pytest.mark.parametrize("name", list(CELLS))
+def test_cell_cost(benchmark, task, planning_seconds, name):
+    method, regime, budget = CELLS[name]
+    if method in baselines.SB3_METHODS:
+        pytest.importorskip("stable_baselines3")
+    benchmark.group = SUITE
+
+    def run():
+        return [baselines.run_cell(TASK, method, budget, seed, regime=regime) for seed in SEEDS]
+
+    rows = benchmark.pedantic(run, rounds=1, iterations=1)
+    per_cell = benchmark.stats.stats.median / len(SEEDS)
     benchmark.extra_info.update(
         suite=SUITE,
         method=method,
-        kind=str(final["kind"]),
-        seeds=list(SEEDS),
-        rows=baselines.to_records(_frame(rows)),
-        curve={
-            "budget": "env_steps" if final["kind"] == "rl" else "n_demonstrations",
-            "x": [int(v) for v in summary["budget"]],
-            "return_mean": summary["return_mean"].tolist(),
-            "return_ci95": [None if np.isnan(v) else v for v in summary["return_ci95"]],
-        },
-        final_return_mean=round(float(final["return_mean"]), 4),
-        final_normalised_return=round(float(final["normalised_return_mean"]), 4),
-        final_action_match=round(float(final["action_match_mean"]), 4),
-        env_steps_used=round(float(final["env_steps"])),
-        demo_transitions=round(float(final["demo_transitions"]), 1),
-        train_s_per_seed=round(float(final["wall_clock_s_mean"]), 3),
-        optimal_return=round(setup.optimal.value, 4),
-        expert_return=round(setup.expert_return, 4),
-        random_return=round(setup.random_return, 4),
+        regime=regime,
+        budget=budget,
+        cell_s=round(per_cell, 4),
+        plans_per_cell=round(per_cell / planning_seconds, 1),
+        normalised_return=round(float(np.mean([r["normalised_return"] for r in rows])), 3),
+        rows=_records(rows),
     )
-
-
-def _frame(rows: list[dict]) -> pd.DataFrame:
-    return pd.DataFrame(rows, columns=baselines.RESULT_COLUMNS)
-
-
-@pytest.mark.benchmark(group=SUITE)
-def test_value_iteration_upper_bound(benchmark, setup):
-    plan = benchmark.pedantic(
-        optimal_policy, args=(setup.mdp, setup.reward), rounds=20, warmup_rounds=1
-    )
-    rows = [row for seed in SEEDS for row in baselines.run_references(setup, seed)]
-    record(benchmark, setup, "optimal", rows)
-    assert np.isclose(plan.value, setup.optimal.value)
-
-
-@pytest.mark.benchmark(group=SUITE)
-def test_mce_irl_from_demonstrations(benchmark, setup):
-    def run():
-        return [row for seed in SEEDS for row in baselines.run_irl(setup, seed, CONFIG)]
-
-    rows = benchmark.pedantic(run, rounds=1, iterations=1)
-    record(benchmark, setup, baselines.IRL_METHOD, rows)
-
-
-@pytest.mark.benchmark(group=SUITE)
-@pytest.mark.parametrize("method", baselines.RL_METHODS)
-def test_rl_baseline(benchmark, setup, method):
-    if method in baselines.SB3_METHODS:
-        pytest.importorskip("stable_baselines3")
-
-    def run():
-        return [row for seed in SEEDS for row in baselines.run_rl(setup, method, seed, CONFIG)]
-
-    rows = benchmark.pedantic(run, rounds=1, iterations=1)
-    record(benchmark, setup, method, rows)

@@ -6,6 +6,7 @@ Commands:
   simulate  GOAL episodes for a patient, to a CSV file (session-log schema)
   learn     MCE-IRL + value iteration from an episodes or session-log CSV, to reward and policy
   sweep     a grid of study replications or benchmark cells, on a process pool or Ray
+  benchmark the IRL-versus-RL benchmark (task suite x regimes x methods), its table and plots
 """
 
 from __future__ import annotations
@@ -339,6 +340,102 @@ def _add_sweep_parser(commands) -> None:
     sweep.set_defaults(func=cmd_sweep)
 
 
+def cmd_benchmark(args: argparse.Namespace) -> int:
+    from caresser_gym.baselines.benchmark import DEFAULT, FULL, QUICK, run_benchmark
+    from caresser_gym.sweep.engines import WorkerDied
+
+    if args.quick and args.full:
+        raise ValueError("give --quick or --full, not both")
+    grid = QUICK if args.quick else FULL if args.full else DEFAULT
+    grid = grid.with_options(seeds=args.seeds, tensorboard=args.tensorboard)
+    options = [
+        "--quick" if args.quick else "--full" if args.full else "",
+        f"--out {args.out}",
+        f"--engine {args.engine}" if args.engine != "local" else "",
+        f"--workers {args.workers}" if args.workers is not None else "",
+        f"--seeds {args.seeds}" if args.seeds is not None else "",
+        f"--tensorboard {args.tensorboard}" if args.tensorboard else "",
+    ]
+    command = " ".join(["caresser benchmark", *filter(None, options)])
+    try:
+        report = run_benchmark(
+            args.out,
+            grid=grid,
+            engine=args.engine,
+            workers=args.workers,
+            fresh=args.fresh,
+            progress=not args.quiet,
+            command=command,
+        )
+    except KeyboardInterrupt:
+        print("interrupted; rerun the same command to resume", file=sys.stderr)
+        return 130
+    except WorkerDied as err:
+        print(f"caresser benchmark: error: {err}", file=sys.stderr)
+        return 1
+    print(
+        f"benchmark -> {args.out}: {report.cells} cells ({report.ran} run now, {report.skipped} "
+        f"done before, {report.failed} failed) in {report.seconds:.1f} s "
+        f"({report.cpu_seconds / 60:.1f} CPU-minutes in the cells)"
+    )
+    print(
+        f"results: {args.out}/results.csv; summary: {args.out}/summary.md; plots: {args.out}/plots/"
+    )
+    if report.failed:
+        print(
+            f"{report.failed} cells failed (tracebacks in {args.out}/sweep/errors/); rerun the same "
+            "command to retry them",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
+def _add_benchmark_parser(commands) -> None:
+    bench = commands.add_parser(
+        "benchmark",
+        help="the IRL-versus-RL benchmark: its table and plots",
+        description="Run the IRL-versus-RL benchmark grid (README 'IRL versus RL': tasks x "
+        "ground truths x experts x methods x information regimes x budgets x seeds) on the "
+        "sweep runner; rows are saved as cells finish and a rerun resumes. Writes "
+        "OUT/results.csv, OUT/summary.md (mean and 95% CI), OUT/irl_histories.jsonl and "
+        "OUT/plots/.",
+    )
+    bench.add_argument(
+        "--quick",
+        action="store_true",
+        help="the small grid (2 tasks, 2 seeds, small budgets; a few minutes) instead of the "
+        "published one (7 settings, 10 seeds, RL up to 10,000 steps)",
+    )
+    bench.add_argument(
+        "--full",
+        action="store_true",
+        help="the larger grid (9 settings, RL up to 30,000 steps; about 4x the CPU time)",
+    )
+    bench.add_argument("--out", required=True, help="the benchmark folder")
+    bench.add_argument(
+        "--engine",
+        choices=["local", "ray"],
+        default="local",
+        help="local process pool, or Ray (the distributed extra) (default local)",
+    )
+    bench.add_argument(
+        "--workers", type=int, default=None, help="worker processes (default: the CPUs available)"
+    )
+    bench.add_argument(
+        "--seeds", type=int, default=None, help="seeds per cell (default 10, --quick 2)"
+    )
+    bench.add_argument(
+        "--tensorboard",
+        default=None,
+        metavar="DIR",
+        help="write SB3's TensorBoard logs there (default: none)",
+    )
+    bench.add_argument("--fresh", action="store_true", help="discard the results already in OUT")
+    bench.add_argument("--quiet", action="store_true", help="no progress bar")
+    bench.set_defaults(func=cmd_benchmark)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="caresser",
@@ -449,6 +546,7 @@ def build_parser() -> argparse.ArgumentParser:
     learn.set_defaults(func=cmd_learn)
 
     _add_sweep_parser(commands)
+    _add_benchmark_parser(commands)
     return parser
 
 

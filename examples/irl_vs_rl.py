@@ -1,57 +1,42 @@
-"""IRL versus RL on Caresser-v0 at a small budget: the comparison protocol, end to end.
+"""IRL versus RL at a small budget: the benchmark's quick grid, end to end.
 
-An expert (soft-optimal under the env's reward, rationality 10) gives N demonstrations;
-MCE-IRL learns a reward from them and plans a greedy policy; PPO, A2C, DQN (stable-baselines3)
-and tabular Q-learning train on the true reward for a budget of environment steps. Every
-return is exact (policy evaluation on the env's model). Prints the mean and 95% CI over seeds
-and writes results.csv / results.json / summary.csv to runs/irl_vs_rl/.
+Runs ``caresser benchmark --quick`` from Python (caresser_gym.baselines.benchmark): on the
+bundled patient (Caresser-v0, its own reward, a soft-optimal expert) and on FrozenLake-v1,
+MCE-IRL learns a reward from N demonstrations with the exact model (exact-model), with a model
+estimated from the demonstrations alone (demo-model) and with a model from K exploration steps
+(explored-model); behaviour cloning imitates the demonstrations; PPO, A2C, DQN
+(stable-baselines3) and tabular Q-learning train on the true reward for K environment steps.
+Every return is exact (policy evaluation on the true model). A progress bar counts the cells;
+then the table of the bundled patient is printed, and everything is in runs/irl_vs_rl/
+(results.csv, summary.md, plots/). A rerun resumes (and finishes at once).
 
-Needs the rl extra for the SB3 methods (pip install "caresser-gym[rl]"); without it only
-Q-learning runs. About a minute on two CPU cores.
+Needs the rl extra for the SB3 methods (pip install "caresser-gym[rl]"). About three minutes on
+two CPU cores.
 
 Run: python examples/irl_vs_rl.py
 """
 
+import dataclasses
 import importlib.util
 
-import jax
+from caresser_gym.baselines import benchmark
+from caresser_gym.baselines.report import setting_table
+from caresser_gym.records.io import markdown_table
 
-jax.config.update("jax_enable_x64", True)  # float64 MCE-IRL
-
-from caresser_gym import baselines  # noqa: E402
-
-methods = baselines.RL_METHODS
+grid = benchmark.QUICK
 if importlib.util.find_spec("stable_baselines3") is None:
-    print(f"stable-baselines3 is missing ({baselines.INSTALL_HINT}): running Q-learning only")
-    methods = ("q_learning",)
+    print('stable-baselines3 is missing (pip install "caresser-gym[rl]"): running Q-learning only')
+    grid = dataclasses.replace(grid, rl_methods=("q_learning",))
 
-config = baselines.ComparisonConfig(
-    seeds=(0, 1, 2),
-    n_demonstrations=(10, 100),
-    env_steps=(2_000, 20_000),
-    methods=methods,
+print(f"{grid.name}: {len(grid.settings)} settings x every method and regime x {grid.seeds} seeds")
+report = benchmark.run_benchmark(
+    "runs/irl_vs_rl", grid=grid, command="python examples/irl_vs_rl.py"
 )
-results = baselines.compare(config)
-summary = baselines.summarise(results)
-
 print(
-    f"optimal return {results.attrs['optimal_return']:.3f}, expert {results.attrs['expert_return']:.3f}, "
-    f"random {results.attrs['random_return']:.3f} (exact, default patient)\n"
+    f"{report.cells} cells ({report.ran} run now) in {report.seconds:.0f} s, "
+    f"{report.cpu_seconds / 60:.1f} CPU-minutes\n"
 )
-print(f"{'method':<12}{'budget':>24}{'return':>18}{'normalised':>12}{'match':>8}{'seconds':>10}")
-for _, row in summary.iterrows():
-    if row["kind"] == "rl":
-        budget = f"{row['budget']:,} steps"
-    elif row["kind"] == "irl":
-        budget = f"{row['budget']} demos ({row['demo_transitions']:.0f} moves)"
-    else:
-        budget = "exact model"
-    ci = row["return_ci95"]
-    value = f"{row['return_mean']:.3f} ± {ci:.3f}"
-    print(
-        f"{row['method']:<12}{budget:>24}{value:>18}{row['normalised_return_mean']:>12.3f}"
-        f"{row['action_match_mean']:>8.2f}{row['wall_clock_s_mean']:>10.2f}"
-    )
-
-for path in baselines.write_results(results, "runs/irl_vs_rl"):
-    print(path)
+default = report.summary[report.summary["task"] == "caresser-default"]
+print("caresser-default (env reward, soft-optimal expert), mean ± 95% CI:")
+print(markdown_table(setting_table(default)))
+print("files:", ", ".join(str(path) for path in report.files))

@@ -1,12 +1,19 @@
-"""RL baselines on ``Caresser-v0`` and the IRL-versus-RL comparison protocol.
+"""The IRL-versus-RL benchmark: a task suite, information regimes, learners and metrics.
 
 * :mod:`~caresser_gym.baselines.configs`: typed frozen configs of PPO, A2C, DQN (on one SB3
-  base) and Q-learning; budgets and training runs.
+  base) and Q-learning; budgets, training environments and runs.
 * :mod:`~caresser_gym.baselines.sb3`: PPO, A2C and DQN from stable-baselines3 (the ``rl`` extra).
-* :mod:`~caresser_gym.baselines.qlearning`: tabular Q-learning on the native vector env, and
-  :func:`train` for any method.
-* :mod:`~caresser_gym.baselines.protocol`: the comparison (expert, IRL, RL, references).
-* :mod:`~caresser_gym.baselines.stats`: means and t-intervals over seeds, result files.
+* :mod:`~caresser_gym.baselines.qlearning`: tabular Q-learning on a vector env, and
+  :func:`train` for any RL method.
+* :mod:`~caresser_gym.baselines.tasks`: the task suite (environments, ground-truth rewards,
+  experts, what a learner is told).
+* :mod:`~caresser_gym.baselines.regimes`: the information regimes (exact, demonstration and
+  explored models, behaviour cloning, environment steps) and their learners.
+* :mod:`~caresser_gym.baselines.protocol`: one cell to one row of metrics (return, normalised
+  return, regret, EPIC, action match).
+* :mod:`~caresser_gym.baselines.benchmark`: the grids and ``caresser benchmark`` (through the
+  sweep runner), its results, summary and plots.
+* :mod:`~caresser_gym.baselines.stats`: means and t-intervals over seeds.
 
 The names below are the package's public API (``from caresser_gym import baselines``).
 """
@@ -18,67 +25,93 @@ from caresser_gym.baselines.configs import (
     SB3_METHODS,
     A2CConfig,
     ActorCriticConfig,
+    Checkpoint,
     DQNConfig,
     PPOConfig,
     QLearningConfig,
     RLConfig,
+    RLEnvironment,
     SB3Config,
+    TrainingRun,
 )
 from caresser_gym.baselines.protocol import (
-    IRL_METHOD,
-    REFERENCE_METHODS,
+    HISTORY_COLUMN,
     RESULT_COLUMNS,
-    ComparisonConfig,
-    ComparisonSetup,
-    compare,
-    fit_irl,
-    make_setup,
-    random_linear_reward,
-    run_irl,
-    run_references,
-    run_rl,
-    sample_expert_demonstrations,
-    train,
-    warm_up_irl,
+    CellSettings,
+    measure,
+    run_cell,
 )
-from caresser_gym.baselines.qlearning import train_q_learning
-from caresser_gym.baselines.sb3 import Checkpoint, TrainingRun, sb3_policy_table, train_sb3
-from caresser_gym.baselines.stats import confidence_interval, summarise, to_records, write_results
+from caresser_gym.baselines.qlearning import train, train_q_learning
+from caresser_gym.baselines.regimes import (
+    BC_METHOD,
+    IRL_METHOD,
+    METHOD_REGIMES,
+    REFERENCE_METHODS,
+    REGIMES,
+    behaviour_cloning,
+    estimate_model,
+    explore,
+    learn,
+    regime_inputs,
+    sample_trajectories,
+)
+from caresser_gym.baselines.sb3 import sb3_policy_table, train_sb3
+from caresser_gym.baselines.stats import confidence_interval, summarise, to_records
+from caresser_gym.baselines.tasks import (
+    EXPERTS,
+    GROUND_TRUTHS,
+    LearnerView,
+    Task,
+    environment_names,
+    make_task,
+    random_linear_reward,
+    therapist_reward,
+)
 
 __all__ = [
+    "BC_METHOD",
     "DEFAULT_CONFIGS",
+    "EXPERTS",
+    "GROUND_TRUTHS",
+    "HISTORY_COLUMN",
     "INSTALL_HINT",
     "IRL_METHOD",
+    "METHOD_REGIMES",
     "REFERENCE_METHODS",
+    "REGIMES",
     "RESULT_COLUMNS",
     "RL_METHODS",
     "SB3_METHODS",
     "A2CConfig",
     "ActorCriticConfig",
+    "CellSettings",
     "Checkpoint",
-    "ComparisonConfig",
-    "ComparisonSetup",
     "DQNConfig",
+    "LearnerView",
     "PPOConfig",
     "QLearningConfig",
     "RLConfig",
+    "RLEnvironment",
     "SB3Config",
+    "Task",
     "TrainingRun",
-    "compare",
+    "behaviour_cloning",
     "confidence_interval",
-    "fit_irl",
-    "make_setup",
+    "environment_names",
+    "estimate_model",
+    "explore",
+    "learn",
+    "make_task",
+    "measure",
     "random_linear_reward",
-    "run_irl",
-    "run_references",
-    "run_rl",
-    "sample_expert_demonstrations",
+    "regime_inputs",
+    "run_cell",
+    "sample_trajectories",
     "sb3_policy_table",
     "summarise",
+    "therapist_reward",
     "to_records",
     "train",
     "train_q_learning",
     "train_sb3",
-    "warm_up_irl",
-    "write_results",
 ]

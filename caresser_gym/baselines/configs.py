@@ -1,17 +1,19 @@
-"""What the RL baselines share: their typed frozen configs, budgets and training runs.
+"""What the RL baselines share: their typed frozen configs, budgets, environments and runs.
 
 The configs of PPO, A2C and DQN (stable-baselines3) and of tabular Q-learning are validated on
 construction; :data:`DEFAULT_CONFIGS` maps a method to its default. Every trainer takes a
-budget of environment steps (:func:`check_budgets`) and a seed, and returns a
-:class:`TrainingRun` whose checkpoints hold the (S, A) policy table at several step counts
-within one training run (the learning curve).
+budget of environment steps (:func:`check_budgets`), a seed and an :class:`RLEnvironment`
+(default ``Caresser-v0`` on the bundled patient), and returns a :class:`TrainingRun` whose
+checkpoints hold the (S, A) policy table at several step counts within one training run (the
+learning curve).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import itertools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -275,6 +277,51 @@ def check_budgets(env_steps: Sequence[int] | int) -> tuple[int, ...]:
     if any(b <= a for a, b in itertools.pairwise(steps)):
         raise ValueError(f"env_steps must be strictly increasing, got {list(steps)!r}")
     return tuple(int(v) for v in steps)
+
+
+class RLEnvironment(NamedTuple):
+    """Where an RL baseline trains: a Gymnasium env with ``Discrete`` observations and actions.
+
+    ``Caresser-v0`` takes the first form (:meth:`caresser`); other envs (the toy-text tasks of
+    :mod:`caresser_gym.baselines.tasks`) give a factory.
+    """
+
+    env_id: str | Callable[[], Any]
+    """A registered id (``"Caresser-v0"``) or a no-argument factory of one env."""
+    env_kwargs: dict[str, Any]
+    """Arguments of ``gymnasium.make(env_id, ...)`` (empty for a factory)."""
+    make_vector: Callable[[int], Any]
+    """``make_vector(n)``: a Gymnasium ``VectorEnv`` of n copies with NEXT_STEP autoreset
+    (Q-learning and exploration step it)."""
+
+    @classmethod
+    def caresser(cls, **env_kwargs: Any) -> RLEnvironment:
+        """``Caresser-v0`` with these arguments (``patient``, ``reward``, ...); its native
+        vector env for Q-learning (episodes end by themselves: no time limit)."""
+        return cls("Caresser-v0", dict(env_kwargs), functools.partial(_caresser_vector, env_kwargs))
+
+
+def _caresser_vector(env_kwargs: dict[str, Any], num_envs: int) -> Any:
+    from caresser_gym.envs.vector import CaresserVectorEnv
+
+    return CaresserVectorEnv(num_envs, max_episode_steps=None, **env_kwargs)
+
+
+def training_environment(
+    env: RLEnvironment | None, env_kwargs: dict[str, Any] | None
+) -> RLEnvironment:
+    """The environment a trainer uses: ``env``, or ``Caresser-v0`` with ``env_kwargs``.
+
+    Raises:
+        ValueError: both are given, or ``env`` is not an :class:`RLEnvironment`.
+    """
+    if env is None:
+        return RLEnvironment.caresser(**(env_kwargs or {}))
+    if env_kwargs is not None:
+        raise ValueError("give env or env_kwargs, not both (env carries its own arguments)")
+    if not isinstance(env, RLEnvironment):
+        raise ValueError(f"env must be an RLEnvironment, got {type(env).__name__}")
+    return env
 
 
 def check_seed(seed: Any) -> int:

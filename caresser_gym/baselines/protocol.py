@@ -1,186 +1,138 @@
-"""The IRL-versus-RL comparison protocol (documented in the README's "IRL versus RL").
+"""The IRL-versus-RL protocol: one cell (task x method x regime x seed x budget) to one row.
 
-An expert, the MCE (soft-optimal) policy of :func:`irl.soft_value_iteration` under
-``rationality`` times a hidden ground-truth reward (the env's ``reward_matrix``, or a random
-linear reward in the CARESSER features), gives N demonstrations; IRL is :func:`irl.mce_irl` on
-them with :func:`caresser_gym.task.features.caresser_features`, then the greedy planned policy;
-RL is each SB3 algorithm (:mod:`caresser_gym.baselines.sb3`) and Q-learning
-(:mod:`caresser_gym.baselines.qlearning`) on the true reward with a budget of environment
-steps. The references are the optimal policy (value iteration on the exact model, the upper
-bound of every learner), the expert and the uniform random policy. Every return is exact
-(:mod:`caresser_gym.learning.evaluation`). The result is a tidy :class:`pandas.DataFrame`, one
-row per method x seed x budget (:data:`RESULT_COLUMNS`); :func:`caresser_gym.baselines.stats.
-summarise` adds the mean and a 95% confidence interval over seeds.
+A cell builds its task (:mod:`caresser_gym.baselines.tasks`: environment, ground truth R*,
+expert), gathers what its regime allows (:mod:`caresser_gym.baselines.regimes`), runs the
+learner and measures its policy on the exact model under R*:
 
-Everything takes explicit seeds or ``numpy.random.Generator``s.
+* ``return``: the exact expected return (finite-horizon policy evaluation, no sampling);
+* ``normalised_return``: (return - random) / (optimal - random), random 0, optimal 1;
+* ``regret``: optimal - return;
+* ``epic``: for learners with a reward (MCE-IRL, and 0 for the optimal reference, whose reward
+  is R*), :func:`irl.epic_distance` between the learnt reward and R*, exact on the tabular MDP:
+  gamma = 1 (every task is finite-horizon and undiscounted), D_S uniform over the live states
+  reachable from the start (``Task.reachable``), D_A uniform over the actions, coverage
+  D_S x D_A x D_S; empty for the others;
+* ``action_match``: Eq. 2, the share of reachable live states where the learner's greedy action
+  is the expert's most likely one (the chance level 1 / A for the uniform random policy);
+* ``env_steps``, ``demonstrations``, ``demo_transitions``: what the learner consumed;
+* ``train_seconds``: learning wall-clock (exploration and model estimation included; JAX's
+  one-off compilation and the evaluation excluded).
+
+MCE-IRL rows also carry ``irl_converged``, ``irl_iterations``, ``irl_feature_gap`` (the final
+max |feature gap|), ``irl_loss`` (the final dual objective) and ``irl_history``, a JSON string
+``{"gap": [...], "grad_norm": [...]}`` of the max feature gap and the gradient norm at every
+iterate (4 significant digits; ``irl.mce_irl`` keeps no per-iteration loss).
+
+Every draw is seeded from the cell's seed: the same cell gives the same row.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import json
 import time
-from collections.abc import Sequence
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from caresser_gym._checks import check_int, check_number
-from caresser_gym.baselines.configs import (
-    _CONFIG_TYPES,
-    DEFAULT_CONFIGS,
-    RL_METHODS,
-    SB3_METHODS,
-    RLConfig,
-    TrainingRun,
-    check_budgets,
-    check_seed,
+from caresser_gym.baselines.configs import _CONFIG_TYPES, DEFAULT_CONFIGS, RL_METHODS, RLConfig
+from caresser_gym.baselines.regimes import (
+    EXPLORATION,
+    IRL_METHOD,
+    REFERENCE_METHODS,
+    Learnt,
+    check_method_regime,
+    demonstrated_steps,
+    estimate_model,
+    fit_mce_irl,
+    greedy_first_step,
+    learn,
+    regime_inputs,
+    sample_trajectories,
 )
-from caresser_gym.baselines.qlearning import train_q_learning
-from caresser_gym.baselines.sb3 import train_sb3
-from caresser_gym.learning.evaluation import (
-    OptimalPlan,
-    evaluation_reward,
-    optimal_policy,
-    policy_return,
-)
-from caresser_gym.learning.policy import LearningConfig, fit_reward, irl_mdp, plan
-from caresser_gym.loop.metrics import action_match
-from caresser_gym.patients.profile import load_profile
-from caresser_gym.task.features import caresser_features
-from caresser_gym.task.mdp import ExerciseMDP, build_mdp
+from caresser_gym.baselines.tasks import Task, make_task
+from caresser_gym.learning.policy import LearningConfig
 
-IRL_METHOD = "mce_irl"
-REFERENCE_METHODS = ("optimal", "expert", "random")
-GROUND_TRUTHS = ("env", "random-linear")
 RESULT_COLUMNS = [
+    "task",
+    "ground_truth",
+    "expert",
     "method",
-    "kind",
+    "regime",
     "seed",
     "budget",
     "env_steps",
-    "n_demonstrations",
+    "demonstrations",
     "demo_transitions",
     "return",
     "normalised_return",
+    "regret",
+    "epic",
     "action_match",
-    "wall_clock_s",
+    "train_seconds",
+    "irl_converged",
+    "irl_iterations",
+    "irl_feature_gap",
+    "irl_loss",
+    "optimal_return",
+    "random_return",
+    "expert_return",
 ]
-"""Columns of :func:`compare`'s table. ``kind`` is ``rl``, ``irl`` or ``reference``;
-``budget`` the nominal budget (env steps for RL, demonstrations for IRL, 0 for the references);
-``env_steps`` the environment steps used (0 for IRL and the references; an RL checkpoint is
-taken at the first vector step that reaches its budget, so Q-learning may overshoot it by
-fewer than ``num_envs`` steps); ``n_demonstrations`` and
-``demo_transitions`` the demonstrations given (0 for RL); ``return`` the exact expected return
-under the true reward; ``normalised_return`` (random policy = 0, optimal = 1);
-``action_match`` Eq. 2 against the expert's greedy policy over reachable states (for the
-uniform random policy the chance level 1 / A);
-``wall_clock_s`` training (or planning) seconds, evaluation excluded."""
-
-
-def train(
-    method: str,
-    env_steps: Sequence[int] | int,
-    seed: int,
-    config: RLConfig | None = None,
-    *,
-    deterministic: bool = True,
-    env_kwargs: dict[str, Any] | None = None,
-) -> TrainingRun:
-    """Train any RL baseline of :data:`RL_METHODS` (dispatches to :func:`train_sb3` or
-    :func:`train_q_learning`)."""
-    if method == "q_learning":
-        return train_q_learning(env_steps, seed, config, env_kwargs=env_kwargs)  # type: ignore[arg-type]
-    if method not in SB3_METHODS:
-        raise ValueError(f"method must be one of {list(RL_METHODS)}, got {method!r}")
-    return train_sb3(
-        method, env_steps, seed, config, deterministic=deterministic, env_kwargs=env_kwargs
-    )
-
-
-# --- the comparison protocol --------------------------------------------------------------------
+"""The columns of a row (module docstring); ``irl_history`` follows for MCE-IRL rows."""
+HISTORY_COLUMN = "irl_history"
 
 
 @dataclasses.dataclass(frozen=True)
-class ComparisonConfig:
-    """The IRL-versus-RL comparison (module docstring; README "IRL versus RL").
+class CellSettings:
+    """Everything about a cell but its task, method, regime, budget and seed.
 
     Attributes:
-        seeds: one run of every method per seed (the seed draws the demonstrations and seeds
-            the RL runs).
-        n_demonstrations: the numbers N of expert demonstrations given to IRL (the first N of
-            one sample per seed, so the sets are nested).
-        env_steps: increasing environment-step budgets at which every RL run is evaluated; the
-            last is each run's budget.
-        methods: the RL methods to run (a subset of :data:`RL_METHODS`); IRL and the references
-            (optimal, expert, random) always run.
-        ground_truth: the hidden reward: ``"env"`` (the env's ``reward_matrix``) or
-            ``"random-linear"`` (theta ~ N(0, I) from ``reward_seed`` in the CARESSER features,
-            scaled to max |R| = 1 over live states; the RL envs are made with this reward).
-        reward_seed: seed of the random linear reward.
-        rationality: beta; the expert is the MCE policy of soft value iteration under beta * R
-            (beta = 1 is the plain soft-optimal policy, larger is closer to optimal). The reward's
-            per-move scale is about 1 while the best levels' returns differ by hundredths, so
-            beta = 1 gives an expert barely better than random; the default 10 gives a stochastic
-            but competent expert (its return is reported as the ``expert`` reference).
-        patient, patient_seed: the patient (``Caresser-v0``'s arguments).
-        deterministic: evaluate the greedy policies of PPO, A2C and DQN (True, as SB3's
-            ``evaluate_policy(deterministic=True)``) or their stochastic ones (DQN's
-            epsilon-greedy at its current rate); Q-learning and IRL are always evaluated greedily.
-        irl: MCE-IRL and planning settings (:class:`caresser_gym.learning.policy.LearningConfig`; greedy
-            planning is required).
-        rl_configs: per-method configs overriding :data:`DEFAULT_CONFIGS`, as (method, config)
-            pairs.
+        rationality: beta of the soft-optimal expert; None: the environment's default
+            (:data:`~caresser_gym.baselines.tasks.DEFAULT_RATIONALITY`).
+        sharpness: of the therapist-like demonstrator built around an optimum.
+        demonstrations: N given to ``explored-model`` (whose budget is K environment steps).
+        exploration: ``explored-model``'s exploration policy, ``"uniform"`` or ``"epsilon-bc"``.
+        epsilon: of ``epsilon-bc``.
+        prior: Dirichlet pseudo-counts per (s, a) of the estimated models.
+        bc_smoothing: lambda of behaviour cloning.
+        bc_greedy: evaluate BC by its most likely action instead of its cloned (stochastic)
+            policy.
+        deterministic: evaluate PPO / A2C / DQN by their greedy actions (Q-learning and MCE-IRL
+            are always greedy).
+        irl: MCE-IRL's optimiser settings (optimizer, max_iterations, learning_rate, l2).
+        rl_configs: (method, config) pairs overriding :data:`DEFAULT_CONFIGS`.
+        tensorboard: a folder for SB3's TensorBoard logs, or None.
     """
 
-    seeds: tuple[int, ...] = (0, 1, 2)
-    n_demonstrations: tuple[int, ...] = (3, 10, 30, 100, 300)
-    env_steps: tuple[int, ...] = (1_000, 2_000, 5_000, 10_000, 20_000, 50_000)
-    methods: tuple[str, ...] = RL_METHODS
-    ground_truth: str = "env"
-    reward_seed: int = 0
-    rationality: float = 10.0
-    patient: str = "default"
-    patient_seed: int | None = None
+    rationality: float | None = None
+    sharpness: float = 1.5
+    demonstrations: int = 30
+    exploration: str = "uniform"
+    epsilon: float = 0.3
+    prior: float = 1.0
+    bc_smoothing: float = 1.0
+    bc_greedy: bool = False
     deterministic: bool = True
     irl: LearningConfig = dataclasses.field(default_factory=LearningConfig)
     rl_configs: tuple[tuple[str, RLConfig], ...] = ()
+    tensorboard: str | None = None
 
     def __post_init__(self) -> None:
-        if not isinstance(self.seeds, tuple) or not self.seeds:
-            raise ValueError(f"seeds must be a non-empty tuple of ints, got {self.seeds!r}")
-        for seed in self.seeds:
-            check_seed(seed)
-        if len(set(self.seeds)) != len(self.seeds):
-            raise ValueError(f"seeds must be distinct, got {self.seeds!r}")
-        if not isinstance(self.n_demonstrations, tuple) or not self.n_demonstrations:
+        if self.rationality is not None:
+            check_number("rationality", self.rationality, low=0, low_open=True)
+        check_number("sharpness", self.sharpness, low=0, low_open=True)
+        check_int("demonstrations", self.demonstrations)
+        if self.exploration not in EXPLORATION:
             raise ValueError(
-                f"n_demonstrations must be a non-empty tuple of positive ints, "
-                f"got {self.n_demonstrations!r}"
+                f"exploration must be one of {list(EXPLORATION)}, got {self.exploration!r}"
             )
-        for count in self.n_demonstrations:
-            check_int("n_demonstrations", count)
-        if not isinstance(self.env_steps, tuple):
-            raise ValueError(f"env_steps must be a tuple of ints, got {self.env_steps!r}")
-        if self.methods:
-            check_budgets(self.env_steps)
-        if not isinstance(self.methods, tuple) or any(m not in RL_METHODS for m in self.methods):
-            raise ValueError(
-                f"methods must be a tuple from {list(RL_METHODS)}, got {self.methods!r}"
-            )
-        if self.ground_truth not in GROUND_TRUTHS:
-            raise ValueError(
-                f"ground_truth must be one of {list(GROUND_TRUTHS)}, got {self.ground_truth!r}"
-            )
-        check_seed(self.reward_seed)
-        check_number("rationality", self.rationality, low=0, low_open=True)
+        check_number("epsilon", self.epsilon, low=0, high=1)
+        check_number("prior", self.prior, low=0, low_open=True)
+        check_number("bc_smoothing", self.bc_smoothing, low=0)
         if not isinstance(self.irl, LearningConfig):
             raise ValueError(f"irl must be a LearningConfig, got {type(self.irl).__name__}")
-        if not self.irl.deterministic or self.irl.infinite:
-            raise ValueError(
-                "irl must plan greedily over the finite horizon (deterministic=True, "
-                f"infinite=False), got {self.irl!r}"
-            )
         for entry in self.rl_configs:
             if not isinstance(entry, tuple) or len(entry) != 2 or entry[0] not in RL_METHODS:
                 raise ValueError(
@@ -198,215 +150,207 @@ class ComparisonConfig:
         return dict(self.rl_configs).get(method, DEFAULT_CONFIGS[method])
 
 
-class ComparisonSetup(NamedTuple):
-    """What every method of one comparison shares."""
-
-    mdp: ExerciseMDP
-    """The exact model under the true reward."""
-    reward: np.ndarray
-    """(S, A) the hidden true reward (0 in the terminal state)."""
-    env_kwargs: dict[str, Any]
-    """``Caresser-v0`` arguments of the RL envs (they pay the true reward)."""
-    features: np.ndarray
-    """(S, A, F) the CARESSER features IRL uses."""
-    expert_policy: np.ndarray
-    """(H, S, A) the expert's soft-optimal policy."""
-    expert_greedy: np.ndarray
-    """(S,) the expert's most likely level in each state (at t = 0)."""
-    optimal: OptimalPlan
-    expert_return: float
-    random_return: float
-
-
-def random_linear_reward(mdp: ExerciseMDP, seed: int) -> np.ndarray:
-    """(S, A) ``phi . theta`` with theta ~ N(0, I), scaled to max |R| = 1 over live states.
+def run_cell(
+    task: str,
+    method: str,
+    budget: int,
+    seed: int,
+    *,
+    regime: str = "",
+    ground_truth: str = "env",
+    expert: str = "soft-optimal",
+    settings: CellSettings = CellSettings(),
+) -> dict[str, Any]:
+    """One row of the benchmark (module docstring).
 
     Args:
-        mdp: the exact model (its CARESSER features, :func:`caresser_features`).
-        seed: seeds theta's generator.
+        task: an environment of the suite (:func:`~caresser_gym.baselines.tasks.
+            environment_names`).
+        method: ``mce_irl``, ``bc``, an RL method, or a reference (optimal, expert, random).
+        budget: N demonstrations (``exact-model``, ``demo-model``, ``demonstrations``), K
+            environment steps (``explored-model``, ``env-steps``), 0 for references.
+        seed: seeds the demonstrations, the exploration, the RL run and a random-linear R*.
+        regime: one of the method's regimes (``""``: its first).
+        ground_truth, expert: of the task.
+        settings: the rest.
+
+    Raises:
+        ValueError: an unknown task, method, regime, ground truth or expert, or a budget that
+            does not fit the method.
     """
-    features = caresser_features(mdp)
-    theta = np.random.default_rng(check_seed(seed)).standard_normal(features.shape[-1])
-    reward = features @ theta  # (S, A)
-    reward[mdp.layout.terminal] = 0.0
-    return reward / np.abs(reward).max()
+    method, regime = check_method_regime(method, regime)
+    check_budget(method, budget)
+    the_task = make_task(
+        task,
+        ground_truth,
+        expert,
+        seed=seed,
+        rationality=settings.rationality,
+        sharpness=settings.sharpness,
+    )
+    if method in REFERENCE_METHODS:
+        return reference_row(the_task, method, seed)
+    if method == IRL_METHOD:
+        warm_up(the_task, settings.irl)
+    inputs = regime_inputs(
+        the_task,
+        regime,
+        budget=budget,
+        seed=seed,
+        demonstrations=settings.demonstrations,
+        exploration=settings.exploration,
+        epsilon=settings.epsilon,
+        bc_smoothing=settings.bc_smoothing,
+    )
+    learnt = learn(
+        method,
+        regime,
+        inputs,
+        budget=budget,
+        seed=seed,
+        irl_config=settings.irl,
+        prior=settings.prior,
+        bc_smoothing=settings.bc_smoothing,
+        bc_greedy=settings.bc_greedy,
+        deterministic=settings.deterministic,
+        rl_config=settings.rl_config(method) if method in RL_METHODS else None,
+        tensorboard_log=settings.tensorboard,
+        tb_log_name=f"{task}-{ground_truth}-{method}-{budget}-seed{seed}",
+    )
+    row = measure(the_task, learnt.policy, learnt.reward)
+    row |= {
+        "method": method,
+        "regime": regime,
+        "seed": int(seed),
+        "budget": int(budget),
+        "env_steps": int(learnt.env_steps),
+        "demonstrations": 0 if inputs.demonstrations is None else inputs.demonstrations.count,
+        "demo_transitions": demonstrated_steps(inputs.demonstrations),
+        "train_seconds": float(learnt.seconds),
+    }
+    return row | irl_columns(learnt)
 
 
-def make_setup(config: ComparisonConfig = ComparisonConfig()) -> ComparisonSetup:
-    """Build the true reward, the expert and the reference returns of a comparison."""
+def check_budget(method: str, budget: Any) -> int:
+    """A budget that fits the method: 0 for references, >= 1 otherwise.
+
+    Raises:
+        ValueError: naming the method and the budget.
+    """
+    if isinstance(budget, bool) or not isinstance(budget, int | np.integer):
+        raise ValueError(f"budget must be an int, got {budget!r}")
+    if method in REFERENCE_METHODS and budget != 0:
+        raise ValueError(f"budget must be 0 for the reference method {method!r}, got {budget!r}")
+    if method not in REFERENCE_METHODS and budget < 1:
+        raise ValueError(f"budget must be >= 1 for method {method!r}, got {budget!r}")
+    return int(budget)
+
+
+def measure(task: Task, policy: np.ndarray, reward: np.ndarray | None) -> dict[str, Any]:
+    """The metrics of a policy (and of its learnt reward) on a task (module docstring)."""
     import irl
 
-    profile = load_profile(config.patient, seed=config.patient_seed)
-    env_kwargs: dict[str, Any] = {"patient": profile}
-    if config.ground_truth == "env":
-        mdp = build_mdp(profile)
-        reward = evaluation_reward(mdp)
-    else:
-        reward = random_linear_reward(build_mdp(profile), config.reward_seed)
-        mdp = build_mdp(profile, reward)
-        env_kwargs["reward"] = reward
-    plan = irl.soft_value_iteration(irl_mdp(mdp, config.irl), config.rationality * reward)
-    expert = np.array(plan.policy, dtype=np.float64)
-    expert /= expert.sum(axis=-1, keepdims=True)
-    uniform = np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
-    return ComparisonSetup(
-        mdp=mdp,
-        reward=reward,
-        env_kwargs=env_kwargs,
-        features=caresser_features(mdp),
-        expert_policy=expert,
-        expert_greedy=expert[0].argmax(axis=1),
-        optimal=optimal_policy(mdp, reward),
-        expert_return=policy_return(mdp, expert, reward),
-        random_return=policy_return(mdp, uniform, reward),
-    )
-
-
-def _row(setup: ComparisonSetup, method: str, kind: str, seed: int, policy: np.ndarray, **fields):
-    """One tidy result row: the exact return, normalised return and action match of a policy."""
-    value = policy_return(setup.mdp, policy, setup.reward)
-    span = setup.optimal.value - setup.random_return
+    value = task.expected_return(policy)
     greedy = np.asarray(policy)
     greedy = greedy[0] if greedy.ndim == 3 else greedy
-    row = {
+    epic = None
+    if reward is not None:
+        live = task.reachable / task.reachable.sum()
+        epic = irl.epic_distance(reward, task.reward, discount=task.view.discount, state_dist=live)
+    return {
+        "task": task.name,
+        "ground_truth": task.ground_truth,
+        "expert": task.expert,
+        "return": value,
+        "normalised_return": task.normalised(value),
+        "regret": task.optimal_return - value,
+        "epic": epic,
+        "action_match": _action_match(greedy.argmax(axis=1), task.expert_greedy, task.reachable),
+        "optimal_return": task.optimal_return,
+        "random_return": task.random_return,
+        "expert_return": task.expert_return,
+    }
+
+
+def _action_match(levels: np.ndarray, expert: np.ndarray, states: np.ndarray) -> float:
+    from caresser_gym.loop.metrics import action_match
+
+    return action_match(levels, expert, states)
+
+
+def reference_row(task: Task, method: str, seed: int) -> dict[str, Any]:
+    """The row of a reference policy: ``optimal`` (value iteration on the exact model; its
+    reward is R*, EPIC 0), ``expert`` or ``random`` (action match: the chance level 1 / A)."""
+    if method == "optimal":
+        began = time.perf_counter()
+        greedy_first_step(task.mdp, task.reward)  # what planning costs, for the record
+        seconds = time.perf_counter() - began
+        row = measure(task, task.optimal_policy, task.reward) | {"train_seconds": seconds}
+    elif method == "expert":
+        row = measure(task, task.expert_policy, None) | {"train_seconds": 0.0}
+    else:
+        n_actions = task.view.n_actions
+        uniform = np.full((task.view.n_states, n_actions), 1.0 / n_actions)
+        row = measure(task, uniform, None) | {"train_seconds": 0.0, "action_match": 1 / n_actions}
+    row |= {
         "method": method,
-        "kind": kind,
+        "regime": "reference",
         "seed": int(seed),
         "budget": 0,
         "env_steps": 0,
-        "n_demonstrations": 0,
+        "demonstrations": 0,
         "demo_transitions": 0,
-        "return": value,
-        "normalised_return": (value - setup.random_return) / span if span > 0 else float("nan"),
-        "action_match": action_match(
-            greedy.argmax(axis=1), setup.expert_greedy, setup.mdp.layout.reachable
-        ),
-        "wall_clock_s": 0.0,
     }
-    row.update(fields)
-    return row
+    return row | irl_columns(Learnt(policy=np.zeros(0)))
 
 
-def run_references(setup: ComparisonSetup, seed: int) -> list[dict[str, Any]]:
-    """Rows of the optimal (value iteration), expert and uniform random policies."""
-    began = time.perf_counter()
-    optimal = optimal_policy(setup.mdp, setup.reward)
-    seconds = time.perf_counter() - began
-    uniform = np.full((setup.mdp.n_states, setup.mdp.n_actions), 1.0 / setup.mdp.n_actions)
-    return [
-        _row(setup, "optimal", "reference", seed, optimal.policy, wall_clock_s=seconds),
-        _row(setup, "expert", "reference", seed, setup.expert_policy),
-        # A uniform policy has no greedy action: its match is the chance level 1 / A.
-        _row(setup, "random", "reference", seed, uniform, action_match=1 / setup.mdp.n_actions),
-    ]
+def irl_columns(learnt: Learnt) -> dict[str, Any]:
+    """``irl_*`` columns of an MCE-IRL result (None for other learners)."""
+    result = learnt.irl_result
+    if result is None:
+        return dict.fromkeys(["irl_converged", "irl_iterations", "irl_feature_gap", "irl_loss"])
+    history = {
+        "gap": _rounded(result.gap_history),
+        "grad_norm": _rounded(result.grad_norm_history),
+    }
+    return {
+        "irl_converged": bool(result.converged),
+        "irl_iterations": int(result.iterations),
+        "irl_feature_gap": float(np.max(np.abs(np.asarray(result.feature_gap)))),
+        "irl_loss": float(result.loss),
+        HISTORY_COLUMN: json.dumps(history, separators=(",", ":")),
+    }
 
 
-def sample_expert_demonstrations(setup: ComparisonSetup, n_demonstrations: int, seed: int):
-    """N expert demonstrations (an :class:`irl.Demonstrations` of (N, H) numpy arrays)."""
-    import irl
-
-    check_int("n_demonstrations", n_demonstrations)
-    rng = np.random.default_rng(np.random.SeedSequence([check_seed(seed), 2]))
-    return irl.sample_demonstrations(irl_mdp(setup.mdp), setup.expert_policy, n_demonstrations, rng)
+def _rounded(values: Any) -> list[float]:
+    array = np.asarray(values, dtype=np.float64)
+    return [float(f"{v:.4g}") for v in array[np.isfinite(array)]]
 
 
-def fit_irl(setup: ComparisonSetup, demonstrations, config: LearningConfig | None = None):
-    """MCE-IRL on demonstrations with the CARESSER features, then the greedy planned policy.
-
-    Returns:
-        ``(policy, reward, result)``: the (S, A) one-hot policy, the learnt (S, A) reward and
-        the :class:`irl.MCEIRLResult`.
-    """
-    config = LearningConfig() if config is None else config
-    reward, result = fit_reward(setup.mdp, demonstrations, config)
-    policy, _ = plan(setup.mdp, reward, config)
-    return np.asarray(policy.probabilities), reward, result
+def warm_up(task: Task, config: LearningConfig) -> None:
+    """Compile MCE-IRL and the planner for this task's shapes once per process, so that no
+    cell's ``train_seconds`` counts JAX's compilation."""
+    _warm_up(task.name, str(task.reward.dtype), str(np.asarray(task.mdp.transition).dtype), config)
 
 
-def run_irl(
-    setup: ComparisonSetup, seed: int, config: ComparisonConfig = ComparisonConfig()
-) -> list[dict[str, Any]]:
-    """Rows of MCE-IRL for each number of demonstrations (nested samples of one seed)."""
-    import irl
-
-    counts = sorted(config.n_demonstrations)
-    demos = sample_expert_demonstrations(setup, counts[-1], seed)
-    rows = []
-    for count in counts:
-        subset = irl.Demonstrations(*(np.asarray(x)[:count] for x in demos[:3]))
-        began = time.perf_counter()
-        policy, _, _ = fit_irl(setup, subset, config.irl)
-        seconds = time.perf_counter() - began
-        rows.append(
-            _row(
-                setup,
-                IRL_METHOD,
-                "irl",
-                seed,
-                policy,
-                budget=count,
-                n_demonstrations=count,
-                demo_transitions=int(np.asarray(subset.mask).sum()),
-                wall_clock_s=seconds,
-            )
-        )
-    return rows
+@functools.lru_cache(maxsize=32)
+def _warm_up(name: str, _reward_dtype: str, _model_dtype: str, config: LearningConfig) -> None:
+    task = make_task(name)
+    demos = sample_trajectories(task, 2, 0)
+    # The exact model and an estimated one (built differently, so compiled apart).
+    for model in (task.mdp, estimate_model(task.view, demos.transitions())):
+        reward, _ = fit_mce_irl(model, task.view, demos, config)
+        greedy_first_step(model, reward)
 
 
-def warm_up_irl(setup: ComparisonSetup, config: ComparisonConfig = ComparisonConfig()) -> float:
-    """Run MCE-IRL once so that JAX compiles it; returns the seconds it took (compilation)."""
-    began = time.perf_counter()
-    fit_irl(setup, sample_expert_demonstrations(setup, 2, 0), config.irl)
-    return time.perf_counter() - began
-
-
-def run_rl(
-    setup: ComparisonSetup, method: str, seed: int, config: ComparisonConfig = ComparisonConfig()
-) -> list[dict[str, Any]]:
-    """Rows of one RL training run, one per checkpoint of ``config.env_steps``."""
-    run = train(
-        method,
-        config.env_steps,
-        seed,
-        config.rl_config(method),
-        deterministic=config.deterministic,
-        env_kwargs=setup.env_kwargs,
-    )
-    return [
-        _row(
-            setup,
-            method,
-            "rl",
-            seed,
-            point.policy,
-            budget=point.budget,
-            env_steps=point.env_steps,
-            wall_clock_s=point.seconds,
-        )
-        for point in run.checkpoints
-    ]
-
-
-def compare(config: ComparisonConfig = ComparisonConfig()) -> pd.DataFrame:
-    """Run the whole comparison: references, MCE-IRL and every RL method, for every seed.
-
-    Returns:
-        The tidy table (:data:`RESULT_COLUMNS`), one row per method x seed x budget. IRL times
-        exclude JAX's one-off compilation (``df.attrs["irl_compile_s"]``).
-    """
-    setup = make_setup(config)
-    compile_s = warm_up_irl(setup, config)
-    rows = []
-    for seed in config.seeds:
-        rows += run_references(setup, seed)
-        rows += run_irl(setup, seed, config)
-        for method in config.methods:
-            rows += run_rl(setup, method, seed, config)
-    table = pd.DataFrame(rows, columns=RESULT_COLUMNS)
-    table.attrs.update(
-        irl_compile_s=compile_s,
-        optimal_return=setup.optimal.value,
-        expert_return=setup.expert_return,
-        random_return=setup.random_return,
-    )
-    return table
+__all__ = [
+    "HISTORY_COLUMN",
+    "RESULT_COLUMNS",
+    "CellSettings",
+    "check_budget",
+    "irl_columns",
+    "measure",
+    "reference_row",
+    "run_cell",
+    "warm_up",
+]

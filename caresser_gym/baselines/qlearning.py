@@ -1,5 +1,6 @@
-"""Tabular Q-learning on the native vector env (:class:`caresser_gym.baselines.configs.
-QLearningConfig`), in numpy: no extra needed."""
+"""Tabular Q-learning (:class:`caresser_gym.baselines.configs.QLearningConfig`) on a Gymnasium
+vector env (Caresser's native one by default), in numpy: no extra needed; and :func:`train`,
+which runs any RL baseline (SB3's through :mod:`caresser_gym.baselines.sb3`)."""
 
 from __future__ import annotations
 
@@ -11,13 +12,18 @@ import numpy as np
 
 from caresser_gym.baselines.configs import (
     DEFAULT_CONFIGS,
+    RL_METHODS,
+    SB3_METHODS,
     Checkpoint,
     QLearningConfig,
+    RLConfig,
+    RLEnvironment,
     TrainingRun,
     check_budgets,
     check_seed,
+    training_environment,
 )
-from caresser_gym.envs.vector import CaresserVectorEnv
+from caresser_gym.baselines.sb3 import train_sb3
 
 
 def _epsilon(config: QLearningConfig, steps: int, budget: int) -> float:
@@ -33,8 +39,9 @@ def train_q_learning(
     config: QLearningConfig | None = None,
     *,
     env_kwargs: dict[str, Any] | None = None,
+    env: RLEnvironment | None = None,
 ) -> TrainingRun:
-    """Tabular Q-learning (:class:`QLearningConfig`) on the native vector env.
+    """Tabular Q-learning (:class:`QLearningConfig`) on a vector env.
 
     Args:
         env_steps: the budget of real transitions, or increasing checkpoints ending with it;
@@ -42,7 +49,10 @@ def train_q_learning(
             fewer than ``num_envs`` steps; the checkpoint records the steps actually taken).
         seed: seeds the env (``seed``, sub-env i ``seed + i``) and the agent's generator.
         config: the settings (default :data:`DEFAULT_CONFIGS` ``["q_learning"]``).
-        env_kwargs: ``Caresser-v0`` arguments.
+        env_kwargs: ``Caresser-v0`` arguments (its native vector env).
+        env: another environment (``env.make_vector``; then ``env_kwargs`` must be None).
+            A step that ends an episode by ``terminated`` does not bootstrap; one that a time
+            limit truncates does.
 
     Returns:
         A :class:`TrainingRun`; checkpoints hold the greedy policy, ``model`` the (S, A) Q-table.
@@ -52,13 +62,11 @@ def train_q_learning(
         raise ValueError(f"config must be a QLearningConfig, got {type(config).__name__}")
     checkpoints = check_budgets(env_steps)
     seed = check_seed(seed)
-    envs = CaresserVectorEnv(config.num_envs, max_episode_steps=None, **(env_kwargs or {}))
-    model = envs.model
-    n_states, n_actions = model.n_states, model.n_actions
-    terminal = model.layout.terminal
+    envs = training_environment(env, env_kwargs).make_vector(config.num_envs)
+    n_states = int(envs.single_observation_space.n)
+    n_actions = int(envs.single_action_space.n)
     rng = np.random.default_rng(np.random.SeedSequence([seed, 1]))  # the agent's stream
     q = np.full((n_states, n_actions), float(config.initial_q))  # Q[s, a]
-    q[terminal] = 0.0
     visits = np.zeros(n_states * n_actions)  # n(s, a), flat
     state, _ = envs.reset(seed=seed)
     resetting = np.zeros(config.num_envs, dtype=bool)  # NEXT_STEP autoreset: action ignored
@@ -71,11 +79,11 @@ def train_q_learning(
         actions = np.where(
             explore, rng.integers(0, n_actions, config.num_envs), q[state].argmax(axis=1)
         )
-        next_state, reward, terminated, _, _ = envs.step(actions)
+        next_state, reward, terminated, truncated, _ = envs.step(actions)
         real = ~resetting
         if real.any():
             s, a, r, s_next = state[real], actions[real], reward[real], next_state[real]
-            bootstrap = np.where(s_next == terminal, 0.0, q[s_next].max(axis=1))
+            bootstrap = np.where(terminated[real], 0.0, q[s_next].max(axis=1))
             td = r + config.gamma * bootstrap - q[s, a]
             flat = s * n_actions + a
             count = np.bincount(flat, minlength=n_states * n_actions)
@@ -88,7 +96,7 @@ def train_q_learning(
             mean_td = total_td / count[touched]
             q.reshape(-1)[touched] += np.minimum(1.0, count[touched] * alpha) * mean_td
         steps += int(real.sum())
-        resetting = terminated.copy()
+        resetting = terminated | truncated
         state = next_state
         while pending and steps >= pending[0]:
             began = time.perf_counter()
@@ -96,4 +104,36 @@ def train_q_learning(
             records.append(Checkpoint(pending[0], steps, began - start - evaluating, greedy))
             evaluating += time.perf_counter() - began
             pending.pop(0)
+    envs.close()
     return TrainingRun("q_learning", seed, records, q)
+
+
+def train(
+    method: str,
+    env_steps: Sequence[int] | int,
+    seed: int,
+    config: RLConfig | None = None,
+    *,
+    deterministic: bool = True,
+    env_kwargs: dict[str, Any] | None = None,
+    env: RLEnvironment | None = None,
+    tensorboard_log: str | None = None,
+    tb_log_name: str | None = None,
+) -> TrainingRun:
+    """Train any RL baseline of :data:`RL_METHODS` (dispatches to :func:`train_sb3` or
+    :func:`train_q_learning`; TensorBoard logs are SB3's)."""
+    if method == "q_learning":
+        return train_q_learning(env_steps, seed, config, env_kwargs=env_kwargs, env=env)  # type: ignore[arg-type]
+    if method not in SB3_METHODS:
+        raise ValueError(f"method must be one of {list(RL_METHODS)}, got {method!r}")
+    return train_sb3(
+        method,
+        env_steps,
+        seed,
+        config,  # type: ignore[arg-type]
+        deterministic=deterministic,
+        env_kwargs=env_kwargs,
+        env=env,
+        tensorboard_log=tensorboard_log,
+        tb_log_name=tb_log_name,
+    )

@@ -1,4 +1,4 @@
-"""PPO, A2C and DQN from stable-baselines3 on ``Caresser-v0`` (the ``rl`` extra).
+"""PPO, A2C and DQN from stable-baselines3 on ``Caresser-v0`` or any discrete env (the ``rl`` extra).
 
 torch and stable-baselines3 are imported only inside the functions that need them;
 without them :func:`train_sb3` raises an ImportError naming the install command.
@@ -28,9 +28,11 @@ from caresser_gym.baselines.configs import (
     Checkpoint,
     DQNConfig,
     PPOConfig,
+    RLEnvironment,
     TrainingRun,
     check_budgets,
     check_seed,
+    training_environment,
 )
 
 
@@ -44,6 +46,15 @@ def _require_sb3():
             f"install them with: {INSTALL_HINT}"
         ) from None
     return stable_baselines3, torch
+
+
+def _require_tensorboard() -> None:
+    try:
+        import tensorboard  # noqa: F401
+    except ImportError:
+        raise ImportError(
+            f"TensorBoard logs need the tensorboard package; install it with: {INSTALL_HINT}"
+        ) from None
 
 
 @contextlib.contextmanager
@@ -98,8 +109,11 @@ def train_sb3(
     *,
     deterministic: bool = True,
     env_kwargs: dict[str, Any] | None = None,
+    env: RLEnvironment | None = None,
+    tensorboard_log: str | None = None,
+    tb_log_name: str | None = None,
 ) -> TrainingRun:
-    """Train PPO, A2C or DQN on ``Caresser-v0`` with a budget of environment steps.
+    """Train PPO, A2C or DQN with a budget of environment steps (default on ``Caresser-v0``).
 
     Training stops at the last budget of ``env_steps``; the policy table is taken at every
     budget on the way (within the one run), at the first vector step that reaches it.
@@ -111,12 +125,17 @@ def train_sb3(
         config: the algorithm's config (default :data:`DEFAULT_CONFIGS`).
         deterministic: checkpoint the greedy policy (True) or the stochastic one.
         env_kwargs: ``Caresser-v0`` arguments (``patient``, ``reward``, ...).
+        env: another environment (then ``env_kwargs`` must be None).
+        tensorboard_log: a folder for SB3's TensorBoard logs (the ``tensorboard`` package);
+            None: no logs.
+        tb_log_name: the run's name within it (default the method's name).
 
     Returns:
         A :class:`TrainingRun` with one checkpoint per budget and the SB3 model.
 
     Raises:
-        ValueError: unknown method, config of the wrong kind, bad budgets or seed.
+        ValueError: unknown method, config of the wrong kind, bad budgets or seed, both
+            ``env`` and ``env_kwargs``.
         ImportError: stable-baselines3 or torch is missing (names the install command).
     """
     if method not in SB3_METHODS:
@@ -129,12 +148,16 @@ def train_sb3(
         )
     checkpoints = check_budgets(env_steps)
     seed = check_seed(seed)
+    env = training_environment(env, env_kwargs)
     sb3, torch = _require_sb3()
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     import caresser_gym  # noqa: F401  (registers Caresser-v0)
+
+    if tensorboard_log is not None:
+        _require_tensorboard()
 
     algorithm = {"ppo": sb3.PPO, "a2c": sb3.A2C, "dqn": sb3.DQN}[method]
 
@@ -162,20 +185,31 @@ def train_sb3(
                 self.pending.pop(0)
             return bool(self.pending)
 
-    env_kwargs = dict(env_kwargs or {})
     with _isolated_global_state(torch):
         envs = make_vec_env(
-            "Caresser-v0",
+            env.env_id,
             n_envs=config.n_envs,
             seed=seed,
-            env_kwargs=env_kwargs,
+            env_kwargs=dict(env.env_kwargs),
             vec_env_cls=DummyVecEnv,
         )
         n_states = int(envs.observation_space.n)
-        model = algorithm("MlpPolicy", envs, seed=seed, device="cpu", verbose=0, **config.kwargs())
+        model = algorithm(
+            "MlpPolicy",
+            envs,
+            seed=seed,
+            device="cpu",
+            verbose=0,
+            tensorboard_log=tensorboard_log,
+            **config.kwargs(),
+        )
         callback = CheckpointCallback()
         # A margin over the budget: the callback, not SB3's rounding to whole rollouts, stops.
         margin = config.n_envs * getattr(config, "n_steps", 1)
-        model.learn(total_timesteps=checkpoints[-1] + margin, callback=callback)
+        model.learn(
+            total_timesteps=checkpoints[-1] + margin,
+            callback=callback,
+            tb_log_name=tb_log_name or method,
+        )
         envs.close()
     return TrainingRun(method, seed, callback.records, model)

@@ -1,17 +1,26 @@
-"""Statistics over seeds: t-intervals, the summary of a comparison table, and result I/O."""
+"""Statistics over seeds: t-intervals and the summary of a results table."""
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from caresser_gym.baselines.protocol import RESULT_COLUMNS
-from caresser_gym.records.io import write_atomic, write_json_atomic
+SUMMARY_KEYS = ["task", "ground_truth", "expert", "method", "regime", "budget"]
+"""A summary row: one cell of the grid over its seeds."""
+SUMMARY_VALUES = [
+    "return",
+    "normalised_return",
+    "regret",
+    "epic",
+    "action_match",
+    "env_steps",
+    "demonstrations",
+    "demo_transitions",
+    "train_seconds",
+]
 
 
 def t_quantile_975(dof: int) -> float:
@@ -36,34 +45,28 @@ def confidence_interval(values: Sequence[float]) -> tuple[float, float]:
     return float(data.mean()), float(half)
 
 
-SUMMARY_KEYS = ["method", "kind", "budget"]
-SUMMARY_MEANS = ["env_steps", "n_demonstrations", "demo_transitions"]
-SUMMARY_VALUES = ["return", "normalised_return", "action_match", "wall_clock_s"]
-
-
 def summarise(results: pd.DataFrame) -> pd.DataFrame:
-    """Mean and 95% CI over seeds of each method x budget.
+    """Mean and 95% CI over seeds of every task x ground truth x expert x method x regime x
+    budget.
 
     Args:
-        results: :func:`compare`'s table (or rows with its columns).
+        results: rows with the columns of :data:`~caresser_gym.baselines.RESULT_COLUMNS`.
 
     Returns:
-        One row per (method, kind, budget) with ``n_seeds``, the means of ``env_steps``,
-        ``n_demonstrations`` and ``demo_transitions``, and, for each of return,
-        normalised_return, action_match and wall_clock_s, ``<name>_mean`` and ``<name>_ci95``
-        (the t-interval half-width), in the order the rows first appear.
+        One row per group, in the order groups first appear: the keys, ``n_seeds``, and for
+        each of :data:`SUMMARY_VALUES` ``<name>_mean`` and ``<name>_ci95`` (the half-width;
+        NaN with one seed, and both NaN where the column is empty, e.g. EPIC without a reward).
     """
-    missing = [c for c in RESULT_COLUMNS if c not in results.columns]
+    missing = [c for c in [*SUMMARY_KEYS, "seed", *SUMMARY_VALUES] if c not in results.columns]
     if missing:
         raise ValueError(f"results lack the columns {missing}")
     out = []
-    for key, group in results.groupby(SUMMARY_KEYS, sort=False):
-        entry = dict(zip(SUMMARY_KEYS, key, strict=True))
+    for key, group in results.groupby(SUMMARY_KEYS, sort=False, dropna=False):
+        entry: dict[str, Any] = dict(zip(SUMMARY_KEYS, key, strict=True))
         entry["n_seeds"] = int(group["seed"].nunique())
-        for name in SUMMARY_MEANS:
-            entry[name] = float(group[name].mean())
         for name in SUMMARY_VALUES:
-            mean, half = confidence_interval(group[name].to_numpy())
+            values = pd.to_numeric(group[name], errors="coerce").dropna().to_numpy()
+            mean, half = confidence_interval(values) if values.size else (np.nan, np.nan)
             entry[f"{name}_mean"], entry[f"{name}_ci95"] = mean, half
         out.append(entry)
     return pd.DataFrame(out)
@@ -82,22 +85,3 @@ def to_records(table: pd.DataFrame) -> list[dict[str, Any]]:
             clean[name] = value
         records.append(clean)
     return records
-
-
-def write_results(results: pd.DataFrame, folder: str | os.PathLike) -> list[Path]:
-    """Write ``results.csv``, ``results.json`` (records and the run's attrs) and
-    ``summary.csv`` into ``folder``, atomically."""
-    folder = Path(folder)
-    summary = summarise(results)
-    paths = [
-        write_atomic(folder / "results.csv", lambda tmp: results.to_csv(tmp, index=False)),
-        write_json_atomic(
-            folder / "results.json",
-            {
-                "attrs": {k: float(v) for k, v in results.attrs.items()},
-                "rows": to_records(results),
-            },
-        ),
-        write_atomic(folder / "summary.csv", lambda tmp: summary.to_csv(tmp, index=False)),
-    ]
-    return paths

@@ -21,15 +21,16 @@ Kinds (``caresser sweep --kinds`` lists their parameters and defaults):
   between-patient policy agreement of Fig. 12 (``therapist_match``, ``robot_match``; lower is
   more personalised). The cohort's files go to a temporary directory that is deleted. JAX runs
   in float32, as ``caresser cohort`` does (``float64 = true`` to change it).
-* ``benchmark-cell``: one cell (method x seed x budget) of the IRL-versus-RL comparison of
-  :mod:`caresser_gym.baselines`; its row has the columns of
-  :data:`~caresser_gym.baselines.RESULT_COLUMNS` (``wall_clock_s`` in ``timings.csv``).
-  ``budget`` is the number of demonstrations for ``mce_irl``, the environment steps for an RL
-  method (one training run of that budget: where a method's schedule depends on its budget,
-  e.g. Q-learning's epsilon, it differs from :func:`~caresser_gym.baselines.compare`'s
-  checkpoint at that step count within a longer run), and 0 for the references (``optimal``, ``expert``, ``random``). The comparison's setup (true
-  reward, expert, JAX compilation) is built once per worker process and reused. JAX runs in
-  float64, as the README's comparison (``examples/irl_vs_rl.py``) does.
+* ``benchmark-cell``: one cell (task x ground truth x expert x method x regime x budget x
+  seed) of the IRL-versus-RL benchmark, :func:`caresser_gym.baselines.run_cell`; its row has
+  the columns of :data:`~caresser_gym.baselines.RESULT_COLUMNS` (``train_seconds`` in
+  ``timings.csv``) and, for MCE-IRL, the JSON ``irl_history``. ``budget`` is the number of
+  demonstrations (``exact-model``, ``demo-model``, ``demonstrations``), the environment steps
+  (``explored-model``, ``env-steps``: one training or exploration run of that budget, the
+  budget known to the learner, e.g. for Q-learning's epsilon schedule), or 0 for the references
+  (``optimal``, ``expert``, ``random``). Tasks (and MCE-IRL's compilation) are built once per
+  worker process and reused. JAX runs in float64. ``caresser benchmark`` builds its grids of
+  this kind (:mod:`caresser_gym.baselines.benchmark`).
 
 Each cell sets JAX's precision for itself (``float64``), so a worker's earlier cells never
 change a later cell's numbers.
@@ -38,7 +39,6 @@ change a later cell's numbers.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import hashlib
 import os
 import re
@@ -49,11 +49,14 @@ from typing import Any
 import numpy as np
 
 from caresser_gym import __version__
-from caresser_gym.baselines import (
-    IRL_METHOD,
-    REFERENCE_METHODS,
-    RL_METHODS,
-    ComparisonConfig,
+from caresser_gym.baselines.protocol import CellSettings, check_budget, run_cell
+from caresser_gym.baselines.regimes import METHOD_REGIMES, check_method_regime
+from caresser_gym.baselines.tasks import (
+    CARESSER_DEFAULT,
+    EXPERTS,
+    GROUND_TRUTHS,
+    check_task_name,
+    is_caresser,
 )
 from caresser_gym.learning.policy import LearningConfig
 from caresser_gym.loop.caresser import CaresserConfig
@@ -228,101 +231,96 @@ STUDY_REPLICATION = register(
 
 # --- benchmark-cell -----------------------------------------------------------------------------
 
-_COMPARISON = ComparisonConfig()
-_BENCHMARK_METHODS = (IRL_METHOD, *RL_METHODS, *REFERENCE_METHODS)
+_SETTINGS = CellSettings()
+_LEARNING = LearningConfig()
 
 
-def _comparison(params: dict[str, Any], seed: int) -> ComparisonConfig:
-    method, budget = params["method"], params["budget"]
-    return ComparisonConfig(
-        seeds=(seed,),
-        n_demonstrations=(budget,) if method == IRL_METHOD else (1,),
-        env_steps=(budget,) if method in RL_METHODS else (),
-        methods=(method,) if method in RL_METHODS else (),
-        ground_truth=params["ground_truth"],
-        reward_seed=params["reward_seed"],
+def _cell_settings(params: dict[str, Any]) -> CellSettings:
+    return CellSettings(
         rationality=params["rationality"],
-        patient=params["patient"],
-        patient_seed=params["patient_seed"],
+        sharpness=params["sharpness"],
+        demonstrations=params["demonstrations"],
+        exploration=params["exploration"],
+        epsilon=params["epsilon"],
+        prior=params["prior"],
+        bc_smoothing=params["bc_smoothing"],
+        bc_greedy=params["bc_greedy"],
         deterministic=params["deterministic"],
         irl=LearningConfig(
             max_iterations=params["irl_max_iterations"],
             l2=params["irl_l2"],
             optimizer=params["irl_optimizer"],
         ),
+        tensorboard=params["tensorboard"] or None,
     )
 
 
 def _check_benchmark(params: dict[str, Any]) -> None:
-    method, budget = params["method"], params["budget"]
-    if method not in _BENCHMARK_METHODS:
-        raise ValueError(f"method must be one of {list(_BENCHMARK_METHODS)}, got {method!r}")
-    if method in REFERENCE_METHODS and budget != 0:
-        raise ValueError(f"budget must be 0 for the reference method {method!r}, got {budget!r}")
-    if method not in REFERENCE_METHODS and budget < 1:
-        raise ValueError(f"budget must be >= 1 for method {method!r}, got {budget!r}")
-    _comparison(params, 0)
-
-
-@functools.lru_cache(maxsize=4)
-def _setup(config: ComparisonConfig, float64: bool):
-    """The comparison's shared setup, built once per process and precision, with MCE-IRL
-    compiled."""
-    from caresser_gym.baselines import make_setup, warm_up_irl
-
-    setup = make_setup(config)
-    warm_up_irl(setup, config)
-    return setup
+    check_task_name(params["task"])
+    method, _ = check_method_regime(params["method"], params["regime"])
+    check_budget(method, params["budget"])
+    for name, allowed in (("ground_truth", GROUND_TRUTHS), ("expert", EXPERTS)):
+        if params[name] not in allowed:
+            raise ValueError(f"{name} must be one of {list(allowed)}, got {params[name]!r}")
+    if params["ground_truth"] == "therapist" and not is_caresser(params["task"]):
+        raise ValueError(
+            f"ground_truth 'therapist' needs a Caresser task, got task {params['task']!r}"
+        )
+    _cell_settings(params)
 
 
 def _benchmark_cell(params: dict[str, Any], seed: int) -> dict[str, Any]:
-    from caresser_gym.baselines import run_irl, run_references, run_rl
-
-    config = _comparison(params, seed)
-    shared = dataclasses.replace(
-        config, seeds=(0,), n_demonstrations=(1,), env_steps=(), methods=()
-    )
-    method = params["method"]
     with _precision(params["float64"]):
-        setup = _setup(shared, params["float64"])
-        if method == IRL_METHOD:
-            rows = run_irl(setup, seed, config)
-        elif method in RL_METHODS:
-            rows = run_rl(setup, method, seed, config)
-        else:
-            rows = [row for row in run_references(setup, seed) if row["method"] == method]
-    (row,) = rows  # one method, one budget: one row
-    return row
+        return run_cell(
+            params["task"],
+            params["method"],
+            params["budget"],
+            seed,
+            regime=params["regime"],
+            ground_truth=params["ground_truth"],
+            expert=params["expert"],
+            settings=_cell_settings(params),
+        )
 
 
-_LEARNING = LearningConfig()
 BENCHMARK_CELL = register(
     JobKind(
         name="benchmark-cell",
         run=_benchmark_cell,
         parameters={
-            "method": Parameter((str,), help=f"one of {', '.join(_BENCHMARK_METHODS)}"),
+            "task": Parameter((str,), CARESSER_DEFAULT, "an environment of the task suite"),
+            "method": Parameter((str,), help=f"one of {', '.join(METHOD_REGIMES)}"),
+            "regime": Parameter((str,), "", "the information regime ('': the method's first)"),
             "budget": Parameter(
-                (int,), help="demonstrations (mce_irl), env steps (RL), 0 (references)"
+                (int,), help="demonstrations, or env steps (explored-model, env-steps); 0: refs"
             ),
-            "ground_truth": Parameter((str,), _COMPARISON.ground_truth, "'env' or 'random-linear'"),
-            "reward_seed": Parameter((int,), _COMPARISON.reward_seed, "seed of a random reward"),
-            "rationality": Parameter((float,), _COMPARISON.rationality, "the expert's beta"),
-            "patient": Parameter((str,), _COMPARISON.patient, "Caresser-v0's patient"),
-            "patient_seed": Parameter((int,), _COMPARISON.patient_seed, "of a random patient"),
+            "ground_truth": Parameter((str,), "env", f"one of {', '.join(GROUND_TRUTHS)}"),
+            "expert": Parameter((str,), "soft-optimal", f"one of {', '.join(EXPERTS)}"),
+            "rationality": Parameter((float,), None, "soft-optimal beta (default: the task's)"),
+            "sharpness": Parameter((float,), _SETTINGS.sharpness, "of the noisy demonstrator"),
+            "demonstrations": Parameter(
+                (int,), _SETTINGS.demonstrations, "demonstrations given to explored-model"
+            ),
+            "exploration": Parameter((str,), _SETTINGS.exploration, "'uniform' or 'epsilon-bc'"),
+            "epsilon": Parameter((float,), _SETTINGS.epsilon, "of epsilon-bc exploration"),
+            "prior": Parameter((float,), _SETTINGS.prior, "pseudo-counts per (s, a) of a model"),
+            "bc_smoothing": Parameter((float,), _SETTINGS.bc_smoothing, "BC's additive lambda"),
+            "bc_greedy": Parameter((bool,), _SETTINGS.bc_greedy, "BC's most likely action"),
             "deterministic": Parameter(
-                (bool,), _COMPARISON.deterministic, "evaluate SB3's greedy policies"
+                (bool,), _SETTINGS.deterministic, "evaluate PPO, A2C and DQN greedily"
             ),
             "irl_max_iterations": Parameter(
                 (int,), _LEARNING.max_iterations, "cap on MCE-IRL iterations"
             ),
             "irl_l2": Parameter((float,), _LEARNING.l2, "MCE-IRL's L2 penalty"),
             "irl_optimizer": Parameter((str,), _LEARNING.optimizer, "'lbfgs' or 'adam'"),
-            "float64": Parameter((bool,), True, "JAX in float64 (as the README's comparison)"),
+            "tensorboard": Parameter((str,), "", "a folder for SB3's TensorBoard logs ('': none)"),
+            "float64": Parameter((bool,), True, "JAX in float64"),
         },
-        description="One cell (method x seed x budget) of the IRL-versus-RL comparison; "
-        "a row with the comparison's result columns.",
+        description="One cell (task x ground truth x expert x method x regime x budget x seed) "
+        "of the IRL-versus-RL benchmark (caresser_gym.baselines.run_cell): the return, "
+        "normalised return, regret, EPIC and action match of the learnt policy.",
         check=_check_benchmark,
-        timing_columns=("wall_clock_s",),
+        timing_columns=("train_seconds",),
     )
 )

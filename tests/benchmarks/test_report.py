@@ -7,6 +7,8 @@ import importlib.util
 import json
 from pathlib import Path
 
+import jax
+import pandas as pd
 import pytest
 
 from caresser_gym import baselines
@@ -41,23 +43,44 @@ def _irl_vs_rl_entry(name, rows):
     return entry
 
 
-def _rows(method, kind, budgets, returns):
+REGIME = {
+    "ppo": "env-steps",
+    "mce_irl": "exact-model",
+    "optimal": "reference",
+    "random": "reference",
+}
+
+
+def _rows(method, budgets, returns):
     rows = []
+    regime = REGIME[method]
     for seed, values in enumerate(returns):
         for budget, value in zip(budgets, values, strict=True):
             rows.append(
                 {
+                    "task": "caresser-default",
+                    "ground_truth": "env",
+                    "expert": "soft-optimal",
                     "method": method,
-                    "kind": kind,
+                    "regime": regime,
                     "seed": seed,
                     "budget": budget,
-                    "env_steps": budget if kind == "rl" else 0,
-                    "n_demonstrations": budget if kind == "irl" else 0,
-                    "demo_transitions": 9 * budget if kind == "irl" else 0,
+                    "env_steps": budget if regime == "env-steps" else 0,
+                    "demonstrations": budget if regime == "exact-model" else 0,
+                    "demo_transitions": 9 * budget if regime == "exact-model" else 0,
                     "return": value,
                     "normalised_return": value / 3,
+                    "regret": 3 - value,
+                    "epic": 0.5 if method == "mce_irl" else None,
                     "action_match": 0.5,
-                    "wall_clock_s": 0.1,
+                    "train_seconds": 0.1,
+                    "irl_converged": None,
+                    "irl_iterations": None,
+                    "irl_feature_gap": None,
+                    "irl_loss": None,
+                    "optimal_return": 3.0,
+                    "random_return": 0.0,
+                    "expert_return": 2.0,
                 }
             )
     return rows
@@ -74,15 +97,14 @@ HAND_MADE = {
         ),
         _speed_entry("solve", "test_solve[jax]", 0.012, speedup=12.5, converged=True),
         _irl_vs_rl_entry(
-            "test_rl_baseline[ppo]", _rows("ppo", "rl", [100, 1000], [[1.0, 2.0], [1.2, 2.4]])
+            "test_cell_cost[ppo]", _rows("ppo", [100, 1000], [[1.0, 2.0], [1.2, 2.4]])
         ),
         _irl_vs_rl_entry(
-            "test_mce_irl", _rows("mce_irl", "irl", [10, 30], [[2.0, 2.7], [2.2, 2.8]])
+            "test_cell_cost[mce_irl]", _rows("mce_irl", [10, 30], [[2.0, 2.7], [2.2, 2.8]])
         ),
         _irl_vs_rl_entry(
             "test_references",
-            _rows("optimal", "reference", [0], [[3.0], [3.0]])
-            + _rows("random", "reference", [0], [[0.0], [0.0]]),
+            _rows("optimal", [0], [[3.0], [3.0]]) + _rows("random", [0], [[0.0], [0.0]]),
         ),
     ],
 }
@@ -92,7 +114,13 @@ def test_render_report_writes_markdown_and_plots_from_a_hand_made_json(tmp_path)
     source = tmp_path / "bench.json"
     source.write_text(json.dumps(HAND_MADE))
     paths = report.render_report(source, tmp_path / "out")
-    assert [p.name for p in paths] == ["benchmarks.md", "learning_curves.png", "speed_ratios.png"]
+    assert [p.name for p in paths] == [
+        "benchmarks.md",
+        "return_vs_env_steps.png",
+        "return_vs_demonstrations.png",
+        "epic_vs_demonstrations.png",
+        "speed_ratios.png",
+    ]
     for png in paths[1:]:
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     text = paths[0].read_text()
@@ -103,10 +131,14 @@ def test_render_report_writes_markdown_and_plots_from_a_hand_made_json(tmp_path)
         in text
     )
     assert "speedup=12.5, converged=yes" in text
-    # PPO at 1,000 steps: mean 2.2 of 2.0 and 2.4; half-width 12.706 * 0.2828 / sqrt(2) = 2.541.
-    assert "| PPO | 1,000 env steps | 2.200 ± 2.541 |" in text
-    assert "| MCE-IRL | 30 demonstrations | 2.750 ± 0.635 |" in text
-    assert "| value iteration (optimal) | exact model | 3.000 ± 0.000 |" in text
+    # PPO at 1,000 steps: mean 2.2 of 2.0 and 2.4; half-width 12.706 * 0.2828 / sqrt(2) = 2.541
+    # (and a third of both for the normalised return).
+    assert "### caresser-default: ground truth env, expert soft-optimal" in text
+    assert "| PPO | env-steps | 1,000 | 2 | 0.733 ± 0.847 | 2.200 ± 2.541 |" in text
+    assert "| MCE-IRL | exact-model | 30 | 2 | 0.917 ± 0.212 | 2.750 ± 0.635 |" in text
+    assert (
+        "| optimal (value iteration) | reference | 0 | 2 | 1.000 ± 0.000 | 3.000 ± 0.000 |" in text
+    )
 
 
 def test_report_without_irl_vs_rl_results_still_lists_every_benchmark(tmp_path):
@@ -129,7 +161,7 @@ def test_report_without_irl_vs_rl_results_still_lists_every_benchmark(tmp_path):
         ),
         (
             json.dumps({"benchmarks": [_irl_vs_rl_entry("t", [{"method": "ppo"}])]}),
-            r"benchmark 't': a result row lacks the columns \['kind'",
+            r"benchmark 't': a result row lacks the columns \['task'",
         ),
     ],
 )
@@ -156,15 +188,20 @@ def test_the_report_script_renders_the_report_and_fails_cleanly_on_a_missing_fil
 
 @pytest.fixture(scope="module")
 def tiny_results():
-    """A real comparison at a tiny budget (Q-learning only: no extra needed)."""
-    config = baselines.ComparisonConfig(
-        seeds=(0, 1), n_demonstrations=(10, 30), env_steps=(1_000, 2_000), methods=("q_learning",)
-    )
-    return baselines.compare(config)
+    """Real benchmark rows at a tiny budget (Q-learning only among RL: no extra needed)."""
+    cells = [("q_learning", "env-steps", 1_000), ("mce_irl", "exact-model", 10)]
+    cells += [("expert", "reference", 0), ("random", "reference", 0)]
+    with jax.enable_x64(True):
+        rows = [
+            baselines.run_cell("frozenlake", method, budget, seed, regime=regime)
+            for method, regime, budget in cells
+            for seed in (0, 1)
+        ]
+    return pd.DataFrame(rows, columns=baselines.RESULT_COLUMNS)
 
 
 @pytest.mark.slow
-def test_report_on_real_comparison_rows(tiny_results, tmp_path):
+def test_report_on_real_benchmark_rows(tiny_results, tmp_path):
     rows = baselines.to_records(tiny_results)
     data = {"benchmarks": [_irl_vs_rl_entry("test_all", rows)]}
     source = tmp_path / "bench.json"
@@ -173,7 +210,7 @@ def test_report_on_real_comparison_rows(tiny_results, tmp_path):
     text = paths[0].read_text()
     for label in ("Q-learning", "MCE-IRL", "expert", "random"):
         assert f"| {label} |" in text
-    assert "| Q-learning | 2,000 env steps |" in text
+    assert "| Q-learning | env-steps | 1,000 | 2 |" in text
 
 
 def test_format_seconds_picks_a_readable_unit():

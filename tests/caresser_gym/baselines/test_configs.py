@@ -5,7 +5,6 @@ from __future__ import annotations
 import pytest
 
 from caresser_gym import baselines
-from caresser_gym.learning.policy import LearningConfig
 
 
 @pytest.mark.parametrize(
@@ -33,32 +32,6 @@ from caresser_gym.learning.policy import LearningConfig
             r"epsilon_end must be <= epsilon_start = 0.1, got 0.2",
         ),
         (lambda: baselines.QLearningConfig(num_envs=True), r"num_envs must be a positive int"),
-        (lambda: baselines.ComparisonConfig(seeds=()), r"seeds must be a non-empty tuple"),
-        (lambda: baselines.ComparisonConfig(seeds=(1, 1)), r"seeds must be distinct"),
-        (lambda: baselines.ComparisonConfig(seeds=(-1,)), r"seed must be an int >= 0, got -1"),
-        (
-            lambda: baselines.ComparisonConfig(n_demonstrations=(0,)),
-            r"n_demonstrations must be a positive int, got 0",
-        ),
-        (
-            lambda: baselines.ComparisonConfig(env_steps=(2_000, 1_000)),
-            r"env_steps must be strictly increasing, got \[2000, 1000\]",
-        ),
-        (lambda: baselines.ComparisonConfig(env_steps=[1_000]), r"env_steps must be a tuple"),
-        (lambda: baselines.ComparisonConfig(methods=("sac",)), r"methods must be a tuple from"),
-        (
-            lambda: baselines.ComparisonConfig(ground_truth="learnt"),
-            r"ground_truth must be one of \['env', 'random-linear'\], got 'learnt'",
-        ),
-        (lambda: baselines.ComparisonConfig(rationality=0), r"rationality must be > 0, got 0"),
-        (
-            lambda: baselines.ComparisonConfig(irl=LearningConfig(deterministic=False)),
-            r"irl must plan greedily",
-        ),
-        (
-            lambda: baselines.ComparisonConfig(rl_configs=(("ppo", baselines.DQNConfig()),)),
-            r"rl_configs\['ppo'\] must be a PPOConfig, got DQNConfig",
-        ),
     ],
 )
 def test_bad_configs_raise_value_errors_naming_the_field_and_value(make, match):
@@ -77,10 +50,3 @@ def test_sb3_kwargs_carry_every_hyperparameter_but_n_envs():
     assert "n_envs" not in kwargs and "net_arch" not in kwargs
     assert kwargs["policy_kwargs"] == {"net_arch": [64, 64]}
     assert kwargs["gamma"] == 1.0 and kwargs["learning_starts"] == 1_000
-
-
-def test_rl_config_overrides_replace_the_defaults():
-    custom = baselines.PPOConfig(n_envs=2)
-    config = baselines.ComparisonConfig(rl_configs=(("ppo", custom),))
-    assert config.rl_config("ppo") is custom
-    assert config.rl_config("a2c") == baselines.A2CConfig()

@@ -1,33 +1,162 @@
-"""Tests of caresser_gym.baselines.protocol: the expert, IRL from its demonstrations, and the
-whole comparison at a tiny budget (the SB3 parts skip without stable-baselines3)."""
+"""Tests of caresser_gym.baselines.protocol: one cell to one row, its metrics against direct
+computations, references, reproducibility, and the training entry point (the SB3 parts skip
+without stable-baselines3)."""
 
 from __future__ import annotations
 
-import numpy as np
-import pandas as pd
+import json
+
 import pytest
 
+import irl
 from caresser_gym import baselines
-from caresser_gym.learning import evaluation
+from caresser_gym.baselines import regimes
+from caresser_gym.loop.metrics import action_match
 
 pytestmark = pytest.mark.usefixtures("float64")
 
-# One SB3 budget: two checkpoints in one short run.
-SMALL_STEPS = (1_000, 2_000)
-
 
 @pytest.fixture(scope="module")
-def setup(float64):
-    return baselines.make_setup(baselines.ComparisonConfig())
+def task(float64):
+    return baselines.make_task("caresser-default")
 
 
-def test_random_linear_reward_is_scaled_to_unit_maximum_and_zero_at_the_terminal(mdp):
-    reward = baselines.random_linear_reward(mdp, 0)
-    assert reward.shape == (mdp.n_states, mdp.n_actions)
-    assert np.abs(reward).max() == pytest.approx(1.0)
-    assert np.all(reward[mdp.layout.terminal] == 0.0)
-    np.testing.assert_array_equal(reward, baselines.random_linear_reward(mdp, 0))
-    assert not np.array_equal(reward, baselines.random_linear_reward(mdp, 1))
+def test_references_are_optimal_expert_and_random_with_their_own_metrics(task):
+    rows = {
+        m: baselines.run_cell("caresser-default", m, 0, 0) for m in ("optimal", "expert", "random")
+    }
+    assert rows["optimal"]["normalised_return"] == 1.0 and rows["optimal"]["regret"] == 0.0
+    assert rows["optimal"]["epic"] == pytest.approx(0.0, abs=1e-12)  # its reward is R*
+    assert rows["random"]["normalised_return"] == 0.0 and rows["random"]["action_match"] == 1 / 7
+    assert rows["expert"]["return"] == task.expert_return and rows["expert"]["action_match"] == 1.0
+    assert rows["expert"]["epic"] is None
+    for row in rows.values():
+        assert row["regime"] == "reference" and row["env_steps"] == row["demonstrations"] == 0
+        assert set(baselines.RESULT_COLUMNS) <= set(row)
+
+
+def test_an_irl_row_measures_the_policy_and_reward_it_learnt(task):
+    row = baselines.run_cell("caresser-default", "mce_irl", 30, 3, regime="exact-model")
+    demos = baselines.sample_trajectories(task, 30, 3)
+    learnt = baselines.learn(
+        "mce_irl",
+        "exact-model",
+        regimes.Inputs(task.view, demos, true_model=task.mdp),
+        budget=30,
+        seed=3,
+    )
+    value = float(irl.expected_return(task.mdp, learnt.policy, task.reward))
+    assert row["return"] == pytest.approx(value, abs=1e-12)
+    assert row["normalised_return"] == pytest.approx(
+        (value - task.random_return) / (task.optimal_return - task.random_return), abs=1e-12
+    )
+    assert row["regret"] == pytest.approx(task.optimal_return - value, abs=1e-12)
+    coverage = task.reachable / task.reachable.sum()
+    assert row["epic"] == pytest.approx(
+        irl.epic_distance(learnt.reward, task.reward, discount=1.0, state_dist=coverage), abs=1e-12
+    )
+    assert row["action_match"] == action_match(
+        learnt.policy.argmax(axis=1), task.expert_greedy, task.reachable
+    )
+    assert row["demonstrations"] == 30 and row["demo_transitions"] == regimes.demonstrated_steps(
+        demos
+    )
+    assert row["env_steps"] == 0 and row["train_seconds"] > 0
+    history = json.loads(row[baselines.HISTORY_COLUMN])
+    assert len(history["gap"]) == len(history["grad_norm"]) == row["irl_iterations"] + 1
+    assert history["gap"][-1] == pytest.approx(row["irl_feature_gap"], rel=1e-3)
+    assert row["irl_converged"] is True
+
+
+def test_a_cell_gives_the_same_row_every_time_but_for_its_timing():
+    first = baselines.run_cell("caresser-default", "mce_irl", 500, 1, regime="explored-model")
+    second = baselines.run_cell("caresser-default", "mce_irl", 500, 1, regime="explored-model")
+    first.pop("train_seconds"), second.pop("train_seconds")
+    assert first == second
+    other = baselines.run_cell("caresser-default", "mce_irl", 500, 2, regime="explored-model")
+    assert other["return"] != first["return"]
+
+
+@pytest.mark.slow
+def test_irl_on_the_exact_model_recovers_a_representable_reward_to_95_percent():
+    for seed in (0, 1):
+        row = baselines.run_cell(
+            "caresser-default",
+            "mce_irl",
+            300,
+            seed,
+            regime="exact-model",
+            ground_truth="random-linear",
+        )
+        assert row["normalised_return"] > 0.95, seed
+        few = baselines.run_cell(
+            "caresser-default",
+            "mce_irl",
+            3,
+            seed,
+            regime="exact-model",
+            ground_truth="random-linear",
+        )
+        assert row["epic"] < few["epic"], seed  # more demonstrations, a closer reward
+
+
+def test_rl_and_bc_rows_say_what_they_consumed():
+    rl = baselines.run_cell("frozenlake", "q_learning", 1_000, 0)
+    assert rl["regime"] == "env-steps" and rl["budget"] == 1_000
+    assert 1_000 <= rl["env_steps"] < 1_000 + baselines.QLearningConfig().num_envs
+    assert rl["demonstrations"] == 0 and rl["epic"] is None
+    bc = baselines.run_cell("frozenlake", "bc", 10, 0)
+    assert bc["regime"] == "demonstrations" and bc["demonstrations"] == 10 and bc["env_steps"] == 0
+    assert bc["irl_converged"] is None and bc["epic"] is None
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        (
+            {"method": "optimal", "budget": 5},
+            r"budget must be 0 for the reference method 'optimal'",
+        ),
+        ({"method": "bc", "budget": 0}, r"budget must be >= 1 for method 'bc', got 0"),
+        ({"method": "bc", "budget": 2.5}, r"budget must be an int, got 2.5"),
+        ({"method": "bc", "budget": 3, "regime": "env-steps"}, r"regime must be one of"),
+        ({"method": "bc", "budget": 3, "task": "pong"}, r"task must be"),
+    ],
+)
+def test_bad_cells_are_refused_naming_the_field(kwargs, match):
+    arguments = {"task": "frozenlake", "seed": 0} | kwargs
+    with pytest.raises(ValueError, match=match):
+        baselines.run_cell(
+            arguments.pop("task"), arguments.pop("method"), arguments.pop("budget"), **arguments
+        )
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"rationality": 0.0}, r"rationality must be > 0"),
+        ({"demonstrations": 0}, r"demonstrations must be a positive int, got 0"),
+        ({"exploration": "greedy"}, r"exploration must be one of"),
+        ({"epsilon": 1.5}, r"epsilon must be in \[0, 1\]"),
+        ({"prior": 0.0}, r"prior must be > 0"),
+        ({"bc_smoothing": -1.0}, r"bc_smoothing must be >= 0"),
+        ({"irl": "lbfgs"}, r"irl must be a LearningConfig, got str"),
+        (
+            {"rl_configs": (("ppo", baselines.A2CConfig()),)},
+            r"rl_configs\['ppo'\] must be a PPOConfig",
+        ),
+        ({"rl_configs": (("sac", None),)}, r"rl_configs must hold \(method, config\) pairs"),
+    ],
+)
+def test_bad_cell_settings_raise_value_errors_naming_the_field(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        baselines.CellSettings(**kwargs)
+
+
+def test_rl_config_overrides_replace_the_defaults():
+    settings = baselines.CellSettings(rl_configs=(("ppo", baselines.PPOConfig(n_epochs=2)),))
+    assert settings.rl_config("ppo").n_epochs == 2
+    assert settings.rl_config("a2c") == baselines.DEFAULT_CONFIGS["a2c"]
 
 
 @pytest.mark.parametrize(
@@ -48,6 +177,16 @@ def test_random_linear_reward_is_scaled_to_unit_maximum_and_zero_at_the_terminal
             lambda: baselines.train_q_learning(1_000, 0, baselines.PPOConfig()),
             r"config must be a QLearningConfig",
         ),
+        (
+            lambda: baselines.train_q_learning(
+                1_000, 0, env=baselines.RLEnvironment.caresser(), env_kwargs={}
+            ),
+            r"give env or env_kwargs, not both",
+        ),
+        (
+            lambda: baselines.train_q_learning(1_000, 0, env="FrozenLake-v1"),
+            r"env must be an RLEnvironment",
+        ),
     ],
 )
 def test_bad_training_arguments_raise_value_errors(call, match):
@@ -55,88 +194,20 @@ def test_bad_training_arguments_raise_value_errors(call, match):
         call()
 
 
-def test_expert_is_between_random_and_optimal(setup):
-    assert setup.random_return < setup.expert_return < setup.optimal.value
-    assert setup.expert_policy.shape == (setup.mdp.horizon, setup.mdp.n_states, setup.mdp.n_actions)
-    np.testing.assert_allclose(setup.expert_policy.sum(axis=-1), 1.0)
+def test_q_learning_trains_on_a_toy_text_env_and_beats_random():
+    task = baselines.make_task("cliffwalking")
+    run = baselines.train_q_learning(20_000, 0, env=task.environment)
+    value = task.expected_return(run.checkpoints[-1].policy)
+    assert task.normalised(value) > 0.9
+    assert run.model.shape == (48, 4)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_irl_from_300_demonstrations_reaches_95_percent_of_the_experts_return(setup, seed):
-    demos = baselines.sample_expert_demonstrations(setup, 300, seed)
-    policy, reward, _ = baselines.fit_irl(setup, demos)
-    assert reward.shape == (setup.mdp.n_states, setup.mdp.n_actions)
-    value = evaluation.policy_return(setup.mdp, policy, setup.reward)
-    assert setup.expert_return > 0
-    assert value >= 0.95 * setup.expert_return
-    assert value <= setup.optimal.value + 1e-9
-
-
-@pytest.mark.parametrize("reward_seed", [0, 1])
-def test_irl_recovers_a_random_linear_reward_to_95_percent_of_the_expert(reward_seed):
-    config = baselines.ComparisonConfig(ground_truth="random-linear", reward_seed=reward_seed)
-    setup = baselines.make_setup(config)
-    assert setup.env_kwargs["reward"] is setup.reward
-    policy, _, _ = baselines.fit_irl(setup, baselines.sample_expert_demonstrations(setup, 300, 0))
-    value = evaluation.policy_return(setup.mdp, policy, setup.reward)
-    # Normalised by the random policy, since a random reward's returns can be of either sign.
-    gained = (value - setup.random_return) / (setup.expert_return - setup.random_return)
-    assert gained >= 0.95
-    assert value <= setup.optimal.value + 1e-9
-
-
-def test_expert_demonstrations_are_reproducible_under_a_seed(setup):
-    first = baselines.sample_expert_demonstrations(setup, 20, 7)
-    again = baselines.sample_expert_demonstrations(setup, 20, 7)
-    other = baselines.sample_expert_demonstrations(setup, 20, 8)
-    assert np.asarray(first.states).shape == (20, setup.mdp.horizon)
-    for a, b in zip(first[:3], again[:3], strict=True):
-        np.testing.assert_array_equal(a, b)
-    assert not np.array_equal(first.actions, other.actions)
-
-
-TINY = baselines.ComparisonConfig(seeds=(0, 1), n_demonstrations=(10, 30), env_steps=SMALL_STEPS)
-
-
-@pytest.fixture(scope="module")
-def tiny_results(float64):
+def test_sb3_writes_tensorboard_logs_when_asked(tmp_path):
     pytest.importorskip("stable_baselines3")
-    return baselines.compare(TINY)
-
-
-@pytest.mark.slow
-def test_compare_returns_one_tidy_row_per_method_seed_and_budget(tiny_results):
-    assert list(tiny_results.columns) == baselines.RESULT_COLUMNS
-    counts = tiny_results.groupby("method").size().to_dict()
-    assert counts == {
-        "optimal": 2,
-        "expert": 2,
-        "random": 2,
-        "mce_irl": 4,
-        "ppo": 4,
-        "a2c": 4,
-        "dqn": 4,
-        "q_learning": 4,
-    }
-    irl_rows = tiny_results[tiny_results["kind"] == "irl"]
-    assert (irl_rows["env_steps"] == 0).all() and (irl_rows["demo_transitions"] > 0).all()
-    rl_rows = tiny_results[tiny_results["kind"] == "rl"]
-    assert (rl_rows["env_steps"] >= rl_rows["budget"]).all()
-    assert (rl_rows["n_demonstrations"] == 0).all()
-    assert set(rl_rows["budget"]) == set(SMALL_STEPS)
-
-
-@pytest.mark.slow
-def test_no_learner_beats_the_value_iteration_upper_bound(tiny_results):
-    optimal = tiny_results.attrs["optimal_return"]
-    assert (tiny_results["return"] <= optimal + 1e-9).all()
-    assert (tiny_results["normalised_return"] <= 1 + 1e-9).all()
-    reference = tiny_results.set_index("method").loc[["optimal", "random"]]
-    np.testing.assert_allclose(reference["normalised_return"].to_numpy(), [1, 1, 0, 0], atol=1e-12)
-
-
-@pytest.mark.slow
-def test_compare_reproduces_its_results_under_fixed_seeds(tiny_results):
-    again = baselines.compare(TINY)
-    columns = [c for c in baselines.RESULT_COLUMNS if c != "wall_clock_s"]
-    pd.testing.assert_frame_equal(tiny_results[columns], again[columns])
+    pytest.importorskip("tensorboard")
+    task = baselines.make_task("frozenlake")
+    baselines.train(
+        "a2c", 200, 0, env=task.environment, tensorboard_log=str(tmp_path), tb_log_name="run"
+    )
+    events = list(tmp_path.glob("run_*/events.out.tfevents.*"))
+    assert events and events[0].stat().st_size > 0

@@ -1,5 +1,5 @@
 """Tests of caresser_gym.baselines.stats: t-intervals against a t-table, the summary of a
-hand-made comparison table, and the result files."""
+hand-made results table."""
 
 from __future__ import annotations
 
@@ -14,42 +14,47 @@ from caresser_gym import baselines
 
 def results_table() -> pd.DataFrame:
     """Two seeds of one RL method at two budgets and of the random reference."""
+    base = {"task": "frozenlake", "ground_truth": "env", "expert": "soft-optimal"}
     rows = []
     for seed, returns in enumerate(([1.0, 2.0], [1.4, 2.6])):
         for budget, value in zip((100, 1_000), returns, strict=True):
             rows.append(
-                {
+                base
+                | {
                     "method": "ppo",
-                    "kind": "rl",
+                    "regime": "env-steps",
                     "seed": seed,
                     "budget": budget,
                     "env_steps": budget + seed,
-                    "n_demonstrations": 0,
+                    "demonstrations": 0,
                     "demo_transitions": 0,
                     "return": value,
                     "normalised_return": value / 3,
+                    "regret": 3 - value,
+                    "epic": None,
                     "action_match": 0.5 + 0.1 * seed,
-                    "wall_clock_s": 1.0 + seed,
+                    "train_seconds": 1.0 + seed,
                 }
             )
         rows.append(
-            {
+            base
+            | {
                 "method": "random",
-                "kind": "reference",
+                "regime": "reference",
                 "seed": seed,
                 "budget": 0,
                 "env_steps": 0,
-                "n_demonstrations": 0,
+                "demonstrations": 0,
                 "demo_transitions": 0,
                 "return": 0.25,
                 "normalised_return": 0.0,
+                "regret": 2.75,
+                "epic": None,
                 "action_match": 1 / 7,
-                "wall_clock_s": 0.0,
+                "train_seconds": 0.0,
             }
         )
-    table = pd.DataFrame(rows, columns=baselines.RESULT_COLUMNS)
-    table.attrs.update(optimal_return=3.0, random_return=0.25)
-    return table
+    return pd.DataFrame(rows, columns=baselines.RESULT_COLUMNS)
 
 
 def test_summarise_gives_means_and_t_intervals_over_seeds():
@@ -61,7 +66,8 @@ def test_summarise_gives_means_and_t_intervals_over_seeds():
     ]  # in the order the rows first appear
     row = summary.iloc[1]
     assert row["n_seeds"] == 2
-    assert row["env_steps"] == 1_000.5
+    assert row["env_steps_mean"] == 1_000.5
+    assert np.isnan(row["epic_mean"]) and np.isnan(row["epic_ci95"])  # no reward: empty
     assert row["return_mean"] == pytest.approx(2.3)
     # Two seeds: t(0.975, 1) = 12.706 (a t-table); sd = 0.4243; half-width = t sd / sqrt(2).
     assert row["return_ci95"] == pytest.approx(12.706 * 0.42426 / np.sqrt(2), rel=1e-4)
@@ -69,8 +75,8 @@ def test_summarise_gives_means_and_t_intervals_over_seeds():
 
 
 def test_summarise_names_missing_columns():
-    with pytest.raises(ValueError, match=r"results lack the columns \['wall_clock_s'\]"):
-        baselines.summarise(results_table().drop(columns="wall_clock_s"))
+    with pytest.raises(ValueError, match=r"results lack the columns \['train_seconds'\]"):
+        baselines.summarise(results_table().drop(columns="train_seconds"))
 
 
 def test_confidence_interval_matches_a_t_table():
@@ -89,15 +95,3 @@ def test_to_records_gives_plain_python_values_and_none_for_nan():
     assert records == [{"a": 1, "b": None}, {"a": 2, "b": 0.5}]
     assert type(records[0]["a"]) is int
     json.dumps(records)  # serialisable as it is
-
-
-def test_write_results_writes_csv_json_and_summary(tmp_path):
-    results = results_table()
-    paths = baselines.write_results(results, tmp_path)
-    assert [p.name for p in paths] == ["results.csv", "results.json", "summary.csv"]
-    pd.testing.assert_frame_equal(pd.read_csv(paths[0]), results, check_dtype=False)
-    data = json.loads(paths[1].read_text())
-    assert data["attrs"] == {"optimal_return": 3.0, "random_return": 0.25}
-    assert data["rows"] == baselines.to_records(results)
-    summary = pd.read_csv(paths[2])
-    assert summary["return_mean"].tolist() == pytest.approx([1.2, 2.3, 0.25])

@@ -109,7 +109,7 @@ def test_exact_evaluation_equals_monte_carlo_within_statistical_error(mdp, which
 
 
 def test_exact_evaluation_equals_monte_carlo_under_a_reward_table(mdp):
-    reward = baselines.random_linear_reward(mdp, 3)
+    reward = baselines.make_task("caresser-default", "random-linear", seed=3).reward
     policy = np.random.default_rng(2).dirichlet(np.ones(mdp.n_actions), size=mdp.n_states)
     exact = evaluation.policy_return(mdp, policy, reward)
     estimate = evaluation.monte_carlo_return(

@@ -61,8 +61,16 @@ def test_the_example_specs_are_valid_and_sized_as_documented():
     study = load_spec(EXAMPLES / "study.toml")
     assert study.kinds == ("study-replication",)
     assert all(len(block.seeds) >= 20 for block in study.blocks)
-    benchmark = load_spec(EXAMPLES / "benchmark.toml")
-    assert benchmark.kinds == ("benchmark-cell",)
-    assert all(len(block.seeds) >= 10 for block in benchmark.blocks)
-    methods = {cell.params["method"] for cell in benchmark.cells()}
-    assert {"mce_irl", "ppo", "a2c", "dqn", "q_learning", "optimal", "expert", "random"} <= methods
+    for name in ("benchmark.toml", "benchmark-full.toml"):
+        benchmark = load_spec(EXAMPLES / name)
+        assert benchmark.kinds == ("benchmark-cell",)
+        assert all(len(block.seeds) >= 10 for block in benchmark.blocks)
+        pairs = {(cell.params["method"], cell.params["regime"]) for cell in benchmark.cells()}
+        assert {
+            ("mce_irl", "exact-model"),
+            ("mce_irl", "demo-model"),
+            ("mce_irl", "explored-model"),
+            ("bc", "demonstrations"),
+            *((m, "env-steps") for m in ("ppo", "a2c", "dqn", "q_learning")),
+            *((m, "reference") for m in ("optimal", "expert", "random")),
+        } <= pairs

@@ -1,5 +1,5 @@
 """Tests of the job kinds: the registry, one tiny real cell of each kind checked against the
-library run by itself (``run_cohort`` as ``caresser cohort`` calls it, ``baselines.compare``),
+library run by itself (``run_cohort`` as ``caresser cohort`` calls it, ``baselines.run_cell``),
 and the Ray engine against the local one on those cells."""
 
 from __future__ import annotations
@@ -10,7 +10,8 @@ import jax
 import numpy as np
 import pytest
 
-from caresser_gym.baselines import RESULT_COLUMNS, ComparisonConfig, compare
+from caresser_gym import baselines
+from caresser_gym.baselines import HISTORY_COLUMN, RESULT_COLUMNS
 from caresser_gym.learning.policy import LearningConfig
 from caresser_gym.loop.caresser import CaresserConfig
 from caresser_gym.loop.cohort import run_cohort
@@ -41,10 +42,12 @@ max_iterations = 100
 [[grid]]
 kind = "benchmark-cell"
 method = ["mce_irl"]
+regime = ["demo-model"]
 budget = [5]
 
 [[grid]]
 kind = "benchmark-cell"
+task = ["frozenlake"]
 method = ["q_learning"]
 budget = [1000]
 
@@ -143,22 +146,27 @@ def test_a_study_replication_is_the_cohort_study_of_caresser_cohort(tiny_real_sw
     assert row["robot_match"] == results["robot_match"][0][1]
 
 
-def test_benchmark_cells_are_the_rows_of_the_comparison_protocol(tiny_real_sweep):
+def test_benchmark_cells_are_the_rows_of_the_benchmark_protocol(tiny_real_sweep):
     table, out = tiny_real_sweep
     cells = table[table["job"] == "benchmark-cell"].set_index("method")
-    # The comparison protocol run by itself, in float64 as examples/irl_vs_rl.py runs it.
-    config = ComparisonConfig(
-        seeds=(0,), n_demonstrations=(5,), env_steps=(1000,), methods=("q_learning",)
-    )
+    # The protocol run by itself, in float64 as caresser benchmark runs it.
     with jax.enable_x64(True):
-        expected = compare(config).set_index("method")
-    for method in ("mce_irl", "q_learning", "optimal"):
-        for column in RESULT_COLUMNS:
-            if column in ("method", "wall_clock_s"):
+        expected = {
+            "mce_irl": baselines.run_cell("caresser-default", "mce_irl", 5, 0, regime="demo-model"),
+            "q_learning": baselines.run_cell("frozenlake", "q_learning", 1000, 0),
+            "optimal": baselines.run_cell("caresser-default", "optimal", 0, 0),
+        }
+    for method, row in expected.items():
+        for column in [*RESULT_COLUMNS, HISTORY_COLUMN]:
+            if column in ("method", "train_seconds", "seed") or column not in row:
                 continue
-            assert cells.loc[method, column] == expected.loc[method, column], (method, column)
+            value, wanted = cells.loc[method, column], row[column]
+            if wanted is None:
+                assert np.isnan(value), (method, column)
+            else:
+                assert value == wanted, (method, column)
     timings = load_results(out, timings=True).set_index("cell_id")
-    assert timings.loc[cells["cell_id"], "wall_clock_s"].notna().all()
+    assert timings.loc[cells["cell_id"], "train_seconds"].notna().all()
 
 
 @pytest.mark.ray

@@ -104,10 +104,10 @@ def test_timing_columns_of_a_kind_go_to_timings_csv_not_results_csv(tmp_path):
     store = SweepStore(tmp_path, spec)
     store.open(fresh=False)
     store.record(
-        cell, _outcome(cell, method="optimal", wall_clock_s=0.5, **{"return": 1.0}), "local"
+        cell, _outcome(cell, method="optimal", train_seconds=0.5, **{"return": 1.0}), "local"
     )
-    assert "wall_clock_s" not in load_results(tmp_path).columns
-    assert load_results(tmp_path, timings=True)["wall_clock_s"].tolist() == [0.5]
+    assert "train_seconds" not in load_results(tmp_path).columns
+    assert load_results(tmp_path, timings=True)["train_seconds"].tolist() == [0.5]
 
 
 def test_leftover_temporary_files_of_a_killed_write_are_removed_on_open(tmp_path, spec):

@@ -1,0 +1,383 @@
+"""``caresser benchmark``: the IRL-versus-RL grid on the sweep runner, and its result files.
+
+The grid (:class:`Grid`; :data:`DEFAULT` is the published one, :data:`FULL` a larger one,
+:data:`QUICK` the five-minute check) crosses settings (task x ground truth x expert) with every method in every regime:
+
+* MCE-IRL in ``exact-model`` and ``demo-model`` and behaviour cloning (``demonstrations``) at
+  N demonstrations;
+* MCE-IRL in ``explored-model`` (N = ``CellSettings.demonstrations``, 30) and PPO, A2C, DQN and
+  Q-learning (``env-steps``) at K environment steps;
+* the optimal, expert and random references;
+
+each at every seed. :func:`grid_spec` turns a grid into a sweep spec of ``benchmark-cell``
+cells (:mod:`caresser_gym.sweep.jobs`), one ``[[grid]]`` block per setting and regime family
+(``examples/sweeps/benchmark.toml`` is :data:`DEFAULT`'s and ``benchmark-full.toml``
+:data:`FULL`'s, for ``caresser sweep``), and
+:func:`run_benchmark` runs it with :func:`caresser_gym.sweep.run_sweep` into ``OUT/sweep``
+(rows saved as cells finish; a rerun resumes) and then writes:
+
+* ``OUT/results.csv``: one row per finished cell, the columns of
+  :data:`~caresser_gym.baselines.RESULT_COLUMNS` (``epic`` empty for methods without a reward);
+* ``OUT/irl_histories.jsonl``: per MCE-IRL cell, its keys and the gap and gradient-norm
+  histories;
+* ``OUT/summary.csv`` and ``OUT/summary.md``: mean and 95% CI per task x ground truth x expert
+  x method x regime x budget (:mod:`caresser_gym.baselines.report`);
+* ``OUT/plots/``: normalised return against environment steps and against demonstrations, and
+  EPIC against demonstrations, one panel per regime and setting.
+
+The sweep package is imported when a benchmark runs (it imports this package's protocol).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from caresser_gym.baselines.configs import RL_METHODS
+from caresser_gym.baselines.protocol import HISTORY_COLUMN, RESULT_COLUMNS
+from caresser_gym.baselines.regimes import BC_METHOD, IRL_METHOD, REFERENCE_METHODS
+from caresser_gym.records.io import write_atomic, write_json_atomic, write_text_atomic
+
+SWEEP_DIR = "sweep"
+MARKER = "benchmark.json"
+MARKER_FORMAT = "caresser-benchmark/1"
+OUTPUTS = ("results.csv", "irl_histories.jsonl", "summary.csv", "summary.md")
+
+
+@dataclasses.dataclass(frozen=True)
+class Grid:
+    """A benchmark grid (module docstring).
+
+    Attributes:
+        settings: (task, ground truth, expert) triples.
+        demonstrations: N of exact-model, demo-model and behaviour cloning.
+        env_steps: K of explored-model and the RL methods.
+        rl_methods: the RL methods to run.
+        seeds: seeds 0 .. seeds - 1 of every cell.
+        params: fixed ``benchmark-cell`` parameters of every cell (e.g. ``{"tensorboard": DIR}``).
+        name: a title.
+    """
+
+    settings: tuple[tuple[str, str, str], ...]
+    demonstrations: tuple[int, ...]
+    env_steps: tuple[int, ...]
+    rl_methods: tuple[str, ...] = RL_METHODS
+    seeds: int = 10
+    params: tuple[tuple[str, Any], ...] = ()
+    name: str = "IRL vs RL"
+
+    def __post_init__(self) -> None:
+        if not self.settings:
+            raise ValueError("settings must name at least one (task, ground truth, expert)")
+        if self.seeds < 1:
+            raise ValueError(f"seeds must be >= 1, got {self.seeds!r}")
+        unknown = [m for m in self.rl_methods if m not in RL_METHODS]
+        if unknown:
+            raise ValueError(f"rl_methods must be from {list(RL_METHODS)}, got {unknown}")
+
+    def with_options(self, *, seeds: int | None = None, **params: Any) -> Grid:
+        """The grid with another number of seeds and more fixed cell parameters."""
+        merged = dict(self.params) | {k: v for k, v in params.items() if v is not None}
+        return dataclasses.replace(
+            self, seeds=self.seeds if seeds is None else seeds, params=tuple(merged.items())
+        )
+
+
+DEFAULT_SETTINGS = (
+    ("caresser-default", "env", "soft-optimal"),
+    ("caresser-default", "random-linear", "soft-optimal"),
+    ("caresser-default", "therapist", "therapist"),
+    ("caresser-virtual-mci-1", "therapist", "therapist"),
+    ("caresser-virtual-dementia-1", "therapist", "therapist"),
+    ("frozenlake", "env", "soft-optimal"),
+    ("cliffwalking", "env", "soft-optimal"),
+)
+DEFAULT = Grid(
+    settings=DEFAULT_SETTINGS,
+    demonstrations=(3, 10, 30, 100, 300),
+    env_steps=(1_000, 3_000, 10_000),
+    seeds=10,
+    name="IRL vs RL, the default grid",
+)
+"""The published grid (README "IRL versus RL"; ``examples/sweeps/benchmark.toml``): seven
+settings, 10 seeds, RL and exploration budgets up to 10,000 steps (2,030 cells, about 20
+CPU-minutes)."""
+FULL = Grid(
+    settings=(
+        *DEFAULT_SETTINGS[:4],
+        ("caresser-virtual-mci-2", "therapist", "therapist"),
+        DEFAULT_SETTINGS[4],
+        ("caresser-virtual-dementia-2", "therapist", "therapist"),
+        *DEFAULT_SETTINGS[5:],
+    ),
+    demonstrations=(3, 10, 30, 100, 300),
+    env_steps=(1_000, 3_000, 10_000, 30_000),
+    seeds=10,
+    name="IRL vs RL, the full grid",
+)
+"""The larger grid (``caresser benchmark --full``; ``examples/sweeps/benchmark-full.toml``):
+two virtual patients per group and RL budgets up to 30,000 steps (3,420 cells, about 75
+CPU-minutes)."""
+QUICK = Grid(
+    settings=(("caresser-default", "env", "soft-optimal"), ("frozenlake", "env", "soft-optimal")),
+    demonstrations=(10, 100),
+    env_steps=(2_000,),
+    seeds=2,
+    name="IRL vs RL, quick",
+)
+"""``caresser benchmark --quick``: every method and regime on two tasks, 2 seeds, small budgets."""
+
+
+def grid_spec(grid: Grid) -> dict[str, Any]:
+    """The sweep spec (the dict :func:`caresser_gym.sweep.parse_spec` reads) of a grid."""
+    demos, steps = list(grid.demonstrations), list(grid.env_steps)
+    blocks = []
+    for task, truth, expert in grid.settings:
+        setting = {"task": [task], "ground_truth": [truth], "expert": [expert]}
+        families = [
+            {"method": [IRL_METHOD], "regime": ["exact-model", "demo-model"], "budget": demos},
+            {"method": [BC_METHOD], "regime": ["demonstrations"], "budget": demos},
+            {"method": [IRL_METHOD], "regime": ["explored-model"], "budget": steps},
+            {"method": list(grid.rl_methods), "regime": ["env-steps"], "budget": steps},
+            {"method": list(REFERENCE_METHODS), "regime": ["reference"], "budget": [0]},
+        ]
+        for family in families:
+            if family["method"]:
+                block = setting | family
+                if grid.params:
+                    block["params"] = dict(grid.params)
+                blocks.append(block)
+    return {
+        "description": grid.name,
+        "kind": "benchmark-cell",
+        "replications": grid.seeds,
+        "grid": blocks,
+        "summary": {
+            "group_by": ["task", "ground_truth", "expert", "method", "regime", "budget"],
+            "metrics": ["normalised_return", "return", "epic", "action_match", "env_steps"],
+        },
+    }
+
+
+def grid_toml(grid: Grid) -> str:
+    """The grid's spec as TOML text (``caresser sweep SPEC`` runs the same cells)."""
+    spec = grid_spec(grid)
+    lines = [
+        f"description = {json.dumps(spec['description'])}",
+        f"kind = {json.dumps(spec['kind'])}",
+        f"replications = {spec['replications']}",
+    ]
+    for block in spec["grid"]:
+        lines += ["", "[[grid]]"]
+        lines += [f"{key} = {json.dumps(value)}" for key, value in block.items() if key != "params"]
+        if "params" in block:
+            lines += ["[grid.params]"]
+            lines += [f"{key} = {json.dumps(value)}" for key, value in block["params"].items()]
+    lines += ["", "[summary]"]
+    lines += [f"{key} = {json.dumps(value)}" for key, value in spec["summary"].items()]
+    return "\n".join(lines) + "\n"
+
+
+@dataclasses.dataclass(frozen=True)
+class BenchmarkReport:
+    """What :func:`run_benchmark` did.
+
+    Attributes:
+        folder: OUT.
+        cells, ran, skipped, failed: the sweep's counts.
+        seconds: wall-clock of this call's cells.
+        cpu_seconds: CPU time of every finished cell (all runs).
+        results: the results table (``OUT/results.csv``).
+        summary: the summary table (``OUT/summary.csv``).
+        files: the files written.
+    """
+
+    folder: Path
+    cells: int
+    ran: int
+    skipped: int
+    failed: int
+    seconds: float
+    cpu_seconds: float
+    results: pd.DataFrame
+    summary: pd.DataFrame
+    files: list[Path]
+
+
+def run_benchmark(
+    out: str | os.PathLike,
+    *,
+    grid: Grid = DEFAULT,
+    engine: str = "local",
+    workers: int | None = None,
+    address: str | None = None,
+    fresh: bool = False,
+    progress: bool = True,
+    command: str = "",
+) -> BenchmarkReport:
+    """Run (or resume) a benchmark grid into ``out`` (module docstring).
+
+    Args:
+        out: the benchmark folder (created if missing).
+        grid: the grid (:data:`DEFAULT`, :data:`FULL`, :data:`QUICK` or your own).
+        engine, workers, address: where cells run (:func:`caresser_gym.sweep.run_sweep`).
+        fresh: discard earlier results in ``out`` (only in a folder a benchmark created).
+        progress: a progress bar over cells (stderr).
+        command: the command line, recorded in ``summary.md``.
+
+    Returns:
+        A :class:`BenchmarkReport`.
+
+    Raises:
+        ValueError: a folder that holds something else, a changed grid (use ``fresh``), bad
+            engine settings.
+        KeyboardInterrupt: interrupted; the finished cells are saved, their result files
+            written, and the same call resumes.
+    """
+    from caresser_gym.sweep import parse_spec, run_sweep
+
+    folder = Path(out)
+    _check_folder(folder, fresh)
+    spec = parse_spec(grid_spec(grid))
+    folder.mkdir(parents=True, exist_ok=True)
+    if fresh:
+        for name in (*OUTPUTS, MARKER):
+            (folder / name).unlink(missing_ok=True)
+        shutil.rmtree(folder / "plots", ignore_errors=True)
+    write_json_atomic(
+        folder / MARKER,
+        {"format": MARKER_FORMAT, "grid": grid.name, "spec": f"{SWEEP_DIR}/spec.toml"},
+    )
+    began = time.perf_counter()
+    try:
+        sweep = run_sweep(
+            spec,
+            folder / SWEEP_DIR,
+            engine=engine,
+            workers=workers,
+            address=address,
+            fresh=fresh,
+            progress=progress,
+        )
+    except KeyboardInterrupt:
+        if (folder / SWEEP_DIR / "results.csv").is_file():
+            write_outputs(folder, spec, command=command, complete=False)
+        raise
+    seconds = time.perf_counter() - began
+    results, summary, files, cpu = write_outputs(folder, spec, command=command, complete=True)
+    return BenchmarkReport(
+        folder=folder,
+        cells=sweep.cells,
+        ran=sweep.ran,
+        skipped=sweep.skipped,
+        failed=sweep.failed,
+        seconds=seconds,
+        cpu_seconds=cpu,
+        results=results,
+        summary=summary,
+        files=files,
+    )
+
+
+def _check_folder(folder: Path, fresh: bool) -> None:
+    if not folder.exists() or not any(folder.iterdir()):
+        return
+    if not (folder / MARKER).is_file():
+        raise ValueError(
+            f"{str(folder)!r} is not empty and is not a benchmark folder (no {MARKER}); "
+            "choose another --out"
+        )
+
+
+def load_benchmark_results(folder: str | os.PathLike, spec: Any) -> pd.DataFrame:
+    """The finished cells of a benchmark's sweep as one table: the cells' parameters and their
+    result columns with ``train_seconds`` (and the sweep's ``cpu_seconds``) joined back, in cell
+    order. Failed cells are left out."""
+    from caresser_gym.sweep import load_results
+
+    table = load_results(Path(folder) / SWEEP_DIR, timings=True)
+    if table.empty:
+        return pd.DataFrame(columns=[*RESULT_COLUMNS, HISTORY_COLUMN])
+    table = table[table["status"] == "ok"].copy()
+    params = {cell.id: cell.params for cell in spec.cells()}
+    for name in ("task", "ground_truth", "expert", "method", "regime", "budget"):
+        if name not in table:
+            table[name] = [params[int(i)][name] for i in table["cell_id"]]
+    for name in [*RESULT_COLUMNS, HISTORY_COLUMN]:
+        if name not in table:
+            table[name] = pd.NA
+    return table.sort_values("cell_id").reset_index(drop=True)
+
+
+def write_outputs(folder: str | os.PathLike, spec: Any, *, command: str, complete: bool):
+    """Write results.csv, irl_histories.jsonl, summary.csv, summary.md and the plots.
+
+    Returns:
+        ``(results, summary, files, cpu_seconds)``.
+    """
+    from caresser_gym.baselines.report import plot_benchmark, summary_markdown
+    from caresser_gym.baselines.stats import summarise
+
+    folder = Path(folder)
+    table = load_benchmark_results(folder, spec)
+    results = table[RESULT_COLUMNS]
+    files = [write_atomic(folder / "results.csv", lambda tmp: results.to_csv(tmp, index=False))]
+    lines = []
+    for _, row in table[table["method"] == IRL_METHOD].iterrows():
+        keys = {k: _plain(row[k]) for k in ("task", "ground_truth", "expert", "regime", "budget")}
+        history = json.loads(row[HISTORY_COLUMN]) if isinstance(row[HISTORY_COLUMN], str) else {}
+        lines.append(json.dumps(keys | {"seed": int(row["seed"])} | history))
+    files.append(
+        write_text_atomic(folder / "irl_histories.jsonl", "".join(f"{x}\n" for x in lines))
+    )
+    summary = summarise(results) if len(results) else pd.DataFrame()
+    files.append(write_atomic(folder / "summary.csv", lambda tmp: summary.to_csv(tmp, index=False)))
+    cpu = float(pd.to_numeric(table.get("cpu_seconds"), errors="coerce").sum())
+    wall = pd.to_numeric(table.get("seconds"), errors="coerce").sum()
+    markdown = summary_markdown(
+        summary,
+        title=spec.description or spec.title,
+        command=command,
+        cells=len(spec.cells()),
+        finished=len(results),
+        cpu_seconds=cpu,
+        cell_seconds=float(wall),
+        complete=complete,
+    )
+    files.append(write_text_atomic(folder / "summary.md", markdown))
+    if len(summary):
+        files += plot_benchmark(summary, folder / "plots")
+    return results, summary, files, cpu
+
+
+def _plain(value: Any) -> Any:
+    return value.item() if hasattr(value, "item") else value
+
+
+def settings_of(results: pd.DataFrame) -> Sequence[tuple[str, str, str]]:
+    """The (task, ground truth, expert) settings of a results table, in order."""
+    keys = results[["task", "ground_truth", "expert"]].drop_duplicates()
+    return [tuple(row) for row in keys.itertuples(index=False)]
+
+
+__all__ = [
+    "DEFAULT",
+    "FULL",
+    "QUICK",
+    "BenchmarkReport",
+    "Grid",
+    "grid_spec",
+    "grid_toml",
+    "load_benchmark_results",
+    "run_benchmark",
+    "settings_of",
+    "write_outputs",
+]

@@ -1,0 +1,198 @@
+"""The benchmark's summary (Markdown) and plots, from :func:`caresser_gym.baselines.summarise`.
+
+``summary.md`` has one table per setting (task, ground truth, expert): a row per method x
+regime x budget with the mean and the 95% t-interval half-width over seeds of the normalised
+return, the return, the regret, EPIC and the action match, and what the learner consumed.
+The plots (matplotlib's object API on the Agg canvas, as :mod:`caresser_gym.loop.plots`) have a
+row per setting and a panel per regime, with 95% CI bands:
+
+* ``return_vs_env_steps.png``: normalised return against environment steps (RL in
+  ``env-steps``, MCE-IRL in ``explored-model``);
+* ``return_vs_demonstrations.png``: normalised return against demonstrations (MCE-IRL in
+  ``exact-model`` and ``demo-model``, behaviour cloning);
+* ``epic_vs_demonstrations.png``: EPIC distance to the true reward against demonstrations
+  (MCE-IRL in ``exact-model`` and ``demo-model``; lower is closer).
+
+Every panel also draws the expert's normalised return (dashed; 1 is optimal, 0 random).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from caresser_gym.loop.plots import new_figure, save_png
+from caresser_gym.records.io import markdown_table
+
+METHOD_LABELS = {
+    "mce_irl": "MCE-IRL",
+    "bc": "BC",
+    "ppo": "PPO",
+    "a2c": "A2C",
+    "dqn": "DQN",
+    "q_learning": "Q-learning",
+    "optimal": "optimal (value iteration)",
+    "expert": "expert",
+    "random": "random",
+}
+METHOD_COLORS = {
+    "mce_irl": "tab:blue",
+    "bc": "tab:green",
+    "ppo": "tab:orange",
+    "a2c": "tab:red",
+    "dqn": "tab:purple",
+    "q_learning": "tab:brown",
+}
+REGIME_ORDER = ("exact-model", "demo-model", "explored-model", "demonstrations", "env-steps")
+PLOTS = {
+    "return_vs_env_steps.png": (
+        ("env-steps", "explored-model"),
+        "env_steps",
+        "normalised_return",
+        "environment steps",
+    ),
+    "return_vs_demonstrations.png": (
+        ("exact-model", "demo-model", "demonstrations"),
+        "demonstrations",
+        "normalised_return",
+        "demonstrations",
+    ),
+    "epic_vs_demonstrations.png": (
+        ("exact-model", "demo-model"),
+        "demonstrations",
+        "epic",
+        "demonstrations",
+    ),
+}
+
+
+def _cell(mean: float, half: float, digits: int = 3) -> str:
+    if mean is None or (isinstance(mean, float) and math.isnan(mean)):
+        return ""
+    if half is None or (isinstance(half, float) and math.isnan(half)):
+        return f"{mean:.{digits}f}"
+    return f"{mean:.{digits}f} ± {half:.{digits}f}"
+
+
+def setting_table(summary: pd.DataFrame) -> pd.DataFrame:
+    """One setting's summary rows as the Markdown table's columns (references last)."""
+    order = {regime: i for i, regime in enumerate((*REGIME_ORDER, "reference"))}
+    rows = summary.assign(_order=summary["regime"].map(order)).sort_values(
+        ["_order", "method", "budget"], kind="stable"
+    )
+    return pd.DataFrame(
+        {
+            "method": rows["method"].map(METHOD_LABELS).fillna(rows["method"]),
+            "regime": rows["regime"],
+            "budget": rows["budget"].map(lambda b: f"{int(b):,}"),
+            "seeds": rows["n_seeds"],
+            "normalised return": [
+                _cell(m, h)
+                for m, h in zip(
+                    rows["normalised_return_mean"], rows["normalised_return_ci95"], strict=True
+                )
+            ],
+            "return": [
+                _cell(m, h) for m, h in zip(rows["return_mean"], rows["return_ci95"], strict=True)
+            ],
+            "regret": [
+                _cell(m, h) for m, h in zip(rows["regret_mean"], rows["regret_ci95"], strict=True)
+            ],
+            "EPIC": [
+                _cell(m, h) for m, h in zip(rows["epic_mean"], rows["epic_ci95"], strict=True)
+            ],
+            "action match": [
+                _cell(m, h, 2)
+                for m, h in zip(rows["action_match_mean"], rows["action_match_ci95"], strict=True)
+            ],
+            "env steps": rows["env_steps_mean"].map(lambda v: f"{v:,.0f}"),
+            "demo steps": rows["demo_transitions_mean"].map(lambda v: f"{v:,.0f}"),
+            "train s": rows["train_seconds_mean"].map(lambda v: f"{v:.2f}"),
+        }
+    )
+
+
+def summary_markdown(
+    summary: pd.DataFrame,
+    *,
+    title: str,
+    command: str = "",
+    cells: int = 0,
+    finished: int = 0,
+    cpu_seconds: float = 0.0,
+    cell_seconds: float = 0.0,
+    complete: bool = True,
+) -> str:
+    """``summary.md``: a heading, how it was made, and one table per setting."""
+    parts = [f"# {title}", ""]
+    if command:
+        parts += [f"Command: `{command}`", ""]
+    status = "" if complete else " (interrupted: rerun the same command to finish)"
+    parts += [
+        f"{finished} of {cells} cells finished{status}; {cpu_seconds / 60:.1f} CPU-minutes in "
+        f"the cells ({cell_seconds / 60:.1f} minutes of cell wall-clock in all).",
+        "",
+        "Mean ± 95% t-interval half-width over seeds. Normalised return: random 0, optimal 1; "
+        "regret: optimal return - return; EPIC: distance of the learnt reward to the true one "
+        "(0 = equivalent, 1 = opposite; MCE-IRL only); action match: share of reachable states "
+        "where the greedy action is the expert's (Eq. 2). Budget: demonstrations (exact-model, "
+        "demo-model, demonstrations) or environment steps (explored-model, env-steps).",
+        "",
+    ]
+    if summary.empty:
+        return "\n".join([*parts, "No cell has finished yet.", ""])
+    keys = ["task", "ground_truth", "expert"]
+    for key, group in summary.groupby(keys, sort=False):
+        task, truth, expert = key
+        parts += [f"## {task}: ground truth {truth}, expert {expert}", ""]
+        parts += [markdown_table(setting_table(group)), ""]
+    return "\n".join(parts)
+
+
+def plot_benchmark(summary: pd.DataFrame, folder: str | os.PathLike) -> list[Path]:
+    """The three figures of the module docstring in ``folder``; returns their paths."""
+    folder = Path(folder)
+    settings = list(summary.groupby(["task", "ground_truth", "expert"], sort=False))
+    paths = []
+    for name, (regimes, x_column, y_column, x_label) in PLOTS.items():
+        figure, axes = new_figure(
+            len(settings), len(regimes), (4.2 * len(regimes), 3.0 * len(settings))
+        )
+        for row, (key, group) in enumerate(settings):
+            for col, regime in enumerate(regimes):
+                _panel(axes[row, col], group, regime, x_column, y_column)
+                axes[row, col].set_title(f"{key[0]} ({key[1]}, {key[2]})\n{regime}", fontsize=9)
+                axes[row, col].set_xlabel(x_label)
+                axes[row, col].set_ylabel("normalised return" if y_column != "epic" else "EPIC")
+        paths.append(save_png(figure, folder / name))
+    return paths
+
+
+def _panel(ax: Any, group: pd.DataFrame, regime: str, x_column: str, y_column: str) -> None:
+    rows = group[group["regime"] == regime]
+    for method, curve in rows.groupby("method", sort=False):
+        curve = curve.sort_values(f"{x_column}_mean")
+        x = curve[f"{x_column}_mean"].to_numpy(dtype=np.float64)
+        y = curve[f"{y_column}_mean"].to_numpy(dtype=np.float64)
+        half = np.nan_to_num(curve[f"{y_column}_ci95"].to_numpy(dtype=np.float64))
+        color = METHOD_COLORS.get(method)
+        ax.plot(x, y, "o-", color=color, label=METHOD_LABELS.get(method, method))
+        ax.fill_between(x, y - half, y + half, color=color, alpha=0.2, linewidth=0)
+    if y_column == "normalised_return":
+        expert = group[group["method"] == "expert"]["normalised_return_mean"]
+        if len(expert):
+            ax.axhline(float(expert.iloc[0]), color="grey", linestyle="--", label="expert")
+    if len(rows) and rows[f"{x_column}_mean"].max() > 0:
+        ax.set_xscale("log")
+    if len(rows):
+        ax.legend(fontsize=7)
+    else:
+        ax.text(0.5, 0.5, "not in this grid", ha="center", va="center", transform=ax.transAxes)
+
+
+__all__ = ["METHOD_LABELS", "plot_benchmark", "setting_table", "summary_markdown"]

@@ -1,0 +1,176 @@
+"""Tests of caresser_gym.baselines.benchmark and ``caresser benchmark``: the grids and their
+example specs, and the command end to end at a tiny budget (results, summary, plots,
+histories, TensorBoard logs, resuming)."""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import io
+import json
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from caresser_gym.baselines import benchmark
+from caresser_gym.cli import main
+from caresser_gym.sweep import load_spec, parse_spec
+
+EXAMPLES = Path(__file__).resolve().parents[3] / "examples" / "sweeps"
+REQUIRED = [
+    "task",
+    "method",
+    "regime",
+    "seed",
+    "budget",
+    "env_steps",
+    "demonstrations",
+    "return",
+    "normalised_return",
+    "epic",
+    "action_match",
+    "train_seconds",
+]
+TINY = benchmark.Grid(
+    settings=(("frozenlake", "env", "soft-optimal"),),
+    demonstrations=(3,),
+    env_steps=(300,),
+    rl_methods=("q_learning", "a2c"),
+    seeds=2,
+    name="tiny",
+)
+
+
+def test_the_example_specs_are_the_default_and_full_grids():
+    for name, grid in (
+        ("benchmark.toml", benchmark.DEFAULT),
+        ("benchmark-full.toml", benchmark.FULL),
+    ):
+        assert load_spec(EXAMPLES / name).sha256() == parse_spec(benchmark.grid_spec(grid)).sha256()
+    assert benchmark.DEFAULT.seeds >= 10 and benchmark.FULL.seeds >= 10
+
+
+def test_a_grid_crosses_every_setting_with_every_method_in_every_regime():
+    spec = parse_spec(benchmark.grid_spec(TINY))
+    cells = spec.cells()
+    # Per setting and seed: 2 IRL regimes + BC at 1 N, explored-model + 2 RL at 1 K, 3 references.
+    assert len(cells) == 2 * (3 + 3 + 3)
+    kinds = {(c.params["method"], c.params["regime"], c.params["budget"]) for c in cells}
+    assert ("mce_irl", "explored-model", 300) in kinds and ("bc", "demonstrations", 3) in kinds
+    assert {c.params["task"] for c in cells} == {"frozenlake"}
+    parsed = parse_spec(benchmark.grid_spec(TINY.with_options(seeds=3, tensorboard="tb")))
+    assert {c.params["tensorboard"] for c in parsed.cells()} == {"tb"}
+    assert len(parsed.cells()) == 27
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"settings": ()}, r"settings must name at least one"),
+        ({"seeds": 0}, r"seeds must be >= 1, got 0"),
+        ({"rl_methods": ("sac",)}, r"rl_methods must be from"),
+    ],
+)
+def test_bad_grids_are_refused(kwargs, match):
+    arguments = {"settings": TINY.settings, "demonstrations": (3,), "env_steps": (10,)} | kwargs
+    with pytest.raises(ValueError, match=match):
+        benchmark.Grid(**arguments)
+
+
+def test_help_shows_every_option_with_its_default(capsys):
+    with pytest.raises(SystemExit):
+        main(["benchmark", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for option in (
+        "--quick",
+        "--full",
+        "--out",
+        "--engine",
+        "--workers",
+        "--seeds",
+        "--tensorboard",
+    ):
+        assert option in text
+    assert "(default local)" in text and "(default 10, --quick 2)" in text
+
+
+def test_a_folder_that_is_not_a_benchmark_is_refused(tmp_path, capsys):
+    (tmp_path / "notes.txt").write_text("mine")
+    assert main(["benchmark", "--quick", "--out", str(tmp_path)]) == 2
+    assert "is not empty and is not a benchmark folder" in capsys.readouterr().err
+    assert main(["benchmark", "--quick", "--full", "--out", str(tmp_path / "x")]) == 2
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """``caresser benchmark --quick`` with the quick grid shrunk to TINY: (folder, tb, stdout)."""
+    if importlib.util.find_spec("stable_baselines3") is None:
+        pytest.skip('stable-baselines3 is not installed (pip install "caresser-gym[rl]")')
+    folder = tmp_path_factory.mktemp("bench")
+    out, logs = folder / "out", folder / "tb"
+    patch = pytest.MonkeyPatch()
+    patch.setattr(benchmark, "QUICK", TINY)
+    args = ["benchmark", "--quick", "--out", str(out), "--workers", "1", "--quiet"]
+    try:
+        printed = io.StringIO()
+        with contextlib.redirect_stdout(printed):
+            code = main([*args, "--tensorboard", str(logs)])
+    finally:
+        patch.undo()
+    assert code == 0
+    return out, logs, printed.getvalue()
+
+
+@pytest.mark.slow
+def test_caresser_benchmark_quick_writes_results_summary_plots_and_histories(tiny_run):
+    out, logs, printed = tiny_run
+    assert f"benchmark -> {out}: 18 cells (18 run now, 0 done before, 0 failed)" in printed
+    results = pd.read_csv(out / "results.csv")
+    assert set(REQUIRED) <= set(results.columns)
+    assert len(results) == 18
+    has_reward = results["method"].isin(["mce_irl", "optimal"])
+    assert results.loc[has_reward, "epic"].notna().all()
+    assert results.loc[~has_reward, "epic"].isna().all()
+    rl = results[results["regime"] == "env-steps"]
+    assert (rl["env_steps"] >= 300).all() and (rl["demonstrations"] == 0).all()
+    histories = [
+        json.loads(line) for line in (out / "irl_histories.jsonl").read_text().splitlines()
+    ]
+    assert len(histories) == (results["method"] == "mce_irl").sum() == 6
+    assert all(len(h["gap"]) == len(h["grad_norm"]) >= 1 for h in histories)
+    text = (out / "summary.md").read_text()
+    assert text.startswith("# tiny")
+    assert "## frozenlake: ground truth env, expert soft-optimal" in text
+    assert "| MCE-IRL | demo-model | 3 | 2 |" in text and "| A2C | env-steps | 300 | 2 |" in text
+    summary = pd.read_csv(out / "summary.csv")
+    assert (summary["n_seeds"] == 2).all()
+    for name in ("return_vs_env_steps", "return_vs_demonstrations", "epic_vs_demonstrations"):
+        assert (out / "plots" / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
+    # SB3's TensorBoard logs, one run per A2C cell.
+    assert len(list(logs.glob("frozenlake-env-a2c-300-seed*_1/events.out.tfevents.*"))) == 2
+
+
+@pytest.mark.slow
+def test_caresser_benchmark_resumes_a_finished_grid_without_running_a_cell(tiny_run, capsys):
+    out, logs, _ = tiny_run
+    before = (out / "results.csv").read_bytes()
+    patch = pytest.MonkeyPatch()
+    patch.setattr(benchmark, "QUICK", TINY)
+    try:
+        code = main(
+            ["benchmark", "--quick", "--out", str(out), "--quiet", "--tensorboard", str(logs)]
+        )
+    finally:
+        patch.undo()
+    assert code == 0
+    assert "(0 run now, 18 done before, 0 failed)" in capsys.readouterr().out
+    assert (out / "results.csv").read_bytes() == before
+
+
+@pytest.mark.slow
+def test_an_interrupted_benchmark_says_so_in_its_summary(tiny_run, tmp_path):
+    out, logs, _ = tiny_run
+    spec = parse_spec(benchmark.grid_spec(TINY.with_options(tensorboard=str(logs))))
+    benchmark.write_outputs(out, spec, command="caresser benchmark", complete=False)
+    assert "(interrupted: rerun the same command to finish)" in (out / "summary.md").read_text()
