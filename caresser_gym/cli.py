@@ -341,16 +341,27 @@ def _add_sweep_parser(commands) -> None:
 
 
 def cmd_benchmark(args: argparse.Namespace) -> int:
-    from caresser_gym.baselines.benchmark import DEFAULT, FULL, QUICK, run_benchmark
+    from caresser_gym.baselines.benchmark import DEFAULT, FULL, QUICK, parse_setting, run_benchmark
     from caresser_gym.sweep.engines import WorkerDied
 
     if args.quick and args.full:
         raise ValueError("give --quick or --full, not both")
     grid = QUICK if args.quick else FULL if args.full else DEFAULT
-    grid = grid.with_options(seeds=args.seeds, tensorboard=args.tensorboard)
+    grid = grid.with_options(
+        seeds=args.seeds,
+        settings=None if args.settings is None else [parse_setting(s) for s in args.settings],
+        demonstrations=args.demonstrations,
+        env_steps=args.env_steps,
+        tensorboard=args.tensorboard,
+    )
     options = [
         "--quick" if args.quick else "--full" if args.full else "",
         f"--out {args.out}",
+        f"--settings {' '.join(args.settings)}" if args.settings else "",
+        f"--demonstrations {' '.join(map(str, args.demonstrations))}"
+        if args.demonstrations
+        else "",
+        f"--env-steps {' '.join(map(str, args.env_steps))}" if args.env_steps else "",
         f"--engine {args.engine}" if args.engine != "local" else "",
         f"--workers {args.workers}" if args.workers is not None else "",
         f"--seeds {args.seeds}" if args.seeds is not None else "",
@@ -424,6 +435,30 @@ def _add_benchmark_parser(commands) -> None:
     )
     bench.add_argument(
         "--seeds", type=int, default=None, help="seeds per cell (default 10, --quick 2)"
+    )
+    bench.add_argument(
+        "--settings",
+        nargs="+",
+        default=None,
+        metavar="TASK:TRUTH:EXPERT",
+        help="replace the grid's settings, e.g. caresser-default:therapist:therapist "
+        "frozenlake:env:soft-optimal (default: the grid's)",
+    )
+    bench.add_argument(
+        "--demonstrations",
+        nargs="+",
+        type=int,
+        default=None,
+        metavar="N",
+        help="replace the grid's demonstration budgets (default 3 10 30 100 300)",
+    )
+    bench.add_argument(
+        "--env-steps",
+        nargs="+",
+        type=int,
+        default=None,
+        metavar="K",
+        help="replace the grid's environment-step budgets (default 1000 3000 10000)",
     )
     bench.add_argument(
         "--tensorboard",

@@ -77,18 +77,78 @@ class Grid:
     def __post_init__(self) -> None:
         if not self.settings:
             raise ValueError("settings must name at least one (task, ground truth, expert)")
+        for setting in self.settings:
+            _check_setting(setting)
+        for name in ("demonstrations", "env_steps"):
+            budgets = getattr(self, name)
+            if not budgets or any(
+                isinstance(b, bool) or not isinstance(b, int) or b < 1 for b in budgets
+            ):
+                raise ValueError(f"{name} must be positive ints, got {list(budgets)!r}")
         if self.seeds < 1:
             raise ValueError(f"seeds must be >= 1, got {self.seeds!r}")
         unknown = [m for m in self.rl_methods if m not in RL_METHODS]
         if unknown:
             raise ValueError(f"rl_methods must be from {list(RL_METHODS)}, got {unknown}")
 
-    def with_options(self, *, seeds: int | None = None, **params: Any) -> Grid:
-        """The grid with another number of seeds and more fixed cell parameters."""
+    def with_options(
+        self,
+        *,
+        seeds: int | None = None,
+        settings: Sequence[tuple[str, str, str]] | None = None,
+        demonstrations: Sequence[int] | None = None,
+        env_steps: Sequence[int] | None = None,
+        **params: Any,
+    ) -> Grid:
+        """The grid with other seeds, settings or budgets (None: keep them) and more fixed
+        cell parameters. A grid cut or changed this way says so in its name."""
         merged = dict(self.params) | {k: v for k, v in params.items() if v is not None}
+        changes: dict[str, Any] = {}
+        for name, value in (
+            ("settings", settings),
+            ("demonstrations", demonstrations),
+            ("env_steps", env_steps),
+        ):
+            if value is not None and tuple(value) != getattr(self, name):
+                changes[name] = tuple(tuple(v) if name == "settings" else v for v in value)
+        name = self.name
+        if changes:
+            name = f"{self.name}, with its {' and '.join(changes).replace('_', ' ')} changed"
         return dataclasses.replace(
-            self, seeds=self.seeds if seeds is None else seeds, params=tuple(merged.items())
+            self,
+            seeds=self.seeds if seeds is None else seeds,
+            params=tuple(merged.items()),
+            name=name,
+            **changes,
         )
+
+
+def _check_setting(setting: Any) -> None:
+    from caresser_gym.baselines.tasks import EXPERTS, GROUND_TRUTHS, check_task_name, is_caresser
+
+    if not isinstance(setting, tuple) or len(setting) != 3:
+        raise ValueError(f"a setting must be (task, ground truth, expert), got {setting!r}")
+    task, truth, expert = setting
+    check_task_name(task)
+    if truth not in GROUND_TRUTHS:
+        raise ValueError(f"ground_truth must be one of {list(GROUND_TRUTHS)}, got {truth!r}")
+    if expert not in EXPERTS:
+        raise ValueError(f"expert must be one of {list(EXPERTS)}, got {expert!r}")
+    if truth == "therapist" and not is_caresser(task):
+        raise ValueError(f"ground_truth 'therapist' needs a Caresser task, got task {task!r}")
+
+
+def parse_setting(text: str) -> tuple[str, str, str]:
+    """``TASK:GROUND_TRUTH:EXPERT`` (the command line's form) as a checked setting.
+
+    Raises:
+        ValueError: not three parts, or an unknown task, ground truth or expert.
+    """
+    parts = tuple(text.split(":"))
+    if len(parts) != 3:
+        raise ValueError(f"a setting must be TASK:GROUND_TRUTH:EXPERT, got {text!r}")
+    _check_setting(parts)
+    return parts
 
 
 DEFAULT_SETTINGS = (
@@ -377,6 +437,7 @@ __all__ = [
     "grid_spec",
     "grid_toml",
     "load_benchmark_results",
+    "parse_setting",
     "run_benchmark",
     "settings_of",
     "write_outputs",

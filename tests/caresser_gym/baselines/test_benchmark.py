@@ -70,12 +70,47 @@ def test_a_grid_crosses_every_setting_with_every_method_in_every_regime():
         ({"settings": ()}, r"settings must name at least one"),
         ({"seeds": 0}, r"seeds must be >= 1, got 0"),
         ({"rl_methods": ("sac",)}, r"rl_methods must be from"),
+        ({"demonstrations": ()}, r"demonstrations must be positive ints, got \[\]"),
+        ({"env_steps": (100, 0)}, r"env_steps must be positive ints, got \[100, 0\]"),
+        ({"settings": (("pong", "env", "soft-optimal"),)}, r"task must be 'caresser-default'"),
+        ({"settings": (("frozenlake", "learnt", "soft-optimal"),)}, r"ground_truth must be one"),
+        ({"settings": (("frozenlake", "env", "oracle"),)}, r"expert must be one of"),
+        (
+            {"settings": (("frozenlake", "therapist", "therapist"),)},
+            r"ground_truth 'therapist' needs a Caresser task, got task 'frozenlake'",
+        ),
+        ({"settings": (("frozenlake", "env"),)}, r"a setting must be \(task, ground truth"),
     ],
 )
 def test_bad_grids_are_refused(kwargs, match):
     arguments = {"settings": TINY.settings, "demonstrations": (3,), "env_steps": (10,)} | kwargs
     with pytest.raises(ValueError, match=match):
         benchmark.Grid(**arguments)
+
+
+def test_a_grid_cut_on_the_command_line_keeps_the_rest_and_says_so_in_its_name():
+    cut = benchmark.DEFAULT.with_options(
+        settings=[benchmark.parse_setting("frozenlake:env:soft-optimal")], env_steps=[1_000]
+    )
+    assert cut.settings == (("frozenlake", "env", "soft-optimal"),) and cut.env_steps == (1_000,)
+    assert cut.demonstrations == benchmark.DEFAULT.demonstrations and cut.seeds == 10
+    assert cut.name == "IRL vs RL, the default grid, with its settings and env steps changed"
+    same = benchmark.DEFAULT.with_options(env_steps=list(benchmark.DEFAULT.env_steps))
+    assert same == benchmark.DEFAULT
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("frozenlake:env", r"a setting must be TASK:GROUND_TRUTH:EXPERT, got 'frozenlake:env'"),
+        ("cliffwalking:therapist:therapist", r"ground_truth 'therapist' needs a Caresser task"),
+    ],
+)
+def test_bad_settings_on_the_command_line_are_refused(text, match, capsys):
+    with pytest.raises(ValueError, match=match):
+        benchmark.parse_setting(text)
+    assert main(["benchmark", "--out", "unused", "--settings", text]) == 2
+    assert "caresser benchmark: error:" in capsys.readouterr().err
 
 
 def test_help_shows_every_option_with_its_default(capsys):
@@ -89,6 +124,9 @@ def test_help_shows_every_option_with_its_default(capsys):
         "--engine",
         "--workers",
         "--seeds",
+        "--settings",
+        "--demonstrations",
+        "--env-steps",
         "--tensorboard",
     ):
         assert option in text
