@@ -1,13 +1,11 @@
-"""Tests of the sweep directory: row order and bytes, resumption, the marker and the lock."""
+"""Tests of the sweep directory: row order and bytes, resumption and the marker (its lock is
+caresser_gym.records.lock's, tested there; the runner's use of it in test_runner.py)."""
 
 from __future__ import annotations
 
 import csv
 import json
 import random
-import subprocess
-import sys
-import time
 
 import pytest
 
@@ -18,7 +16,6 @@ from caresser_gym.sweep.results import (
     check_directory,
     format_value,
     load_results,
-    locked,
 )
 
 
@@ -160,51 +157,3 @@ def test_a_directory_the_project_did_not_create_is_refused_and_fresh_is_refused_
     with pytest.raises(ValueError, match=r"is a file, not a directory"):
         check_directory(tmp_path / "notes.txt", fresh=False)
     check_directory(tmp_path / "new", fresh=True)  # a missing or empty directory is fine
-
-
-def test_the_lock_refuses_a_second_holder_naming_the_first(tmp_path):
-    with locked(tmp_path):
-        with pytest.raises(
-            ValueError, match=r"is locked by a running sweep \(pid \d+ on .*, since"
-        ):
-            with locked(tmp_path):
-                pass
-    with locked(tmp_path):  # released
-        pass
-
-
-def test_a_lock_held_by_another_process_is_refused_and_freed_when_it_dies(tmp_path):
-    holder = subprocess.Popen(
-        [
-            sys.executable,
-            "-c",
-            "import fcntl, os, sys, time\n"
-            f"fd = os.open({str(tmp_path / '.lock')!r}, os.O_RDWR | os.O_CREAT)\n"
-            "fcntl.flock(fd, fcntl.LOCK_EX)\n"
-            'os.write(fd, b\'{"pid": %d, "host": "elsewhere", "since": "now"}\' % os.getpid())\n'
-            "print('locked', flush=True)\n"
-            "time.sleep(60)\n",
-        ],
-        stdout=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        assert holder.stdout.readline().strip() == "locked"
-        with pytest.raises(ValueError, match=rf"pid {holder.pid} on elsewhere"):
-            with locked(tmp_path):
-                pass
-    finally:
-        holder.kill()
-        holder.wait()
-    # The stale lock file of the dead process stays behind; the next sweep takes it.
-    assert (tmp_path / ".lock").exists()
-    deadline = time.monotonic() + 10
-    while True:
-        try:
-            with locked(tmp_path):
-                break
-        except ValueError:
-            if time.monotonic() > deadline:
-                raise
-            time.sleep(0.1)
-    assert json.loads((tmp_path / ".lock").read_text())["pid"] != holder.pid
