@@ -355,6 +355,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         settings=None if args.settings is None else [parse_setting(s) for s in args.settings],
         demonstrations=args.demonstrations,
         env_steps=args.env_steps,
+        rl_methods=args.rl_methods,
         tensorboard=args.tensorboard,
     )
     options = [
@@ -365,6 +366,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         if args.demonstrations
         else "",
         f"--env-steps {' '.join(map(str, args.env_steps))}" if args.env_steps else "",
+        f"--rl-methods {' '.join(args.rl_methods)}" if args.rl_methods else "",
         f"--engine {args.engine}" if args.engine != "local" else "",
         f"--workers {args.workers}" if args.workers is not None else "",
         f"--seeds {args.seeds}" if args.seeds is not None else "",
@@ -403,6 +405,10 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         )
         return 1
     return 0
+
+
+_RL_METHODS = ("ppo", "a2c", "dqn", "q_learning")
+"""baselines.RL_METHODS, spelt out: the parser does not import the benchmark (seconds)."""
 
 
 def _add_benchmark_parser(commands) -> None:
@@ -462,6 +468,14 @@ def _add_benchmark_parser(commands) -> None:
         default=None,
         metavar="K",
         help="replace the grid's environment-step budgets (default 1000 3000 10000)",
+    )
+    bench.add_argument(
+        "--rl-methods",
+        nargs="+",
+        default=None,
+        choices=_RL_METHODS,
+        metavar="METHOD",
+        help=f"replace the grid's RL methods, from {', '.join(_RL_METHODS)} (default: all)",
     )
     bench.add_argument(
         "--tensorboard",

@@ -98,9 +98,10 @@ class Grid:
         settings: Sequence[tuple[str, str, str]] | None = None,
         demonstrations: Sequence[int] | None = None,
         env_steps: Sequence[int] | None = None,
+        rl_methods: Sequence[str] | None = None,
         **params: Any,
     ) -> Grid:
-        """The grid with other seeds, settings or budgets (None: keep them) and more fixed
+        """The grid with other seeds, settings, budgets or RL methods (None: keep them) and more fixed
         cell parameters. A grid cut or changed this way says so in its name."""
         merged = dict(self.params) | {k: v for k, v in params.items() if v is not None}
         changes: dict[str, Any] = {}
@@ -108,12 +109,15 @@ class Grid:
             ("settings", settings),
             ("demonstrations", demonstrations),
             ("env_steps", env_steps),
+            ("rl_methods", rl_methods),
         ):
             if value is not None and tuple(value) != getattr(self, name):
                 changes[name] = tuple(tuple(v) if name == "settings" else v for v in value)
         name = self.name
         if changes:
-            name = f"{self.name}, with its {' and '.join(changes).replace('_', ' ')} changed"
+            labels = {"env_steps": "env steps", "rl_methods": "RL methods"}
+            changed = " and ".join(labels.get(key, key) for key in changes)
+            name = f"{self.name}, with its {changed} changed"
         return dataclasses.replace(
             self,
             seeds=self.seeds if seeds is None else seeds,

@@ -97,6 +97,14 @@ def test_a_grid_cut_on_the_command_line_keeps_the_rest_and_says_so_in_its_name()
     assert cut.name == "IRL vs RL, the default grid, with its settings and env steps changed"
     same = benchmark.DEFAULT.with_options(env_steps=list(benchmark.DEFAULT.env_steps))
     assert same == benchmark.DEFAULT
+    fewer = benchmark.DEFAULT.with_options(rl_methods=["ppo"])
+    assert fewer.rl_methods == ("ppo",) and fewer.name.endswith("with its RL methods changed")
+
+
+def test_the_command_line_offers_every_rl_method():
+    from caresser_gym import cli
+
+    assert cli._RL_METHODS == benchmark.RL_METHODS
 
 
 @pytest.mark.parametrize(
@@ -127,6 +135,7 @@ def test_help_shows_every_option_with_its_default(capsys):
         "--settings",
         "--demonstrations",
         "--env-steps",
+        "--rl-methods",
         "--tensorboard",
     ):
         assert option in text
