@@ -172,8 +172,9 @@ DEFAULT = Grid(
     name="IRL vs RL, the default grid",
 )
 """The published grid (README "IRL versus RL"; ``examples/sweeps/benchmark.toml``): seven
-settings, 10 seeds, RL and exploration budgets up to 10,000 steps (2,030 cells, about 20
-CPU-minutes)."""
+settings, 10 seeds, RL and exploration budgets up to 10,000 steps (2,310 cells; about 20
+CPU-minutes: 11.3 measured for all but DQN at 10,000 steps, 91 minutes of cell wall-clock on
+the shared two-core machine)."""
 FULL = Grid(
     settings=(
         *DEFAULT_SETTINGS[:4],
