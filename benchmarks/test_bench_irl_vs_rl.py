@@ -18,6 +18,8 @@ per-cell cost model. Run everything with::
 
 from __future__ import annotations
 
+import os
+
 import jax
 
 jax.config.update("jax_enable_x64", True)  # float64, as the benchmark's cells
@@ -32,14 +34,16 @@ from caresser_gym import baselines  # noqa: E402
 from caresser_gym.baselines.protocol import warm_up  # noqa: E402
 from caresser_gym.baselines.regimes import greedy_first_step  # noqa: E402
 
+SMOKE = os.environ.get("CARESSER_BENCHMARK_SMOKE") == "1"  # benchmarks/conftest.py
 TASK = "caresser-default"
-SEEDS = (0, 1, 2)
+SEEDS = (0,) if SMOKE else (0, 1, 2)
+DEMOS, STEPS = (10, 1_000) if SMOKE else (100, 10_000)
 CELLS = {
-    "mce_irl-exact-model": ("mce_irl", "exact-model", 100),
-    "mce_irl-demo-model": ("mce_irl", "demo-model", 100),
-    "mce_irl-explored-model": ("mce_irl", "explored-model", 10_000),
-    "bc-demonstrations": ("bc", "demonstrations", 100),
-    **{f"{m}-env-steps": (m, "env-steps", 10_000) for m in baselines.RL_METHODS},
+    "mce_irl-exact-model": ("mce_irl", "exact-model", DEMOS),
+    "mce_irl-demo-model": ("mce_irl", "demo-model", DEMOS),
+    "mce_irl-explored-model": ("mce_irl", "explored-model", STEPS),
+    "bc-demonstrations": ("bc", "demonstrations", DEMOS),
+    **{f"{m}-env-steps": (m, "env-steps", STEPS) for m in baselines.RL_METHODS},
 }
 SUITE = "irl-vs-rl"
 

@@ -10,14 +10,18 @@ Every return is exact (policy evaluation on the true model). A progress bar coun
 then the table of the bundled patient is printed, and everything is in runs/irl_vs_rl/
 (results.csv, summary.md, plots/). A rerun resumes (and finishes at once).
 
-Needs the rl extra for the SB3 methods (pip install "caresser-gym[rl]"). About three minutes on
-two CPU cores.
+Needs the rl extra for the SB3 methods (pip install "caresser-gym[rl]"); without it only
+Q-learning runs. About three minutes on two CPU cores; --small (or
+CARESSER_EXAMPLE_BUDGET=small, how CI runs it) takes one task (the bundled patient), one seed,
+10 demonstrations and 1,000 environment steps.
 
-Run: python examples/irl_vs_rl.py
+Run: python examples/irl_vs_rl.py [--small]
 """
 
 import dataclasses
 import importlib.util
+import os
+import sys
 
 from caresser_gym.baselines import benchmark
 from caresser_gym.baselines.report import setting_table
@@ -28,9 +32,16 @@ if importlib.util.find_spec("stable_baselines3") is None:
     print('stable-baselines3 is missing (pip install "caresser-gym[rl]"): running Q-learning only')
     grid = dataclasses.replace(grid, rl_methods=("q_learning",))
 
+small = "--small" in sys.argv or os.environ.get("CARESSER_EXAMPLE_BUDGET") == "small"
+if small:
+    grid = grid.with_options(
+        seeds=1, settings=grid.settings[:1], demonstrations=(10,), env_steps=(1_000,)
+    )
 print(f"{grid.name}: {len(grid.settings)} settings x every method and regime x {grid.seeds} seeds")
 report = benchmark.run_benchmark(
-    "runs/irl_vs_rl", grid=grid, command="python examples/irl_vs_rl.py"
+    "runs/irl_vs_rl_small" if small else "runs/irl_vs_rl",
+    grid=grid,
+    command=f"python examples/irl_vs_rl.py{' --small' if small else ''}",
 )
 print(
     f"{report.cells} cells ({report.ran} run now) in {report.seconds:.0f} s, "
