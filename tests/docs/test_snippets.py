@@ -19,8 +19,9 @@ FILES = ["README.md", "irl/README.md"]
 SMALL_BUDGETS = {
     "README.md": [
         (
-            "seeds=(0, 1, 2), n_demonstrations=(10, 100), env_steps=(2_000, 20_000)",
-            "seeds=(0,), n_demonstrations=(10,), env_steps=(1_000,)",
+            "benchmark.QUICK.with_options(seeds=2)",
+            "benchmark.QUICK.with_options(seeds=1, settings=[('frozenlake', 'env', "
+            "'soft-optimal')], demonstrations=[3], env_steps=[300], rl_methods=['q_learning'])",
         ),
     ],
 }
