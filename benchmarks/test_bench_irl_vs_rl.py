@@ -89,6 +89,9 @@ def test_cell_cost(benchmark, task, planning_seconds, name):
         return [baselines.run_cell(TASK, method, budget, seed, regime=regime) for seed in SEEDS]
 
     rows = benchmark.pedantic(run, rounds=1, iterations=1)
+    if benchmark.stats is None:  # --benchmark-disable: a smoke run, nothing to record
+        assert all(0 <= r["action_match"] <= 1 for r in rows)
+        return
     per_cell = benchmark.stats.stats.median / len(SEEDS)
     benchmark.extra_info.update(
         suite=SUITE,
