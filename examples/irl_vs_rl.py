@@ -27,27 +27,38 @@ from caresser_gym.baselines import benchmark
 from caresser_gym.baselines.report import setting_table
 from caresser_gym.records.io import markdown_table
 
-grid = benchmark.QUICK
-if importlib.util.find_spec("stable_baselines3") is None:
-    print('stable-baselines3 is missing (pip install "caresser-gym[rl]"): running Q-learning only')
-    grid = dataclasses.replace(grid, rl_methods=("q_learning",))
 
-small = "--small" in sys.argv or os.environ.get("CARESSER_EXAMPLE_BUDGET") == "small"
-if small:
-    grid = grid.with_options(
-        seeds=1, settings=grid.settings[:1], demonstrations=(10,), env_steps=(1_000,)
+def main() -> None:
+    # The cells run in spawned worker processes, which import this file: hence the guard.
+    grid = benchmark.QUICK
+    if importlib.util.find_spec("stable_baselines3") is None:
+        print(
+            'stable-baselines3 is missing (pip install "caresser-gym[rl]"): running Q-learning only'
+        )
+        grid = dataclasses.replace(grid, rl_methods=("q_learning",))
+
+    small = "--small" in sys.argv or os.environ.get("CARESSER_EXAMPLE_BUDGET") == "small"
+    if small:
+        grid = grid.with_options(
+            seeds=1, settings=grid.settings[:1], demonstrations=(10,), env_steps=(1_000,)
+        )
+    print(
+        f"{grid.name}: {len(grid.settings)} settings x every method and regime x {grid.seeds} seeds"
     )
-print(f"{grid.name}: {len(grid.settings)} settings x every method and regime x {grid.seeds} seeds")
-report = benchmark.run_benchmark(
-    "runs/irl_vs_rl_small" if small else "runs/irl_vs_rl",
-    grid=grid,
-    command=f"python examples/irl_vs_rl.py{' --small' if small else ''}",
-)
-print(
-    f"{report.cells} cells ({report.ran} run now) in {report.seconds:.0f} s, "
-    f"{report.cpu_seconds / 60:.1f} CPU-minutes\n"
-)
-default = report.summary[report.summary["task"] == "caresser-default"]
-print("caresser-default (env reward, soft-optimal expert), mean ± 95% CI:")
-print(markdown_table(setting_table(default)))
-print("files:", ", ".join(str(path) for path in report.files))
+    report = benchmark.run_benchmark(
+        "runs/irl_vs_rl_small" if small else "runs/irl_vs_rl",
+        grid=grid,
+        command=f"python examples/irl_vs_rl.py{' --small' if small else ''}",
+    )
+    print(
+        f"{report.cells} cells ({report.ran} run now) in {report.seconds:.0f} s, "
+        f"{report.cpu_seconds / 60:.1f} CPU-minutes\n"
+    )
+    default = report.summary[report.summary["task"] == "caresser-default"]
+    print("caresser-default (env reward, soft-optimal expert), mean ± 95% CI:")
+    print(markdown_table(setting_table(default)))
+    print("files:", ", ".join(str(path) for path in report.files))
+
+
+if __name__ == "__main__":
+    main()

@@ -44,6 +44,6 @@ def test_cohort_study_runs_the_study_and_writes_the_figures(tmp_path):
 @pytest.mark.slow
 def test_irl_vs_rl_prints_the_comparison_and_writes_the_results(tmp_path):
     out = run_example("irl_vs_rl.py", tmp_path)
-    assert "optimal return" in out and "mce_irl" in out and "q_learning" in out
-    assert "1,000 steps" in out
-    assert (tmp_path / "runs" / "irl_vs_rl" / "results.csv").is_file()
+    assert "MCE-IRL" in out and "Q-learning" in out and "explored-model" in out
+    assert "| 1,000 |" in out  # the small budget of environment steps
+    assert (tmp_path / "runs" / "irl_vs_rl_small" / "results.csv").is_file()
