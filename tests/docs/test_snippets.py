@@ -16,15 +16,7 @@ import pytest
 from processes import ROOT, checkout_env, run_python
 
 FILES = ["README.md", "irl/README.md"]
-SMALL_BUDGETS = {
-    "README.md": [
-        (
-            "benchmark.QUICK.with_options(seeds=2)",
-            "benchmark.QUICK.with_options(seeds=1, settings=[('frozenlake', 'env', "
-            "'soft-optimal')], demonstrations=[3], env_steps=[300], rl_methods=['q_learning'])",
-        ),
-    ],
-}
+SMALL_BUDGETS: dict[str, list[tuple[str, str]]] = {}
 BLOCK = re.compile(r"^```python\n(.*?)^```$", re.DOTALL | re.MULTILINE)
 
 
