@@ -224,7 +224,9 @@ class LiveSession:
             log,
             n_levels=setup.n_levels,
             max_attempts=setup.max_attempts,
+            timeout=setup.timeout,
             source="session journal",
+            allow_empty=True,  # a session stopped before its first move
         )
         session = cls(setup, policy)
         for row in log.itertuples(index=False):

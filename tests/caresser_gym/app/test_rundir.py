@@ -37,7 +37,7 @@ def test_the_journal_holds_the_board_and_every_move(run):
     run.save_live(session)
     meta = json.loads((run.live_dir / "session.json").read_text())
     assert meta["setup"]["tokens"] == session.setup.board.tokens.tolist() and meta["policy"] is None
-    assert read_log(run.live_dir / "log.csv").equals(session.log())
+    assert read_log(run.live_dir / "log.csv", timeout=SMALL.timeout).equals(session.log())
     again, _ = Run(run.path, 0, SMALL).load_live()
     assert (
         again.rows == session.rows and again.setup.board.tokens.tolist() == meta["setup"]["tokens"]
@@ -50,10 +50,10 @@ def test_a_therapist_session_stored_but_not_cleared_is_cleared_on_restart(run):
     finish(session)
     run.save_live(session)
     path = run.patient_dir / "therapist_session_1.csv"
-    write_log(session.log(), path)  # killed right after storing it
+    write_log(session.log(), path, timeout=SMALL.timeout)  # killed right after storing it
     assert run.live_status() == "saved"
     Controller(run)
-    assert not run.live_dir.exists() and read_log(path).equals(session.log())
+    assert not run.live_dir.exists() and read_log(path, timeout=SMALL.timeout).equals(session.log())
 
 
 @pytest.mark.slow  # the offline phase and an update, in background threads
@@ -77,7 +77,7 @@ def test_a_robot_session_whose_update_was_killed_is_learnt_from_on_restart(run):
     restarted.wait()
     assert restarted.state()["job"]["status"] == "done"
     assert run.completed() == 1 and not run.live_dir.exists()
-    assert read_log(run.path / "session_01" / "log.csv").equals(robot.log())
+    assert read_log(run.path / "session_01" / "log.csv", timeout=SMALL.timeout).equals(robot.log())
 
 
 def test_an_abandoned_session_is_kept_apart_and_the_next_start_deals_a_new_board(run):
@@ -88,7 +88,9 @@ def test_an_abandoned_session_is_kept_apart_and_the_next_start_deals_a_new_board
     session.time_out()
     run.save_live(session)
     kept = run.abandon_live()
-    assert kept.parent.name == "abandoned" and read_log(kept / "log.csv").equals(session.log())
+    assert kept.parent.name == "abandoned" and read_log(
+        kept / "log.csv", timeout=SMALL.timeout
+    ).equals(session.log())
     assert run.live_status() == "none" and run.therapist_logs() == []
     second = run.next_setup("therapist")
     assert second.session == first.session

@@ -116,7 +116,7 @@ def played(tmp_path_factory, example_answers):
 def test_therapist_sessions_are_logged_move_for_move_as_the_rules_give(played):
     run_dir = played["run_dir"]
     for n, (made, numbers) in enumerate(played["therapist"], start=1):
-        log = read_log(run_dir / "patient" / f"therapist_session_{n}.csv")
+        log = read_log(run_dir / "patient" / f"therapist_session_{n}.csv", timeout=SMALL.timeout)
         assert logged(log) == slow_replay(
             numbers, "sort_descending_odd", made, max_attempts=4, timeout=SMALL.timeout
         )
@@ -163,7 +163,7 @@ def test_a_robot_session_runs_alg_3_and_the_next_session_plays_the_new_policy(pl
         "metrics.json",
     ):
         assert (folder / name).is_file(), name
-    log = read_log(folder / "log.csv")
+    log = read_log(folder / "log.csv", timeout=SMALL.timeout)
     assert logged(log) == slow_replay(
         numbers, "sort_descending_odd", made, max_attempts=4, timeout=SMALL.timeout
     )
@@ -290,7 +290,7 @@ def test_with_an_access_token_every_request_needs_it(tmp_path):
 def test_a_run_directory_that_is_not_an_app_run_is_refused(tmp_path):
     (tmp_path / "thesis").mkdir()
     (tmp_path / "thesis" / "chapter1.tex").write_text("keep")
-    with pytest.raises(ValueError, match="is not empty and holds no CARESSER run"):
+    with pytest.raises(ValueError, match="is not empty and holds no CARESSER app run"):
         Run(tmp_path / "thesis", 0, SMALL)
     Run(tmp_path / "run", 0, SMALL)
     with pytest.raises(ValueError, match=r"holds a run with other settings \(seed: 0 -> 1\)"):
@@ -365,7 +365,7 @@ def test_a_server_killed_with_sigkill_resumes_the_session_where_the_log_stops(
         assert server.request("/api/session/resume", {})[0] == 200
         while server.state()["live"] is not None:
             made += play_moves(server, 1, rng)
-        log = read_log(run_dir / "patient" / "therapist_session_1.csv")
+        log = read_log(run_dir / "patient" / "therapist_session_1.csv", timeout=SMALL.timeout)
         assert logged(log) == slow_replay(
             numbers, "sort_descending_odd", made, max_attempts=4, timeout=SMALL.timeout
         )
@@ -395,7 +395,7 @@ def test_a_second_app_on_the_same_run_directory_is_refused(tmp_path):
             env=env,
             timeout=60,
         )
-        assert result.returncode == 2
+        assert result.returncode == 1  # as every command exits on a held directory
         assert result.stderr.splitlines()[-1].startswith(
             f"caresser app: error: directory '{tmp_path / 'run'}' is locked by process "
             f"{server.process.pid} (caresser app) since "

@@ -74,7 +74,7 @@ def test_a_session_logs_what_the_slow_replay_of_the_rules_gives(rule, max_attemp
         assert got == expected
         assert [r["step"] for r in session.rows] == list(range(len(moves)))
         assert {r["session"] for r in session.rows} == {7}
-        validate_log(session.log(), max_attempts=max_attempts)  # the project's schema and rules
+        validate_log(session.log(), max_attempts=max_attempts, timeout=TIMEOUT)  # the schema, rules
 
 
 def test_a_timeout_and_a_late_move_are_logged_at_the_timeout_with_no_placing_time():
@@ -203,7 +203,8 @@ def test_replay_refuses_a_journal_that_the_rules_do_not_give():
         LiveSession.replay(session.setup, skipped)
     too_slow = session.log()
     too_slow.loc[0, "reaction_time"] = 8.0  # 8 s of a 9 s timeout is a slow move, not fast
-    with pytest.raises(ValueError, match="replays as correct_slow, logged correct_fast"):
+    # The session-log schema already bins the reaction time by the session's timeout.
+    with pytest.raises(ValueError, match=r"'correct_fast' needs a reaction time in \[0, 3\) s"):
         LiveSession.replay(session.setup, too_slow)
 
 

@@ -583,6 +583,8 @@ def bad_files(tmp_path_factory):
             "patient must be 'default', 'random', a questionnaire .json file, a patient folder",
         ),
         ({"timeout": 0.0}, "timeout must be > 0 seconds, got 0.0"),
+        ({"timeout": float("inf")}, "timeout must be > 0 seconds, got inf"),
+        ({"timeout": float("nan")}, "timeout must be > 0 seconds, got nan"),
     ],
 )
 @pytest.mark.filterwarnings("ignore:.*not in the possible render_modes:UserWarning")
@@ -596,7 +598,7 @@ def test_bad_kwargs_raise_clear_errors(kwargs, message):
     [
         ("broken.json", r"questionnaire file '.*broken\.json' is not valid JSON: .* at line 1"),
         ("bad_scores.json", r"correct_at_attempt\.att_1 must be a score in 0\.\.5, got 7"),
-        ("missing.json", r"cannot read questionnaire file '.*missing\.json'"),
+        ("missing.json", r"questionnaire file '.*missing\.json' does not exist"),
         ("only_patient", r"BIF file '.*therapist\.bif' does not exist"),
         ("empty", r"patient folder '.*empty' has neither patient\.bif nor questionnaire\.json"),
     ],

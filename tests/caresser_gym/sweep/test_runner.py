@@ -198,7 +198,7 @@ def test_a_locked_sweep_directory_is_refused_naming_its_holder(tmp_path, write_s
         ):
             run_sweep(spec, out, workers=1, progress=False)
         result = cli.run("sweep", spec, "--out", out, "--quiet")
-        assert result.returncode == 2
+        assert result.returncode == 1  # as every command exits on a held directory
         assert result.stderr.splitlines() == [
             f"caresser sweep: error: directory '{out}' is locked by process {os.getpid()} "
             f"(caresser sweep other.toml) since {read_owner(out).since}; wait for it to finish "
