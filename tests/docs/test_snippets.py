@@ -16,14 +16,7 @@ import pytest
 from processes import ROOT, checkout_env, run_python
 
 FILES = ["README.md", "irl/README.md"]
-SMALL_BUDGETS = {
-    "README.md": [
-        (
-            "seeds=(0, 1, 2), n_demonstrations=(10, 100), env_steps=(2_000, 20_000)",
-            "seeds=(0,), n_demonstrations=(10,), env_steps=(1_000,)",
-        ),
-    ],
-}
+SMALL_BUDGETS: dict[str, list[tuple[str, str]]] = {}
 BLOCK = re.compile(r"^```python\n(.*?)^```$", re.DOTALL | re.MULTILINE)
 
 
