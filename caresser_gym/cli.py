@@ -7,6 +7,7 @@ Commands:
   simulate  GOAL episodes for a patient, to a CSV file (session-log schema)
   learn     MCE-IRL + value iteration from an episodes or session-log CSV, to reward and policy
   sweep     a grid of study replications or benchmark cells, on a process pool or Ray
+  study     the study replicated N times with counterfactual variants: study.json, tables, figures
   benchmark the IRL-versus-RL benchmark (task suite x regimes x methods), its table and plots
   app       the session app: questionnaire, therapist and robot sessions in a browser
 
@@ -54,7 +55,7 @@ SUMMARY_COLUMNS = [
 FIELD_FLAGS = {"max_iterations": "--irl-iterations", "n_episodes": "--episodes"}
 """Settings whose flag is not ``--`` + the setting's name with dashes."""
 
-RESUMABLE = ("run", "cohort", "sweep")
+RESUMABLE = ("run", "cohort", "sweep", "study")
 """Commands that a rerun resumes after an interruption."""
 
 
@@ -130,6 +131,8 @@ def _config(args: argparse.Namespace):
         update=args.update,
         alpha=args.alpha,
         threshold=args.threshold,
+        therapist_update=args.therapist_update,
+        validation=args.validation,
         sessions=args.sessions,
     )
 
@@ -154,6 +157,20 @@ def _add_loop_options(parser: argparse.ArgumentParser, *, sessions: int = 6) -> 
         help="network update: Alg. 1 blend or Dirichlet",
     )
     group.add_argument("--alpha", type=_number, default=0.6, help="Alg. 1 learning rate")
+    group.add_argument(
+        "--therapist-update",
+        choices=["robot-log", "none", "corrections"],
+        default="robot-log",
+        help="what updates the therapist network: the robot's log (Alg. 3), nothing, or the "
+        "therapist's corrections on the report sheet",
+    )
+    group.add_argument(
+        "--validation",
+        choices=["episodes", "mean", "policy"],
+        default="episodes",
+        help="the validation loop's criterion: a quarter of GOAL's episodes near m_s (the "
+        "paper's), GOAL's mean, or the learnt policy's expected attempts",
+    )
     _add_learning_options(group)
 
 
@@ -165,8 +182,13 @@ def _add_learning_options(group) -> None:
         help="gamma; < 1 plans over an infinite horizon (1: the finite horizon 5K)",
     )
     group.add_argument(
-        "--stochastic", action="store_true", help="Boltzmann policy instead of greedy"
+        "--policy",
+        choices=["greedy", "boltzmann", "mce"],
+        default="greedy",
+        help="the robot's policy: greedy (the paper's), Boltzmann over Q, or the MCE soft "
+        "policy MCE-IRL fits",
     )
+    group.add_argument("--stochastic", action="store_true", help="the same as --policy boltzmann")
     group.add_argument(
         "--temperature", type=_number, default=1.0, help="temperature of the Boltzmann policy"
     )
@@ -181,7 +203,7 @@ def _learning_config(args: argparse.Namespace):
     return LearningConfig(
         infinite=args.discount < 1.0,
         discount=args.discount,
-        deterministic=not args.stochastic,
+        policy="boltzmann" if args.stochastic else args.policy,
         temperature=args.temperature,
         max_iterations=args.irl_iterations,
     )
@@ -480,6 +502,170 @@ def _add_sweep_parser(commands) -> None:
         "--kinds", action="store_true", help="list the job kinds and their parameters, and exit"
     )
     sweep.set_defaults(func=cmd_sweep)
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    from caresser_gym.loop.replication import DEFAULT_VARIANTS
+    from caresser_gym.sweep.engines import WorkerDied
+    from caresser_gym.sweep.study import run_study
+
+    if args.table:
+        return _print_study_tables(args)
+    start = time.perf_counter()
+    variants = (
+        [name.strip() for name in args.variants.split(",") if name.strip()]
+        if args.variants is not None
+        else list(DEFAULT_VARIANTS)
+    )
+    try:
+        report = run_study(
+            args.out,
+            replications=args.replications,
+            world=args.world,
+            variants=variants,
+            quick=args.quick,
+            engine=args.engine,
+            workers=args.workers,
+            address=args.address,
+            fresh=args.fresh,
+            progress=not args.quiet,
+            plots=not args.no_plots,
+            command="caresser " + " ".join(sys.argv[1:]),
+        )
+    except KeyboardInterrupt:
+        print("interrupted; rerun the same command to resume", file=sys.stderr)
+        return 130
+    except WorkerDied as err:
+        print(f"caresser study: error: {err}", file=sys.stderr)
+        return 1
+    study = report.study
+    print(
+        f"caresser study: {study['replications']} replications ({report.ran} run now, "
+        f"{report.skipped} done before) in the {study['world']} world -> {args.out}/study.json"
+    )
+    rows = []
+    for name in ("robot_sd", "therapist_sd", "rating_S1", "rating_S6", "agreement_S6"):
+        m = study["measures"][name]
+        rows.append(f"  {name:16s} {m['mean']:.3f} [{m['ci_low']:.3f}, {m['ci_high']:.3f}]")
+    print(f"{study['main_variant']} (mean, 95% CI over replications):")
+    print("\n".join(rows))
+    for name, h in study["hypotheses"].items():
+        print(
+            f"  {name}: significant in the paper's direction in "
+            f"{h['fraction_significant']:.0%} of replications -> reproduced: {h['reproduced']}"
+        )
+    print(f"done in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+def _print_study_tables(args: argparse.Namespace) -> int:
+    """``caresser study --table``: OUT/study.json's measures and tests as markdown tables."""
+    import json
+
+    from caresser_gym.loop.replication import REPORT_MEASURES, hypothesis_table, measure_table
+    from caresser_gym.records.io import markdown_table
+
+    path = Path(args.out) / "study.json"
+    if not path.is_file():
+        print(f"caresser study: error: no study.json in {args.out}", file=sys.stderr)
+        return 2
+    study = json.loads(path.read_text())
+    if args.variants is None:
+        variants = list(study["variants"])
+    else:
+        variants = [name.strip() for name in args.variants.split(",") if name.strip()]
+    missing = [name for name in variants if name not in study["variants"]]
+    if missing:
+        print(
+            f"caresser study: error: variants {missing} are not in {path} "
+            f"(it holds {list(study['variants'])})",
+            file=sys.stderr,
+        )
+        return 2
+    size = study["patients"]
+    print(
+        f"{study['replications']} replications of {size['mci']} MCI + "
+        f"{size['mild_dementia']} mild-dementia patients, {study['world']} world; "
+        "mean [95% CI] over replications"
+    )
+    print()
+    print(markdown_table(measure_table([study], REPORT_MEASURES, variants)), end="")
+    print()
+    print(
+        "The paper's tests: the fraction of replications significant in the paper's "
+        "direction (H4: not significant), and the verdict"
+    )
+    print()
+    print(markdown_table(hypothesis_table([study], variants)), end="")
+    return 0
+
+
+def _add_study_parser(commands) -> None:
+    from caresser_gym.loop.replication import DEFAULT_VARIANTS, VARIANTS, WORLDS
+
+    study = commands.add_parser(
+        "study",
+        help="the study replicated N times with counterfactual variants",
+        description="Replicate the paper's study in simulation: each replication draws a "
+        "cohort of virtual patients (10 MCI + 12 mild dementia; --quick: 4 + 4), their "
+        "therapist sessions, then the robot sessions of every variant on the same people. "
+        "Writes OUT/study.json (every measure as the mean and 95% CI over replications, the "
+        "paper's tests of H1, H3, H4, H5 with the fraction of replications that reproduce "
+        "them), sessions.csv, therapist.csv, policies.npz and figures/. Runs on the sweep "
+        "runner: resumable, local or Ray. Variants: "
+        + "; ".join(f"{v.name}: {v.description}" for v in VARIANTS.values()),
+    )
+    study.add_argument(
+        "--replications", type=_integer, default=20, help="replications, seeds 0..N-1 (default 20)"
+    )
+    study.add_argument("--out", default="runs/study", help="study directory (default runs/study)")
+    study.add_argument(
+        "--quick",
+        action="store_true",
+        help="a reduced cohort (4 MCI + 4 mild dementia) for smoke runs",
+    )
+    study.add_argument(
+        "--world",
+        choices=sorted(WORLDS),
+        default="paper",
+        help="virtual world: legacy (caresser cohort's), paper (the research design's, where "
+        "the paper's mechanisms can matter), paper-nohf (paper without H3's human factors) "
+        "(default paper)",
+    )
+    study.add_argument(
+        "--variants",
+        default=None,
+        help=f"comma-separated variants (default {','.join(DEFAULT_VARIANTS)}; with --table: "
+        f"those in the study; known: {', '.join(VARIANTS)})",
+    )
+    study.add_argument(
+        "--engine",
+        choices=["local", "ray"],
+        default="local",
+        help="local process pool, or Ray (the 'distributed' extra) (default local)",
+    )
+    study.add_argument(
+        "--workers",
+        type=_integer,
+        default=None,
+        help="worker processes / Ray CPUs (default: the CPUs available)",
+    )
+    study.add_argument(
+        "--address", default=None, help="join this Ray cluster (default: a local Ray)"
+    )
+    study.add_argument(
+        "--fresh",
+        action="store_true",
+        help="discard the replications already in OUT (e.g. after changing the settings)",
+    )
+    study.add_argument("--no-plots", action="store_true", help="skip the figures")
+    study.add_argument(
+        "--table",
+        action="store_true",
+        help="run nothing: print OUT/study.json's measures and tests as markdown tables",
+    )
+    study.add_argument("--quiet", action="store_true", help="no progress bar")
+    study.set_defaults(func=cmd_study)
 
 
 def cmd_benchmark(args: argparse.Namespace) -> int:
@@ -824,6 +1010,7 @@ def build_parser() -> argparse.ArgumentParser:
     learn.set_defaults(func=cmd_learn)
 
     _add_sweep_parser(commands)
+    _add_study_parser(commands)
     _add_benchmark_parser(commands)
     _add_app_parser(commands)
     for name, sub in commands.choices.items():

@@ -8,6 +8,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from caresser_gym.stats import t_interval
+
 SUMMARY_KEYS = ["task", "ground_truth", "expert", "method", "regime", "budget"]
 """A summary row: one cell of the grid over its seeds."""
 SUMMARY_VALUES = [
@@ -23,15 +25,9 @@ SUMMARY_VALUES = [
 ]
 
 
-def t_quantile_975(dof: int) -> float:
-    """The 97.5% quantile of Student's t with ``dof`` degrees of freedom (scipy)."""
-    from scipy.stats import t
-
-    return float(t.ppf(0.975, dof))
-
-
 def confidence_interval(values: Sequence[float]) -> tuple[float, float]:
-    """Mean and 95% t-interval half-width of a sample (half-width NaN for one value).
+    """Mean and 95% t-interval half-width of a sample (half-width NaN for one value), by
+    :func:`caresser_gym.stats.t_interval`.
 
     Args:
         values: (N,) the per-seed results.
@@ -39,10 +35,9 @@ def confidence_interval(values: Sequence[float]) -> tuple[float, float]:
     data = np.asarray(values, dtype=np.float64)
     if data.ndim != 1 or data.size == 0:
         raise ValueError(f"values must be a non-empty 1-D sequence, got shape {data.shape}")
-    if data.size == 1:
-        return float(data[0]), float("nan")
-    half = t_quantile_975(data.size - 1) * data.std(ddof=1) / np.sqrt(data.size)
-    return float(data.mean()), float(half)
+    _, high = t_interval(data)
+    mean = float(data.mean())
+    return mean, float(high - mean)
 
 
 def summarise(results: pd.DataFrame) -> pd.DataFrame:

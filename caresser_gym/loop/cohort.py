@@ -24,7 +24,13 @@ from caresser_gym.learning.policy import Policy
 from caresser_gym.loop.caresser import Caresser, CaresserConfig
 from caresser_gym.loop.metrics import action_match_matrix, level_distribution, performance_sd
 from caresser_gym.loop.study import run_steps, run_study
-from caresser_gym.patients.virtual import STUDY_SIZE, cohort, write_study_folder
+from caresser_gym.patients.virtual import GROUPS, STUDY_SIZE, write_study_folder
+from caresser_gym.patients.world import (
+    WorldConfig,
+    make_cohort,
+    patient_seed,
+    therapist_phase_rng,
+)
 from caresser_gym.records.folders import FolderKind, claim
 from caresser_gym.records.io import read_json, write_json_atomic
 from caresser_gym.task.mdp import StateLayout
@@ -67,8 +73,10 @@ def run_cohort(
     """The study of Sect. 7-8 in simulation, for every patient of :func:`cohort`.
 
     For each patient the virtual therapist answers the questionnaire and plays the therapist
-    sessions (``out_dir/patients/<name>``, written once), then :func:`run_study` plays the
-    robot sessions (``out_dir/runs/<name>``, resumable). The measures of the paper are
+    sessions (``out_dir/patients/<name>``, written once, from
+    :func:`~caresser_gym.patients.world.therapist_phase_rng`), then :func:`run_study` plays the
+    robot sessions (``out_dir/runs/<name>``, resumable) with the patient's own seed
+    :func:`~caresser_gym.patients.world.patient_seed` ``(seed, i)``. The measures of the paper are
     aggregated into the returned dictionary, which is also written to
     ``out_dir/results.json``.
 
@@ -94,7 +102,18 @@ def run_cohort(
     seed = check_int("seed", seed, minimum=0)
     check_int("sessions", config.sessions, minimum=2)  # the SD of Fig. 11 needs two
     size = dict(STUDY_SIZE if size is None else size)
-    people = cohort(np.random.default_rng(np.random.SeedSequence([seed, 0])), size=size)
+    unknown = sorted(set(size) - set(GROUPS))
+    if unknown:
+        raise ValueError(f"unknown group(s) {unknown}; known: {sorted(GROUPS)}")
+    for group, count in size.items():  # named as the caller spelt them, before anything is made
+        check_int(group, count, minimum=0)
+    check_int(" + ".join(size), sum(size.values()), minimum=1)
+    people = [
+        (person.patient, person.therapist)
+        for person in make_cohort(
+            WorldConfig.legacy(), seed, size.get("mci", 0), size.get("mild_dementia", 0)
+        )
+    ]
     meta = {"format": COHORT_FORMAT, "seed": seed, "size": size, "config": config.to_dict()}
     with claim(out_dir, COHORT_DIRECTORY, json.loads(json.dumps(meta))):
         return _run_cohort(out_dir, people, seed, config, progress)
@@ -113,17 +132,12 @@ def _run_cohort(
     for i, (patient, therapist) in enumerate(people):
         folder = out_dir / "patients" / patient.name
         if not (folder / "truth" / "virtual.json").is_file():
-            write_study_folder(
-                folder,
-                patient,
-                therapist,
-                np.random.default_rng(np.random.SeedSequence([int(seed), 1, i])),
-            )
+            write_study_folder(folder, patient, therapist, therapist_phase_rng(seed, i))
         callback = None if progress is None else (lambda m, name=patient.name: progress(name, m))
         summary = run_study(
             folder,
             out_dir / "runs" / patient.name,
-            seed=seed,
+            seed=patient_seed(seed, i),
             config=config,
             truth=(patient, therapist),
             progress=callback,

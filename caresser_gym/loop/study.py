@@ -3,7 +3,8 @@
 :func:`run_study` plays the study against a virtual patient and therapist
 (:mod:`caresser_gym.patients.virtual`): the offline phase of :class:`caresser_gym.loop.caresser.
 Caresser`, then ``config.sessions`` robot sessions, each played by the virtual patient under
-the current policy and followed by :meth:`Caresser.update`. :func:`update_run` folds a real
+the current policy and followed by :meth:`Caresser.update` with the virtual therapist's ratings
+and corrections of the session (the report sheet). :func:`update_run` folds a real
 session's log into a run the same way (``caresser update``). An interrupted run resumes from
 its last completed step with the same result as an uninterrupted one (each step's randomness
 is derived from the seed and the robot session's number only).
@@ -33,7 +34,8 @@ With the bundled patient (N = 6) the steps are ``offline_to_policy_01``,
     reward.csv                  the learnt R(s, a)
     policy.json                 policy k + 1, for session N + k + 1
     learned.json                the learning step's measures (GOAL, MCE-IRL, the new policy's
-                                match with the therapist, the networks' distance to the truth)
+                                match with the therapist, the networks' distance to the truth
+                                of session N + k + 1, the one they plan)
 
 A step folder is written whole into a temporary folder and renamed into place, so it is there
 complete or not at all; a run killed at any moment leaves only temporary entries
@@ -61,6 +63,7 @@ from caresser_gym.loop.caresser import Caresser, CaresserConfig, SessionResult
 from caresser_gym.loop.metrics import action_match, model_distance
 from caresser_gym.patients.profile import load_profile_folder, save_profile
 from caresser_gym.patients.virtual import VirtualPatient, VirtualTherapist, load_virtual
+from caresser_gym.patients.world import session_rng
 from caresser_gym.records.episodes import Episodes
 from caresser_gym.records.folders import FolderKind, claim
 from caresser_gym.records.io import (
@@ -105,12 +108,6 @@ class RunConfig(NamedTuple):
     """The patient folder the run was started from."""
     seed: int
     config: CaresserConfig
-
-
-def session_rng(seed: int, session: int, stream: int) -> np.random.Generator:
-    """The generator of one robot session's stream (0 = learning, 1 = the played session,
-    2 = the episodes' logged times); session 0 is the offline phase."""
-    return np.random.default_rng(np.random.SeedSequence([int(seed), int(session), int(stream)]))
 
 
 def step_name(session: int, policy: int) -> str:
@@ -214,7 +211,8 @@ def _learned_metrics(
         )
         metrics["model_distance_to_truth"] = model_distance(
             patient_outcome_table(result.profile.patient),
-            patient_outcome_table(patient.at_session(max(policy - 1, 1))),
+            # the truth of the session the networks plan (for_session), not of the one before
+            patient_outcome_table(patient.at_session(for_session)),
         )
     return metrics
 
@@ -315,7 +313,8 @@ def _step_json(path: Path, what: str) -> dict[str, Any]:
 def _summary(run_dir: Path, caresser: Caresser, steps: list[Path]) -> pd.DataFrame:
     """One row per session: the therapist sessions from their logs, the robot's from the
     steps (``goal_mean_attempts`` and ``policy_match_therapist`` are those of the policy the
-    session played; ``model_distance_to_truth`` that of the networks after it)."""
+    session played, and ``model_distance_to_truth`` that of the networks it was planned with,
+    against the patient's truth in that very session)."""
     q = caresser.questionnaire
     layout_kw = {"n_levels": q.n_levels, "max_attempts": q.max_attempts}
     rows: list[dict[str, Any]] = []
@@ -350,7 +349,7 @@ def _summary(run_dir: Path, caresser: Caresser, steps: list[Path]) -> pd.DataFra
                 "rating": played["rating"],
                 "goal_mean_attempts": learned[k - 1]["goal_mean_attempts"],
                 "policy_match_therapist": learned[k - 1]["policy_match_therapist"],
-                "model_distance_to_truth": learned[k]["model_distance_to_truth"],
+                "model_distance_to_truth": learned[k - 1]["model_distance_to_truth"],
                 "tracker_mode": learned[k]["tracker_mode"],
                 "source": played["source"],
             }
@@ -455,12 +454,16 @@ def run_study(
                     session=n + k,
                     timeout=config.timeout,
                 )
-                result = caresser.update(frame, session_rng(seed, k, 0))
-                log = caresser.robot_logs[-1]  # the log as update() validated it
                 real = episodes.mask[0]
-                ratings = virtual_therapist.rate(
-                    policy.layout, episodes.states[0, real], episodes.actions[0, real]
+                states, levels = episodes.states[0, real], episodes.actions[0, real]
+                ratings = virtual_therapist.rate(policy.layout, states, levels)
+                result = caresser.update(  # with the virtual therapist's report sheet (Sect. 6.8)
+                    frame,
+                    session_rng(seed, k, 0),
+                    ratings=ratings,
+                    corrections=virtual_therapist.preferred_levels(policy.layout)[states],
                 )
+                log = caresser.robot_logs[-1]  # the log as update() validated it
                 name = step_name(n + k, k + 1)
                 played = _played_metrics(n + k, k, episodes, "simulated", ratings)
             learned = _learned_metrics(k + 1, n + k + 1, result, truth)

@@ -11,10 +11,11 @@ import pytest
 from processes import ROOT, checkout_env, run_python
 
 
-def run_example(name: str, cwd: Path) -> str:
-    """Run ``examples/<name>`` in ``cwd`` with this checkout first on the path; its stdout."""
+def run_example(name: str, cwd: Path, *args: str) -> str:
+    """Run ``examples/<name> args...`` in ``cwd`` with this checkout first on the path; its
+    stdout."""
     env = checkout_env(CARESSER_EXAMPLE_BUDGET="small")
-    return run_python([str(ROOT / "examples" / name)], env, cwd=cwd, timeout=600)
+    return run_python([str(ROOT / "examples" / name), *args], env, cwd=cwd, timeout=600)
 
 
 def test_quickstart_plays_an_exercise_and_plans_on_the_exact_model(tmp_path):
@@ -31,6 +32,29 @@ def test_learn_patient_policy_runs_the_offline_phase_and_one_update(tmp_path):
     assert "action match with the therapist's preference" in out
     assert "tracker mode" in out
     assert (tmp_path / "policy.json").is_file()
+
+
+@pytest.mark.slow
+def test_personalisation_compares_variants_on_the_same_virtual_people(tmp_path):
+    out = run_example(
+        "personalisation.py",
+        tmp_path,
+        "--replications",
+        "1",
+        "--mci",
+        "1",
+        "--mild-dementia",
+        "0",
+        "--sessions",
+        "2",
+        "--variants",
+        "frozen,hybrid",
+        "--csv",
+        str(tmp_path / "rows.csv"),
+    )
+    assert "1 replications x 1 + 0 patients, world paper" in out
+    assert "| agreement S2 |" in out and "hybrid" in out
+    assert (tmp_path / "rows.csv").is_file()
 
 
 @pytest.mark.slow

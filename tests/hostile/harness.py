@@ -559,7 +559,7 @@ def settings(h: Harness) -> None:
         ("threshold", lambda v: CaresserConfig(threshold=v), [float("inf"), -1.0, "1", None]),
         ("alpha", lambda v: CaresserConfig(alpha=v), [float("nan"), 1.5, "0.6"]),
         ("sessions", lambda v: CaresserConfig(sessions=v), [-1, 2.0, True, 10**3 + 0.5]),
-        ("update_therapist", lambda v: CaresserConfig(update_therapist=v), ["yes", 1, None]),
+        ("therapist_update", lambda v: CaresserConfig(therapist_update=v), ["yes", 1, None]),
         ("temperature", lambda v: LearningConfig(temperature=v), [float("inf"), 0.0, -1.0]),
         ("discount", lambda v: LearningConfig(discount=v), [0.0, 1.5, float("nan")]),
         ("max_iterations", lambda v: LearningConfig(max_iterations=v), [0, 1.5, "500"]),

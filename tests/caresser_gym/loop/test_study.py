@@ -11,8 +11,10 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from caresser_gym.bn.inference import patient_outcome_table
 from caresser_gym.learning.policy import LearningConfig, Policy
 from caresser_gym.loop.caresser import CaresserConfig
+from caresser_gym.loop.metrics import model_distance
 from caresser_gym.loop.study import (
     OFFLINE,
     completed_sessions,
@@ -23,7 +25,8 @@ from caresser_gym.loop.study import (
     study_summary,
     update_run,
 )
-from caresser_gym.patients.profile import default_patient_dir
+from caresser_gym.patients.profile import default_patient_dir, load_profile_folder
+from caresser_gym.patients.virtual import load_virtual
 from caresser_gym.records.lock import LockHeld, acquire
 from caresser_gym.records.logs import read_log
 from caresser_gym.sim.goal import GoalConfig
@@ -96,6 +99,33 @@ def test_step_folders_say_which_session_was_played_and_which_policy_it_produced(
     assert summary["policy"].isna().sum() == 6 and robot["rating"].between(1, 5).all()
     pd.testing.assert_frame_equal(study_summary(out), summary)
     assert read_run_config(out).config == SMALL and read_run_config(out).seed == 7
+
+
+def test_the_model_distance_compares_the_planning_model_with_the_truth_of_the_session_it_plans(
+    full_run,
+):
+    # The networks of step k (0: the offline phase) plan robot session k + 1, played as
+    # session 6 + k + 1 (the patient drifts over all the sessions); a robot row of the summary
+    # reports the distance of the model it was played with.
+    out, summary = full_run
+    patient, _ = load_virtual(default_patient_dir() / "truth")
+    robot = summary[summary["phase"] == "robot"].reset_index(drop=True)
+    for k, step in enumerate(run_steps(out)):
+        profile = load_profile_folder(step)
+        learned = json.loads((step / "learned.json").read_text())
+        assert learned["for_session"] == 6 + k + 1
+        truth = patient_outcome_table(patient.at_session(6 + k + 1))
+        expected = model_distance(patient_outcome_table(profile.patient), truth)
+        assert learned["model_distance_to_truth"] == pytest.approx(expected, abs=1e-12)
+        stale = model_distance(
+            patient_outcome_table(profile.patient),
+            patient_outcome_table(patient.at_session(max(k, 1))),
+        )
+        assert expected != stale  # the old comparison, with a therapist-phase truth
+        if k < SMALL.sessions:
+            assert robot.loc[k, "model_distance_to_truth"] == pytest.approx(
+                learned["model_distance_to_truth"], abs=1e-12
+            )
 
 
 def test_the_same_seed_gives_byte_identical_run_directories(full_run, tmp_path):
@@ -244,7 +274,12 @@ def test_a_real_log_folded_in_gives_what_the_simulated_loop_learnt_from_it(
     assert played["source"] == "log" and played["rating"] is None
     robot = result.summary[result.summary["phase"] == "robot"]
     assert list(robot["session"]) == [7, 8] and robot["rating"].isna().all()
-    assert robot["model_distance_to_truth"].isna().all()
+    # A row's distance is that of the model it was played with: session 7's is the offline
+    # phase's (run with the bundled patient's truth at hand), session 8's one update_run learnt
+    # from a real log (no truth to compare with).
+    offline = json.loads((real / OFFLINE / "learned.json").read_text())
+    assert robot["model_distance_to_truth"].iloc[0] == offline["model_distance_to_truth"]
+    assert robot["model_distance_to_truth"].iloc[1:].isna().all()
     pd.testing.assert_frame_equal(study_summary(real), result.summary)
 
 

@@ -1,0 +1,662 @@
+"""Replications of the study in simulation (Sect. 7-8), with counterfactual variants.
+
+A replication is a pure function of ``(seed, world, variants)``: the seed draws a cohort of
+virtual people (10 MCI and 12 mild-dementia patients by default, each with the therapist's
+view of them), their questionnaires and their six therapist sessions; then every variant of
+the robot plays its six robot sessions with the *same* people, the same therapist sessions and
+the same random streams (common random numbers), so that variants are paired within a
+replication. :func:`run_replication` returns the raw tables; :func:`replication_row` reduces
+them to one row of measures and tests per variant (what a sweep cell records);
+:func:`study_result` turns the rows of N replications into ``study.json``: each measure as the
+mean and 95% t-interval over replications, each hypothesis as the fraction of replications in
+which the paper's direction is significant.
+
+Variants (:data:`VARIANTS`): ``caresser`` is the paper's loop as this package runs it
+(:class:`~caresser_gym.loop.caresser.CaresserConfig` defaults); ``frozen`` plays the offline
+policy in every session (what the online phase adds is ``caresser - frozen``, paired);
+``literal`` is Alg. 1 as printed (no pseudo-observations in its line 5); ``dirichlet`` counts
+every session on the questionnaire prior instead of blending; ``acting`` plays the MCE soft
+policy and validates the learnt policy's expected attempts (a tracker that acts);
+``corrections`` counts the therapist's report-sheet labels (Sect. 6.8) into the therapist
+network; ``hybrid`` is :class:`~caresser_gym.loop.personalise.HybridCaresser` (beyond the
+paper). After every robot session the loop gets the session's log and the therapist's report
+sheet (his ratings and corrections); only the variants that use them are changed by them.
+
+Random streams (:mod:`caresser_gym.patients.world`): person i's questionnaire and therapist
+sessions from ``therapist_phase_rng(seed, i)``, their robot sessions from ``person_rng(seed, i,
+session, stream)`` (learning, play, ratings), the same for every variant. In the ``legacy``
+world the ``caresser`` variant therefore plays exactly what
+:func:`caresser_gym.loop.cohort.run_cohort` plays.
+
+JAX's precision is the caller's (``caresser study`` runs in float64: in float32 MCE-IRL misses
+its tolerance in about a third of these fits).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+import pandas as pd
+
+from caresser_gym import stats
+from caresser_gym.bn.questionnaire import Questionnaire
+from caresser_gym.loop.caresser import UPDATE_RULES, Caresser, CaresserConfig, SessionResult
+from caresser_gym.loop.cohort import therapist_policies
+from caresser_gym.loop.metrics import (
+    PAPER_MEASURES,
+    action_match,
+    expected_visits,
+    hypothesis_tables,
+    model_distance,
+    paper_policy,
+    paper_states,
+    study_measures,
+    visit_agreement,
+)
+from caresser_gym.loop.personalise import HybridCaresser
+from caresser_gym.patients.virtual import SESSIONS, STUDY_SIZE
+from caresser_gym.patients.world import (
+    STREAMS,
+    WORLDS,
+    Person,
+    make_cohort,
+    person_rng,
+    therapist_phase_rng,
+    world_config,
+)
+from caresser_gym.records.episodes import Episodes
+from caresser_gym.sim.goal import Tracker
+from caresser_gym.task.mdp import ExerciseMDP, StateLayout
+
+# --- variants -----------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Variant:
+    """One way of running the robot sessions, compared on the same people.
+
+    Attributes:
+        name: its name in tables and ``study.json``.
+        description: one line.
+        settings: :class:`CaresserConfig` fields set over the study's base configuration
+            (``"learning.<field>"`` and ``"goal.<field>"`` for the nested configs).
+        loop: ``"caresser"`` (:class:`~caresser_gym.loop.caresser.Caresser`) or ``"hybrid"``
+            (:class:`~caresser_gym.loop.personalise.HybridCaresser`).
+    """
+
+    name: str
+    description: str
+    settings: tuple[tuple[str, Any], ...] = ()
+    loop: str = "caresser"
+
+    def make(
+        self, questionnaire: Questionnaire, logs: Sequence[Any], base: CaresserConfig
+    ) -> Caresser:
+        """The loop of this variant for one patient, before its offline phase."""
+        if self.loop == "hybrid":
+            return HybridCaresser(questionnaire, logs, self.config(base))
+        return Caresser(questionnaire, logs, self.config(base))
+
+    def config(self, base: CaresserConfig) -> CaresserConfig:
+        """The loop's settings for this variant: ``base`` with :attr:`settings` applied."""
+        top: dict[str, Any] = {}
+        nested: dict[str, dict[str, Any]] = {"learning": {}, "goal": {}}
+        for key, value in self.settings:
+            outer, _, inner = key.partition(".")
+            if inner:
+                nested[outer][inner] = value
+            else:
+                top[key] = value
+        for outer, changes in nested.items():
+            if changes:
+                top[outer] = dataclasses.replace(getattr(base, outer), **changes)
+        return dataclasses.replace(base, **top)
+
+
+def _rule(name: str) -> tuple[tuple[str, Any], ...]:
+    return tuple(UPDATE_RULES[name].items())
+
+
+VARIANTS: dict[str, Variant] = {
+    v.name: v
+    for v in (
+        Variant("caresser", "the paper's loop (Alg. 3) with this package's defaults"),
+        Variant("frozen", "the offline policy in every robot session", _rule("frozen")),
+        Variant(
+            "literal",
+            "Alg. 1 as printed: raw session frequencies in its line 5 (no pseudo-observations)",
+            _rule("literal"),
+        ),
+        Variant(
+            "dirichlet",
+            "every session counted on the questionnaire prior (Dirichlet) instead of Alg. 1",
+            _rule("dirichlet"),
+        ),
+        Variant(
+            "acting",
+            "a tracker that acts: the MCE soft policy, validated by its expected attempts",
+            (("learning.policy", "mce"), ("validation", "policy")),
+        ),
+        Variant(
+            "corrections",
+            "the therapist's report-sheet labels (Sect. 6.8) counted into the therapist "
+            "network, Dirichlet patient updates, no tracker",
+            (
+                ("update", "dirichlet"),
+                ("therapist_update", "corrections"),
+                ("tracker", False),
+            ),
+        ),
+        Variant(
+            "hybrid",
+            "beyond the paper: the therapist's labels where he spoke, a fitted challenge point "
+            "on an additive-logit patient model elsewhere, no tracker",
+            (("tracker", False),),
+            loop="hybrid",
+        ),
+    )
+}
+"""The variants a study can run, by name."""
+
+DEFAULT_VARIANTS = ("caresser", "frozen", "literal", "dirichlet")
+
+
+def variants_named(names: Sequence[str]) -> dict[str, Variant]:
+    """The variants called ``names``, in that order.
+
+    Raises:
+        ValueError: an unknown or repeated name, or no name at all.
+    """
+    names = list(names)
+    unknown = [n for n in names if n not in VARIANTS]
+    if unknown:
+        raise ValueError(f"unknown variant(s) {unknown}; known: {sorted(VARIANTS)}")
+    if not names or len(set(names)) != len(names):
+        raise ValueError(f"variants must be one or more distinct names, got {names}")
+    return {n: VARIANTS[n] for n in names}
+
+
+STUDY_SESSIONS = SESSIONS
+"""Therapist sessions per person (Sect. 6.7)."""
+
+
+# --- one replication ----------------------------------------------------------------------------
+
+
+class ReplicationTables(NamedTuple):
+    """The raw tables of one replication.
+
+    Attributes:
+        therapist: one row per patient x therapist session.
+        sessions: one row per variant x patient x robot session.
+        policies: ``therapist_levels`` / ``therapist_visits`` (P, N, S): Fig. 12a's policies
+            (the therapist network's preferred level after each therapist session) and their
+            expected visits on the true patient; ``<variant>_levels`` / ``<variant>_visits``
+            (P, R, S): the robot's greedy policy in each robot session and its expected visits.
+        seconds: wall-clock seconds per variant (the only part that is not reproducible).
+        layout: the people's state layout; n_levels: L.
+    """
+
+    therapist: pd.DataFrame
+    sessions: pd.DataFrame
+    policies: dict[str, np.ndarray]
+    seconds: dict[str, float]
+    layout: StateLayout
+    n_levels: int
+
+
+def _session_columns(person: Person, session: int, played: Episodes) -> dict[str, Any]:
+    """What one played session was: who, which session, its score and the levels given."""
+    real = played.mask[0]
+    return {
+        "patient": person.index,
+        "name": person.name,
+        "group": person.group,
+        "session": session,
+        "attempts": int(played.attempts[0]),
+        "mistakes": int(played.mistakes[0]),
+        "timeouts": int(played.timeouts[0]),
+        "mean_level": float(played.actions[0, real].mean()),
+        **{f"lev_{k}": int(c) for k, c in enumerate(played.level_counts[0])},
+    }
+
+
+def _validated(result: SessionResult, caresser: Caresser) -> bool:
+    """Whether the validation loop's criterion (``config.validation``) holds for the run a
+    reshaping session's policy was learnt from."""
+    c = caresser.config
+    if c.validation == "policy":  # the learnt policy's expected attempts, as the loop judged
+        return bool(abs(result.planned_attempts - caresser.expected_score) <= c.threshold)
+    mdp = ExerciseMDP.from_outcome_table(result.outcome_table)
+    return bool(caresser.criterion(mdp)(result.episodes).met)
+
+
+def _episode(person: Person, log: pd.DataFrame) -> Episodes:
+    model = person.patient.model
+    return Episodes.from_log(log, n_levels=model.n_levels, max_attempts=model.max_attempts)
+
+
+def _therapist_phase(person: Person, seed: int, sessions: int):
+    rng = therapist_phase_rng(seed, person.index)
+    questionnaire = person.questionnaire(rng)
+    logs = [person.therapist_session(k, rng) for k in range(1, sessions + 1)]
+    rows = []
+    for k, log in enumerate(logs, start=1):
+        played = _episode(person, log)
+        real = played.mask[0]
+        states, levels = played.states[0, real], played.actions[0, real]
+        preferred = person.preference("therapist", k)[states]
+        rows.append(
+            _session_columns(person, k, played)
+            | {
+                "demo_agreement": float(np.mean(levels == preferred)),
+                "slot": person.slot,
+                "morning": person.morning,
+            }
+        )
+    return questionnaire, logs, rows
+
+
+def _robot_phase(person: Person, variant: Variant, caresser: Caresser, seed: int, sessions: int):
+    layout, n_levels = person.layout, person.patient.model.n_levels
+    live, paper = np.flatnonzero(layout.reachable), paper_states(layout)
+
+    def rng(session: int, stream: str) -> np.random.Generator:
+        return person_rng(seed, person.index, session, STREAMS[stream])
+
+    rows, levels, visits = [], [], []
+    result = caresser.offline(rng(0, "learning"))
+    for k in range(1, sessions + 1):
+        policy = result.learned.policy
+        truth = person.outcome_table("robot", k)
+        preferred = person.preference("robot", k)
+        log = person.play("robot", k, policy, rng(k, "play"))
+        played = _episode(person, log)
+        sheet = person.rate("robot", k, log, rng(k, "ratings"))
+        seen = expected_visits(truth, policy.probabilities)
+        on_paper = paper_policy(policy.levels, seen, layout, n_levels)
+        preferred_paper = paper_policy(preferred, seen, layout, n_levels)
+        reshaping = result.mode is not Tracker.NEUTRAL
+        rows.append(
+            {"variant": variant.name}
+            | _session_columns(person, k, played)
+            | {
+                "rating": float(np.mean(sheet.ratings)),
+                "agreement": action_match(policy.levels, preferred, live),
+                "agreement_paper": float(np.mean(on_paper[paper] == preferred_paper[paper])),
+                "agreement_visit": visit_agreement(policy.probabilities, preferred, seen),
+                "distance": model_distance(result.outcome_table, truth),
+                "goal_mean": float(result.episodes.attempts.mean()),
+                "planned_attempts": result.planned_attempts,
+                "true_expected_attempts": float(seen.sum()),
+                "mode": result.mode.value,
+                "epsilon": float(result.epsilon) if reshaping else 0.0,
+                "validated": _validated(result, caresser) if reshaping else True,
+                "irl_converged": bool(result.learned.converged),
+            }
+        )
+        levels.append(policy.levels)
+        visits.append(seen)
+        if k < sessions:  # the therapist's report sheet goes with the log (Sect. 6.8)
+            result = caresser.update(
+                log, rng(k, "learning"), ratings=sheet.ratings, corrections=sheet.corrections
+            )
+    return rows, np.stack(levels), np.stack(visits)
+
+
+def run_replication(
+    seed: int,
+    *,
+    world: str = "legacy",
+    variants: Sequence[str] = DEFAULT_VARIANTS,
+    config: CaresserConfig = CaresserConfig(),
+    n_mci: int = STUDY_SIZE["mci"],
+    n_mild_dementia: int = STUDY_SIZE["mild_dementia"],
+) -> ReplicationTables:
+    """One replication of the study: the cohort, its therapist phase, every variant's robot
+    sessions on the same people.
+
+    Args:
+        seed: the replication's seed; the same arguments give identical tables.
+        world: the virtual world, by name (:data:`caresser_gym.patients.world.WORLDS`).
+        variants: names from :data:`VARIANTS`.
+        config: the base loop settings (each variant sets its own fields over them);
+            ``config.sessions`` robot sessions are played.
+        n_mci, n_mild_dementia: patients per group.
+
+    Returns:
+        The :class:`ReplicationTables`.
+    """
+    chosen = variants_named(variants)
+    if n_mci < 0 or n_mild_dementia < 0 or n_mci + n_mild_dementia < 2:
+        raise ValueError(
+            "a replication needs at least two patients (n_mci + n_mild_dementia >= 2), got "
+            f"n_mci={n_mci!r}, n_mild_dementia={n_mild_dementia!r}"
+        )
+    if config.sessions < 3:
+        raise ValueError(f"config.sessions must be >= 3 (Friedman's test), got {config.sessions}")
+    people = make_cohort(world_config(world), seed, n_mci, n_mild_dementia)
+    therapist_rows, session_rows = [], []
+    policies: dict[str, list[np.ndarray]] = {"therapist_levels": [], "therapist_visits": []}
+    seconds = dict.fromkeys(chosen, 0.0)
+    for person in people:
+        questionnaire, logs, rows = _therapist_phase(person, seed, STUDY_SESSIONS)
+        therapist_rows += rows
+        fitted = therapist_policies(Caresser(questionnaire, logs, config))
+        policies["therapist_levels"].append(fitted)
+        policies["therapist_visits"].append(
+            np.stack(
+                [
+                    expected_visits(
+                        person.outcome_table("therapist", k),
+                        np.eye(person.patient.model.n_levels)[fitted[k - 1]],
+                    )
+                    for k in range(1, STUDY_SESSIONS + 1)
+                ]
+            )
+        )
+        for variant in chosen.values():
+            began = time.perf_counter()
+            caresser = variant.make(questionnaire, logs, config)
+            rows, levels, visits = _robot_phase(person, variant, caresser, seed, config.sessions)
+            session_rows += rows
+            policies.setdefault(f"{variant.name}_levels", []).append(levels)
+            policies.setdefault(f"{variant.name}_visits", []).append(visits)
+            seconds[variant.name] += time.perf_counter() - began
+    return ReplicationTables(
+        pd.DataFrame(therapist_rows),
+        pd.DataFrame(session_rows),
+        {name: np.stack(arrays) for name, arrays in policies.items()},
+        seconds,
+        people[0].layout,
+        people[0].patient.model.n_levels,
+    )
+
+
+# --- one row per replication --------------------------------------------------------------------
+
+_LIST_FIELDS = ("df", "beta_ci", "consecutive_p")
+"""Hypothesis fields that are lists; a row keeps them as JSON strings."""
+
+
+def replication_row(tables: ReplicationTables) -> dict[str, Any]:
+    """The measures and tests of one replication, one flat row (a sweep cell's result).
+
+    Columns: ``<variant>.<measure>`` (:func:`caresser_gym.loop.metrics.study_measures`) and
+    ``<variant>.<H>.<field>`` (:func:`caresser_gym.loop.metrics.hypothesis_tables`; list
+    fields as JSON strings), plus ``n_patients``.
+    """
+    t = tables.therapist
+    row: dict[str, Any] = {"n_patients": int(t["patient"].nunique())}
+    p = tables.policies
+    for name, s in tables.sessions.groupby("variant", sort=False):
+        measures = study_measures(
+            t,
+            s,
+            p["therapist_levels"],
+            p["therapist_visits"],
+            p[f"{name}_levels"],
+            p[f"{name}_visits"],
+            tables.layout,
+            tables.n_levels,
+        )
+        row |= {f"{name}.{k}": v for k, v in measures.items()}
+        for hypothesis, fields in hypothesis_tables(t, s).items():
+            for key, value in fields.items():
+                value = json.dumps(value) if key in _LIST_FIELDS else value
+                row[f"{name}.{hypothesis}.{key}"] = value
+    return row
+
+
+# --- the study over replications -----------------------------------------------------------------
+
+
+def not_simulated(world: str) -> dict[str, str]:
+    """What a study in ``world`` cannot test, and why (``study.json``'s ``not_simulated``)."""
+    config = world_config(world)
+    if config.afternoon or config.therapist_fatigue:
+        time_of_day = (
+            "the morning / afternoon effects of Sect. 8.3.2 are in this world by assumption "
+            f"(afternoon patients lose {config.afternoon:g} logits, the therapist's choices "
+            f"are tempered by a fatigue of {config.therapist_fatigue:g} per slot), so H3's "
+            "time-of-day terms only return what was put in"
+        )
+    else:
+        time_of_day = (
+            "this world has no time of day: H3's morning term (the paper's model, kept for its "
+            "F(3, 40)) can only be noise here"
+        )
+    return {
+        "H2": "workload (NASA-TLX, Sect. 8.3.3): nothing in the virtual world produces a "
+        "workload, so the simulation cannot speak to it",
+        "time_of_day": time_of_day,
+    }
+
+
+STUDY_FORMAT = "caresser-study/1"
+
+
+def _interval(values: Any, paper: float | None = None) -> dict[str, float | None]:
+    i = stats.mean_interval(np.asarray(values, dtype=np.float64))
+
+    def clean(x: float) -> float | None:
+        return None if not math.isfinite(x) else float(x)
+
+    return {"mean": clean(i.mean), "ci_low": clean(i.low), "ci_high": clean(i.high), "paper": paper}
+
+
+def _hypotheses(rows: pd.DataFrame, variant: str) -> dict[str, Any]:
+    out = {}
+    for hypothesis in ("H1", "H3", "H4", "H5"):
+        prefix = f"{variant}.{hypothesis}."
+        columns = [c for c in rows.columns if c.startswith(prefix)]
+        per_replication = []
+        for _, r in rows[columns].iterrows():
+            fields = {c[len(prefix) :]: r[c] for c in columns if not pd.isna(r[c])}
+            for key in _LIST_FIELDS:
+                if key in fields and isinstance(fields[key], str):
+                    fields[key] = json.loads(fields[key])
+            per_replication.append(fields)
+        summary = stats.summarise_hypothesis(per_replication)
+        out[hypothesis] = _json_safe(summary | {"paper": stats.PAPER_TESTS[hypothesis]})
+    return out
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def study_result(
+    rows: pd.DataFrame,
+    *,
+    variants: Sequence[str],
+    world: str,
+    config: CaresserConfig,
+    n_mci: int,
+    n_mild_dementia: int,
+    main_variant: str = "caresser",
+    extra: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """``study.json`` from the rows of N replications (:func:`replication_row`, one per row).
+
+    Every measure becomes ``{mean, ci_low, ci_high, paper}`` over the replications (``paper``
+    null where the paper gives none); every hypothesis :func:`caresser_gym.stats.
+    summarise_hypothesis`'s summary with the paper's reported test; every variant other than
+    ``frozen`` also has ``difference_from_frozen``, the paired difference of each measure
+    (same people, same streams) with its interval.
+
+    Args:
+        rows: one row per replication.
+        variants: the variants the rows hold.
+        world, config, n_mci, n_mild_dementia: the study's settings, recorded.
+        main_variant: the variant whose measures and hypotheses are the top-level ones (the
+            first variant when it is absent).
+        extra: more top-level fields (the command, timings).
+    """
+    variants = list(variants)
+    if rows.empty:
+        raise ValueError("study_result needs at least one replication row")
+    main = main_variant if main_variant in variants else variants[0]
+    per_variant = {}
+    for name in variants:
+        prefix = f"{name}."
+        names = [
+            c[len(prefix) :]
+            for c in rows.columns
+            if c.startswith(prefix) and not c[len(prefix) :].startswith("H")
+        ]
+        entry: dict[str, Any] = {
+            "description": VARIANTS[name].description,
+            "measures": {m: _interval(rows[prefix + m], PAPER_MEASURES.get(m)) for m in names},
+            "hypotheses": _hypotheses(rows, name),
+        }
+        if name != "frozen" and "frozen" in variants:
+            entry["difference_from_frozen"] = {
+                m: {
+                    k: v
+                    for k, v in _interval(rows[prefix + m] - rows[f"frozen.{m}"]).items()
+                    if k != "paper"
+                }
+                for m in names
+                if f"frozen.{m}" in rows
+            }
+        per_variant[name] = entry
+    result = {
+        "format": STUDY_FORMAT,
+        "replications": len(rows),
+        "world": world,
+        "patients": {"mci": int(n_mci), "mild_dementia": int(n_mild_dementia)},
+        "config": config.to_dict(),
+        "main_variant": main,
+        "measures": per_variant[main]["measures"],
+        "hypotheses": per_variant[main]["hypotheses"],
+        "variants": per_variant,
+        "world_config": world_config(world).to_dict(),
+        "not_simulated": not_simulated(world),
+    }
+    return _json_safe(result | dict(extra or {}))
+
+
+# --- tables for reports ------------------------------------------------------------------------
+
+
+REPORT_MEASURES = (
+    "therapist_mean_attempts",
+    "robot_mean_attempts",
+    "goal_mean_attempts",
+    "therapist_sd",
+    "robot_sd",
+    "rating_S1",
+    "rating_S3",
+    "rating_S6",
+    "agreement_S1",
+    "agreement_S3",
+    "agreement_S6",
+    "agreement_change",
+    "distance_S1",
+    "distance_S6",
+    "distance_change",
+    "eq2_robot_27",
+    "validation_rate",
+    "share_help",
+    "share_challenge",
+)
+"""The measures of the README's study table and the closing note (``caresser study --table``)."""
+
+
+def _cell(entry: Mapping[str, Any] | None, digits: int) -> str:
+    if entry is None or entry.get("mean") is None:
+        return "-"
+    mean = f"{entry['mean']:.{digits}f}"
+    if entry.get("ci_low") is None:
+        return mean
+    return f"{mean} [{entry['ci_low']:.{digits}f}, {entry['ci_high']:.{digits}f}]"
+
+
+def _variant_source(studies: Sequence[Mapping[str, Any]], variant: str) -> Mapping[str, Any]:
+    for study in studies:
+        if variant in study["variants"]:
+            return study["variants"][variant]
+    raise ValueError(f"no study holds the variant {variant!r}")
+
+
+def measure_table(
+    studies: Sequence[Mapping[str, Any]],
+    measures: Sequence[str],
+    variants: Sequence[str],
+    digits: int = 3,
+) -> pd.DataFrame:
+    """A report table of measures: ``measure``, ``paper``, then one column per variant with
+    ``mean [ci_low, ci_high]``.
+
+    Args:
+        studies: ``study.json`` contents; each variant is taken from the first that holds it
+            (studies of the same seeds and world share their people, so their variants are
+            paired).
+        measures: the measure names (rows).
+        variants: the variants (columns).
+        digits: decimals.
+    """
+    rows = []
+    for name in measures:
+        paper = None
+        cells = {}
+        for variant in variants:
+            entry = _variant_source(studies, variant)["measures"].get(name)
+            paper = paper if entry is None or paper is not None else entry.get("paper")
+            cells[variant] = _cell(entry, digits)
+        rows.append({"measure": name, "paper": "-" if paper is None else f"{paper:g}", **cells})
+    return pd.DataFrame(rows)
+
+
+def hypothesis_table(studies: Sequence[Mapping[str, Any]], variants: Sequence[str]) -> pd.DataFrame:
+    """A report table of the paper's tests: per hypothesis, the paper's statistic and, per
+    variant, the fraction of replications in which the paper's direction is significant (H4:
+    not significant) with the verdict."""
+    rows = []
+    for hypothesis in ("H1", "H3", "H4", "H5"):
+        first = _variant_source(studies, variants[0])["hypotheses"][hypothesis]
+        paper = first["paper"]
+        row = {
+            "hypothesis": hypothesis,
+            "test (df)": f"{first['test']} ({first['df']})",
+            "paper": f"{paper['statistic']:g} (df {paper['df']}), p {paper['p_value']}",
+        }
+        for variant in variants:
+            h = _variant_source(studies, variant)["hypotheses"][hypothesis]
+            row[variant] = f"{h['fraction_significant']:.2f} ({h['reproduced']})"
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+__all__ = [
+    "DEFAULT_VARIANTS",
+    "REPORT_MEASURES",
+    "STUDY_FORMAT",
+    "STUDY_SESSIONS",
+    "VARIANTS",
+    "WORLDS",
+    "ReplicationTables",
+    "Variant",
+    "hypothesis_table",
+    "measure_table",
+    "not_simulated",
+    "replication_row",
+    "run_replication",
+    "study_result",
+    "variants_named",
+]
