@@ -174,7 +174,8 @@ DEFAULT = Grid(
 """The published grid (README "IRL versus RL"; ``examples/sweeps/benchmark.toml``): seven
 settings, 10 seeds, RL and exploration budgets up to 10,000 steps (2,310 cells; about 20
 CPU-minutes: 11.3 measured for all but DQN at 10,000 steps, 91 minutes of cell wall-clock on
-the shared two-core machine)."""
+the shared two-core machine, and 8.5 minutes of cell wall-clock for the 70 DQN cells at 10,000
+steps on a quiet one)."""
 FULL = Grid(
     settings=(
         *DEFAULT_SETTINGS[:4],
