@@ -27,6 +27,7 @@ from caresser_gym.learning.policy import Policy, learn, save_reward
 from caresser_gym.loop.caresser import STAGES, Caresser, CaresserConfig, Progress, SessionResult
 from caresser_gym.loop.metrics import model_distance
 from caresser_gym.loop.plots import plot_run
+from caresser_gym.loop.study import learning_metrics as study_learning_metrics
 from caresser_gym.loop.study import session_rng
 from caresser_gym.patients.profile import (
     default_patient_dir,
@@ -238,18 +239,8 @@ def write_session(
 
 
 def learning_metrics(session: int, result: SessionResult) -> dict[str, Any]:
-    """What one pass of Alg. 3 did: the tracker's mode, GOAL's epsilon and validation, the
-    episodes' mean attempts, and how MCE-IRL ended."""
-    return {
-        "session": session,
-        "tracker_mode": result.mode.value,
-        "epsilon": result.epsilon,
-        "validation": result.validation,
-        "goal_mean_attempts": float(result.episodes.attempts.mean()),
-        "irl_converged": result.learned.converged,
-        "irl_iterations": result.learned.iterations,
-        "irl_feature_gap": result.learned.feature_gap,
-    }
+    """The session number and what its pass of Alg. 3 did (:func:`loop.study.learning_metrics`)."""
+    return {"session": session, **study_learning_metrics(result)}
 
 
 def exercise_measures(played: Episodes) -> dict[str, Any]:

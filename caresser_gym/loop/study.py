@@ -182,6 +182,21 @@ def completed_sessions(run_dir: str | os.PathLike) -> int:
 # --- measures --------------------------------------------------------------------------------
 
 
+def learning_metrics(result: SessionResult) -> dict[str, Any]:
+    """What one pass of Alg. 3 did: the tracker's mode, GOAL's epsilon and validation, the
+    episodes' mean attempts, and how MCE-IRL ended (the columns every run directory records,
+    the app's included)."""
+    return {
+        "tracker_mode": result.mode.value,
+        "epsilon": result.epsilon,
+        "validation": result.validation,
+        "goal_mean_attempts": float(result.episodes.attempts.mean()),
+        "irl_converged": result.learned.converged,
+        "irl_iterations": result.learned.iterations,
+        "irl_feature_gap": result.learned.feature_gap,
+    }
+
+
 def _learned_metrics(
     policy: int,
     for_session: int,
@@ -192,13 +207,7 @@ def _learned_metrics(
     metrics: dict[str, Any] = {
         "policy": policy,
         "for_session": for_session,
-        "tracker_mode": result.mode.value,
-        "epsilon": result.epsilon,
-        "validation": result.validation,
-        "goal_mean_attempts": float(result.episodes.attempts.mean()),
-        "irl_converged": result.learned.converged,
-        "irl_iterations": result.learned.iterations,
-        "irl_feature_gap": result.learned.feature_gap,
+        **learning_metrics(result),
         "policy_match_therapist": None,
         "model_distance_to_truth": None,
     }
@@ -568,6 +577,7 @@ __all__ = [
     "RunConfig",
     "UpdateResult",
     "completed_sessions",
+    "learning_metrics",
     "read_run_config",
     "run_steps",
     "run_study",
