@@ -143,7 +143,7 @@ if SMOKE_RUN:  # the same kinds at smoke.toml's budgets
     CELLS = {
         "study-replication": {
             "kind": "study-replication",
-            "params": {"mci": 1, "mild_dementia": 0, "sessions": 2, "epochs": 1, "runs": 20},
+            "params": {"mci": 2, "mild_dementia": 0, "sessions": 3, "epochs": 1, "runs": 20},
         },
         "mce_irl-10": {"kind": "benchmark-cell", "params": {"method": "mce_irl", "budget": 10}},
         **{
