@@ -313,17 +313,19 @@ def check_schema(data: Any, schema: str, source: str) -> None:
     if expected is not None and isinstance(data, dict) and data.get("format") != expected:
         # Said first: a file of another kind fails everything else too.
         raise ValueError(
-            f"{source}: format must be {expected!r}, got {_short(repr(data.get('format')))}"
+            f"{source}: format must be {expected!r}, got {shorten(repr(data.get('format')))}"
         )
     error = jsonschema.exceptions.best_match(validator.iter_errors(data))
     if error is None:
         return
     where = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in error.absolute_path)
-    message = _short(" ".join(error.message.split()))
+    message = shorten(" ".join(error.message.split()))
     raise ValueError(f"{source}: {where.lstrip('.') + ': ' if where else ''}{message}")
 
 
-def _short(text: str, limit: int = 200) -> str:
+def shorten(text: str, limit: int = 200) -> str:
+    """``text`` cut to ``limit`` characters (with "..."), so that a message quoting a hostile
+    file's content stays one readable line."""
     return text if len(text) <= limit else text[:limit] + "..."
 
 

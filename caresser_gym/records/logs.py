@@ -49,7 +49,7 @@ import numpy as np
 import pandas as pd
 
 from caresser_gym._checks import check_number
-from caresser_gym.records.io import read_csv_strings, write_atomic
+from caresser_gym.records.io import read_csv_strings, shorten, write_atomic
 from caresser_gym.task.exercise import (
     DEFAULT_MAX_ATTEMPTS,
     DEFAULT_N_LEVELS,
@@ -167,12 +167,12 @@ def validate_log(
     columns = [str(c) for c in log.columns]
     repeated = sorted({c for c in columns if columns.count(c) > 1})
     if repeated:
-        raise ValueError(f"{source} has the column(s) {repeated} more than once")
+        raise ValueError(f"{source} has the column(s) {shorten(str(repeated))} more than once")
     missing = [c for c in LOG_COLUMNS if c not in columns]
     if missing:
         raise ValueError(
             f"{source} lacks column(s) {missing}; expected columns {list(LOG_COLUMNS)}, "
-            f"got {columns}"
+            f"got {shorten(str(columns))}"
         )
     if len(log) == 0 and not allow_empty:
         raise ValueError(f"{source} has no moves (a header and no rows)")

@@ -160,6 +160,16 @@ def test_a_missing_column_is_named(write_csv, hand_log_csv):
         read_log(write_csv(drop_column(hand_log_csv, "attempt")))
 
 
+def test_a_file_of_thousands_of_junk_columns_is_refused_in_one_short_line(tmp_path):
+    # Found by the reader fuzz: a JSON document read as a CSV header quoted in full.
+    path = tmp_path / "log.csv"
+    path.write_text(",".join(f"junk column {i}" for i in range(2_000)) + "\n")
+    with pytest.raises(ValueError, match=r"lacks column\(s\) \['session'") as error:
+        read_log(path)
+    message = str(error.value)
+    assert "\n" not in message and len(message) < 1_000 and message.endswith("...")
+
+
 @pytest.mark.parametrize(
     ("row", "column", "value", "message"),
     [
