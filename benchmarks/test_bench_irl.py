@@ -573,14 +573,17 @@ def converging_batch():
 
 
 @pytest.mark.parametrize("optimizer", ["lbfgs", "adam"])
-@pytest.mark.parametrize("impl", ["batch", "loop"])
+@pytest.mark.parametrize("impl", ["batch", "batch-1-thread", "loop"])
 def test_batch_of_1000_with_tolerances(benchmark, converging_batch, impl, optimizer):
-    """1,000 MDPs solved to the default tolerances: one mce_irl_batch call vs a Python loop."""
+    """1,000 MDPs solved to the default tolerances: one mce_irl_batch call (its default: a
+    host thread per core; and on one thread) vs a Python loop over mce_irl."""
     mdps, stacked, features, targets = converging_batch
     group = f"batch-{BATCH_SIZE}-16x3-H20-tolerances-{optimizer}"
     benchmark.group = group
     options = {"optimizer": optimizer, "l2": 0.0, "max_iterations": 1000}
-    if impl == "batch":
+    if impl.startswith("batch"):
+        if impl == "batch-1-thread":
+            options["workers"] = 1
 
         def run():
             result = irl.mce_irl_batch(stacked, features, targets, **options)
@@ -601,7 +604,7 @@ def test_batch_of_1000_with_tolerances(benchmark, converging_batch, impl, optimi
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", irl.ConvergenceWarning)
-        if impl == "batch":  # compile outside the timing
+        if impl.startswith("batch"):  # compile outside the timing
             irl.mce_irl_batch(stacked, features, targets, **options)
         else:
             irl.mce_irl(mdps[0], features[0], targets[0], **options)

@@ -41,8 +41,10 @@ evaluates the loss in its line search through a custom VJP whose gradient is the
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 import functools
+import os
 import warnings
 from collections.abc import Sequence
 from typing import Any, NamedTuple
@@ -374,7 +376,7 @@ def _loop(problem: _Problem, state: _State, controls: _Controls, settings: _Sett
     """
     optimizer = _transformation(settings)
     size = settings.history_size
-    history = jnp.full((size,), jnp.nan, state.theta.dtype)
+    history = jnp.full((size, 2), jnp.nan, state.theta.dtype)
     reuse = problem.horizon is not None and _line_search_result(state.opt_state) is not None
 
     def evaluate(state):
@@ -392,11 +394,11 @@ def _loop(problem: _Problem, state: _State, controls: _Controls, settings: _Sett
         return jax.lax.cond(jnp.isfinite(loss), stored, fresh, None)
 
     def cond(carry):
-        state, _, _, count = carry
+        state, _, count = carry
         return jnp.logical_not(state.done) & (count < size)
 
     def body(carry):
-        state, gaps, norms, count = carry
+        state, history, count = carry
         evaluation = evaluate(state)
         finite = jnp.isfinite(evaluation.loss) & jnp.all(jnp.isfinite(evaluation.grad))
         met = _met_tolerance(evaluation.grad, evaluation.gap, controls) & finite
@@ -419,12 +421,22 @@ def _loop(problem: _Problem, state: _State, controls: _Controls, settings: _Sett
                 updates = jax.tree.map(lambda u: -controls.learning_rate * u, updates)
             return optax.apply_updates(state.theta, updates), opt_state
 
-        theta, opt_state = jax.lax.cond(
-            done, lambda _: (state.theta, state.opt_state), update, None
-        )
-
         def pick(new, old):
             return jnp.where(finite, new, old)
+
+        if settings.optimizer is None:
+            # Adam's update is a few elementwise ops: computing it and keeping the old point
+            # when done is cheaper than a conditional (a sub-computation per iteration; 15% of
+            # an iteration on the 28-state cliff).
+            theta, opt_state = jax.tree.map(
+                lambda old, new: jnp.where(done, old, new),
+                (state.theta, state.opt_state),
+                update(None),
+            )
+        else:  # an optax update may evaluate the dual (line searches): skip it when done
+            theta, opt_state = jax.lax.cond(
+                done, lambda _: (state.theta, state.opt_state), update, None
+            )
 
         k = state.iteration
         new_state = _State(
@@ -432,7 +444,10 @@ def _loop(problem: _Problem, state: _State, controls: _Controls, settings: _Sett
             theta=jnp.where(finite, theta, state.previous_theta),
             previous_theta=jnp.where(finite, state.theta, state.previous_theta),
             opt_state=opt_state,
-            warm=jax.tree.map(pick, evaluation.warm, state.warm),
+            # Only the discounted planner starts from the last evaluation.
+            warm=state.warm
+            if problem.horizon is not None
+            else jax.tree.map(pick, evaluation.warm, state.warm),
             loss=pick(evaluation.loss, state.loss),
             grad=pick(evaluation.grad, state.grad),
             gap=pick(evaluation.gap, state.gap),
@@ -441,13 +456,14 @@ def _loop(problem: _Problem, state: _State, controls: _Controls, settings: _Sett
             diverged=jnp.logical_not(finite),
             planner_converged=state.planner_converged & evaluation.planner_converged,
         )
-        gaps = gaps.at[count].set(jnp.max(jnp.abs(evaluation.gap)))
-        norms = norms.at[count].set(jnp.linalg.norm(evaluation.grad))
-        return new_state, gaps, norms, count + 1
+        # One (2,) row per evaluation: a single update of the history instead of two.
+        record = jnp.stack([jnp.max(jnp.abs(evaluation.gap)), jnp.linalg.norm(evaluation.grad)])
+        history = history.at[count].set(record)
+        return new_state, history, count + 1
 
-    carry = (state, history, history, jnp.asarray(0, jnp.int32))
-    state, gaps, norms, count = jax.lax.while_loop(cond, body, carry)
-    return state, gaps, norms, count
+    carry = (state, history, jnp.asarray(0, jnp.int32))
+    state, history, count = jax.lax.while_loop(cond, body, carry)
+    return state, history[:, 0], history[:, 1], count
 
 
 def _line_search_result(opt_state: Any) -> tuple[jax.Array, jax.Array] | None:
@@ -546,18 +562,25 @@ def _controls(
 ) -> _Controls:
     """Traced controls; ``None`` tolerances disable their criterion."""
 
+    def scalar(value, kind=dtype):
+        # Host numbers stay NumPy scalars, which the jitted loop takes directly (seven
+        # jnp.asarray calls cost ~1 ms per solve); traced values (mce_solve under jit) stay.
+        if isinstance(value, jax.Array):
+            return jnp.asarray(value, kind)
+        return np.asarray(value, kind)
+
     def tol(value):
-        return jnp.asarray(-1.0 if value is None else value, dtype)
+        return scalar(-1.0 if value is None else value)
 
     planner_tol = _default_planner_tol(dtype) if planner_tol is None else planner_tol
     return _Controls(
         grad_tol=tol(grad_tol),
         gap_tol=tol(gap_tol),
-        planner_tol=jnp.asarray(planner_tol, dtype),
-        max_iterations=jnp.asarray(max_iterations, jnp.int32),
-        planner_max_iterations=jnp.asarray(planner_max_iterations, jnp.int32),
-        learning_rate=jnp.asarray(learning_rate, dtype),
-        l2=jnp.asarray(l2, dtype),
+        planner_tol=scalar(planner_tol),
+        max_iterations=scalar(max_iterations, np.int32),
+        planner_max_iterations=scalar(planner_max_iterations, np.int32),
+        learning_rate=scalar(learning_rate),
+        l2=scalar(l2),
     )
 
 
@@ -712,13 +735,34 @@ def _finish_single(problem, state, controls, *, settings):
 
 @functools.partial(jax.jit, static_argnames=("settings",), donate_argnames=("states",))
 def _run_group(problems, states, index, controls, *, settings):
-    """Gathers the members ``index`` (G,), runs one round of their loops, scatters them back."""
+    """Gathers the members ``index`` (G,), runs one round of their loops, scatters them back.
+
+    Returns:
+        ``(states, report)``: the report (G, 2 R + 2) holds each member's gap and gradient-norm
+        history of the round (R each), its number of evaluations and whether it is done, so
+        that the host fetches one array per round.
+    """
     group_problems = jax.tree.map(lambda x: x[index], problems)
     group_states = jax.tree.map(lambda x: x[index], states)
     run = jax.vmap(_loop, in_axes=(0, 0, None, None))
     group_states, gaps, norms, count = run(group_problems, group_states, controls, settings)
     states = jax.tree.map(lambda full, part: full.at[index].set(part), states, group_states)
-    return states, gaps, norms, count, group_states.iteration, group_states.done
+    columns = (count[:, None], group_states.done[:, None])
+    report = jnp.concatenate([gaps, norms, *(c.astype(gaps.dtype) for c in columns)], axis=1)
+    return states, report
+
+
+@jax.jit
+def _gather(tree, index):
+    """The members ``index`` (M,) of a stacked pytree."""
+    return jax.tree.map(lambda x: x[index], tree)
+
+
+@jax.jit
+def _assemble(parts, positions):
+    """The batch's states from its shards': member i is row ``positions[i]`` of the shards'
+    states laid end to end."""
+    return jax.tree.map(lambda *xs: jnp.concatenate(xs)[positions], *parts)
 
 
 @functools.partial(jax.jit, static_argnames=("settings",))
@@ -729,6 +773,70 @@ def _init_batch(problems, theta0, *, settings):
 @jax.jit
 def _finish_batch(problems, states, controls):
     return jax.vmap(lambda p, s: _finish(p, s, controls))(problems, states)
+
+
+# ------------------------------------------------------------------------------ batch driver
+def _default_workers(n_groups: int) -> int:
+    """One host thread per available core on the CPU backend (a group is a few milliseconds of
+    single-threaded XLA work), one elsewhere (a single device stream)."""
+    if jax.default_backend() != "cpu":
+        return 1
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(cores, n_groups))
+
+
+class _Histories:
+    """Host copies of the batch's gap and gradient-norm histories (N, width), NaN-padded.
+
+    Shards write disjoint rows, so threads need no lock here.
+    """
+
+    def __init__(self, n_batch: int, width: int):
+        self.gaps = np.full((n_batch, width), np.nan)
+        self.norms = np.full((n_batch, width), np.nan)
+        self.recorded = np.zeros(n_batch, np.int64)  # entries written, per member
+
+    def record(self, members: np.ndarray, report: np.ndarray) -> np.ndarray:
+        """Appends a round's ``report`` rows (see ``_run_group``) of ``members`` (n,); returns
+        which of them are done."""
+        n, size = members.size, (report.shape[1] - 2) // 2
+        gaps, norms = report[:n, :size], report[:n, size : 2 * size]
+        count, done = report[:n, -2].astype(np.int64), report[:n, -1] > 0
+        columns = self.recorded[members][:, None] + np.arange(size)[None, :]
+        keep = np.arange(size)[None, :] < count[:, None]
+        rows = np.broadcast_to(members[:, None], columns.shape)
+        self.gaps[rows[keep], columns[keep]] = gaps[keep]
+        self.norms[rows[keep], columns[keep]] = norms[keep]
+        self.recorded[members] += count
+        return done
+
+
+def _solve_shard(members, problems, states, controls, round_fn, group, histories):
+    """Runs the members ``members`` (host indices into the batch) to their own stopping criteria.
+
+    ``problems`` and ``states`` are the shard's (its members first, then padding). Members run
+    in groups of ``group`` (the last one padded by repeating members: identical work, identical
+    results) for one round of ``round_fn`` (the compiled ``_run_group``) at a time; between
+    rounds the finished members leave and the others are regrouped, so no member waits for the
+    slowest.
+
+    Returns:
+        the shard's final states, those of ``members`` first, in order.
+    """
+    active = np.arange(members.size)  # shard-local indices
+    while active.size:
+        finished = []
+        for start in range(0, active.size, group):
+            chunk = active[start : start + group]
+            index = np.resize(chunk, group).astype(np.int32)
+            states, report = round_fn(problems, states, index, controls)
+            done = histories.record(members[chunk], np.asarray(report))
+            finished.append(chunk[done])
+        active = np.setdiff1d(active, np.concatenate(finished), assume_unique=True)
+    return states
 
 
 # ------------------------------------------------------------------------------- validation
@@ -798,7 +906,7 @@ def _target(
         model.kind == "state_action_index" and len(model.theta_shape) == 2
     ):
         _checks.check_finite("demonstration feature expectation", array)
-        return "features", jax.device_put(array)
+        return "features", array
     if array.shape == occupancy_shape:
         _checks.check_finite("demonstration occupancy", array)
         if (array < 0).any():
@@ -814,7 +922,7 @@ def _target(
                 "the demonstration occupancy has no mass on live states: there is no real step "
                 "to learn from"
             )
-        return "occupancy", jax.device_put(array)
+        return "occupancy", array
     if array.ndim == batch_ndim + 2:
         raise ValueError(
             f"a demonstration occupancy must have shape (S, A) = {occupancy_shape}, got "
@@ -907,10 +1015,10 @@ def _common_arguments(
     return settings, controls, max_iterations
 
 
-def _theta0(theta0: Any, lead: tuple[int, ...], model: FeatureModel, dtype: Any) -> jax.Array:
+def _theta0(theta0: Any, lead: tuple[int, ...], model: FeatureModel, dtype: Any) -> np.ndarray:
     n_features = model.n_features
     if theta0 is None:
-        return jnp.zeros((*lead, n_features), dtype)
+        return np.zeros((*lead, n_features), dtype)
     theta0 = np.asarray(theta0, dtype=np.float64)
     _checks.check_finite("theta0", theta0)
     shape = model.theta_shape
@@ -918,7 +1026,7 @@ def _theta0(theta0: Any, lead: tuple[int, ...], model: FeatureModel, dtype: Any)
         theta0 = np.broadcast_to(theta0, (*lead, *shape))
     if theta0.shape != (*lead, *shape):
         raise ValueError(f"theta0 must have shape {(*lead, *shape)}, got {theta0.shape}")
-    return jax.device_put(theta0.reshape(*lead, n_features).astype(dtype))
+    return theta0.reshape(*lead, n_features).astype(dtype)
 
 
 def _warn(result: MCEIRLResult, diverged: np.ndarray, l2: float, max_iterations: int) -> None:
@@ -1080,8 +1188,7 @@ def mce_irl(
         policy,
         reward,
         # device_put, not jnp.asarray: the latter compiles a copy for every new length.
-        jax.device_put(history_gap[:count]),
-        jax.device_put(history_norm[:count]),
+        *jax.device_put((history_gap[:count], history_norm[:count])),
     )
     _warn(result, np.asarray(state.diverged), float(controls.l2), max_iterations)
     return result
@@ -1103,15 +1210,18 @@ def mce_irl_batch(
     planner_max_iterations: int = DEFAULT_MAX_ITERATIONS,
     method: str = "auto",
     dtype: Any = None,
-    group_size: int = 64,
-    round_iterations: int = 16,
+    group_size: int = 8,
+    round_iterations: int = 32,
+    workers: int | None = None,
 ) -> MCEIRLResult:
     """Runs :func:`mce_irl` on a batch of problems of one shape, compiled once.
 
     Members run in groups of ``group_size`` under ``jax.vmap`` for ``round_iterations``
     iterations at a time; between rounds the converged members leave and the others are
     regrouped, so no member waits for the slowest and each group's transitions stay in cache.
-    Every member stops on its own criterion and equals the one-by-one ``mce_irl`` result.
+    The members are dealt to ``workers`` shards that run on host threads at once (on the CPU
+    backend one per core: a group is single-threaded XLA work). Every member stops on its own
+    criterion and equals the one-by-one ``mce_irl`` result, whatever the grouping.
 
     Args:
         mdps: a stacked ``TabularMDP`` (see ``irl.stack_mdps``) or a sequence of MDPs of one
@@ -1125,6 +1235,8 @@ def mce_irl_batch(
         theta0: (F,) shared or (N, F) initial weights (default zeros).
         group_size: members per vmapped group.
         round_iterations: iterations per round before converged members leave.
+        workers: host threads, each solving a shard of the members (default: the number of
+            available cores on the CPU backend, 1 on accelerators; at most one per group).
 
     Returns:
         ``MCEIRLResult`` whose fields have a leading axis N; the histories are
@@ -1142,6 +1254,10 @@ def mce_irl_batch(
     n_batch = mdps.initial.shape[0]
     group_size = _checks.check_positive_int("group_size", group_size)
     round_iterations = _checks.check_positive_int("round_iterations", round_iterations)
+    n_groups = -(-n_batch // group_size)
+    if workers is None:
+        workers = _default_workers(n_groups)
+    workers = min(_checks.check_positive_int("workers", workers), n_groups)
     first = jax.tree.map(lambda leaf: leaf[0], mdps)
     features = _check_features(features)
     if not isinstance(features, str):
@@ -1180,38 +1296,35 @@ def mce_irl_batch(
         mdps, model, target, _batch_predecessors(mdps), kind=kind, method=method, dtype=dtype
     )
     states = _init_batch(problems, theta0, settings=settings)
-    width = max_iterations + 1
-    gap_history = np.full((n_batch, width), np.nan)
-    norm_history = np.full((n_batch, width), np.nan)
+    histories = _Histories(n_batch, max_iterations + 1)
     group = min(group_size, n_batch)
-    iterations = np.zeros(n_batch, np.int64)  # updates applied, per member (host mirror)
-    recorded = np.zeros(n_batch, np.int64)  # history entries written, per member
-    active = np.arange(n_batch)
-    while active.size:
-        finished = []
-        for start in range(0, active.size, group):
-            members = active[start : start + group]
-            index = np.resize(members, group)  # pads by repeating members (identical work)
-            states, gaps, norms, count, iteration, done = _run_group(
-                problems,
-                states,
-                jax.device_put(index.astype(np.int32)),
-                controls,
-                settings=settings,
-            )
-            gaps, norms, count, iteration, done = jax.device_get(
-                (gaps, norms, count, iteration, done)
-            )
-            n = members.size
-            columns = recorded[members][:, None] + np.arange(round_iterations)[None, :]
-            keep = np.arange(round_iterations)[None, :] < count[:n, None]
-            rows = np.broadcast_to(members[:, None], columns.shape)
-            gap_history[rows[keep], columns[keep]] = gaps[:n][keep]
-            norm_history[rows[keep], columns[keep]] = norms[:n][keep]
-            recorded[members] += count[:n]
-            iterations[members] = iteration[:n]
-            finished.append(members[done[:n]])
-        active = np.setdiff1d(active, np.concatenate(finished), assume_unique=True)
+    # Member i goes to shard i % workers; shards are padded to one size (by repeating members
+    # that are never run), so that they share one compiled round. It is compiled here, in the
+    # caller's thread: JAX's configuration (jax.enable_x64 and the like) is thread-local.
+    shards = [np.arange(k, n_batch, workers) for k in range(workers)]
+    size = shards[0].size
+    shard_data = [
+        _gather((problems, states), np.resize(members, size).astype(np.int32)) for members in shards
+    ]
+    controls = jax.device_put(controls)  # NumPy float64 would become float32 in a worker
+    round_fn = _run_group.lower(
+        *shard_data[0], np.zeros(group, np.int32), controls, settings=settings
+    ).compile()
+
+    def solve(k):
+        return _solve_shard(shards[k], *shard_data[k], controls, round_fn, group, histories)
+
+    if workers == 1:
+        parts = [solve(0)]
+    else:
+        with concurrent.futures.ThreadPoolExecutor(workers) as pool:
+            parts = list(pool.map(solve, range(workers)))
+    shard_data.clear()  # the shards' states were donated to their rounds
+    positions = np.empty(n_batch, np.int32)
+    for k, members in enumerate(shards):
+        positions[members] = k * size + np.arange(members.size)
+    states = _assemble(tuple(parts), positions)
+    gap_history, norm_history = histories.gaps, histories.norms
     evaluation, policy, reward = _finish_batch(problems, states, controls)
     result = _result(
         problems,
@@ -1219,8 +1332,7 @@ def mce_irl_batch(
         evaluation,
         policy,
         reward,
-        jax.device_put(gap_history.astype(dtype)),
-        jax.device_put(norm_history.astype(dtype)),
+        *jax.device_put((gap_history.astype(dtype), norm_history.astype(dtype))),
     )
     result = result._replace(
         theta=_shaped(one_model, states.theta),

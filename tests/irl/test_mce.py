@@ -107,6 +107,65 @@ def test_batched_solves_equal_one_by_one_solves(make_random_mdp):
         assert bool(jnp.all(jnp.isnan(batch.gap_history[index, count:])))
 
 
+@pytest.mark.parametrize("optimizer", ["lbfgs", "adam"])
+def test_batches_split_over_threads_and_groups_equal_one_by_one_solves(make_random_mdp, optimizer):
+    # 7 members in groups of 2 over 1-3 host threads: shards of unequal size (padding), groups
+    # padded by repetition, members leaving mid-shard after rounds of 3 iterations. Runs under
+    # the module's float64 fixture (jax.enable_x64, a thread-local setting): the worker threads
+    # must compute in the caller's precision.
+    rng = np.random.default_rng(80)
+    mdps = [make_random_mdp(80 + i, 6, 3, horizon=5, absorbing=[5]) for i in range(7)]
+    features = rng.normal(size=(7, 6, 3, 2))
+    targets = np.stack(
+        [
+            np.einsum(
+                "sa,saf->f",
+                irl.occupancy_measures(
+                    mdp, irl.soft_value_iteration(mdp, f @ rng.normal(size=2)).policy
+                ).state_action,
+                f,
+            )
+            for mdp, f in zip(mdps, features, strict=True)
+        ]
+    )
+    options = {"optimizer": optimizer, "max_iterations": 300}
+    batches = [
+        irl.mce_irl_batch(
+            irl.stack_mdps(mdps),
+            features,
+            targets,
+            group_size=2,
+            round_iterations=3,
+            workers=workers,
+            **options,
+        )
+        for workers in (1, 2, 3)
+    ]
+    iterations = np.asarray(batches[0].iterations)
+    assert len(set(iterations.tolist())) > 1  # members leave at different rounds
+    for batch in batches:
+        assert batch.theta.dtype == jnp.float64
+        for field in ("theta", "policy", "gap_history", "grad_norm_history", "iterations"):
+            np.testing.assert_array_equal(getattr(batch, field), getattr(batches[0], field))
+    for index, mdp in enumerate(mdps):
+        single = irl.mce_irl(mdp, features[index], targets[index], **options)
+        assert int(iterations[index]) == int(single.iterations)
+        np.testing.assert_allclose(batches[1].theta[index], single.theta, rtol=0, atol=1e-9)
+        count = int(single.iterations) + 1
+        np.testing.assert_allclose(
+            batches[1].grad_norm_history[index, :count], single.grad_norm_history, atol=1e-9
+        )
+
+
+def test_bad_batch_settings_raise_value_errors(make_random_mdp):
+    mdps = irl.stack_mdps([make_random_mdp(90 + i, 4, 2, horizon=3) for i in range(2)])
+    features = np.ones((2, 4, 2, 1))
+    targets = np.ones((2, 1))
+    for name in ("workers", "group_size", "round_iterations"):
+        with pytest.raises(ValueError, match=rf"{name} must be >= 1, got 0"):
+            irl.mce_irl_batch(mdps, features, targets, **{name: 0})
+
+
 def test_batched_discounted_sparse_solves_equal_one_by_one_solves(make_random_mdp):
     mdps = [
         make_random_mdp(

@@ -4,6 +4,7 @@ the bundled default patient."""
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -288,14 +289,39 @@ def test_load_virtual_rejects_a_bad_meta_file(pair, tmp_path, meta, message):
         load_virtual(folder)
 
 
-def test_make_default_patient_regenerates_the_bundled_files_byte_for_byte(tmp_path):
+_NUMBER = re.compile(r"-?\d+\.\d+(?:e[-+]?\d+)?")
+
+
+def _same_up_to_the_last_digits(made: str, bundled: str) -> bool:
+    """The same text, every decimal number equal to about 1e-13 relative."""
+    if _NUMBER.sub("#", made) != _NUMBER.sub("#", bundled):
+        return False
+    ours, theirs = (np.array(_NUMBER.findall(text), float) for text in (made, bundled))
+    return bool(np.allclose(ours, theirs, rtol=1e-13, atol=1e-16))
+
+
+def test_make_default_patient_regenerates_the_bundled_files(tmp_path):
+    # Byte for byte on the machine that wrote them; elsewhere NumPy's SIMD exp and log (AVX-512
+    # on one CPU, AVX2 on another) may differ in the last bit, which shows in the 17th digit of
+    # a CPD entry (seen on an AMD EPYC for files written on an Intel Xeon).
     out = make_default_patient(tmp_path / "default_patient")
     bundled = default_patient_dir()
     names = sorted(str(p.relative_to(bundled)) for p in bundled.rglob("*") if p.is_file())
     assert names == sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
     assert len(names) == 10
     for name in names:
-        assert (out / name).read_bytes() == (bundled / name).read_bytes(), name
+        made, expected = (out / name).read_bytes(), (bundled / name).read_bytes()
+        if made != expected:
+            assert _same_up_to_the_last_digits(made.decode(), expected.decode()), name
+
+
+def test_the_regeneration_check_sees_a_changed_number_or_word():
+    text = "probability ( a ) { table 0.1350666048910265, 0.8649333951089735; }"
+    assert _same_up_to_the_last_digits(
+        text, text.replace("0.1350666048910265", "0.13506660489102651")
+    )
+    assert not _same_up_to_the_last_digits(text, text.replace("0.1350666048910265", "0.13506661"))
+    assert not _same_up_to_the_last_digits(text, text.replace("table", "tabel"))
 
 
 def test_a_study_folder_is_a_loadable_patient(tmp_path):
