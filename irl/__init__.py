@@ -39,6 +39,7 @@ from irl.features import (
 from irl.mce import (
     DualEvaluation,
     MCEIRLResult,
+    available_cores,
     mce_gradient,
     mce_irl,
     mce_irl_batch,
@@ -64,6 +65,7 @@ __all__ = [
     "PrecisionWarning",
     "SolverInfo",
     "TabularMDP",
+    "available_cores",
     "canonicalize_reward",
     "check_demonstrations",
     "demonstration_feature_expectation",

@@ -776,16 +776,15 @@ def _finish_batch(problems, states, controls):
 
 
 # ------------------------------------------------------------------------------ batch driver
-def _default_workers(n_groups: int) -> int:
-    """One host thread per available core on the CPU backend (a group is a few milliseconds of
-    single-threaded XLA work), one elsewhere (a single device stream)."""
+def available_cores() -> int:
+    """The host cores this process may run on (a good ``workers`` for ``mce_irl_batch`` on the
+    CPU backend; on an accelerator, 1)."""
     if jax.default_backend() != "cpu":
         return 1
     try:
-        cores = len(os.sched_getaffinity(0))
+        return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # not on Linux
-        cores = os.cpu_count() or 1
-    return max(1, min(cores, n_groups))
+        return os.cpu_count() or 1
 
 
 class _Histories:
@@ -1212,16 +1211,17 @@ def mce_irl_batch(
     dtype: Any = None,
     group_size: int = 8,
     round_iterations: int = 32,
-    workers: int | None = None,
+    workers: int = 1,
 ) -> MCEIRLResult:
     """Runs :func:`mce_irl` on a batch of problems of one shape, compiled once.
 
     Members run in groups of ``group_size`` under ``jax.vmap`` for ``round_iterations``
     iterations at a time; between rounds the converged members leave and the others are
     regrouped, so no member waits for the slowest and each group's transitions stay in cache.
-    The members are dealt to ``workers`` shards that run on host threads at once (on the CPU
-    backend one per core: a group is single-threaded XLA work). Every member stops on its own
-    criterion and equals the one-by-one ``mce_irl`` result, whatever the grouping.
+    With ``workers > 1`` the members are dealt to that many shards that run on host threads at
+    once (on the CPU backend a group is single-threaded XLA work, so a second core nearly
+    doubles the throughput). Every member stops on its own criterion and equals the one-by-one
+    ``mce_irl`` result, whatever the grouping and the number of threads.
 
     Args:
         mdps: a stacked ``TabularMDP`` (see ``irl.stack_mdps``) or a sequence of MDPs of one
@@ -1235,8 +1235,10 @@ def mce_irl_batch(
         theta0: (F,) shared or (N, F) initial weights (default zeros).
         group_size: members per vmapped group.
         round_iterations: iterations per round before converged members leave.
-        workers: host threads, each solving a shard of the members (default: the number of
-            available cores on the CPU backend, 1 on accelerators; at most one per group).
+        workers: host threads, each solving a shard of the members (at most one per group;
+            ``irl.available_cores()`` on the CPU backend is the fastest choice). The default is
+            1: one CI run of the benchmark suite with two threads ended in a segmentation fault
+            at interpreter exit, not reproduced since (see irl/README.md).
 
     Returns:
         ``MCEIRLResult`` whose fields have a leading axis N; the histories are
@@ -1255,8 +1257,6 @@ def mce_irl_batch(
     group_size = _checks.check_positive_int("group_size", group_size)
     round_iterations = _checks.check_positive_int("round_iterations", round_iterations)
     n_groups = -(-n_batch // group_size)
-    if workers is None:
-        workers = _default_workers(n_groups)
     workers = min(_checks.check_positive_int("workers", workers), n_groups)
     first = jax.tree.map(lambda leaf: leaf[0], mdps)
     features = _check_features(features)
