@@ -376,7 +376,7 @@ def _loop(problem: _Problem, state: _State, controls: _Controls, settings: _Sett
     """
     optimizer = _transformation(settings)
     size = settings.history_size
-    history = jnp.full((size, 2), jnp.nan, state.theta.dtype)
+    history = jnp.full((size,), jnp.nan, state.theta.dtype)
     reuse = problem.horizon is not None and _line_search_result(state.opt_state) is not None
 
     def evaluate(state):
@@ -394,11 +394,11 @@ def _loop(problem: _Problem, state: _State, controls: _Controls, settings: _Sett
         return jax.lax.cond(jnp.isfinite(loss), stored, fresh, None)
 
     def cond(carry):
-        state, _, count = carry
+        state, _, _, count = carry
         return jnp.logical_not(state.done) & (count < size)
 
     def body(carry):
-        state, history, count = carry
+        state, gaps, norms, count = carry
         evaluation = evaluate(state)
         finite = jnp.isfinite(evaluation.loss) & jnp.all(jnp.isfinite(evaluation.grad))
         met = _met_tolerance(evaluation.grad, evaluation.gap, controls) & finite
@@ -421,22 +421,12 @@ def _loop(problem: _Problem, state: _State, controls: _Controls, settings: _Sett
                 updates = jax.tree.map(lambda u: -controls.learning_rate * u, updates)
             return optax.apply_updates(state.theta, updates), opt_state
 
+        theta, opt_state = jax.lax.cond(
+            done, lambda _: (state.theta, state.opt_state), update, None
+        )
+
         def pick(new, old):
             return jnp.where(finite, new, old)
-
-        if settings.optimizer is None:
-            # Adam's update is a few elementwise ops: computing it and keeping the old point
-            # when done is cheaper than a conditional (a sub-computation per iteration; 15% of
-            # an iteration on the 28-state cliff).
-            theta, opt_state = jax.tree.map(
-                lambda old, new: jnp.where(done, old, new),
-                (state.theta, state.opt_state),
-                update(None),
-            )
-        else:  # an optax update may evaluate the dual (line searches): skip it when done
-            theta, opt_state = jax.lax.cond(
-                done, lambda _: (state.theta, state.opt_state), update, None
-            )
 
         k = state.iteration
         new_state = _State(
@@ -444,10 +434,7 @@ def _loop(problem: _Problem, state: _State, controls: _Controls, settings: _Sett
             theta=jnp.where(finite, theta, state.previous_theta),
             previous_theta=jnp.where(finite, state.theta, state.previous_theta),
             opt_state=opt_state,
-            # Only the discounted planner starts from the last evaluation.
-            warm=state.warm
-            if problem.horizon is not None
-            else jax.tree.map(pick, evaluation.warm, state.warm),
+            warm=jax.tree.map(pick, evaluation.warm, state.warm),
             loss=pick(evaluation.loss, state.loss),
             grad=pick(evaluation.grad, state.grad),
             gap=pick(evaluation.gap, state.gap),
@@ -456,14 +443,13 @@ def _loop(problem: _Problem, state: _State, controls: _Controls, settings: _Sett
             diverged=jnp.logical_not(finite),
             planner_converged=state.planner_converged & evaluation.planner_converged,
         )
-        # One (2,) row per evaluation: a single update of the history instead of two.
-        record = jnp.stack([jnp.max(jnp.abs(evaluation.gap)), jnp.linalg.norm(evaluation.grad)])
-        history = history.at[count].set(record)
-        return new_state, history, count + 1
+        gaps = gaps.at[count].set(jnp.max(jnp.abs(evaluation.gap)))
+        norms = norms.at[count].set(jnp.linalg.norm(evaluation.grad))
+        return new_state, gaps, norms, count + 1
 
-    carry = (state, history, jnp.asarray(0, jnp.int32))
-    state, history, count = jax.lax.while_loop(cond, body, carry)
-    return state, history[:, 0], history[:, 1], count
+    carry = (state, history, history, jnp.asarray(0, jnp.int32))
+    state, gaps, norms, count = jax.lax.while_loop(cond, body, carry)
+    return state, gaps, norms, count
 
 
 def _line_search_result(opt_state: Any) -> tuple[jax.Array, jax.Array] | None:
