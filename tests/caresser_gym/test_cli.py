@@ -354,8 +354,10 @@ def wait_for(path: Path, process: subprocess.Popen, timeout: float = 300) -> Non
 
 @pytest.mark.slow
 def test_ctrl_c_during_run_exits_130_in_one_line_and_the_rerun_resumes(tmp_path):
+    # Six sessions after the first step: a tiny session can take less than the 50 ms poll, and
+    # with two the run once finished before the interrupt reached it.
     out = tmp_path / "run"
-    process = caresser("run", "--out", str(out), "--sessions", "2", *TINY)
+    process = caresser("run", "--out", str(out), "--sessions", "6", *TINY)
     wait_for(out / "offline_to_policy_01", process)
     process.send_signal(signal.SIGINT)
     _, err = process.communicate(timeout=120)
@@ -365,10 +367,10 @@ def test_ctrl_c_during_run_exits_130_in_one_line_and_the_rerun_resumes(tmp_path)
     ]
     assert lines[-1] == "caresser run: interrupted; rerun the same command to resume"
     assert "Traceback" not in err
-    rerun = caresser("run", "--out", str(out), "--sessions", "2", *TINY)
+    rerun = caresser("run", "--out", str(out), "--sessions", "6", *TINY)
     _, err = rerun.communicate(timeout=600)
     assert rerun.returncode == 0, err
-    assert (out / "session_08_to_policy_03" / "learned.json").is_file()
+    assert (out / "session_12_to_policy_07" / "learned.json").is_file()
     assert not [p for p in out.rglob("*") if p.name.endswith(".tmp") or p.name == ".lock"]
 
 
