@@ -27,9 +27,9 @@ SMOKE_DESELECTED = {
     # Discounted value iteration to convergence takes minutes at this size; the Newton solve
     # of the same problem runs, and tests/irl covers value iteration.
     "test_bench_irl.py::test_discounted_cliff90_full_solve[value_iteration]": "newton runs",
-    # The threaded batch: tests/irl checks it against one thread and one-by-one solves.
-    "test_bench_irl.py::test_batch_of_1000_with_tolerances[batch-threads-lbfgs]": "batch runs",
-    "test_bench_irl.py::test_batch_of_1000_with_tolerances[batch-threads-adam]": "batch runs",
+    # The batch in one thread: tests/irl checks it against the threaded default.
+    "test_bench_irl.py::test_batch_of_1000_with_tolerances[batch-1-thread-lbfgs]": "batch runs",
+    "test_bench_irl.py::test_batch_of_1000_with_tolerances[batch-1-thread-adam]": "batch runs",
 }
 
 

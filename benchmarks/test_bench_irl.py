@@ -200,6 +200,8 @@ def _write_table(reporter) -> None:
             line += f" -> batch / one = {times['batch'] / times['one']:.1f}"
         if "batch" in times and "loop" in times:
             line += f", loop / batch = {times['loop'] / times['batch']:.1f}"
+        if "batch-1-thread" in times and "loop" in times:
+            line += f", loop / batch-1-thread = {times['loop'] / times['batch-1-thread']:.1f}"
         reporter.write_line(line)
 
 
@@ -573,18 +575,17 @@ def converging_batch():
 
 
 @pytest.mark.parametrize("optimizer", ["lbfgs", "adam"])
-@pytest.mark.parametrize("impl", ["batch", "batch-threads", "loop"])
+@pytest.mark.parametrize("impl", ["batch", "batch-1-thread", "loop"])
 def test_batch_of_1000_with_tolerances(benchmark, converging_batch, impl, optimizer):
-    """1,000 MDPs solved to the default tolerances: one mce_irl_batch call (its default, one
-    thread; and a host thread per core, ``workers=irl.available_cores()``) vs a Python loop
-    over mce_irl."""
+    """1,000 MDPs solved to the default tolerances: one mce_irl_batch call (its default, a host
+    thread per core; and ``workers=1``) vs a Python loop over mce_irl."""
     mdps, stacked, features, targets = converging_batch
     group = f"batch-{BATCH_SIZE}-16x3-H20-tolerances-{optimizer}"
     benchmark.group = group
     options = {"optimizer": optimizer, "l2": 0.0, "max_iterations": 1000}
     if impl.startswith("batch"):
-        if impl == "batch-threads":
-            options["workers"] = irl.available_cores()
+        if impl == "batch-1-thread":
+            options["workers"] = 1
 
         def run():
             result = irl.mce_irl_batch(stacked, features, targets, **options)

@@ -45,6 +45,7 @@ import concurrent.futures
 import dataclasses
 import functools
 import os
+import threading
 import warnings
 from collections.abc import Sequence
 from typing import Any, NamedTuple
@@ -799,22 +800,25 @@ class _Histories:
         return done
 
 
-def _solve_shard(members, problems, states, controls, round_fn, group, histories):
+def _solve_shard(members, problems, states, controls, round_fn, group, histories, stop=None):
     """Runs the members ``members`` (host indices into the batch) to their own stopping criteria.
 
     ``problems`` and ``states`` are the shard's (its members first, then padding). Members run
     in groups of ``group`` (the last one padded by repeating members: identical work, identical
     results) for one round of ``round_fn`` (the compiled ``_run_group``) at a time; between
     rounds the finished members leave and the others are regrouped, so no member waits for the
-    slowest.
+    slowest. A set ``stop`` event (another shard failed, or the caller was interrupted) ends
+    the shard before its next round.
 
     Returns:
-        the shard's final states, those of ``members`` first, in order.
+        the shard's final states, those of ``members`` first, in order (None when stopped).
     """
     active = np.arange(members.size)  # shard-local indices
     while active.size:
         finished = []
         for start in range(0, active.size, group):
+            if stop is not None and stop.is_set():
+                return None
             chunk = active[start : start + group]
             index = np.resize(chunk, group).astype(np.int32)
             states, report = round_fn(problems, states, index, controls)
@@ -1197,7 +1201,7 @@ def mce_irl_batch(
     dtype: Any = None,
     group_size: int = 8,
     round_iterations: int = 32,
-    workers: int = 1,
+    workers: int | None = None,
 ) -> MCEIRLResult:
     """Runs :func:`mce_irl` on a batch of problems of one shape, compiled once.
 
@@ -1221,10 +1225,9 @@ def mce_irl_batch(
         theta0: (F,) shared or (N, F) initial weights (default zeros).
         group_size: members per vmapped group.
         round_iterations: iterations per round before converged members leave.
-        workers: host threads, each solving a shard of the members (at most one per group;
-            ``irl.available_cores()`` on the CPU backend is the fastest choice). The default is
-            1: one CI run of the benchmark suite with two threads ended in a segmentation fault
-            at interpreter exit, not reproduced since (see irl/README.md).
+        workers: host threads, each solving a shard of the members (at most one per group);
+            None (the default) is ``irl.available_cores()``: a thread per core on the CPU
+            backend, one on an accelerator. 1 solves in the calling thread.
 
     Returns:
         ``MCEIRLResult`` whose fields have a leading axis N; the histories are
@@ -1243,6 +1246,8 @@ def mce_irl_batch(
     group_size = _checks.check_positive_int("group_size", group_size)
     round_iterations = _checks.check_positive_int("round_iterations", round_iterations)
     n_groups = -(-n_batch // group_size)
+    if workers is None:
+        workers = available_cores()
     workers = min(_checks.check_positive_int("workers", workers), n_groups)
     first = jax.tree.map(lambda leaf: leaf[0], mdps)
     features = _check_features(features)
@@ -1297,14 +1302,27 @@ def mce_irl_batch(
         *shard_data[0], np.zeros(group, np.int32), controls, settings=settings
     ).compile()
 
+    stop = threading.Event()
+
     def solve(k):
-        return _solve_shard(shards[k], *shard_data[k], controls, round_fn, group, histories)
+        try:
+            return _solve_shard(
+                shards[k], *shard_data[k], controls, round_fn, group, histories, stop
+            )
+        except BaseException:  # the other shards stop before their next round
+            stop.set()
+            raise
 
     if workers == 1:
         parts = [solve(0)]
     else:
         with concurrent.futures.ThreadPoolExecutor(workers) as pool:
-            parts = list(pool.map(solve, range(workers)))
+            futures = [pool.submit(solve, k) for k in range(workers)]
+            try:
+                parts = [future.result() for future in futures]
+            except BaseException:  # Ctrl-C: the shards stop before their next round
+                stop.set()
+                raise
     shard_data.clear()  # the shards' states were donated to their rounds
     positions = np.empty(n_batch, np.int32)
     for k, members in enumerate(shards):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import threading
 import warnings
 from pathlib import Path
 
@@ -139,7 +141,7 @@ def test_batches_split_over_threads_and_groups_equal_one_by_one_solves(make_rand
             workers=workers,
             **options,
         )
-        for workers in (1, 2, 3)
+        for workers in (1, 2, 3, None)  # None: the default, a thread per core
     ]
     iterations = np.asarray(batches[0].iterations)
     assert len(set(iterations.tolist())) > 1  # members leave at different rounds
@@ -155,6 +157,49 @@ def test_batches_split_over_threads_and_groups_equal_one_by_one_solves(make_rand
         np.testing.assert_allclose(
             batches[1].grad_norm_history[index, :count], single.grad_norm_history, atol=1e-9
         )
+
+
+def test_a_failing_shard_stops_the_others_and_its_error_reaches_the_caller(
+    make_random_mdp, monkeypatch
+):
+    # Shard 0 (members 0 and 2) fails in its second round; shard 1 would run 2 x 300 rounds
+    # without the stop event, and stops before its next round once the event is set.
+    mdps = irl.stack_mdps([make_random_mdp(70 + i, 5, 2, horizon=4) for i in range(4)])
+    features = np.random.default_rng(70).normal(size=(4, 5, 2, 2))
+    targets = np.random.default_rng(71).normal(size=(4, 2))
+    rounds: dict[int, int] = {}
+    record = irl.mce._Histories.record
+
+    def failing_record(self, members, report):
+        thread = threading.get_ident()
+        rounds[thread] = rounds.get(thread, 0) + 1
+        if 0 in members and rounds[thread] > 1:
+            raise RuntimeError("shard 0 failed")
+        return record(self, members, report)
+
+    monkeypatch.setattr(irl.mce._Histories, "record", failing_record)
+    with pytest.raises(RuntimeError, match="shard 0 failed"):
+        irl.mce_irl_batch(
+            mdps,
+            features,
+            targets,
+            optimizer="adam",
+            grad_tol=None,
+            gap_tol=None,
+            max_iterations=300,
+            group_size=1,
+            round_iterations=1,
+            workers=2,
+        )
+    assert len(rounds) == 2
+    assert max(rounds.values()) < 100  # both shards stopped long before their 600 rounds
+
+
+def test_available_cores_counts_the_cores_this_process_may_use(monkeypatch):
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 3, 5}, raising=False)
+    assert irl.available_cores() == 3
+    monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
+    assert irl.available_cores() == 1  # an accelerator runs one shard
 
 
 def test_bad_batch_settings_raise_value_errors(make_random_mdp):
