@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import concurrent.futures
 import os
 import threading
 import warnings
@@ -193,6 +194,41 @@ def test_a_failing_shard_stops_the_others_and_its_error_reaches_the_caller(
         )
     assert len(rounds) == 2
     assert max(rounds.values()) < 100  # both shards stopped long before their 600 rounds
+
+
+def test_ctrl_c_while_shards_run_stops_them_before_their_next_round(make_random_mdp, monkeypatch):
+    # The caller's thread waits on the shards' futures; a KeyboardInterrupt there (as Ctrl-C
+    # raises it) must stop both shards, which would otherwise run 2 x 300 rounds each.
+    mdps = irl.stack_mdps([make_random_mdp(75 + i, 5, 2, horizon=4) for i in range(4)])
+    features = np.random.default_rng(75).normal(size=(4, 5, 2, 2))
+    targets = np.random.default_rng(76).normal(size=(4, 2))
+    rounds: dict[int, int] = {}
+    record = irl.mce._Histories.record
+
+    def counting_record(self, members, report):
+        thread = threading.get_ident()
+        rounds[thread] = rounds.get(thread, 0) + 1
+        return record(self, members, report)
+
+    def interrupted(self, timeout=None):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(irl.mce._Histories, "record", counting_record)
+    monkeypatch.setattr(concurrent.futures.Future, "result", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        irl.mce_irl_batch(
+            mdps,
+            features,
+            targets,
+            optimizer="adam",
+            grad_tol=None,
+            gap_tol=None,
+            max_iterations=300,
+            group_size=1,
+            round_iterations=1,
+            workers=2,
+        )
+    assert sum(rounds.values()) < 100
 
 
 def test_available_cores_counts_the_cores_this_process_may_use(monkeypatch):
