@@ -160,74 +160,50 @@ def test_batches_split_over_threads_and_groups_equal_one_by_one_solves(make_rand
         )
 
 
-def test_a_failing_shard_stops_the_others_and_its_error_reaches_the_caller(
-    make_random_mdp, monkeypatch
-):
-    # Shard 0 (members 0 and 2) fails in its second round; shard 1 would run 2 x 300 rounds
-    # without the stop event, and stops before its next round once the event is set.
+def _long_two_shard_batch(make_random_mdp, monkeypatch, fail_in=None):
+    """Patches the batch's host bookkeeping to count each thread's rounds (and, with
+    ``fail_in``, to raise in that member's shard from its second round on); returns the counts
+    and a call of 4 members on 2 shards that would run 2 x 300 rounds each."""
     mdps = irl.stack_mdps([make_random_mdp(70 + i, 5, 2, horizon=4) for i in range(4)])
     features = np.random.default_rng(70).normal(size=(4, 5, 2, 2))
     targets = np.random.default_rng(71).normal(size=(4, 2))
     rounds: dict[int, int] = {}
     record = irl.mce._Histories.record
 
-    def failing_record(self, members, report):
+    def counting_record(self, members, report):
         thread = threading.get_ident()
         rounds[thread] = rounds.get(thread, 0) + 1
-        if 0 in members and rounds[thread] > 1:
-            raise RuntimeError("shard 0 failed")
+        if fail_in is not None and fail_in in members and rounds[thread] > 1:
+            raise RuntimeError(f"the shard of member {fail_in} failed")
         return record(self, members, report)
 
-    monkeypatch.setattr(irl.mce._Histories, "record", failing_record)
-    with pytest.raises(RuntimeError, match="shard 0 failed"):
-        irl.mce_irl_batch(
-            mdps,
-            features,
-            targets,
-            optimizer="adam",
-            grad_tol=None,
-            gap_tol=None,
-            max_iterations=300,
-            group_size=1,
-            round_iterations=1,
-            workers=2,
-        )
+    monkeypatch.setattr(irl.mce._Histories, "record", counting_record)
+    options = {"optimizer": "adam", "grad_tol": None, "gap_tol": None, "max_iterations": 300}
+    options |= {"group_size": 1, "round_iterations": 1, "workers": 2}
+    return rounds, lambda: irl.mce_irl_batch(mdps, features, targets, **options)
+
+
+def test_a_failing_shard_stops_the_others_and_its_error_reaches_the_caller(
+    make_random_mdp, monkeypatch
+):
+    rounds, solve = _long_two_shard_batch(make_random_mdp, monkeypatch, fail_in=0)
+    with pytest.raises(RuntimeError, match="the shard of member 0 failed"):
+        solve()
     assert len(rounds) == 2
     assert max(rounds.values()) < 100  # both shards stopped long before their 600 rounds
 
 
 def test_ctrl_c_while_shards_run_stops_them_before_their_next_round(make_random_mdp, monkeypatch):
-    # The caller's thread waits on the shards' futures; a KeyboardInterrupt there (as Ctrl-C
-    # raises it) must stop both shards, which would otherwise run 2 x 300 rounds each.
-    mdps = irl.stack_mdps([make_random_mdp(75 + i, 5, 2, horizon=4) for i in range(4)])
-    features = np.random.default_rng(75).normal(size=(4, 5, 2, 2))
-    targets = np.random.default_rng(76).normal(size=(4, 2))
-    rounds: dict[int, int] = {}
-    record = irl.mce._Histories.record
-
-    def counting_record(self, members, report):
-        thread = threading.get_ident()
-        rounds[thread] = rounds.get(thread, 0) + 1
-        return record(self, members, report)
+    # The caller's thread waits on the shards' futures: a KeyboardInterrupt there (as Ctrl-C
+    # raises it) must stop both shards.
+    rounds, solve = _long_two_shard_batch(make_random_mdp, monkeypatch)
 
     def interrupted(self, timeout=None):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(irl.mce._Histories, "record", counting_record)
     monkeypatch.setattr(concurrent.futures.Future, "result", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        irl.mce_irl_batch(
-            mdps,
-            features,
-            targets,
-            optimizer="adam",
-            grad_tol=None,
-            gap_tol=None,
-            max_iterations=300,
-            group_size=1,
-            round_iterations=1,
-            workers=2,
-        )
+        solve()
     assert sum(rounds.values()) < 100
 
 
