@@ -244,6 +244,26 @@ def at(document: Any, path: tuple) -> Any:
     return document
 
 
+def schema_optional(name: str) -> frozenset:
+    """The property names that an object of the shipped schema ``name`` does not require: a
+    reader accepts a document without them (earlier versions' files), so they are never dropped."""
+    from caresser_gym.records.io import schema_path
+
+    names: set[str] = set()
+
+    def walk(node: Any) -> None:
+        if isinstance(node, dict):
+            names.update(set(node.get("properties", {})) - set(node.get("required", [])))
+            for value in node.values():
+                walk(value)
+        elif isinstance(node, list):
+            for value in node:
+                walk(value)
+
+    walk(json.loads(schema_path(name).read_text()))
+    return frozenset(names)
+
+
 def bad_json(
     valid: dict, rng: random.Random, *, optional: frozenset = frozenset()
 ) -> tuple[str, str]:
@@ -729,7 +749,7 @@ def policies(h: Harness, n: int, run: Path) -> None:
 
 
 def run_configs(h: Harness, n: int, run: Path, log: Path) -> None:
-    from caresser_gym.loop.study import read_run_config
+    from caresser_gym.loop.study import RUN_DIRECTORY, read_run_config
 
     c = "run config JSON"
     valid = json.loads((run / "config.json").read_text())
@@ -750,8 +770,9 @@ def run_configs(h: Harness, n: int, run: Path, log: Path) -> None:
             return ["update", str(target), str(log)], [target]
         return ["run", "--out", str(target), "--sessions", str(REF_SESSIONS), *TINY], [target]
 
+    optional = schema_optional(RUN_DIRECTORY.schema)
     for _ in range(n):
-        text, how = bad_json(valid, h.rng)
+        text, how = bad_json(valid, h.rng, optional=optional)
         f = h.folder("config")
         path = f / "config.json"
         path.write_text(text)

@@ -4,6 +4,7 @@ nothing is lost; and the harness itself tells a clear error from the other outco
 from __future__ import annotations
 
 import importlib.util
+import json
 import random
 import sys
 from pathlib import Path
@@ -51,6 +52,30 @@ def test_generated_json_and_logs_are_invalid_by_construction(tmp_path):
         path.write_bytes(log.encode("latin-1" if how == "binary" else "utf-8"))
         with pytest.raises(ValueError):
             session_log(path)
+
+
+def test_run_config_documents_drop_only_keys_the_schema_requires(tmp_path):
+    from caresser_gym.loop.caresser import CaresserConfig
+    from caresser_gym.loop.study import RUN_DIRECTORY, read_run_config
+
+    optional = harness.schema_optional(RUN_DIRECTORY.schema)
+    # Earlier versions' files lack these settings, and the reader accepts them without.
+    assert {"therapist_update", "correction_weight", "tracker", "validation"} <= optional
+    assert not {"format", "patient", "seed", "config", "goal", "learning", "sessions"} & optional
+    valid = {
+        "format": "caresser-run/2",
+        "patient": str(tmp_path),
+        "seed": 0,
+        "config": CaresserConfig().to_dict(),
+    }
+    (tmp_path / "config.json").write_text(json.dumps(valid))
+    assert read_run_config(tmp_path).seed == 0  # the document the harness breaks is valid
+    rng = random.Random(2)
+    for _ in range(60):
+        text, _how = harness.bad_json(valid, rng, optional=optional)
+        (tmp_path / "config.json").write_text(text)
+        with pytest.raises(ValueError):
+            read_run_config(tmp_path)
 
 
 @pytest.mark.slow
