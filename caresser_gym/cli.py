@@ -29,7 +29,7 @@ import re
 import sys
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -137,7 +137,28 @@ def _config(args: argparse.Namespace):
     )
 
 
-def _add_loop_options(parser: argparse.ArgumentParser, *, sessions: int = 6) -> None:
+THERAPIST_UPDATES = {
+    "robot-log": "the robot's log (Alg. 3)",
+    "none": "nothing",
+    "corrections": "the therapist's corrections on the report sheet",
+}
+"""The therapist network's update rules (``CaresserConfig.therapist_update``), described."""
+
+
+def _or(items: Iterable[str]) -> str:
+    """'a, b, or c'; 'a or b'; 'a'."""
+    *first, last = list(items)
+    if not first:
+        return last
+    return f"{', '.join(first)}{',' if len(first) > 1 else ''} or {last}"
+
+
+def _add_loop_options(
+    parser: argparse.ArgumentParser,
+    *,
+    sessions: int = 6,
+    therapist_updates: tuple[str, ...] = tuple(THERAPIST_UPDATES),
+) -> None:
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     group = parser.add_argument_group("CARESSER loop")
@@ -159,10 +180,10 @@ def _add_loop_options(parser: argparse.ArgumentParser, *, sessions: int = 6) -> 
     group.add_argument("--alpha", type=_number, default=0.6, help="Alg. 1 learning rate")
     group.add_argument(
         "--therapist-update",
-        choices=["robot-log", "none", "corrections"],
+        choices=list(therapist_updates),
         default="robot-log",
-        help="what updates the therapist network: the robot's log (Alg. 3), nothing, or the "
-        "therapist's corrections on the report sheet",
+        help="what updates the therapist network: "
+        + _or(THERAPIST_UPDATES[u] for u in therapist_updates),
     )
     group.add_argument(
         "--validation",
@@ -853,7 +874,8 @@ def _add_app_parser(commands) -> None:
         default=15.0,
         help="seconds without a move before it counts as a failed attempt (default 15)",
     )
-    _add_loop_options(app)
+    # The app learns when a session ends, before the report sheet is complete.
+    _add_loop_options(app, therapist_updates=("robot-log", "none"))
     app.set_defaults(func=cmd_app)
 
 

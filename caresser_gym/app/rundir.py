@@ -60,6 +60,14 @@ class Run:
     """
 
     def __init__(self, path: str | Path, seed: int, config: core.CaresserConfig) -> None:
+        # The app learns when a session ends, while ratings may still arrive: no report sheet
+        # is complete then, so a loop that learns from it would silently learn nothing.
+        if config.therapist_update == "corrections":
+            raise ValueError(
+                "the session app does not support therapist_update='corrections' (it learns "
+                "when a session ends, before the therapist's report sheet is complete); use "
+                "caresser run / caresser update for it"
+            )
         self.path = Path(path)
         self.seed = int(seed)
         self.config = config

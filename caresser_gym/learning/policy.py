@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import re
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -46,7 +47,14 @@ import pandas as pd
 
 from caresser_gym._checks import check_int, check_number
 from caresser_gym.records.episodes import Episodes
-from caresser_gym.records.io import check_schema, read_json, write_atomic, write_json_atomic
+from caresser_gym.records.io import (
+    check_schema,
+    read_csv_strings,
+    read_json,
+    shorten,
+    write_atomic,
+    write_json_atomic,
+)
 from caresser_gym.task.exercise import level_names
 from caresser_gym.task.features import caresser_features
 from caresser_gym.task.mdp import ExerciseMDP, StateLayout
@@ -228,6 +236,52 @@ def save_reward(reward: np.ndarray, path: str | os.PathLike) -> Path:
     frame = pd.DataFrame(reward, columns=list(level_names(reward.shape[1])))
     frame.index.name = "state"
     return write_atomic(path, lambda tmp: frame.to_csv(tmp))
+
+
+_DECIMAL = re.compile(r"[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][-+]?[0-9]+)?")
+
+
+def load_reward(path: str | os.PathLike, n_levels: int | None = None) -> np.ndarray:
+    """Read a reward CSV written by :func:`save_reward`: the (S, L) R(s, a), float64, bit for
+    bit as saved.
+
+    Args:
+        path: the file.
+        n_levels: L, when the reward must have that many levels.
+
+    Raises:
+        ValueError: naming the file: a header other than ``state, lev_0, ..., lev_{L-1}``, a
+            ``state`` column other than 0..S-1 in order, or a cell that is not a finite decimal.
+    """
+    source = f"reward file {str(path)!r}"
+    frame = read_csv_strings(path, source)
+    columns = list(frame.columns)
+    levels = len(columns) - 1
+    expected = ["state", *level_names(max(levels, 2) if n_levels is None else n_levels)]
+    if columns != expected:
+        raise ValueError(
+            f"{source}: the header must be {','.join(expected)}, got {shorten(','.join(columns))}"
+        )
+    if frame.empty:
+        raise ValueError(f"{source} has no states (a header only)")
+    states = [str(i) for i in range(len(frame))]
+    for row, (cell, state) in enumerate(zip(frame["state"], states, strict=True)):
+        if cell != state:
+            raise ValueError(
+                f"{source}: row {row + 1}: state must be {state} (the states 0..S-1 in order), "
+                f"got {shorten(repr(cell), 40)}"
+            )
+    reward = np.empty((len(frame), levels))
+    for j, name in enumerate(columns[1:]):
+        for row, cell in enumerate(frame[name]):
+            value = float(cell) if _DECIMAL.fullmatch(cell) else float("nan")
+            if not np.isfinite(value):
+                raise ValueError(
+                    f"{source}: row {row + 1}, column {name}: expected a finite number, got "
+                    f"{shorten(repr(cell), 40)}"
+                )
+            reward[row, j] = value
+    return reward
 
 
 FLOAT64_GRAD_TOL = 1e-4
@@ -432,6 +486,7 @@ __all__ = [
     "fit_reward",
     "irl_mdp",
     "learn",
+    "load_reward",
     "plan",
     "save_reward",
 ]

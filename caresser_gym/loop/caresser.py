@@ -363,7 +363,7 @@ class Caresser:
         profile: PatientProfile,
         robot_logs: Sequence[LogSource],
         *,
-        labels: Sequence[np.ndarray] | None = None,
+        labels: Sequence[np.ndarray | None] | None = None,
         last: SessionResult | None = None,
     ) -> None:
         """Continue from a saved state: the networks after the last session and the robot
@@ -372,14 +372,28 @@ class Caresser:
         Args:
             profile: the networks after the last session.
             robot_logs: the robot sessions' logs, in order.
-            labels: the therapist's labels of each robot session (see :meth:`update`), when
-                ``therapist_update="corrections"`` must go on counting them.
+            labels: the therapist's labels of each robot session, one (M,) array per log (see
+                :meth:`update`; -1: none), which ``therapist_update="corrections"`` goes on
+                counting; None (for all sessions or for one) means the session had none.
             last: the last session's result; a ``"frozen"`` loop needs it (its policy).
+
+        Raises:
+            ValueError: a bad log, or labels of another number, length or range (nothing is
+                changed then).
         """
-        self.robot_logs = [
+        logs = [
             self._validated(log, f"robot session log {i + 1}") for i, log in enumerate(robot_logs)
         ]
-        self.robot_labels = [np.asarray(x, dtype=np.int64) for x in (labels or [])]
+        labels = [None] * len(logs) if labels is None else list(labels)
+        if len(labels) != len(logs):
+            raise ValueError(
+                f"labels must hold one entry per robot session log ({len(logs)}), got {len(labels)}"
+            )
+        self.robot_labels = [
+            _session_labels(log, x, f"labels of robot session {k}")
+            for k, (log, x) in enumerate(zip(logs, labels, strict=True), start=1)
+        ]
+        self.robot_logs = logs
         self.robot_ratings = []
         self.profile = profile
         self.last = last
@@ -610,6 +624,26 @@ def report_sheet(
     right = (labels < 0) & (rated == MAX_SCORE)
     labels[right] = log.tab[right]
     return rated, labels
+
+
+def _session_labels(log: SessionLog, labels: np.ndarray | None, source: str) -> np.ndarray:
+    """(M,) int64 labels of a session's moves (-1: none), checked against its log."""
+    if labels is None:
+        return np.full(log.n_moves, -1, dtype=np.int64)
+    raw = np.asarray(labels)
+    if raw.shape != (log.n_moves,) or not np.issubdtype(raw.dtype, np.integer):
+        raise ValueError(
+            f"{source} must be {log.n_moves} integers (one per logged move), got an array of "
+            f"shape {raw.shape} and dtype {raw.dtype}"
+        )
+    raw = raw.astype(np.int64)
+    bad = (raw < -1) | (raw >= log.n_levels)
+    if bad.any():
+        raise ValueError(
+            f"{source} must be levels 0..{log.n_levels - 1} (-1: none), got {int(raw[bad][0])} "
+            f"at move {int(np.flatnonzero(bad)[0])}"
+        )
+    return raw
 
 
 def label_counts(

@@ -27,8 +27,9 @@ With the bundled patient (N = 6) the steps are ``offline_to_policy_01``,
 ``session_07_to_policy_02``, ``session_08_to_policy_03``, ... In every step folder::
 
     log.csv                     the session's log; its session column is N + k (not offline)
-    played.json                 what was played: session N + k, robot session k, policy k and
-                                the session's measures (not offline)
+    played.json                 what was played: session N + k, robot session k, policy k,
+                                the session's measures and the therapist's labels of its
+                                moves (corrections; not offline)
     patient.bif, therapist.bif, profile.json   the networks after folding the session in
     episodes.csv                GOAL's episodes for the next policy, in the session-log schema
     reward.csv                  the learnt R(s, a)
@@ -58,7 +59,7 @@ import pandas as pd
 
 from caresser_gym._checks import check_int
 from caresser_gym.bn.inference import patient_outcome_table
-from caresser_gym.learning.policy import Policy, save_reward
+from caresser_gym.learning.policy import LearnedPolicy, Policy, load_reward, plan, save_reward
 from caresser_gym.loop.caresser import Caresser, CaresserConfig, SessionResult
 from caresser_gym.loop.metrics import action_match, model_distance
 from caresser_gym.patients.profile import load_profile_folder, save_profile
@@ -73,6 +74,8 @@ from caresser_gym.records.io import (
     write_json_atomic,
 )
 from caresser_gym.records.logs import LogSource, SessionLog, session_log, write_log
+from caresser_gym.sim.goal import Tracker
+from caresser_gym.task.mdp import ExerciseMDP
 
 RUN_FORMAT = "caresser-run/2"
 OFFLINE = "offline_to_policy_01"
@@ -232,8 +235,10 @@ def _played_metrics(
     played: Episodes,
     source: str,
     ratings: np.ndarray | None,
+    labels: np.ndarray,
 ) -> dict[str, Any]:
-    """What a robot session played: its number, the policy it used, its measures."""
+    """What a robot session played: its number, the policy it used, its measures, and the
+    therapist's (M,) labels of its moves (-1: none), which a resumed loop counts again."""
     return {
         "session": session,
         "robot_session": robot_session,
@@ -245,6 +250,7 @@ def _played_metrics(
         "tokens_by_therapist": int(played.tokens_by_therapist[0]),
         "rating": None if ratings is None else float(ratings.mean()),
         "level_counts": played.level_counts[0].tolist(),
+        "corrections": labels.tolist(),
     }
 
 
@@ -305,14 +311,92 @@ def _restore(run_dir: Path, config: CaresserConfig) -> tuple[Caresser, list[Path
             )
     if not steps:
         return caresser, steps, None
-    caresser.restore(load_profile_folder(steps[-1]), [s / "log.csv" for s in steps[1:]])
-    for k, log in enumerate(caresser.robot_logs, start=1):
+    q = caresser.questionnaire
+    logs = []
+    for k, step in enumerate(steps[1:], start=1):
+        log = session_log(
+            step / "log.csv",
+            n_levels=q.n_levels,
+            max_attempts=q.max_attempts,
+            timeout=config.timeout,
+        )
         if set(log.session.tolist()) != {n + k}:
             raise ValueError(
-                f"session log {str(steps[k] / 'log.csv')!r} must hold session {n + k} only, "
+                f"session log {str(step / 'log.csv')!r} must hold session {n + k} only, "
                 f"got sessions {sorted(set(log.session.tolist()))}"
             )
+        logs.append(log)
+    labels = [_step_labels(step, log, config) for step, log in zip(steps[1:], logs, strict=True)]
+    # A frozen loop plays its last result again; every other rule learns a new one.
+    last = _step_result(steps[-1], caresser) if config.update == "frozen" else None
+    caresser.restore(load_profile_folder(steps[-1]), logs, labels=labels, last=last)
     return caresser, steps, Policy.load(steps[-1] / "policy.json")
+
+
+def _step_labels(step: Path, log: SessionLog, config: CaresserConfig) -> np.ndarray | None:
+    """The therapist's labels of a robot step's moves, from its ``played.json`` (None: the
+    file predates them; only a ``therapist_update="corrections"`` loop needs them)."""
+    path = step / "played.json"
+    labels = _step_json(path, "played session").get("corrections")
+    if labels is None:
+        if config.therapist_update == "corrections":
+            raise ValueError(
+                f"{str(path)!r} records no corrections (an earlier version wrote it), so a run "
+                "with therapist_update='corrections' cannot resume from it; pass --fresh to "
+                "start it again"
+            )
+        return None
+    if len(labels) != log.n_moves or max(labels, default=-1) >= log.n_levels:
+        raise ValueError(
+            f"{str(path)!r}: corrections must be {log.n_moves} levels -1..{log.n_levels - 1} "
+            f"(one per move of log.csv, -1: none), got {len(labels)} entries, the largest "
+            f"{max(labels, default=-1)}"
+        )
+    return np.asarray(labels, dtype=np.int64)
+
+
+def _step_result(step: Path, caresser: Caresser) -> SessionResult:
+    """A step's result as the loop returned it, from the step folder alone: its networks,
+    GOAL's episodes, the reward and policy, and the learning step's record. The tables are the
+    networks' own (a run directory's loop is a plain :class:`Caresser`); Q is planned again."""
+    q, config = caresser.questionnaire, caresser.config
+    profile = load_profile_folder(step)
+    episodes = Episodes.from_log(
+        session_log(
+            step / "episodes.csv",
+            n_levels=q.n_levels,
+            max_attempts=q.max_attempts,
+            timeout=config.timeout,
+        ),
+        n_levels=q.n_levels,
+        max_attempts=q.max_attempts,
+    )
+    reward = load_reward(step / "reward.csv", q.n_levels)
+    policy = Policy.load(step / "policy.json")
+    mdp = ExerciseMDP.from_outcome_table(profile.outcome_table)
+    if reward.shape != (mdp.n_states, mdp.n_actions):
+        raise ValueError(
+            f"reward file {str(step / 'reward.csv')!r} has {reward.shape[0]} states, the "
+            f"patient's MDP {mdp.n_states}"
+        )
+    _, q_values = plan(mdp, reward, config.learning)
+    record = _step_json(step / "learned.json", "learned step")
+    learned = LearnedPolicy(
+        reward,
+        q_values,
+        policy,
+        record["irl_converged"],
+        record["irl_iterations"],
+        record["irl_feature_gap"],
+    )
+    return SessionResult(
+        profile,
+        episodes,
+        learned,
+        Tracker(record["tracker_mode"]),
+        record["epsilon"],
+        record["validation"],
+    )
 
 
 def _step_json(path: Path, what: str) -> dict[str, Any]:
@@ -474,7 +558,8 @@ def run_study(
                 )
                 log = caresser.robot_logs[-1]  # the log as update() validated it
                 name = step_name(n + k, k + 1)
-                played = _played_metrics(n + k, k, episodes, "simulated", ratings)
+                labels = caresser.robot_labels[-1]
+                played = _played_metrics(n + k, k, episodes, "simulated", ratings, labels)
             learned = _learned_metrics(k + 1, n + k + 1, result, truth)
             steps.append(
                 _write_step(
@@ -561,7 +646,7 @@ def update_run(run_dir: str | os.PathLike, log: LogSource) -> UpdateResult:
             result,
             _learned_metrics(k + 1, n + k + 1, result, None),
             log=validated,
-            played=_played_metrics(n + k, k, episodes, "log", None),
+            played=_played_metrics(n + k, k, episodes, "log", None, caresser.robot_labels[-1]),
             rng=session_rng(run.seed, k, 2),
             timeout=run.config.timeout,
         )

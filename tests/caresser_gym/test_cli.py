@@ -86,6 +86,10 @@ def test_run_help_shows_the_bundled_patient_and_numeric_defaults(capsys):
         (["run", "--sessions", " 2"], r"argument --sessions: expected an integer"),
         (["run", "--seed", "-1"], r"argument --seed: a seed must be an integer >= 0"),
         (["run", "--update", "average"], r"argument --update: invalid choice: 'average'"),
+        (
+            ["app", "--therapist-update", "corrections"],
+            r"argument --therapist-update: invalid choice: 'corrections'",
+        ),
         (["cohort", "--mci", "x"], r"argument --mci: expected an integer, got 'x'"),
         (["simulate", "--epsilon=-inf"], r"argument --epsilon: expected a finite number"),
     ],

@@ -3,6 +3,7 @@ and what a restarted app makes of each point where the last one may have been ki
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -126,3 +127,11 @@ def test_the_run_refuses_what_the_loop_does_not_allow(run, example_answers):
         run.finish_therapist(session)
     with pytest.raises(ValueError, match="ratings are for the robot's actions"):
         run.rate(session, 0, 5, None)
+
+
+def test_the_app_refuses_a_loop_that_learns_from_the_report_sheet(tmp_path):
+    # It learns when a session ends, while the therapist may still be rating it.
+    corrections = dataclasses.replace(SMALL, therapist_update="corrections")
+    with pytest.raises(ValueError, match=r"does not support therapist_update='corrections'"):
+        Run(tmp_path / "run", 0, corrections)
+    assert not (tmp_path / "run").exists()

@@ -7,7 +7,14 @@ import numpy as np
 import pytest
 
 from caresser_gym.bn.inference import therapist_level_table
-from caresser_gym.learning.policy import LearningConfig, Policy, learn, plan, save_reward
+from caresser_gym.learning.policy import (
+    LearningConfig,
+    Policy,
+    learn,
+    load_reward,
+    plan,
+    save_reward,
+)
 from caresser_gym.loop.metrics import action_match
 from caresser_gym.patients.profile import default_patient
 from caresser_gym.sim.goal import GoalConfig, run_goal, therapist_policy
@@ -214,6 +221,37 @@ def test_save_reward_writes_a_state_column_and_one_column_per_level(tmp_path):
     np.testing.assert_array_equal(table.drop(columns="state").to_numpy(), reward)
     with pytest.raises(ValueError, match=r"reward must be an \(S, L\) table, got shape \(61,\)"):
         save_reward(reward[:, 0], tmp_path / "bad.csv")
+
+
+def test_load_reward_reads_back_what_save_reward_wrote_bit_for_bit(tmp_path):
+    rng = np.random.default_rng(4)
+    reward = rng.normal(size=(61, 7)) * 10.0 ** rng.integers(-300, 300, size=(61, 7))
+    reward[0, 0], reward[1, 1], reward[2, 2] = 0.1 + 0.2, -0.0, 5e-324
+    loaded = load_reward(save_reward(reward, tmp_path / "reward.csv"), n_levels=7)
+    assert loaded.dtype == np.float64 and loaded.tobytes() == reward.tobytes()
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("state,lev_0,lev_1\n0,1.0\n", "is not a readable CSV file"),
+        ("state,lev_0,lev_2\n0,1.0,2.0\n", r"the header must be state,lev_0,lev_1, got"),
+        ("lev_0,lev_1\n1.0,2.0\n", r"the header must be state,lev_0"),
+        ("state,lev_0,lev_1\n", r"has no states \(a header only\)"),
+        ("state,lev_0,lev_1\n1,1.0,2.0\n", r"row 1: state must be 0 .* got '1'"),
+        ("state,lev_0,lev_1\n0,1.0,nan\n", r"row 1, column lev_1: expected a finite number"),
+        ("state,lev_0,lev_1\n0,1e999,0\n", r"row 1, column lev_0: expected a finite number"),
+        ("state,lev_0,lev_1\n0, 1.0,0\n", r"expected a finite number, got ' 1.0'"),
+        ("state,lev_0,lev_1\n0,\u0661,0\n", r"expected a finite number"),
+    ],
+)
+def test_load_reward_names_the_file_and_the_bad_cell(tmp_path, text, message):
+    path = tmp_path / "reward.csv"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(ValueError, match=rf"^reward file '.*reward\.csv'.*{message}"):
+        load_reward(path)
+    with pytest.raises(ValueError, match=r"the header must be state,lev_0,.*lev_6"):
+        load_reward(save_reward(np.zeros((3, 2)), tmp_path / "two.csv"), n_levels=7)
 
 
 def policy_document() -> dict:

@@ -350,6 +350,51 @@ def test_corrections_are_counted_into_the_therapist_network(after_offline):
     )
 
 
+def test_a_restored_loop_goes_on_counting_the_labels_it_is_given(after_offline):
+    # Two corrected sessions in one loop, and the second again in a loop restored after the
+    # first: the same therapist network.
+    config = dataclasses.replace(SMALL, therapist_update="corrections", correction_weight=4.0)
+    first, second = (session_log(scripted_log(x, session=s)) for x, s in (("WCWC", 7), ("CWWC", 8)))
+    sheets = [[6, -1, 5, 0], [1, 2, -1, 3]]
+    caresser = copy.copy(after_offline)
+    caresser.config = config
+    caresser.update(first, np.random.default_rng(5), corrections=sheets[0])
+    after_first = caresser.profile
+    expected = caresser.update(second, np.random.default_rng(6), corrections=sheets[1])
+    restored = Caresser.from_folder(default_patient_dir(), config)
+    restored.restore(after_first, [first], labels=[np.array(sheets[0])])
+    result = restored.update(second, np.random.default_rng(6), corrections=sheets[1])
+    np.testing.assert_array_equal(
+        result.profile.therapist.tab_given_es_att, expected.profile.therapist.tab_given_es_att
+    )
+    # Without the first session's labels the network is another one.
+    forgetful = Caresser.from_folder(default_patient_dir(), config)
+    forgetful.restore(after_first, [first])
+    np.testing.assert_array_equal(forgetful.robot_labels[0], [-1, -1, -1, -1])
+    other = forgetful.update(second, np.random.default_rng(6), corrections=sheets[1])
+    assert not np.allclose(
+        other.profile.therapist.tab_given_es_att, expected.profile.therapist.tab_given_es_att
+    )
+
+
+@pytest.mark.parametrize(
+    ("labels", "message"),
+    [
+        ([], r"labels must hold one entry per robot session log \(1\), got 0"),
+        ([np.array([1, 2])], r"labels of robot session 1 must be 4 integers .* shape \(2,\)"),
+        ([np.array([1.0, 2, 3, 4])], r"labels of robot session 1 must be 4 integers .* float64"),
+        ([np.array([1, 2, 7, 4])], r"must be levels 0..6 \(-1: none\), got 7 at move 2"),
+        ([np.array([1, -2, 3, 4])], r"got -2 at move 1"),
+    ],
+)
+def test_restore_refuses_labels_that_do_not_fit_the_logs(after_offline, labels, message):
+    caresser = copy.copy(after_offline)
+    logs, labels_before = caresser.robot_logs, caresser.robot_labels
+    with pytest.raises(ValueError, match=message):
+        caresser.restore(caresser.profile, [scripted_log("WCWC", session=7)], labels=labels)
+    assert caresser.robot_logs is logs and caresser.robot_labels is labels_before
+
+
 @pytest.mark.parametrize(
     ("ratings", "corrections", "message"),
     [

@@ -154,6 +154,86 @@ def test_a_resumed_run_equals_the_uninterrupted_one_and_removes_temporaries(full
     assert not [p for p in resumed.rglob("*") if p.name.endswith(".tmp")]
 
 
+RULES = {
+    "frozen": {"update": "frozen"},
+    "corrections": {"therapist_update": "corrections"},
+    "dirichlet-corrections": {"update": "dirichlet", "therapist_update": "corrections"},
+}
+
+
+@pytest.mark.parametrize("rule", RULES)
+def test_a_resumed_run_of_any_update_rule_equals_the_uninterrupted_one(rule, tmp_path):
+    # A frozen loop plays its last result again, and a corrections loop counts every earlier
+    # session's labels: both come back from the run directory alone.
+    config = dataclasses.replace(SMALL, sessions=3, **RULES[rule])
+    whole, resumed = tmp_path / "whole", tmp_path / "resumed"
+    run_study(default_patient_dir(), whole, seed=5, config=config)
+    for stop in (0, 2):
+        run_study(default_patient_dir(), resumed, seed=5, config=config, stop_after=stop)
+    run_study(default_patient_dir(), resumed, seed=5, config=config)
+    assert tree(resumed) == tree(whole)
+    played = json.loads((whole / step_name(8, 3) / "played.json").read_text())
+    moves = len(read_log(whole / step_name(8, 3) / "log.csv"))
+    assert len(played["corrections"]) == moves and max(played["corrections"]) >= 0
+
+
+def test_a_step_without_corrections_resumes_unless_the_loop_counts_them(full_run, tmp_path):
+    # Run directories of earlier versions have no corrections in played.json.
+    out, _ = full_run
+    old = shutil.copytree(out, tmp_path / "old")
+    for k in (1, 2, 3):
+        path = old / step_name(6 + k, k + 1) / "played.json"
+        played = json.loads(path.read_text())
+        del played["corrections"]
+        path.write_text(json.dumps(played))
+    shutil.rmtree(old / step_name(9, 4))
+    run_study(default_patient_dir(), old, seed=7, config=SMALL)
+    assert (
+        tree(old)[f"{step_name(9, 4)}/policy.json"] == tree(out)[f"{step_name(9, 4)}/policy.json"]
+    )
+    corrections = dataclasses.replace(SMALL, therapist_update="corrections")
+    config = json.loads((old / "config.json").read_text())
+    config["config"]["therapist_update"] = "corrections"
+    (old / "config.json").write_text(json.dumps(config))
+    shutil.rmtree(old / step_name(9, 4))
+    before = tree(old)
+    with pytest.raises(ValueError, match=r"played\.json' records no corrections .* --fresh"):
+        run_study(default_patient_dir(), old, seed=7, config=corrections)
+    assert tree(old) == before
+
+
+def test_corrections_that_do_not_fit_the_log_are_refused(full_run, tmp_path):
+    out, _ = full_run
+    bad = shutil.copytree(out, tmp_path / "bad")
+    shutil.rmtree(bad / step_name(9, 4))
+    path = bad / step_name(8, 3) / "played.json"
+    played = json.loads(path.read_text())
+    played["corrections"] = played["corrections"][:-1]
+    path.write_text(json.dumps(played))
+    with pytest.raises(ValueError, match=r"played\.json': corrections must be \d+ levels -1\.\.6"):
+        run_study(default_patient_dir(), bad, seed=7, config=SMALL)
+    played["corrections"] = [*played["corrections"], 7]
+    path.write_text(json.dumps(played))
+    with pytest.raises(ValueError, match=r"the largest 7"):
+        run_study(default_patient_dir(), bad, seed=7, config=SMALL)
+    assert not (bad / step_name(9, 4)).exists()
+
+
+def test_real_logs_fold_into_a_corrections_run_as_sessions_without_labels(tmp_path):
+    config = dataclasses.replace(SMALL, sessions=1, therapist_update="corrections")
+    run = tmp_path / "run"
+    run_study(default_patient_dir(), run, seed=3, config=config)
+    simulated = tmp_path / "simulated"
+    run_study(
+        default_patient_dir(), simulated, seed=3, config=dataclasses.replace(config, sessions=3)
+    )
+    for k in (2, 3):
+        update_run(run, simulated / step_name(6 + k, k + 1) / "log.csv")
+        played = json.loads((run / step_name(6 + k, k + 1) / "played.json").read_text())
+        assert set(played["corrections"]) == {-1} and played["source"] == "log"
+    assert completed_sessions(run) == 3
+
+
 def test_a_run_directory_with_other_settings_is_refused_and_left_as_it_was(full_run):
     out, _ = full_run
     before = tree(out)
