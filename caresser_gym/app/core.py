@@ -28,7 +28,7 @@ from caresser_gym.loop.caresser import STAGES, Caresser, CaresserConfig, Progres
 from caresser_gym.loop.metrics import model_distance
 from caresser_gym.loop.plots import plot_run
 from caresser_gym.loop.study import learning_metrics as study_learning_metrics
-from caresser_gym.loop.study import session_rng
+from caresser_gym.loop.study import session_rng, step_result
 from caresser_gym.patients.profile import (
     default_patient_dir,
     load_profile_folder,
@@ -187,11 +187,16 @@ def restore_run(caresser: Caresser, run_dir: str | os.PathLike) -> tuple[int, Po
     done = completed_sessions(run_dir)
     if done < 0:
         return done, None
+    folder = session_dir(run_dir, done)
+    last = None
+    if caresser.config.update == "frozen":  # it plays its last result again
+        last = step_result(folder, read_json(folder / "metrics.json", "session metrics"), caresser)
     caresser.restore(
-        load_profile_folder(session_dir(run_dir, done)),
+        load_profile_folder(folder),
         [session_dir(run_dir, k) / "log.csv" for k in range(1, done + 1)],
+        last=last,
     )
-    return done, Policy.load(session_dir(run_dir, done) / "policy.json")
+    return done, Policy.load(folder / "policy.json")
 
 
 def write_session(

@@ -70,6 +70,7 @@ from caresser_gym.records.folders import FolderKind, claim
 from caresser_gym.records.io import (
     atomic_folder,
     read_json,
+    shorten,
     write_atomic,
     write_json_atomic,
 )
@@ -328,7 +329,10 @@ def _restore(run_dir: Path, config: CaresserConfig) -> tuple[Caresser, list[Path
         logs.append(log)
     labels = [_step_labels(step, log, config) for step, log in zip(steps[1:], logs, strict=True)]
     # A frozen loop plays its last result again; every other rule learns a new one.
-    last = _step_result(steps[-1], caresser) if config.update == "frozen" else None
+    last = None
+    if config.update == "frozen":
+        record = _step_json(steps[-1] / "learned.json", "learned step")
+        last = step_result(steps[-1], record, caresser)
     caresser.restore(load_profile_folder(steps[-1]), logs, labels=labels, last=last)
     return caresser, steps, Policy.load(steps[-1] / "policy.json")
 
@@ -355,15 +359,44 @@ def _step_labels(step: Path, log: SessionLog, config: CaresserConfig) -> np.ndar
     return np.asarray(labels, dtype=np.int64)
 
 
-def _step_result(step: Path, caresser: Caresser) -> SessionResult:
-    """A step's result as the loop returned it, from the step folder alone: its networks,
-    GOAL's episodes, the reward and policy, and the learning step's record. The tables are the
-    networks' own (a run directory's loop is a plain :class:`Caresser`); Q is planned again."""
+_RECORD_TYPES = {
+    "tracker_mode": str,
+    "epsilon": (int, float),
+    "validation": str,
+    "irl_converged": bool,
+    "irl_iterations": int,
+    "irl_feature_gap": (int, float),
+}
+"""The entries of a learning record (:func:`learning_metrics`) that :func:`step_result` reads."""
+
+
+def step_result(folder: Path, record: dict[str, Any], caresser: Caresser) -> SessionResult:
+    """A learning step's result as the loop returned it, from what the step wrote: the
+    networks, GOAL's episodes, ``reward.csv`` and ``policy.json`` in ``folder``, and ``record``,
+    its :func:`learning_metrics` (``learned.json``; the app's ``metrics.json``). The tables are
+    the networks' own (the loop of a run directory is a plain :class:`Caresser`); Q is
+    planned again. A restored frozen loop plays it again.
+
+    Raises:
+        ValueError: naming the file that is missing, malformed or of other sizes.
+    """
+    for key, kind in _RECORD_TYPES.items():
+        value = record.get(key)
+        if not isinstance(value, kind) or (kind is not bool and isinstance(value, bool)):
+            raise ValueError(
+                f"the learning record of {str(folder)!r}: {key} must be of type "
+                f"{getattr(kind, '__name__', 'number')}, got {shorten(repr(value), 40)}"
+            )
+    if record["tracker_mode"] not in {mode.value for mode in Tracker}:
+        raise ValueError(
+            f"the learning record of {str(folder)!r}: tracker_mode must be one of "
+            f"{[mode.value for mode in Tracker]}, got {shorten(repr(record['tracker_mode']), 40)}"
+        )
     q, config = caresser.questionnaire, caresser.config
-    profile = load_profile_folder(step)
+    profile = load_profile_folder(folder)
     episodes = Episodes.from_log(
         session_log(
-            step / "episodes.csv",
+            folder / "episodes.csv",
             n_levels=q.n_levels,
             max_attempts=q.max_attempts,
             timeout=config.timeout,
@@ -371,16 +404,15 @@ def _step_result(step: Path, caresser: Caresser) -> SessionResult:
         n_levels=q.n_levels,
         max_attempts=q.max_attempts,
     )
-    reward = load_reward(step / "reward.csv", q.n_levels)
-    policy = Policy.load(step / "policy.json")
+    reward = load_reward(folder / "reward.csv", q.n_levels)
+    policy = Policy.load(folder / "policy.json")
     mdp = ExerciseMDP.from_outcome_table(profile.outcome_table)
     if reward.shape != (mdp.n_states, mdp.n_actions):
         raise ValueError(
-            f"reward file {str(step / 'reward.csv')!r} has {reward.shape[0]} states, the "
+            f"reward file {str(folder / 'reward.csv')!r} has {reward.shape[0]} states, the "
             f"patient's MDP {mdp.n_states}"
         )
     _, q_values = plan(mdp, reward, config.learning)
-    record = _step_json(step / "learned.json", "learned step")
     learned = LearnedPolicy(
         reward,
         q_values,
@@ -668,6 +700,7 @@ __all__ = [
     "run_study",
     "session_rng",
     "step_name",
+    "step_result",
     "study_summary",
     "update_run",
 ]

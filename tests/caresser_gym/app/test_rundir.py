@@ -57,8 +57,9 @@ def test_a_therapist_session_stored_but_not_cleared_is_cleared_on_restart(run):
     assert not run.live_dir.exists() and read_log(path, timeout=SMALL.timeout).equals(session.log())
 
 
-@pytest.mark.slow  # the offline phase and an update, in background threads
-def test_a_robot_session_whose_update_was_killed_is_learnt_from_on_restart(run):
+def robot_session_saved_before_its_update(run: Run) -> LiveSession:
+    """A therapist session, the offline phase, then a robot session whose last move is
+    logged when the server dies, before the update."""
     session = LiveSession(run.next_setup("therapist"))
     run.start_live(session, None)
     finish(session)
@@ -71,14 +72,36 @@ def test_a_robot_session_whose_update_was_killed_is_learnt_from_on_restart(run):
     robot = LiveSession(run.next_setup("robot"), policy)
     run.start_live(robot, path)
     finish(robot)
-    run.save_live(robot)  # the last move is logged; then the server died before the update
+    run.save_live(robot)
     assert run.live_status() == "update"
+    return robot
+
+
+@pytest.mark.slow  # the offline phase and an update, in background threads
+def test_a_robot_session_whose_update_was_killed_is_learnt_from_on_restart(run):
+    robot = robot_session_saved_before_its_update(run)
     restarted = Controller(run)
     assert restarted.state()["job"]["kind"] == "update"
     restarted.wait()
     assert restarted.state()["job"]["status"] == "done"
     assert run.completed() == 1 and not run.live_dir.exists()
     assert read_log(run.path / "session_01" / "log.csv", timeout=SMALL.timeout).equals(robot.log())
+
+
+@pytest.mark.slow  # the offline phase and an update, in background threads
+def test_a_restarted_frozen_app_plays_the_offline_policy_again(tmp_path, example_answers):
+    run = Run(tmp_path / "run", 0, dataclasses.replace(SMALL, update="frozen"))
+    run.create_patient(example_answers)
+    robot_session_saved_before_its_update(run)
+    restarted = Controller(run)  # a fresh loop, rebuilt from the files
+    restarted.wait()
+    assert restarted.state()["job"]["status"] == "done" and run.completed() == 1
+    for name in ("policy.json", "reward.csv", "patient.bif", "therapist.bif"):
+        assert (run.path / "session_01" / name).read_bytes() == (
+            run.path / "session_00" / name
+        ).read_bytes()
+    metrics = json.loads((run.path / "session_01" / "metrics.json").read_text())
+    assert metrics["validation"].startswith("frozen")
 
 
 def test_an_abandoned_session_is_kept_apart_and_the_next_start_deals_a_new_board(run):

@@ -8,12 +8,13 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
 from caresser_gym.bn.inference import patient_outcome_table
 from caresser_gym.learning.policy import LearningConfig, Policy
-from caresser_gym.loop.caresser import CaresserConfig
+from caresser_gym.loop.caresser import Caresser, CaresserConfig
 from caresser_gym.loop.metrics import model_distance
 from caresser_gym.loop.study import (
     OFFLINE,
@@ -22,11 +23,13 @@ from caresser_gym.loop.study import (
     run_steps,
     run_study,
     step_name,
+    step_result,
     study_summary,
     update_run,
 )
 from caresser_gym.patients.profile import default_patient_dir, load_profile_folder
 from caresser_gym.patients.virtual import load_virtual
+from caresser_gym.patients.world import session_rng
 from caresser_gym.records.lock import LockHeld, acquire
 from caresser_gym.records.logs import read_log
 from caresser_gym.sim.goal import GoalConfig
@@ -175,6 +178,38 @@ def test_a_resumed_run_of_any_update_rule_equals_the_uninterrupted_one(rule, tmp
     played = json.loads((whole / step_name(8, 3) / "played.json").read_text())
     moves = len(read_log(whole / step_name(8, 3) / "log.csv"))
     assert len(played["corrections"]) == moves and max(played["corrections"]) >= 0
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        ({"irl_iterations": "3"}, r"irl_iterations must be of type int, got '3'"),
+        ({"irl_converged": 1}, r"irl_converged must be of type bool, got 1"),
+        ({"epsilon": True}, r"epsilon must be of type number, got True"),
+        ({"validation": None}, r"validation must be of type str, got None"),
+        ({"tracker_mode": "sideways"}, r"tracker_mode must be one of \['neutral', .*'sideways'"),
+    ],
+)
+def test_a_step_s_result_comes_back_from_its_files_and_a_bad_record_is_refused(
+    full_run, edit, message
+):
+    out, _ = full_run
+    caresser = Caresser.from_folder(default_patient_dir(), SMALL)
+    record = json.loads((out / OFFLINE / "learned.json").read_text())
+    result = step_result(out / OFFLINE, record, caresser)
+    expected = caresser.offline(session_rng(7, 0, 0))
+    assert result.learned.policy.levels.tolist() == expected.learned.policy.levels.tolist()
+    assert result.learned.reward.tobytes() == expected.learned.reward.tobytes()
+    np.testing.assert_allclose(result.learned.q, expected.learned.q, rtol=1e-12)
+    assert (result.mode, result.epsilon, result.learned.iterations) == (
+        expected.mode,
+        expected.epsilon,
+        expected.learned.iterations,
+    )
+    np.testing.assert_array_equal(result.episodes.states, expected.episodes.states)
+    np.testing.assert_array_equal(result.episodes.actions, expected.episodes.actions)
+    with pytest.raises(ValueError, match=rf"the learning record of '.*{OFFLINE}': {message}"):
+        step_result(out / OFFLINE, record | edit, caresser)
 
 
 def test_a_step_without_corrections_resumes_unless_the_loop_counts_them(full_run, tmp_path):
