@@ -76,9 +76,11 @@ VIRTUAL_GROUPS = {"mci": ("mci", 10), "dementia": ("mild_dementia", 12)}
 TOY_TEXT = {"frozenlake": ("FrozenLake-v1", 100), "cliffwalking": ("CliffWalking-v1", 100)}
 """Task name -> (Gymnasium id, horizon)."""
 DEFAULT_RATIONALITY = {"caresser": 10.0, "frozenlake": 30.0, "cliffwalking": 1.0}
-"""The soft-optimal expert's default beta per environment: a stochastic but competent expert
-(normalised return 0.65 on ``caresser-default``, 0.63 on FrozenLake, 0.92 on CliffWalking, whose
-rewards are larger: -1 a move and -100 a fall)."""
+"""The soft-optimal expert's default beta per environment: a stochastic expert (normalised
+return 0.65 on ``caresser-default``, 0.63 on FrozenLake, 0.92 on CliffWalking, whose rewards are
+larger: -1 a move and -100 a fall). On CliffWalking beta = 1 makes an expert that never falls
+but hardly ever finishes (P(goal within H) = 0.008): the entropy of a move (up to log 4) is worth
+more to it than the -1 it costs; beta = 3 finishes (normalised 0.999)."""
 GROUND_TRUTHS = ("env", "random-linear", "therapist")
 EXPERTS = ("soft-optimal", "therapist")
 COHORT_SEED = 0

@@ -178,3 +178,29 @@ def test_a_toy_text_env_with_a_table_pays_the_table_and_keeps_the_time_limit():
         if terminated or truncated:
             break
     assert steps <= 7
+
+
+def goal_probability(task, policy: np.ndarray) -> float:
+    """P(the episode has ended by H) under an (H, S, A) policy, by a plain forward pass."""
+    mdp = task.mdp.to_dense() if task.mdp.is_sparse else task.mdp
+    transition = np.asarray(mdp.transition, dtype=np.float64)
+    d = np.asarray(mdp.initial, dtype=np.float64)
+    for t in range(mdp.horizon):
+        d = np.einsum("s,sa,sat->t", d, policy[t], transition)
+    return float(d[np.asarray(mdp.absorbing)].sum())
+
+
+def test_cliffwalking_s_0_92_is_a_policy_that_neither_falls_nor_finishes():
+    # The benchmark's common CliffWalking value (README, "Sanity tasks"): 100 moves of -1.
+    task = baselines.make_task("cliffwalking")
+    up = np.zeros((task.mdp.n_states, 4))
+    up[:, 0] = 1.0  # up from the start, then against the top wall: safe and never done
+    assert task.expected_return(up) == pytest.approx(-100.0)
+    assert task.normalised(-100.0) == pytest.approx(0.9187, abs=1e-4)
+    # At beta = 1 the soft expert's entropy bonus (up to log 4 a move) outweighs the -1 step
+    # cost, so it wanders instead of finishing; at beta = 3 it finishes.
+    assert task.expert_return == pytest.approx(-100.0, abs=0.1)
+    assert goal_probability(task, np.asarray(task.expert_policy)) < 0.01
+    sharper = baselines.make_task("cliffwalking", rationality=3.0)
+    assert goal_probability(sharper, np.asarray(sharper.expert_policy)) > 0.99
+    assert sharper.normalised(sharper.expert_return) > 0.99
