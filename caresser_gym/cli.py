@@ -173,9 +173,10 @@ def _add_loop_options(
     )
     group.add_argument(
         "--update",
-        choices=["blend", "dirichlet"],
+        choices=["blend", "dirichlet", "frozen"],
         default="blend",
-        help="network update: Alg. 1 blend or Dirichlet",
+        help="network update: Alg. 1 blend, Dirichlet, or frozen (nothing is updated or "
+        "relearnt: the offline policy plays every session, the online phase's baseline)",
     )
     group.add_argument("--alpha", type=_number, default=0.6, help="Alg. 1 learning rate")
     group.add_argument(

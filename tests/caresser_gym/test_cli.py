@@ -264,6 +264,24 @@ def test_update_folds_a_log_into_an_offline_run_and_refuses_the_same_session_twi
     assert {p: p.read_bytes() for p in real.rglob("*") if p.is_file()} == before
 
 
+@pytest.mark.slow
+def test_a_frozen_run_and_its_update_play_the_offline_policy_in_every_session(tmp_path, capsys):
+    simulated, real = tmp_path / "simulated", tmp_path / "real"
+    frozen = ["--update", "frozen", *TINY]
+    assert main(["run", "--out", str(simulated), "--sessions", "2", *frozen]) == 0
+    assert main(["run", "--out", str(real), "--sessions", "0", *frozen]) == 0
+    log = simulated / "session_07_to_policy_02" / "log.csv"
+    assert main(["update", str(real), str(log), "--no-plots"]) == 0
+    capsys.readouterr()
+    offline = (simulated / "offline_to_policy_01" / "policy.json").read_bytes()
+    steps = [simulated / "session_07_to_policy_02", simulated / "session_08_to_policy_03"]
+    steps.append(real / "session_07_to_policy_02")
+    for step in steps:
+        assert (step / "policy.json").read_bytes() == offline, step
+        assert json.loads((step / "learned.json").read_text())["validation"].startswith("frozen")
+    assert json.loads((real / "config.json").read_text())["config"]["update"] == "frozen"
+
+
 def test_simulate_then_learn_round_trip(tmp_path, capsys):
     episodes = tmp_path / "episodes.csv"
     argv = ["simulate", "--episodes", "40", "--mode", "help", "--out", str(episodes)]
