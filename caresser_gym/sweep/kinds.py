@@ -50,11 +50,16 @@ class Parameter:
         converted); a TOML spec can give bool, int, float and str.
       default: the value a cell gets when the spec does not set it (:data:`REQUIRED`: none).
       help: one line for ``caresser sweep --kinds``.
+      in_identity: whether the default is part of a spec's identity (its hash). False for a
+        parameter added to a kind after sweeps of it were recorded, whose default computes what
+        they computed: at its default it leaves their hash as it was, so their folders still
+        resume. Such a default must never change (the hash would not say so).
     """
 
     types: tuple[type, ...]
     default: Any = REQUIRED
     help: str = ""
+    in_identity: bool = True
 
     def __post_init__(self) -> None:
         unknown = [t for t in self.types if t not in (bool, int, float, str)]

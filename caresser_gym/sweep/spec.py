@@ -134,15 +134,17 @@ class SweepSpec:
         return cells
 
     def identity(self) -> dict[str, Any]:
-        """What defines the cells: per block the kind, its parameters' defaults, the fixed
-        parameters, the grid and the seeds (not the description or the summary settings)."""
+        """What defines the cells: per block the kind, its parameters' defaults (but those of
+        parameters added later, ``Parameter.in_identity``), the fixed parameters, the grid and
+        the seeds (not the description or the summary settings)."""
         blocks = []
         for block in self.blocks:
             defaults = block.job.defaults()
+            kept = sorted(k for k in defaults if block.job.parameters[k].in_identity)
             blocks.append(
                 {
                     "kind": block.kind,
-                    "defaults": {k: defaults[k] for k in sorted(defaults)},
+                    "defaults": {k: defaults[k] for k in kept},
                     "params": block.params,
                     "grid": {k: list(v) for k, v in block.grid.items()},
                     "seeds": list(block.seeds),

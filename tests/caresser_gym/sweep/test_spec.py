@@ -100,6 +100,24 @@ def test_the_hash_follows_the_cells_not_the_description_or_the_summary():
     assert parse_spec(base | {"params": {"y": 2}}).sha256() != digest
 
 
+def test_a_parameter_added_outside_the_identity_keeps_the_hash_at_its_default(monkeypatch):
+    from caresser_gym.sweep import kinds
+
+    def hash_with(**added):
+        parameters = {"x": kinds.Parameter((float,), 1.0)} | added
+        kind = kinds.JobKind("identity-probe", lambda params, seed: {}, parameters)
+        monkeypatch.setitem(kinds._REGISTRY, "identity-probe", kind)
+        return parse_spec({"kind": "identity-probe", "grid": {"x": [1.0, 2.0]}}).sha256()
+
+    before = hash_with()
+    assert hash_with(z=kinds.Parameter((str,), "old", in_identity=False)) == before
+    assert hash_with(z=kinds.Parameter((str,), "old")) != before
+    # Set in a spec, it is part of the identity like any other value.
+    spec = parse_spec({"kind": "identity-probe", "params": {"z": "new"}, "grid": {"x": [1.0]}})
+    assert spec.cells()[0].params["z"] == "new"
+    assert spec.sha256() != parse_spec({"kind": "identity-probe", "grid": {"x": [1.0]}}).sha256()
+
+
 def test_a_kind_can_be_named_by_import_path():
     assert get_kind("caresser_gym.sweep.jobs:SELFTEST") is SELFTEST
 
