@@ -704,6 +704,8 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         env_steps=args.env_steps,
         rl_methods=args.rl_methods,
         tensorboard=args.tensorboard,
+        # The default is left out of the cells' parameters: the same grid as without the flag.
+        irl_policy=None if args.irl_policy == "stationary" else args.irl_policy,
     )
     options = [
         "--quick" if args.quick else "--full" if args.full else "",
@@ -718,6 +720,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         f"--workers {args.workers}" if args.workers is not None else "",
         f"--seeds {args.seeds}" if args.seeds is not None else "",
         f"--tensorboard {args.tensorboard}" if args.tensorboard else "",
+        f"--irl-policy {args.irl_policy}" if args.irl_policy != "stationary" else "",
     ]
     command = " ".join(["caresser benchmark", *filter(None, options)])
     try:
@@ -823,6 +826,14 @@ def _add_benchmark_parser(commands) -> None:
         choices=_RL_METHODS,
         metavar="METHOD",
         help=f"replace the grid's RL methods, from {', '.join(_RL_METHODS)} (default: all)",
+    )
+    bench.add_argument(
+        "--irl-policy",
+        choices=["stationary", "time-dependent"],
+        default="stationary",
+        help="the policy MCE-IRL plays from its learnt reward: the first step's greedy action at "
+        "every step (the published grid's; a stationary policy like every other learner's) or "
+        "value iteration's greedy action for the steps left (like the optimal reference)",
     )
     bench.add_argument(
         "--tensorboard",

@@ -102,7 +102,8 @@ class Grid:
         **params: Any,
     ) -> Grid:
         """The grid with other seeds, settings, budgets or RL methods (None: keep them) and more fixed
-        cell parameters. A grid cut or changed this way says so in its name."""
+        cell parameters (e.g. ``irl_policy="time-dependent"``). A grid cut or changed this way
+        says so in its name."""
         merged = dict(self.params) | {k: v for k, v in params.items() if v is not None}
         changes: dict[str, Any] = {}
         for name, value in (
@@ -118,6 +119,8 @@ class Grid:
             labels = {"env_steps": "env steps", "rl_methods": "RL methods"}
             changed = " and ".join(labels.get(key, key) for key in changes)
             name = f"{self.name}, with its {changed} changed"
+        if params.get("irl_policy") not in (None, "stationary"):
+            name = f"{name}, MCE-IRL playing its {params['irl_policy']} policy"
         return dataclasses.replace(
             self,
             seeds=self.seeds if seeds is None else seeds,

@@ -43,6 +43,7 @@ from caresser_gym.baselines.regimes import (
     IRL_METHOD,
     REFERENCE_METHODS,
     Learnt,
+    check_irl_policy,
     check_method_regime,
     demonstrated_steps,
     estimate_model,
@@ -102,6 +103,9 @@ class CellSettings:
         deterministic: evaluate PPO / A2C / DQN by their greedy actions (Q-learning and MCE-IRL
             are always greedy).
         irl: MCE-IRL's optimiser settings (optimizer, max_iterations, learning_rate, l2).
+        irl_policy: the policy MCE-IRL plays from its reward
+            (:data:`~caresser_gym.baselines.regimes.IRL_POLICIES`): ``"stationary"`` (the first
+            step's greedy action at every step, the published grid's) or ``"time-dependent"``.
         rl_configs: (method, config) pairs overriding :data:`DEFAULT_CONFIGS`.
         tensorboard: a folder for SB3's TensorBoard logs, or None.
     """
@@ -116,6 +120,7 @@ class CellSettings:
     bc_greedy: bool = False
     deterministic: bool = True
     irl: LearningConfig = dataclasses.field(default_factory=LearningConfig)
+    irl_policy: str = "stationary"
     rl_configs: tuple[tuple[str, RLConfig], ...] = ()
     tensorboard: str | None = None
 
@@ -131,6 +136,7 @@ class CellSettings:
         check_number("epsilon", self.epsilon, low=0, high=1)
         check_number("prior", self.prior, low=0, low_open=True)
         check_number("bc_smoothing", self.bc_smoothing, low=0)
+        check_irl_policy(self.irl_policy)
         if not isinstance(self.irl, LearningConfig):
             raise ValueError(f"irl must be a LearningConfig, got {type(self.irl).__name__}")
         for entry in self.rl_configs:
@@ -213,6 +219,7 @@ def run_cell(
         bc_smoothing=settings.bc_smoothing,
         bc_greedy=settings.bc_greedy,
         deterministic=settings.deterministic,
+        irl_policy=settings.irl_policy,
         rl_config=settings.rl_config(method) if method in RL_METHODS else None,
         tensorboard_log=settings.tensorboard,
         tb_log_name=f"{task}-{ground_truth}-{method}-{budget}-seed{seed}",

@@ -25,8 +25,12 @@ when some episode was seen to end on entering it (``terminated``): the learner k
 saw, and the sizes and horizon of its view.
 
 **Planning.** An MCE-IRL learner plans its learnt reward on its own model (the true one only in
-``exact-model``) by finite-horizon value iteration and keeps the first step's greedy policy: a
-stationary policy, as every other learner's, evaluated on the true model.
+``exact-model``) by finite-horizon value iteration and, by default, keeps the first step's greedy
+policy: a stationary policy, as every other learner's, evaluated on the true model
+(:data:`IRL_POLICIES`). ``irl_policy="time-dependent"`` keeps value iteration's whole (H, S, A)
+greedy policy instead, as the optimal reference does. The two differ where the learnt reward
+makes it worth waiting: on FrozenLake the first step's action, repeated, can stay forever where
+the plan with H steps to go would stay only a while (README "IRL versus RL").
 
 **Behaviour cloning** is the maximum-likelihood stationary policy with additive smoothing:
 ``pi(a | s) = (n(s, a) + lambda) / (n(s) + A lambda)`` over the demonstrated steps
@@ -65,6 +69,12 @@ METHOD_REGIMES = {
 }
 """The regimes each method runs in; the first is its default."""
 EXPLORATION = ("uniform", "epsilon-bc")
+IRL_POLICIES = {
+    "stationary": "the first step's greedy action at every step (like every other learner's)",
+    "time-dependent": "value iteration's greedy action for the steps left (like the optimal "
+    "reference's)",
+}
+"""The policies an MCE-IRL learner plays from its learnt reward; the first is the default."""
 DEMO_CHUNK = 50
 """Demonstrations are drawn in chunks of this many, each from its own seed, so the first N of a
 seed are the same whatever N: the sets are nested along a learning curve."""
@@ -371,6 +381,7 @@ def learn(
     bc_smoothing: float = 1.0,
     bc_greedy: bool = False,
     deterministic: bool = True,
+    irl_policy: str = "stationary",
     rl_config: Any = None,
     tensorboard_log: str | None = None,
     tb_log_name: str | None = None,
@@ -389,6 +400,7 @@ def learn(
             cloned (stochastic) policy itself.
         deterministic: PPO, A2C and DQN evaluated by their greedy actions (True) or
             stochastically.
+        irl_policy: the policy MCE-IRL plans from its reward, one of :data:`IRL_POLICIES`.
         rl_config, tensorboard_log, tb_log_name: of RL training.
     """
     began = time.perf_counter()
@@ -402,7 +414,7 @@ def learn(
             seen = inputs.demonstrations.transitions() + inputs.exploration
             model = estimate_model(view, seen, prior)
         reward, result = fit_mce_irl(model, view, inputs.demonstrations, irl_config)
-        policy = greedy_first_step(model, reward)
+        policy = greedy_policy(model, reward, irl_policy)
         seconds = time.perf_counter() - began + inputs.exploration_seconds
         steps = 0 if inputs.exploration is None else len(inputs.exploration)
         return Learnt(policy, reward, result, steps, seconds)
@@ -455,12 +467,42 @@ def fit_mce_irl(model: Any, view: Any, demonstrations: Trajectories, config: Any
     return np.asarray(result.reward, dtype=np.float64), result
 
 
-def greedy_first_step(model: Any, reward: np.ndarray) -> np.ndarray:
-    """(S, A) the one-hot first-step policy of finite-horizon value iteration on ``model``."""
+def greedy_policy(model: Any, reward: np.ndarray, kind: str = "stationary") -> np.ndarray:
+    """The one-hot greedy policy of value iteration of ``reward`` on ``model``.
+
+    Args:
+        model: an ``irl.TabularMDP``.
+        reward: (S, A).
+        kind: one of :data:`IRL_POLICIES`.
+
+    Returns:
+        (S, A) for ``"stationary"`` (the first step's of a finite horizon) or for an infinite
+        horizon; (H, S, A) for ``"time-dependent"`` on a finite horizon.
+
+    Raises:
+        ValueError: an unknown ``kind``.
+    """
     import irl
 
+    check_irl_policy(kind)
     policy = np.asarray(irl.value_iteration(model, reward).policy, dtype=np.float64)
-    return policy[0] if policy.ndim == 3 else policy
+    return policy[0] if policy.ndim == 3 and kind == "stationary" else policy
+
+
+def greedy_first_step(model: Any, reward: np.ndarray) -> np.ndarray:
+    """(S, A) the one-hot first-step policy of finite-horizon value iteration on ``model``."""
+    return greedy_policy(model, reward, "stationary")
+
+
+def check_irl_policy(kind: Any) -> str:
+    """One of :data:`IRL_POLICIES`.
+
+    Raises:
+        ValueError: naming ``irl_policy`` and the value.
+    """
+    if not isinstance(kind, str) or kind not in IRL_POLICIES:
+        raise ValueError(f"irl_policy must be one of {list(IRL_POLICIES)}, got {kind!r}")
+    return kind
 
 
 def demonstrated_steps(trajectories: Trajectories | None) -> int:
@@ -472,6 +514,7 @@ __all__ = [
     "BC_METHOD",
     "EXPLORATION",
     "IRL_METHOD",
+    "IRL_POLICIES",
     "METHOD_REGIMES",
     "REFERENCE_METHODS",
     "REGIMES",
@@ -480,12 +523,14 @@ __all__ = [
     "Trajectories",
     "Transitions",
     "behaviour_cloning",
+    "check_irl_policy",
     "check_method_regime",
     "demonstrated_steps",
     "estimate_model",
     "explore",
     "fit_mce_irl",
     "greedy_first_step",
+    "greedy_policy",
     "learn",
     "regime_inputs",
     "sample_trajectories",

@@ -298,6 +298,7 @@ def _cell_settings(params: dict[str, Any]) -> CellSettings:
         bc_smoothing=params["bc_smoothing"],
         bc_greedy=params["bc_greedy"],
         deterministic=params["deterministic"],
+        irl_policy=params["irl_policy"],
         irl=LearningConfig(
             max_iterations=params["irl_max_iterations"],
             l2=params["irl_l2"],
@@ -366,6 +367,13 @@ BENCHMARK_CELL = register(
             ),
             "irl_l2": Parameter((float,), _LEARNING.l2, "MCE-IRL's L2 penalty"),
             "irl_optimizer": Parameter((str,), _LEARNING.optimizer, "'lbfgs' or 'adam'"),
+            "irl_policy": Parameter(
+                (str,),
+                _SETTINGS.irl_policy,
+                "'stationary' or 'time-dependent' (MCE-IRL's plan)",
+                # Added after grids were published: at its default their folders still resume.
+                in_identity=False,
+            ),
             "tensorboard": Parameter((str,), "", "a folder for SB3's TensorBoard logs ('': none)"),
             "float64": Parameter((bool,), True, "JAX in float64"),
         },

@@ -101,6 +101,17 @@ def test_a_grid_cut_on_the_command_line_keeps_the_rest_and_says_so_in_its_name()
     assert fewer.rl_methods == ("ppo",) and fewer.name.endswith("with its RL methods changed")
 
 
+def test_a_grid_with_another_irl_policy_says_so_and_gives_it_to_every_cell():
+    planned = TINY.with_options(irl_policy="time-dependent")
+    assert planned.name == "tiny, MCE-IRL playing its time-dependent policy"
+    cells = parse_spec(benchmark.grid_spec(planned)).cells()
+    assert {c.params["irl_policy"] for c in cells} == {"time-dependent"}
+    cells = parse_spec(benchmark.grid_spec(TINY)).cells()
+    assert {c.params["irl_policy"] for c in cells} == {"stationary"}
+    with pytest.raises(ValueError, match=r"irl_policy must be one of .*, got 'greedy'"):
+        parse_spec(benchmark.grid_spec(TINY.with_options(irl_policy="greedy")))
+
+
 def test_the_command_line_offers_every_rl_method():
     from caresser_gym import cli
 

@@ -100,6 +100,24 @@ def test_irl_on_the_exact_model_recovers_a_representable_reward_to_95_percent():
         assert row["epic"] < few["epic"], seed  # more demonstrations, a closer reward
 
 
+@pytest.mark.slow
+def test_frozenlake_s_exact_model_failures_are_the_stationary_policy_s_not_the_reward_s():
+    # Seed 0 at 100 demonstrations: the first step's greedy action of the learnt reward, played
+    # at every step, keeps to the top row of the lake for ever (UP there never moves down), and
+    # the policy never reaches the goal; value iteration's whole plan of the same reward stays
+    # a while and then goes (README "IRL versus RL").
+    def cell(policy):
+        settings = baselines.CellSettings(irl_policy=policy)
+        return baselines.run_cell(
+            "frozenlake", "mce_irl", 100, 0, regime="exact-model", settings=settings
+        )
+
+    stationary, planned = cell("stationary"), cell("time-dependent")
+    assert stationary["normalised_return"] < 0.0 < 0.85 < planned["normalised_return"]
+    assert stationary["epic"] == planned["epic"]  # the same learnt reward
+    assert stationary["return"] == pytest.approx(0.0, abs=1e-12)  # never reaches the goal
+
+
 def test_rl_and_bc_rows_say_what_they_consumed():
     rl = baselines.run_cell("frozenlake", "q_learning", 1_000, 0)
     assert rl["regime"] == "env-steps" and rl["budget"] == 1_000
@@ -141,6 +159,10 @@ def test_bad_cells_are_refused_naming_the_field(kwargs, match):
         ({"prior": 0.0}, r"prior must be > 0"),
         ({"bc_smoothing": -1.0}, r"bc_smoothing must be >= 0"),
         ({"irl": "lbfgs"}, r"irl must be a LearningConfig, got str"),
+        (
+            {"irl_policy": "greedy"},
+            r"irl_policy must be one of \['stationary', 'time-dependent'\], got 'greedy'",
+        ),
         (
             {"rl_configs": (("ppo", baselines.A2CConfig()),)},
             r"rl_configs\['ppo'\] must be a PPOConfig",

@@ -169,6 +169,31 @@ def test_explored_model_learning_runs_with_the_true_model_poisoned(task):
     assert learnt.env_steps == 500
 
 
+def test_the_irl_policies_are_value_iteration_s_plan_and_its_first_step():
+    # A slow backward induction of a random reward on FrozenLake's exact model: every action
+    # of the time-dependent policy attains max_a Q_t(s, a), and the stationary policy is its
+    # first step.
+    lake = baselines.make_task("frozenlake")
+    transition = np.asarray(lake.mdp.transition)
+    n_states, n_actions, _ = transition.shape
+    reward = np.random.default_rng(0).normal(size=(n_states, n_actions))
+    reward[np.asarray(lake.mdp.absorbing)] = 0.0
+    horizon = lake.view.horizon
+    planned = regimes.greedy_policy(lake.mdp, reward, "time-dependent")
+    assert planned.shape == (horizon, n_states, n_actions)
+    value = np.zeros(n_states)
+    for t in reversed(range(horizon)):
+        q = reward + np.einsum("sap,p->sa", transition, value)
+        q[np.asarray(lake.mdp.absorbing)] = 0.0  # the episode is over: nothing more to earn
+        chosen = planned[t].argmax(axis=1)
+        np.testing.assert_allclose(q[np.arange(n_states), chosen], q.max(axis=1), atol=1e-9)
+        value = q.max(axis=1)
+    np.testing.assert_array_equal(regimes.greedy_policy(lake.mdp, reward), planned[0])
+    np.testing.assert_array_equal(regimes.greedy_first_step(lake.mdp, reward), planned[0])
+    with pytest.raises(ValueError, match=r"irl_policy must be one of \['stationary'"):
+        regimes.greedy_policy(lake.mdp, reward, "greedy")
+
+
 @pytest.mark.parametrize(
     ("method", "regime", "match"),
     [
