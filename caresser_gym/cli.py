@@ -696,6 +696,10 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
 
     if args.quick and args.full:
         raise ValueError("give --quick or --full, not both")
+    if args.rationality is not None:
+        from caresser_gym._checks import check_number
+
+        check_number("rationality", args.rationality, low=0, low_open=True)
     grid = QUICK if args.quick else FULL if args.full else DEFAULT
     grid = grid.with_options(
         seeds=args.seeds,
@@ -706,6 +710,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         tensorboard=args.tensorboard,
         # The default is left out of the cells' parameters: the same grid as without the flag.
         irl_policy=None if args.irl_policy == "stationary" else args.irl_policy,
+        rationality=args.rationality,
     )
     options = [
         "--quick" if args.quick else "--full" if args.full else "",
@@ -721,6 +726,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         f"--seeds {args.seeds}" if args.seeds is not None else "",
         f"--tensorboard {args.tensorboard}" if args.tensorboard else "",
         f"--irl-policy {args.irl_policy}" if args.irl_policy != "stationary" else "",
+        f"--rationality {args.rationality:g}" if args.rationality is not None else "",
     ]
     command = " ".join(["caresser benchmark", *filter(None, options)])
     try:
@@ -834,6 +840,14 @@ def _add_benchmark_parser(commands) -> None:
         help="the policy MCE-IRL plays from its learnt reward: the first step's greedy action at "
         "every step (the published grid's; a stationary policy like every other learner's) or "
         "value iteration's greedy action for the steps left (like the optimal reference)",
+    )
+    bench.add_argument(
+        "--rationality",
+        type=_number,
+        default=None,
+        metavar="BETA",
+        help="beta of every soft-optimal expert (default: each task's own, "
+        "caresser_gym.baselines.tasks.DEFAULT_RATIONALITY)",
     )
     bench.add_argument(
         "--tensorboard",

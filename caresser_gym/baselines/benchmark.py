@@ -102,8 +102,8 @@ class Grid:
         **params: Any,
     ) -> Grid:
         """The grid with other seeds, settings, budgets or RL methods (None: keep them) and more fixed
-        cell parameters (e.g. ``irl_policy="time-dependent"``). A grid cut or changed this way
-        says so in its name."""
+        cell parameters (e.g. ``irl_policy="time-dependent"``, ``rationality=3.0``). A grid cut
+        or changed this way says so in its name."""
         merged = dict(self.params) | {k: v for k, v in params.items() if v is not None}
         changes: dict[str, Any] = {}
         for name, value in (
@@ -121,6 +121,8 @@ class Grid:
             name = f"{self.name}, with its {changed} changed"
         if params.get("irl_policy") not in (None, "stationary"):
             name = f"{name}, MCE-IRL playing its {params['irl_policy']} policy"
+        if params.get("rationality") is not None:
+            name = f"{name}, soft-optimal experts of beta {params['rationality']:g}"
         return dataclasses.replace(
             self,
             seeds=self.seeds if seeds is None else seeds,

@@ -112,6 +112,20 @@ def test_a_grid_with_another_irl_policy_says_so_and_gives_it_to_every_cell():
         parse_spec(benchmark.grid_spec(TINY.with_options(irl_policy="greedy")))
 
 
+def test_a_grid_with_another_expert_rationality_says_so_and_gives_it_to_every_cell(capsys):
+    sharper = TINY.with_options(rationality=3.0)
+    assert sharper.name == "tiny, soft-optimal experts of beta 3"
+    cells = parse_spec(benchmark.grid_spec(sharper)).cells()
+    assert {c.params["rationality"] for c in cells} == {3.0}
+    assert {c.params["rationality"] for c in parse_spec(benchmark.grid_spec(TINY)).cells()} == {
+        None
+    }
+    assert main(["benchmark", "--out", "unused", "--quick", "--rationality", "0"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        "caresser benchmark: error: --rationality must be > 0, got 0.0"
+    )
+
+
 def test_the_command_line_offers_every_rl_method():
     from caresser_gym import cli
 
