@@ -9,9 +9,20 @@ a front end can say it in its own words (the CLI names the flag).
 from __future__ import annotations
 
 import math
+import re
 from typing import Any
 
 import numpy as np
+
+_DECIMAL = re.compile(r"[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][-+]?[0-9]+)?\Z")
+
+
+def finite_decimal(text: str) -> float:
+    """``float(text)`` for an ASCII decimal numeral that is finite, else NaN: ``float()`` would
+    also take ``inf``, ``nan``, ``1_000``, surrounding spaces and other scripts' digits, and
+    ``1e999`` overflows to inf."""
+    value = float(text) if _DECIMAL.match(text) else math.nan
+    return value if math.isfinite(value) else math.nan
 
 
 class SettingError(ValueError):

@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from caresser_gym._checks import check_number, finite_decimal
 from caresser_gym.records.lock import LockHeld
 
 SUMMARY_COLUMNS = [
@@ -88,7 +89,6 @@ class _Help(argparse.HelpFormatter):
 
 
 _INTEGER = re.compile(r"-?[0-9]+\Z")
-_DECIMAL = re.compile(r"[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][-+]?[0-9]+)?\Z")
 
 
 def _integer(text: str) -> int:
@@ -115,8 +115,8 @@ def _port(text: str) -> int:
 
 def _number(text: str) -> float:
     """A real option: an ASCII decimal that is finite (no ``inf``, ``nan``, ``1e999``)."""
-    value = float(text) if _DECIMAL.match(text) else math.nan
-    if not math.isfinite(value):
+    value = finite_decimal(text)
+    if math.isnan(value):
         raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
     return value
 
@@ -697,8 +697,6 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     if args.quick and args.full:
         raise ValueError("give --quick or --full, not both")
     if args.rationality is not None:
-        from caresser_gym._checks import check_number
-
         check_number("rationality", args.rationality, low=0, low_open=True)
     grid = QUICK if args.quick else FULL if args.full else DEFAULT
     grid = grid.with_options(
@@ -709,7 +707,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         rl_methods=args.rl_methods,
         tensorboard=args.tensorboard,
         # The default is left out of the cells' parameters: the same grid as without the flag.
-        irl_policy=None if args.irl_policy == "stationary" else args.irl_policy,
+        irl_policy=None if args.irl_policy == _IRL_POLICIES[0] else args.irl_policy,
         rationality=args.rationality,
     )
     options = [
@@ -725,7 +723,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         f"--workers {args.workers}" if args.workers is not None else "",
         f"--seeds {args.seeds}" if args.seeds is not None else "",
         f"--tensorboard {args.tensorboard}" if args.tensorboard else "",
-        f"--irl-policy {args.irl_policy}" if args.irl_policy != "stationary" else "",
+        f"--irl-policy {args.irl_policy}" if args.irl_policy != _IRL_POLICIES[0] else "",
         f"--rationality {args.rationality:g}" if args.rationality is not None else "",
     ]
     command = " ".join(["caresser benchmark", *filter(None, options)])
@@ -765,6 +763,8 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
 
 _RL_METHODS = ("ppo", "a2c", "dqn", "q_learning")
 """baselines.RL_METHODS, spelt out: the parser does not import the benchmark (seconds)."""
+_IRL_POLICIES = ("stationary", "time-dependent")
+"""baselines.regimes.IRL_POLICIES, spelt out for the same reason."""
 
 
 def _add_benchmark_parser(commands) -> None:
@@ -835,8 +835,8 @@ def _add_benchmark_parser(commands) -> None:
     )
     bench.add_argument(
         "--irl-policy",
-        choices=["stationary", "time-dependent"],
-        default="stationary",
+        choices=_IRL_POLICIES,
+        default=_IRL_POLICIES[0],
         help="the policy MCE-IRL plays from its learnt reward: the first step's greedy action at "
         "every step (the published grid's; a stationary policy like every other learner's) or "
         "value iteration's greedy action for the steps left (like the optimal reference)",

@@ -38,14 +38,13 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import re
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
 
-from caresser_gym._checks import check_int, check_number
+from caresser_gym._checks import check_int, check_number, finite_decimal
 from caresser_gym.records.episodes import Episodes
 from caresser_gym.records.io import (
     check_schema,
@@ -238,9 +237,6 @@ def save_reward(reward: np.ndarray, path: str | os.PathLike) -> Path:
     return write_atomic(path, lambda tmp: frame.to_csv(tmp))
 
 
-_DECIMAL = re.compile(r"[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][-+]?[0-9]+)?")
-
-
 def load_reward(path: str | os.PathLike, n_levels: int | None = None) -> np.ndarray:
     """Read a reward CSV written by :func:`save_reward`: the (S, L) R(s, a), float64, bit for
     bit as saved.
@@ -274,8 +270,8 @@ def load_reward(path: str | os.PathLike, n_levels: int | None = None) -> np.ndar
     reward = np.empty((len(frame), levels))
     for j, name in enumerate(columns[1:]):
         for row, cell in enumerate(frame[name]):
-            value = float(cell) if _DECIMAL.fullmatch(cell) else float("nan")
-            if not np.isfinite(value):
+            value = finite_decimal(cell)
+            if np.isnan(value):
                 raise ValueError(
                     f"{source}: row {row + 1}, column {name}: expected a finite number, got "
                     f"{shorten(repr(cell), 40)}"

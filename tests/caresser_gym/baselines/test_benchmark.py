@@ -132,6 +132,15 @@ def test_the_command_line_offers_every_rl_method():
     assert cli._RL_METHODS == benchmark.RL_METHODS
 
 
+def test_the_command_line_offers_every_irl_policy_with_the_same_default():
+    from caresser_gym import cli
+    from caresser_gym.baselines import CellSettings
+    from caresser_gym.baselines.regimes import IRL_POLICIES
+
+    assert cli._IRL_POLICIES == tuple(IRL_POLICIES)
+    assert cli._IRL_POLICIES[0] == CellSettings().irl_policy
+
+
 @pytest.mark.parametrize(
     ("text", "match"),
     [
