@@ -6,7 +6,9 @@ pgmpy is imported lazily (it takes seconds to import), so that ``import caresser
 
 from __future__ import annotations
 
+import functools
 import os
+import threading
 import warnings
 from pathlib import Path
 from typing import TypeVar
@@ -104,18 +106,53 @@ def save_bif(model: _Network, path: str | os.PathLike) -> Path:
     return write_atomic(path, lambda tmp: BIFWriter(network).write(str(tmp)))
 
 
-def load_bif(path: str | os.PathLike, kind: type[M]) -> M:
-    """Read a BIF file written by :func:`save_bif` (or any tool) as a model of class ``kind``."""
+_BIF_LOCK = threading.Lock()
+"""One file at a time through the shared grammars of :func:`_bif_reader`."""
+
+
+@functools.cache
+def _bif_reader() -> type:
+    """pgmpy's ``BIFReader`` with its pyparsing grammars built once per process.
+
+    pgmpy builds its two grammars anew for every file it reads, and one of their words
+    (``Word(pp.unicode.alphanums + ...)``) collapses all of Unicode's letters and digits into
+    character ranges: about half a second per file, 95% of reading one of this package's
+    networks, paid on every resumed run and every patient the app opens. A grammar keeps no state
+    between parses (pgmpy turns on no packrat cache), so one copy serves every file; the parsing
+    is pgmpy's own, unchanged (a test compares both readers on every bundled file).
+    """
     from pgmpy.readwrite import BIFReader
 
+    class SharedGrammarBIFReader(BIFReader):
+        variable_grammar = None
+        probability_grammar = None
+
+        def get_variable_grammar(self):
+            cls = type(self)
+            if cls.variable_grammar is None:
+                cls.variable_grammar = super().get_variable_grammar()
+            return cls.variable_grammar
+
+        def get_probability_grammar(self):
+            cls = type(self)
+            if cls.probability_grammar is None:
+                cls.probability_grammar = super().get_probability_grammar()
+            return cls.probability_grammar
+
+    return SharedGrammarBIFReader
+
+
+def load_bif(path: str | os.PathLike, kind: type[M]) -> M:
+    """Read a BIF file written by :func:`save_bif` (or any tool) as a model of class ``kind``."""
     path = Path(path)
     source = f"BIF file {str(path)!r}"
     if not path.is_file():
         raise ValueError(f"{source} does not exist")
+    reader = _bif_reader()
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), _BIF_LOCK:
             warnings.simplefilter("ignore")
-            network = BIFReader(str(path)).get_model()
+            network = reader(str(path)).get_model()
     except Exception as err:  # pgmpy raises a variety of parser errors
         raise ValueError(f"{source} could not be parsed as BIF: {err}") from None
     return from_network(network, kind, source)

@@ -1,7 +1,7 @@
 """Tests of caresser_gym.bn.network: pgmpy networks and BIF files.
 
-Reading a BIF file with pgmpy takes most of a second, so the round trips are one file per
-(network, L, K) case and the bad-file tests use the small therapist network.
+pgmpy builds its BIF grammars for every file (half a second); ``load_bif`` builds them once per
+process (``_bif_reader``), and a test below checks that it reads what pgmpy's own reader reads.
 """
 
 from __future__ import annotations
@@ -174,6 +174,43 @@ def test_a_failing_bif_writer_leaves_the_old_file_intact(tmp_path, monkeypatch):
         save_bif(TherapistModel.uniform(5, 3), path)
     assert path.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["therapist.bif"]
+
+
+def _bif_files(tmp_path, random_model) -> list:
+    from caresser_gym.patients.profile import default_patient_dir
+
+    bundled = sorted(default_patient_dir().rglob("*.bif"))
+    written = [
+        save_bif(random_model(kind, 7, 5, 3), tmp_path / f"{kind.__name__}.bif")
+        for kind in (PatientModel, TherapistModel)
+    ]
+    assert bundled, "the bundled patient has BIF files"
+    return [*bundled, *written]
+
+
+def test_the_shared_grammar_reader_reads_what_pgmpys_own_reader_reads(tmp_path, random_model):
+    from pgmpy.readwrite import BIFReader
+
+    from caresser_gym.bn.network import _bif_reader
+
+    for path in _bif_files(tmp_path, random_model) * 2:  # the second pass reuses the grammars
+        ours, theirs = _bif_reader()(str(path)).get_model(), BIFReader(str(path)).get_model()
+        assert sorted(ours.edges()) == sorted(theirs.edges()), path
+        for cpd in theirs.get_cpds():
+            mine = ours.get_cpds(cpd.variable)
+            assert mine.state_names == cpd.state_names, (path, cpd.variable)
+            assert np.array_equal(mine.get_values(), cpd.get_values()), (path, cpd.variable)
+
+
+def test_bif_files_read_in_threads_at_once_are_each_read_whole(tmp_path, random_model):
+    from concurrent.futures import ThreadPoolExecutor
+
+    models = [random_model(PatientModel, seed, 7, 4) for seed in range(6)]
+    paths = [save_bif(m, tmp_path / f"p{i}.bif") for i, m in enumerate(models)]
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        loaded = list(pool.map(load_patient_bif, paths))
+    for model, back in zip(models, loaded, strict=True):
+        assert_exactly_equal(back, model)
 
 
 # --- bad BIF files --------------------------------------------------------------------------
