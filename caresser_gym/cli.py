@@ -1303,8 +1303,11 @@ def cmd_persona_study(args: argparse.Namespace) -> int:
 
     import irl
     from caresser_gym._jax import precision
+    from caresser_gym.records.folders import claim
     from caresser_gym.records.io import atomic_path, write_text_atomic
     from caresser_gym.studies.personas import (
+        PERSONA_STUDY_DIRECTORY,
+        PERSONA_STUDY_FORMAT,
         answers_by_group,
         markdown,
         persona_replication,
@@ -1316,6 +1319,7 @@ def cmd_persona_study(args: argparse.Namespace) -> int:
     frames = []
     # float64 as caresser study (in float32 MCE-IRL misses its tolerance in a third of the fits)
     with (
+        claim(out, PERSONA_STUDY_DIRECTORY, {"format": PERSONA_STUDY_FORMAT}, name="--out"),
         precision(True),
         warnings.catch_warnings(),
         _progress(len(seeds), "replications", args.quiet) as bar,
@@ -1328,12 +1332,11 @@ def cmd_persona_study(args: argparse.Namespace) -> int:
                 )
             )
             bar.update(1)
-    rows = pd.concat(frames, ignore_index=True)
-    table = markdown(persona_table(rows), answers_by_group(rows))
-    out.mkdir(parents=True, exist_ok=True)
-    with atomic_path(out / "rows.csv") as tmp:
-        rows.to_csv(tmp, index=False)
-    write_text_atomic(out / "table.md", f"`{args.command_line}`\n\n{table}")
+        rows = pd.concat(frames, ignore_index=True)
+        table = markdown(persona_table(rows), answers_by_group(rows))
+        with atomic_path(out / "rows.csv") as tmp:
+            rows.to_csv(tmp, index=False)
+        write_text_atomic(out / "table.md", f"`{args.command_line}`\n\n{table}")
     print(table, end="")
     print(f"{args.replications} replications -> {out}/rows.csv, {out}/table.md")
     return 0
@@ -1351,7 +1354,8 @@ def _add_persona_study_parser(commands) -> None:
         "persona, the persona with the answers 2+ points off corrected, and uninformative "
         "answers (caresser_gym.studies.personas); after 1 and 6 therapist sessions. Means over "
         "replications with 95% t-intervals, paired differences from the full questionnaire: "
-        "printed, and written to --out (rows.csv, table.md).",
+        "printed, and written to --out (rows.csv, table.md; a new or empty folder, or one an "
+        "earlier persona-study wrote, whose two files are replaced).",
     )
     study.add_argument(
         "--replications",

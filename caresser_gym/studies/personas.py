@@ -39,6 +39,7 @@ from caresser_gym.loop.caresser import Caresser, CaresserConfig
 from caresser_gym.patients.virtual import STUDY_SIZE
 from caresser_gym.patients.world import STREAMS, cohort_of, person_rng
 from caresser_gym.personas import PERSONAS, load_persona, uninformative_questionnaire
+from caresser_gym.records.folders import FolderKind
 from caresser_gym.studies.metrics import model_distance
 from caresser_gym.studies.replication import STUDY_SESSIONS, _therapist_phase
 
@@ -48,6 +49,19 @@ DEMONSTRATIONS = (1, 6)
 """Therapist sessions folded in: one (the questionnaire matters most) and the paper's six."""
 EDIT_THRESHOLD = 2.0
 """``persona-edited``: the therapist changes the answers at least this far from his own."""
+
+PERSONA_STUDY_FORMAT = "caresser-persona-study/1"
+PERSONA_STUDY_DIRECTORY = FolderKind(
+    what="persona-study directory",
+    marker="persona-study.json",
+    format=PERSONA_STUDY_FORMAT,
+    schema="persona-study-folder",
+    owned=("persona-study.json", "rows.csv", "table.md"),
+    command="caresser persona-study",
+)
+"""What ``caresser persona-study --out`` writes: a new or empty directory becomes one (its
+marker), a rerun replaces its ``rows.csv`` and ``table.md``, and any other non-empty directory
+is refused, so that a user's files of those names are never overwritten."""
 
 _PERSONA_OF_GROUP = {p.group: p.name for p in PERSONAS.values()}
 

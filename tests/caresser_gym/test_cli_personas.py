@@ -126,3 +126,40 @@ def test_persona_study_prints_and_writes_the_table_with_its_command(tmp_path, ca
     table = (out / "table.md").read_text()
     assert table.startswith("`caresser persona-study --replications 2 --mci 1")
     assert "| 1 | uninformative | 42.0 [42.0, 42.0] |" in table
+
+
+def test_persona_study_never_overwrites_a_users_files_and_replaces_only_its_own(
+    tmp_path, capsys, monkeypatch
+):
+    import caresser_gym.studies.personas as personas
+
+    calls = []
+
+    def replication(seed, **kwargs):  # the study's rows, without its minutes of learning
+        calls.append(seed)
+        return pd.DataFrame({"seed": [seed]})
+
+    monkeypatch.setattr(personas, "persona_replication", replication)
+    monkeypatch.setattr(personas, "persona_table", lambda rows: rows)
+    monkeypatch.setattr(personas, "answers_by_group", lambda rows: rows)
+    monkeypatch.setattr(personas, "markdown", lambda table, by_group: f"{len(table)} rows\n")
+    argv = ["persona-study", "--replications", "2", "--quiet"]
+
+    mine = tmp_path / "thesis"
+    mine.mkdir()
+    (mine / "table.md").write_text("my chapter")
+    (mine / "rows.csv").write_text("my data")
+    assert main([*argv, "--out", str(mine)]) == 2
+    error = capsys.readouterr().err.strip()
+    assert error.startswith("caresser persona-study: error: --out") and str(mine) in error
+    assert (mine / "table.md").read_text() == "my chapter"
+    assert (mine / "rows.csv").read_text() == "my data" and calls == []
+
+    out = tmp_path / "personas"
+    assert main([*argv, "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["persona-study.json", "rows.csv", "table.md"]
+    (out / "notes.txt").write_text("kept")
+    assert main([*argv, "--seed", "5", "--out", str(out)]) == 0  # a rerun replaces its files
+    assert sorted(pd.read_csv(out / "rows.csv")["seed"]) == [5, 6]
+    assert (out / "notes.txt").read_text() == "kept"
+    assert not [p for p in out.iterdir() if p.name.endswith(".tmp") or p.name == ".lock"]
