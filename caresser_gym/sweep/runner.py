@@ -162,10 +162,17 @@ def write_summary(folder: str | os.PathLike, spec: SweepSpec) -> pd.DataFrame:
     """Summarise ``results.csv`` into ``summary.csv`` and ``summary.md``; returns the table."""
     folder = Path(folder)
     if (folder / RESULTS).is_file():
-        results = load_results(folder)
-        group_by = [*(["job"] if len(spec.kinds) > 1 else []), *spec.group_by]
+        # Blocks that differ only in a fixed parameter are different settings: separate groups
+        # (group_by pools over grid parameters only; a fixed one to pool over goes in the grid).
+        split = spec.block_names
+        results, given = load_results(folder), []
+        if split:
+            full = load_results(folder, parameters=True)
+            given = [c for c in full.columns if c not in results.columns]  # never metrics
+            results = full
+        group_by = [*(["job"] if len(spec.kinds) > 1 else []), *spec.group_by, *split]
         summary = summarise_results(
-            results, group_by, parameters=spec.grid_names, metrics=spec.metrics
+            results, group_by, parameters=[*spec.grid_names, *given], metrics=spec.metrics
         )
     else:
         summary = summarise_results(

@@ -14,7 +14,8 @@ The common case, one kind and one grid (every key but ``kind`` is optional)::
     update = ["blend", "dirichlet"]
 
     [summary]                         # optional
-    group_by = ["epsilon"]            # default: every grid parameter
+    group_by = ["epsilon"]            # default: every grid parameter (and a block's fixed
+                                      # parameters where blocks differ in them)
     metrics = ["mean_attempts_robot_sessions"]   # default: every numeric result column
 
 A grid may instead be several blocks, ``[[grid]]``, whose settings are the union of each
@@ -136,6 +137,25 @@ class SweepSpec:
     def grid_names(self) -> tuple[str, ...]:
         """The varying parameters, in the order they first appear in the grid."""
         return tuple(dict.fromkeys(name for block in self.blocks for name in block.grid))
+
+    @property
+    def block_names(self) -> tuple[str, ...]:
+        """Fixed parameters (outside the grid) whose values differ between blocks of one kind.
+
+        Cells of two such blocks can have the same grid values and still be different settings
+        (e.g. two blocks of ``budget = [10]`` at two ``irl_max_iterations``): ``results.csv``
+        holds only the grid's columns, so these are what tell them apart.
+        """
+        varying = self.grid_names
+        names: dict[str, None] = {}
+        for kind in self.kinds:
+            blocks = [b for b in self.blocks if b.kind == kind]
+            fixed = [b.job.defaults() | b.params for b in blocks]
+            for name in dict.fromkeys(n for params in fixed for n in params):
+                values = {json.dumps(params.get(name), sort_keys=True) for params in fixed}
+                if name not in varying and len(values) > 1:
+                    names[name] = None
+        return tuple(names)
 
     @property
     def title(self) -> str:

@@ -265,3 +265,44 @@ def test_a_local_sweep_never_imports_ray(tmp_path, write_spec, cli):
         [sys.executable, "-c", code], env=cli.env(), capture_output=True, text=True, check=False
     )
     assert result.returncode == 0, result.stderr
+
+
+BLOCKS_SPEC = """
+kind = "selftest"
+seeds = [0, 1]
+
+[[grid]]
+x = [1.0]
+[grid.params]
+y = 2
+
+[[grid]]
+x = [1.0]
+[grid.params]
+y = 10
+"""
+
+
+def test_blocks_that_differ_only_in_a_fixed_parameter_are_separate_groups(tmp_path, write_spec):
+    spec = parse_spec(
+        {"kind": "selftest", "seeds": [0, 1], "grid": [
+            {"x": [1.0], "params": {"y": 2}}, {"x": [1.0], "params": {"y": 10}},
+        ]}
+    )  # fmt: skip
+    assert spec.block_names == ("y",)
+    report = run_sweep(write_spec(BLOCKS_SPEC), tmp_path / "out", workers=1, progress=False)
+    summary = report.summary[report.summary["metric"] == "value"]
+    # value = x * y + seed: the blocks' means are 2.5 and 10.5, never their pooled 6.5
+    assert summary[["x", "y", "n", "mean"]].values.tolist() == [
+        [1.0, 2, 2, 2.5],
+        [1.0, 10, 2, 10.5],
+    ]
+    assert "y" not in set(report.summary["metric"])  # a parameter, never a metric
+
+    # group_by pools over the grid parameters it leaves out, as before
+    pooled = 'kind = "selftest"\nseeds = [0, 1]\n[grid]\nx = [1.0]\ny = [2, 10]\n'
+    pooled += '[summary]\ngroup_by = ["x"]\n'
+    report = run_sweep(write_spec(pooled), tmp_path / "pooled", workers=1, progress=False)
+    assert parse_spec({"kind": "selftest", "grid": {"x": [1.0], "y": [2]}}).block_names == ()
+    summary = report.summary[report.summary["metric"] == "value"]
+    assert summary[["x", "n", "mean"]].values.tolist() == [[1.0, 4, 6.5]]
