@@ -1319,8 +1319,9 @@ BENCHMARK = ["--quick", "--quiet", "--workers", "1"]
 
 
 def study_folders(h: Harness) -> None:
-    """A user's files where caresser study is pointed: refused, nothing overwritten or
-    deleted (also with --fresh); --out '' refused; a malformed study.json for --table."""
+    """A user's files where caresser study (or persona-study) is pointed: refused, nothing
+    overwritten or deleted (also with --fresh); --out '' refused; a malformed study.json for
+    --table."""
     c = "study folders"
     f = h.folder("studies")
     cases = [
@@ -1361,6 +1362,17 @@ def study_folders(h: Harness) -> None:
     ):
         folder = _user_folder(f, f"table-{i}", {"study.json": json.dumps(document)})
         h.cli(c, ["study", "--out", str(folder), "--table"], "study.json", protect=[folder])
+    persona_cases = [
+        ({"rows.csv": "mine", "table.md": "mine"}, "--out"),
+        ({"notes.txt": "mine"}, "--out"),
+        ({"persona-study.json": "mine", "rows.csv": "mine"}, "--out"),
+        ({"persona-study.json": '{"format": "caresser-persona-study/1", "x": 1}'}, "persona-study"),
+        ({"persona-study.json": '{"format": "caresser-study/1"}', "table.md": "mine"}, "--out"),
+    ]
+    for i, (entries, names) in enumerate(persona_cases):
+        folder = _user_folder(f, f"persona-{i}", entries)
+        argv = ["persona-study", "--out", str(folder), "--replications", "1", "--quiet"]
+        h.cli(c, argv, names, protect=[folder], what=f"persona-study {sorted(entries)}")
 
 
 def benchmark_folders(h: Harness) -> None:
