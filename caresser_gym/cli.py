@@ -227,7 +227,7 @@ def _config(args: argparse.Namespace):
     from caresser_gym.loop.caresser import CaresserConfig
     from caresser_gym.sim.goal import GoalConfig, TimingRule
 
-    timing = TimingRule() if getattr(args, "timing", False) else None  # only run has --timing
+    timing = TimingRule() if getattr(args, "timing", False) else None  # run and app have it
     return CaresserConfig(
         goal=GoalConfig(epochs=args.epochs, runs=args.runs, epsilon=args.epsilon, timing=timing),
         learning=_learning_config(args),
@@ -1206,6 +1206,14 @@ def _add_app_parser(commands) -> None:
         type=_number,
         default=DEFAULT_TIMEOUT,
         help="seconds without a move before it counts as a failed attempt",
+    )
+    app.add_argument(
+        "--timing",
+        action="store_true",
+        help="a run that learns when to assist (as caresser run --timing): before each move the "
+        "therapist chooses the level and the wait (now, after T/3, after 2T/3), or starts the "
+        "robot's planned ones or overrides the wait; the patient's page offers the help at that "
+        "moment if no token was picked (docs/design/timing.md)",
     )
     app.add_argument(
         "--language",

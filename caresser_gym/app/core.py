@@ -1,7 +1,8 @@
 """The app's adapter to the rest of caresser_gym: every name it takes from the project.
 
 The session app is a front end over the project's own logic: the exercise and its rules
-(:mod:`caresser_gym.task.exercise`), the session-log schema (:mod:`caresser_gym.records.logs`),
+(:mod:`caresser_gym.task.exercise`) and the moments of a timed offer
+(:mod:`caresser_gym.task.timing`), the session-log schema (:mod:`caresser_gym.records.logs`),
 policies (:mod:`caresser_gym.learning.policy`), the CARESSER loop
 (:mod:`caresser_gym.loop.caresser`) and its run directory (:mod:`caresser_gym.studies.rundir`,
 the format ``caresser run`` and ``caresser update`` share), the directory lock
@@ -88,6 +89,7 @@ from caresser_gym.task.exercise import (
     get_rule,
     level_names,
 )
+from caresser_gym.task.timing import MOMENTS, N_MOMENTS, split_action, wait_seconds
 
 
 class Conflict(ValueError):
@@ -112,7 +114,9 @@ def policy_state(policy: Policy, tokens_placed: int, attempt: int, previous: Out
 
 
 def policy_level(policy: Policy, state: int, rng: np.random.Generator) -> int:
-    """The level the policy gives in ``state``: its greedy level, or a draw if stochastic."""
+    """The action the policy takes in ``state``: its greedy one, or a draw if stochastic; a
+    level, or for a timed policy (3 L actions) the timed action ``moment * L + level``
+    (:func:`split_action` parts it)."""
     probs = policy.probabilities[state]
     if policy.deterministic:
         return int(np.argmax(probs))
@@ -314,6 +318,8 @@ __all__ = [
     "LOG_COLUMNS",
     "MAX_ELAPSED_TIME",
     "MAX_SCORE",
+    "MOMENTS",
+    "N_MOMENTS",
     "PATIENT_DIR",
     "PA_NAMES",
     "RATING_COLUMNS",
@@ -358,11 +364,13 @@ __all__ = [
     "run_meta",
     "session_log",
     "sheet_arrays",
+    "split_action",
     "step_folder",
     "summary_measures",
     "therapist_log_paths",
     "therapist_rows",
     "validate_log",
+    "wait_seconds",
     "warm_up",
     "write_atomic",
     "write_json_atomic",

@@ -184,7 +184,14 @@ class Run:
             max_attempts=q.max_attempts,
             timeout=self.config.timeout,
             seed=self.seed,
+            timing=self.timing,
         )
+
+    @property
+    def timing(self) -> bool:
+        """Whether the run learns when to assist (its GOAL therapist has a timing rule): then
+        every session offers each level at a moment (``docs/design/timing.md``)."""
+        return self.config.goal.timing is not None
 
     def policy_for_next(self) -> tuple[Path, core.Policy]:
         """The policy of the next robot session: the last completed session's."""

@@ -40,7 +40,7 @@ from flask import Flask, Response, jsonify, redirect, render_template, request, 
 from caresser_gym.app import core
 from caresser_gym.app.assistance import LEVEL_NAMES, RULE_TEXT, rule_text
 from caresser_gym.app.clinic import Clinic
-from caresser_gym.app.core import Conflict
+from caresser_gym.app.core import MOMENTS, Conflict
 from caresser_gym.app.messages import Catalogue
 from caresser_gym.app.rundir import Run
 from caresser_gym.app.session import ROBOT, THERAPIST, LiveSession, Phase
@@ -127,6 +127,7 @@ class Controller:
                     "path": str(self.run.path),
                     "seed": self.run.seed,
                     "timeout": self.run.config.timeout,
+                    "timing": self.run.timing,
                     "planned_sessions": self.run.planned,
                     "recommended_therapist_sessions": RECOMMENDED_THERAPIST_SESSIONS,
                     "plots": self.plots,
@@ -148,9 +149,11 @@ class Controller:
 
     def _said(self, live: dict[str, Any]) -> dict[str, Any]:
         """The live session's view with the robot's sentences in the patient's language."""
-        a, last = live["assistance"], live["last"]
-        if a is not None:
-            a["utterance"] = self.catalogue.text(a["message"], a["args"])
+        last = live["last"]
+        planned = live["planned"] and live["planned"]["assistance"]
+        for a in (live["assistance"], live["prompt"], planned):
+            if a is not None:
+                a["utterance"] = self.catalogue.text(a["message"], a["args"])
         if last is not None:
             last["feedback"] = self.catalogue.gettext(last["feedback"])
         return live
@@ -245,9 +248,18 @@ class Controller:
             raise Conflict(f"step {step!r} is not the move being played ({self.live.step})")
         return self.live
 
-    def give(self, step: Any, level: Any) -> None:
+    def give(self, step: Any, level: Any, wait: Any = "now") -> None:
         with self.mutex:
-            self._playing(step).give(level)
+            self._playing(step).give(level, wait)
+            self._changed()
+
+    def offer(self, step: Any, wait: Any = None) -> None:
+        """Start a timed robot session's move: the planned wait, or ``wait`` overriding it."""
+        with self.mutex:
+            session = self._playing(step)
+            if session.planned is None:
+                raise Conflict("no robot move waits to be started")
+            session.offer(wait)
             self._changed()
 
     def move(self, step: Any, number: Any, reaction_time: Any, elapsed_time: Any) -> dict:
@@ -255,7 +267,7 @@ class Controller:
             session = self._playing(step)
             if session.phase is not Phase.AWAIT_MOVE:
                 raise Conflict("wait for the assistance before moving a token")
-            chosen = session.assistance.level if session.setup.kind == THERAPIST else None
+            chosen = self._choice(session)
             row = session.move(number, reaction_time, elapsed_time)
             self._after_move(session, chosen)
             return row
@@ -265,21 +277,34 @@ class Controller:
             session = self._playing(step)
             if session.phase is not Phase.AWAIT_MOVE:
                 raise Conflict("no timeout before the assistance is given")
-            chosen = session.assistance.level if session.setup.kind == THERAPIST else None
+            chosen = self._choice(session)
             row = session.time_out()
             self._after_move(session, chosen)
             return row
 
-    def _after_move(self, session: LiveSession, chosen: int | None) -> None:
-        """Journal the move just played; ``chosen``: the therapist's level for it."""
+    @staticmethod
+    def _choice(session: LiveSession):
+        """How to make again the therapist's choice for the move being played (his level and
+        wait, or the wait he started the robot's move with); None: the policy's alone."""
+        wait = MOMENTS[session.moment]
+        if session.setup.kind == THERAPIST:
+            level = session.assistance.level
+            return lambda again: again.give(level, wait)
+        if session.setup.timing:
+            return lambda again: again.offer(wait)
+        return None
+
+    def _after_move(self, session: LiveSession, chosen) -> None:
+        """Journal the move just played; ``chosen``: the therapist's choice for it
+        (:meth:`_choice`)."""
         try:
             self.run.save_live(session)
         except BaseException:
             # The move is not in the journal: forget it, as if the server had been killed,
-            # but keep the level the therapist chose for it (the journal holds no choice).
+            # but keep what the therapist chose for it (the journal holds no choice).
             self.live, _ = self.run.load_live()
             if chosen is not None:
-                self.live.give(chosen)
+                chosen(self.live)
             raise
         if session.done:
             if session.setup.kind == THERAPIST:
@@ -671,7 +696,15 @@ def create_app(target: Controller | Clinic, *, token: str | None = None) -> Flas
     @app.post("/api/level")
     def level():
         data = body()
-        ctl().give(data.get("step"), data.get("level"))
+        ctl().give(data.get("step"), data.get("level"), data.get("wait", "now"))
+        return jsonify(ok=True)
+
+    @app.post("/api/offer")
+    def offer():
+        """A timed robot session's move starts: ``wait`` (a moment's name) overrides the
+        planned one; absent or null keeps it."""
+        data = body()
+        ctl().offer(data.get("step"), data.get("wait"))
         return jsonify(ok=True)
 
     @app.post("/api/move")

@@ -12,6 +12,15 @@ States::
     choose_level --(therapist chooses)--> await_move --(move / timeout)--> choose_level | done
                       (robot sessions skip choose_level: the policy chooses at once)
 
+A timed session (a run with timing, ``docs/design/timing.md``) offers each move's level at a
+moment: now, or after T/3 or 2T/3 without a move. The therapist chooses the level and the
+wait (:meth:`LiveSession.give`); in a robot session the policy plans both and the move waits
+in choose_level for the therapist, who starts it with the planned wait or overrides it
+(:meth:`LiveSession.offer`): the wait must be fixed before the move's clock runs, so that the
+logged wait is the one the patient met. The patient's page prompts the turn (lev_0) until
+the moment and offers the level then, if no token has been picked; the log's ``wait`` column
+records the wait, and the move saw the offer exactly when ``reaction_time >= wait``.
+
 Each move adds one row to the session log in the project's schema (:mod:`caresser_gym.records.logs`);
 :meth:`LiveSession.replay` rebuilds a session from its journal (the board and the log) by
 replaying the log through the rules, so a server that was killed resumes where the last
@@ -30,6 +39,8 @@ import pandas as pd
 from caresser_gym.app.assistance import Assistance, assist, feedback
 from caresser_gym.app.core import (
     MAX_ELAPSED_TIME,
+    MOMENTS,
+    N_MOMENTS,
     TASK_LENGTH,
     Board,
     Exercise,
@@ -41,7 +52,9 @@ from caresser_gym.app.core import (
     move_rng,
     policy_level,
     policy_state,
-    validate_log,
+    session_log,
+    split_action,
+    wait_seconds,
 )
 
 THERAPIST = "therapist"
@@ -64,6 +77,8 @@ class Setup:
       board: the dealt board.
       n_levels, max_attempts, timeout: of the exercise (timeout in seconds).
       seed: the run's seed (the policy's draws and the areas of lev_4 derive from it).
+      timing: the session offers each level at a moment (module docstring); False in the
+        journals of earlier versions.
     """
 
     kind: str
@@ -73,10 +88,18 @@ class Setup:
     max_attempts: int
     timeout: float
     seed: int
+    timing: bool = False
 
     def __post_init__(self) -> None:
         if self.kind not in (THERAPIST, ROBOT):
             raise ValueError(f"session kind must be 'therapist' or 'robot', got {self.kind!r}")
+        if not isinstance(self.timing, bool):
+            raise TypeError(f"timing must be True or False, got {self.timing!r}")
+
+    @property
+    def n_actions(self) -> int:
+        """The policy's actions: the levels, or the timed actions (3 L) of a timed session."""
+        return self.n_levels * (N_MOMENTS if self.timing else 1)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -89,6 +112,7 @@ class Setup:
             "max_attempts": self.max_attempts,
             "timeout": self.timeout,
             "seed": self.seed,
+            "timing": self.timing,
         }
 
     @classmethod
@@ -103,6 +127,7 @@ class Setup:
                 int(data["max_attempts"]),
                 float(data["timeout"]),
                 int(data["seed"]),
+                data.get("timing", False),
             )
         except (KeyError, TypeError) as err:
             raise ValueError(f"session journal is malformed: {err!r}") from None
@@ -120,11 +145,12 @@ class LiveSession:
         if (setup.kind == ROBOT) != (policy is not None):
             raise ValueError("a robot session needs the robot's policy, a therapist session none")
         if policy is not None and (
-            policy.n_levels != setup.n_levels or policy.max_attempts != setup.max_attempts
+            policy.n_levels != setup.n_actions or policy.max_attempts != setup.max_attempts
         ):
+            timed = f", {N_MOMENTS} moments of {setup.n_levels} levels" if setup.timing else ""
             raise ValueError(
-                f"the policy ({policy.n_levels} levels, {policy.max_attempts} attempts) does not "
-                f"fit the session ({setup.n_levels} levels, {setup.max_attempts} attempts)"
+                f"the policy ({policy.n_levels} actions, {policy.max_attempts} attempts) does not "
+                f"fit the session ({setup.n_actions} actions{timed}, {setup.max_attempts} attempts)"
             )
         self.setup = setup
         self.policy = policy
@@ -136,6 +162,11 @@ class LiveSession:
         """The token moved at each step (None for a timeout or a replayed move)."""
         self.previous = Outcome.CORRECT
         self.assistance: Assistance | None = None
+        self.moment: int | None = None
+        """The moment (index of ``MOMENTS``) of the offer of the move being played, once fixed."""
+        self.planned: tuple[Assistance, int] | None = None
+        """What the policy plans for the move of a timed robot session before it starts: the
+        assistance and its moment (None once the therapist starts the move)."""
         self.last: dict[str, Any] | None = None
         self._next_move()
 
@@ -170,8 +201,9 @@ class LiveSession:
 
     # --- what happens --------------------------------------------------------------------
 
-    def give(self, level: int) -> Assistance:
-        """The therapist gives assistance ``level`` before the patient's move."""
+    def give(self, level: int, wait: str = "now") -> Assistance:
+        """The therapist gives assistance ``level`` before the patient's move, at the moment
+        ``wait`` (a name of ``MOMENTS``; only ``"now"`` in a session without timing)."""
         if self.setup.kind != THERAPIST:
             raise ValueError("in a robot session the policy chooses the level, not the therapist")
         if self.phase is not Phase.CHOOSE_LEVEL:
@@ -184,8 +216,24 @@ class LiveSession:
             or not 0 <= level < self.setup.n_levels
         ):
             raise ValueError(f"level must be an int in 0..{self.setup.n_levels - 1}, got {level!r}")
-        self.assistance = self._assist(level)
+        moment = self._moment(wait)
+        self.assistance, self.moment = self._assist(level), moment
         return self.assistance
+
+    def offer(self, wait: str | None = None) -> Assistance:
+        """The therapist starts a move of a timed robot session: the policy's planned level at
+        the planned moment, or at the moment ``wait`` (a name of ``MOMENTS``) if he overrides
+        it. The level stays the robot's (he corrects it on the report sheet, as in every
+        robot session)."""
+        if self.planned is None:
+            raise ValueError(
+                "no planned offer to start: only a timed robot session's move, before it "
+                f"starts, has one (the session is in phase {self.phase.value!r})"
+            )
+        assistance, planned = self.planned
+        moment = planned if wait is None else self._moment(wait)
+        self.assistance, self.moment, self.planned = assistance, moment, None
+        return assistance
 
     def move(self, number: int, reaction_time: float, elapsed_time: float) -> dict[str, Any]:
         """The patient moved token ``number``: picked ``reaction_time`` s after the assistance,
@@ -225,7 +273,7 @@ class LiveSession:
         Raises:
           ValueError: the log breaks the schema or does not follow from the board and rules.
         """
-        log = validate_log(
+        journal = session_log(
             log,
             n_levels=setup.n_levels,
             max_attempts=setup.max_attempts,
@@ -233,19 +281,34 @@ class LiveSession:
             source="session journal",
             allow_empty=True,  # a session stopped before its first move
         )
+        log = journal.table
+        if (journal.moment is not None) != setup.timing:
+            raise ValueError(
+                "session journal: a timed session logs the wait of every move, another none; "
+                f"the session is {'' if setup.timing else 'not '}timed, the journal "
+                f"{'has no' if journal.moment is None else 'has a'} wait column"
+            )
+        moments = np.zeros(len(log), dtype=np.int64) if journal.moment is None else journal.moment
         session = cls(setup, policy)
-        for row in log.itertuples(index=False):
+        for row, moment in zip(log.itertuples(index=False), moments, strict=True):
             where = f"session journal row {row.step}"
             if row.session != setup.session:
                 raise ValueError(f"{where}: session {row.session}, expected {setup.session}")
+            if setup.timing and row.wait != wait_seconds(moment, setup.timeout):
+                raise ValueError(f"{where}: wait {row.wait!r} s is not one of the moments")
             level = int(str(row.assistance).removeprefix("lev_"))
+            if setup.kind == ROBOT:
+                planned = session.assistance if session.planned is None else session.planned[0]
+                if planned.level != level:
+                    raise ValueError(
+                        f"{where}: the policy gives lev_{planned.level} here, the journal says "
+                        f"{row.assistance}"
+                    )
             if session.phase is Phase.CHOOSE_LEVEL:
-                session.give(level)
-            elif session.assistance.level != level:
-                raise ValueError(
-                    f"{where}: the policy gives lev_{session.assistance.level} here, the journal "
-                    f"says {row.assistance}"
-                )
+                if setup.kind == THERAPIST:
+                    session.give(level, MOMENTS[moment])
+                else:
+                    session.offer(MOMENTS[moment])
             outcome = PatientAction[str(row.outcome).upper()]
             if outcome is PatientAction.TIMEOUT:
                 record = session.time_out()
@@ -265,6 +328,8 @@ class LiveSession:
     def _check_move(self) -> None:
         if self.phase is not Phase.AWAIT_MOVE:
             what = "the exercise is over" if self.done else "the therapist has not chosen a level"
+            if self.planned is not None:
+                what = "the therapist has not started the move (the robot's level at its wait)"
             raise ValueError(f"no move can be played now: {what}")
 
     def _record(self, move, reaction_time: float, elapsed_time: float) -> dict[str, Any]:
@@ -279,6 +344,9 @@ class LiveSession:
             "reaction_time": reaction_time,
             "elapsed_time": elapsed_time,
         }
+        wait = wait_seconds(self.moment, self.setup.timeout)
+        if self.setup.timing:
+            row["wait"] = wait
         self.rows.append(row)
         self.numbers.append(move.number)
         self.previous = move.action.outcome
@@ -288,16 +356,47 @@ class LiveSession:
             "outcome": row["outcome"],
             "correct": move.action.outcome is Outcome.CORRECT,
             "therapist_placed": move.therapist_placed,
+            # A patient who picked the token before the moment moved unassisted (A3).
+            "offered": reaction_time >= wait,
             "feedback": feedback(move, self.exercise.done),
         }
         self._next_move()
         return row
 
     def _next_move(self) -> None:
-        self.assistance = None
+        self.assistance = self.moment = self.planned = None
         if self.policy is not None and not self.done:
             rng = move_rng(self.setup.seed, self.setup.session, self.step, 3)
-            self.assistance = self._assist(policy_level(self.policy, self.state, rng))
+            action = policy_level(self.policy, self.state, rng)
+            level, moment = (int(x) for x in split_action(action, self.setup.n_levels))
+            if self.setup.timing:  # the therapist starts the move (offer)
+                self.planned = (self._assist(level), moment)
+            else:
+                self.assistance, self.moment = self._assist(level), 0
+
+    def _moment(self, wait: Any) -> int:
+        """The index of the moment named ``wait``, checked."""
+        if not self.setup.timing:
+            if wait == "now" and isinstance(wait, str):
+                return 0
+            raise ValueError(
+                f"wait must be 'now': this run offers every level at once (no timing), got {wait!r}"
+            )
+        if not isinstance(wait, str) or wait not in MOMENTS:
+            raise ValueError(f"wait must be one of {self._moments_text()}, got {wait!r}")
+        return MOMENTS.index(wait)
+
+    def _moments_text(self) -> str:
+        """``'now' (0 s), 'after_fast' (5 s), 'after_medium' (10 s)`` for this timeout."""
+        return ", ".join(
+            f"{name!r} ({wait_seconds(m, self.setup.timeout):g} s)"
+            for m, name in enumerate(MOMENTS)
+        )
+
+    def wait_view(self, moment: int) -> dict[str, Any]:
+        """A moment as the pages show it: its name, index and seconds."""
+        seconds = wait_seconds(moment, self.setup.timeout)
+        return {"moment": MOMENTS[moment], "index": moment, "seconds": seconds}
 
     def _assist(self, level: int) -> Assistance:
         ex = self.exercise
@@ -340,6 +439,14 @@ class LiveSession:
             "timeout": self.setup.timeout,
             "state": self.state,
             "assistance": None if self.assistance is None else self.assistance.to_dict(),
+            "timing": self.setup.timing,
+            "moments": [self.wait_view(m) for m in range(N_MOMENTS)] if self.setup.timing else [],
+            "wait": None if self.moment is None else self.wait_view(self.moment),
+            "planned": None
+            if self.planned is None
+            else {"assistance": self.planned[0].to_dict(), "wait": self.wait_view(self.planned[1])},
+            # What the patient hears until a later offer: the turn (lev_0, A3).
+            "prompt": self._assist(0).to_dict() if self.moment else None,
             "board": self.board_view(),
             "last": self.last,
             "moves": [row | {"number": n} for row, n in zip(self.rows, self.numbers, strict=True)],
