@@ -20,6 +20,11 @@
   let shownAt = null;      // when it was shown (performance.now(), ms)
   let picked = null;       // {number, at}
   let timer = null;        // the timeout of the move on screen
+  // A timed move (docs/design/timing.md) prompts the turn until its wait, then offers the help
+  // if no token is picked; a token picked before then means the patient moves on their own.
+  let offerShown = false;  // the move's help is on screen
+  let offerTimer = null;   // the moment of the offer
+  let offerDue = false;    // the moment came while a token was held: offer it if put back
   let sending = false;
   let feedbackFor = null;  // the step whose feedback was last shown
   let feedbackUntil = 0;
@@ -54,6 +59,36 @@
     timer = null;
   }
 
+  function endMove() {
+    clearTimer();
+    if (offerTimer !== null) window.clearTimeout(offerTimer);
+    offerTimer = null;
+    offerDue = false;
+  }
+
+  function showOffer() {
+    // The move's help: its utterance and (drawBoard) its gesture.
+    const live = state.live;
+    const utter = $("utterance");
+    offerShown = true;
+    utter.textContent = live.assistance.utterance;
+    utter.dataset.level = String(live.assistance.level);
+    utter.dataset.step = String(live.step);
+    utter.dataset.offered = "true";
+    speak(live.assistance.utterance);
+  }
+
+  function offerAtMoment(key) {
+    offerTimer = null;
+    if (shownKey !== key || offerShown) return;
+    if (picked) {
+      offerDue = true;  // holding a token picked before the moment: not yet a move
+      return;
+    }
+    showOffer();
+    drawBoard();
+  }
+
   function startTimer(remainingMs) {
     clearTimer();
     const live = state.live;
@@ -64,7 +99,7 @@
   async function report(path, body) {
     if (sending) return;
     sending = true;
-    clearTimer();
+    endMove();
     try {
       await api(path, body);
     } catch (err) {
@@ -86,6 +121,10 @@
       picked = null;  // put back: the clock of the timeout goes on
       const left = state.live.timeout * 1000 - (now - shownAt);
       startTimer(left);
+      if (offerDue) {  // the moment passed while the token was held: the patient has not moved
+        offerDue = false;
+        showOffer();
+      }
     } else {
       picked = { number, at: now };
       clearTimer();
@@ -122,7 +161,7 @@
       return;
     }
     const grid = live.board.grid;
-    const showing = shownKey === moveKey(live) ? live.assistance : null;
+    const showing = shownKey === moveKey(live) && offerShown ? live.assistance : null;
     const a = showing || {};
     const area = new Set((a.area || []).map(([r, c]) => `${r},${c}`));
     const active = canMove();
@@ -185,7 +224,7 @@
       rule.textContent = t("Place the first five tokens in the top row, from the left: {rule}.", { rule: state.patient.rule_said });
     }
     if (!live) {
-      clearTimer();
+      endMove();
       shownKey = null;
       picked = null;
       if (hadSession) finished = true;
@@ -193,6 +232,7 @@
       utter.textContent = finished ? t("Well done! The exercise is finished.") : t("Hello! The exercise will start soon.");
       utter.dataset.level = "";
       utter.dataset.step = "";
+      utter.dataset.offered = "";
       $("patient-status").textContent = "";
       drawBoard();
       return;
@@ -200,12 +240,13 @@
     hadSession = true;
     finished = false;
     if (live.paused) {
-      clearTimer();
+      endMove();
       shownKey = null;
       picked = null;
       utter.textContent = t("Let's take a short break. The therapist will continue the exercise.");
       utter.dataset.level = "";
       utter.dataset.step = "";
+      utter.dataset.offered = "";
       $("patient-status").textContent = t("Paused");
       drawBoard();
       return;
@@ -218,6 +259,7 @@
       utter.textContent = last.feedback;
       utter.dataset.level = "";
       utter.dataset.step = "";
+      utter.dataset.offered = "";
       speak(last.feedback);
       shownKey = null;
       drawBoard();
@@ -228,29 +270,39 @@
     const key = moveKey(live);
     if (live.phase === "await_move" && live.assistance) {
       if (shownKey !== key) {
+        endMove();
         shownKey = key;
         shownAt = performance.now();
         picked = null;
-        utter.textContent = live.assistance.utterance;
-        utter.dataset.level = String(live.assistance.level);
-        utter.dataset.step = String(live.step);
-        speak(live.assistance.utterance);
+        offerShown = false;
+        if (live.prompt) {  // a later offer: the turn until the moment
+          utter.textContent = live.prompt.utterance;
+          utter.dataset.level = "";
+          utter.dataset.step = String(live.step);
+          utter.dataset.offered = "false";
+          speak(live.prompt.utterance);
+          offerTimer = window.setTimeout(() => offerAtMoment(key), live.wait.seconds * 1000);
+        } else {
+          showOffer();
+        }
         startTimer(live.timeout * 1000);
       }
       $("patient-status").textContent = t("Token {n} of {total}", { n: live.board.tokens_placed + 1, total: live.board.tokens_to_place });
     } else if (live.phase === "choose_level") {
-      clearTimer();
+      endMove();
       shownKey = null;
       utter.textContent = t("Please wait for the therapist.");
       utter.dataset.level = "";
       utter.dataset.step = "";
+      utter.dataset.offered = "";
       $("patient-status").textContent = t("Token {n} of {total}", { n: live.board.tokens_placed + 1, total: live.board.tokens_to_place });
     } else if (live.phase === "done") {
-      clearTimer();
+      endMove();
       shownKey = null;
       utter.textContent = last ? last.feedback : t("Congratulations, you have finished the exercise!");
       utter.dataset.level = "";
       utter.dataset.step = "";
+      utter.dataset.offered = "";
       $("patient-status").textContent = t("Finished");
     }
     drawBoard();

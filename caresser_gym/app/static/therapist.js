@@ -346,12 +346,19 @@
     let status;
     if (live.phase === "done") status = live.kind === "robot" ? (live.closed ? "Finished and closed." : "Finished: complete the report sheet, then close the session.") : "Finished.";
     else status = `Token ${live.board.tokens_placed + 1} of ${live.board.tokens_to_place}, attempt ${live.attempt} of ${live.max_attempts}.`;
-    if (live.assistance && live.phase === "await_move") status += ` The patient sees ${live.assistance.name} (level ${live.assistance.level}): “${live.assistance.utterance}”`;
-    if (live.phase === "choose_level") status += " Choose the help for this move.";
+    if (live.assistance && live.phase === "await_move") {
+      const offer = `${live.assistance.name} (level ${live.assistance.level}): “${live.assistance.utterance}”`;
+      status += live.prompt
+        ? ` Until ${seconds(live.wait)} s the patient hears “${live.prompt.utterance}”; then, if no token was picked, ${offer}`
+        : ` The patient sees ${offer}`;
+    }
+    if (live.phase === "choose_level") status += live.planned ? " Start the robot's move." : " Choose the help for this move.";
     $("live-status").textContent = status;
     renderMiniBoard(live);
     const choosing = live.kind === "therapist" && live.phase === "choose_level" && !live.paused;
     $("choose-level").hidden = !(live.kind === "therapist" && live.phase !== "done");
+    renderWaitChoice(live);
+    renderPlan(live);
     $("level-buttons").dataset.step = String(live.step);
     for (const b of $("level-buttons").children) {
       b.disabled = !choosing;
@@ -379,6 +386,7 @@
     // The moves table: the log as written, with the ratings of the robot's actions.
     const head = ["move", "token", "attempt", "help given", "result",
       ["stage", "detail"], ["reaction (s)", "detail"], ["placing (s)", "detail"]];
+    if (live.timing) head.push("wait (s)", "help offered");
     if (live.kind === "robot") head.push("your rating", "the level you would have given");
     const focused = document.activeElement && document.activeElement.matches("#moves select.preferred")
       ? document.activeElement.dataset.step : null;
@@ -387,6 +395,12 @@
         .map((v) => el("td", { text: String(v) }))
         .concat([m.exercise_state, m.reaction_time.toFixed(2), m.elapsed_time.toFixed(2)]
           .map((v) => el("td", { className: "detail", text: String(v) })));
+      if (live.timing) {
+        // The log's rule: the move saw the offer when the token was picked at or after the wait.
+        const offered = m.reaction_time >= m.wait;
+        cells.push(el("td", { text: m.wait.toFixed(1) }),
+          el("td", { className: offered ? "" : "not-offered", text: offered ? "yes" : "no: moved first" }));
+      }
       if (live.kind === "robot") {
         const box = el("div", { className: "rating small", role: "group", "aria-label": `Rating of move ${m.step + 1}` });
         const given = ratings.get(m.step);
@@ -406,6 +420,60 @@
       if (again) again.focus();
     }
     $("abandon").disabled = closed;
+  }
+
+  // --- timing: when the help is offered (docs/design/timing.md) --------------------------------
+
+  function seconds(wait) { return String(Number(wait.seconds.toFixed(2))); }
+
+  function waitText(wait) {
+    return wait.index === 0 ? "now" : `after ${seconds(wait)} s if the patient has not moved by then`;
+  }
+
+  function renderWaitChoice(live) {
+    // A timed therapist session: the therapist chooses the wait, then the level.
+    const box = $("choose-wait");
+    box.hidden = !(live.timing && live.kind === "therapist" && live.phase !== "done");
+    if (box.hidden) return;
+    const options = $("wait-options");
+    const key = live.moments.map((m) => m.seconds).join(",");
+    if (options.dataset.key === key) return;  // keep the choice being made
+    options.dataset.key = key;
+    options.replaceChildren(...live.moments.map((m) => el("label", { className: "wait-option" },
+      el("input", { type: "radio", name: "wait", value: m.moment, checked: m.index === 0 }),
+      el("span", { text: `Offer ${waitText(m)}` }))));
+  }
+
+  function chosenWait() {
+    const checked = document.querySelector('#wait-options input[name="wait"]:checked');
+    return checked ? checked.value : "now";
+  }
+
+  function renderPlan(live) {
+    // A timed robot session: the robot's planned level and wait; the therapist starts the
+    // move with them, or with another wait.
+    const plan = live.planned;
+    $("plan").hidden = !plan;
+    if (!plan) return;
+    const a = plan.assistance;
+    $("plan-text").textContent = `Move ${live.step + 1}: the robot plans ${a.name} (level ${a.level}), offered ${waitText(plan.wait)}.`;
+    const buttons = $("plan-buttons");
+    const key = `${live.session}:${live.step}:${live.paused}`;
+    if (buttons.dataset.key === key) return;
+    buttons.dataset.key = key;
+    buttons.replaceChildren(...live.moments.map((m) => {
+      const planned = m.index === plan.wait.index;
+      return el("button", {
+        type: "button", className: `button ${planned ? "primary" : "secondary"}`, "data-wait": m.moment,
+        "data-planned": planned ? "true" : "false", disabled: live.paused,
+        onclick: async () => {
+          for (const b of buttons.children) b.disabled = true;  // one start per move
+          await act("/api/offer", { step: live.step, wait: m.moment });
+          for (const b of buttons.children) b.disabled = false;
+          poller.refresh();
+        },
+      }, planned ? `Start: offer ${waitText(m)} (planned)` : `Start, but offer ${waitText(m)}`);
+    }));
   }
 
   function renderReport(live, ratings) {
@@ -509,7 +577,9 @@
         type: "button", className: "button level", "data-level": String(k),
         onclick: async () => {
           for (const b of levels.children) b.disabled = true;  // one choice per move
-          await act("/api/level", { step: current.live.step, level: k });
+          const body = { step: current.live.step, level: k };
+          if (current.live.timing) body.wait = chosenWait();
+          await act("/api/level", body);
           poller.refresh();
         },
       }, el("span", { className: "level-number", text: String(k) }), el("span", { text: level.name })));

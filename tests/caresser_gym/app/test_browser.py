@@ -799,3 +799,129 @@ def test_a_questionnaire_started_from_each_persona_is_edited_and_saved(persona_a
         assert saved == expected | {"origin": {"persona": name, "edited": ["correct_at_state.end"]}}
         pages.click("#all-patients")
         pages.until(lambda d: d.current_url.endswith("/clinic"), "no way back to the list")
+
+
+# --- a timed run: the help offered at its moment (caresser app --timing) ------------------------
+
+
+@pytest.fixture(scope="module")
+def timed_app(tmp_path_factory, example_answers):
+    """A timed run (the test's timeout, 6 s: the moments are at 0, 2 and 4 s) with its patient."""
+    run_dir = tmp_path_factory.mktemp("browser-timed") / "run"
+    server = Server(run_dir, "--timing")
+    status, _ = server.request("/api/patient", {"questionnaire": example_answers})
+    assert status == 200
+    holder = {"run_dir": run_dir, "server": server, "pages": Pages(server)}
+    yield holder
+    holder["pages"].quit()
+    server.stop()
+
+
+def offer_on_screen(app, step: int) -> str | None:
+    """What the patient's page shows at ``step``: "false" (the turn, no help yet), "true" (the
+    help), or None (another move or the feedback); read in one script, as the page redraws."""
+    offered, shown_step, board_step, highlighted = (
+        app["pages"]
+        .patient()
+        .execute_script(
+            "const u = document.getElementById('utterance'), b = document.getElementById('board');"
+            "return [u.dataset.offered, u.dataset.step, b.dataset.step,"
+            " document.querySelectorAll('.cell.hl-token, .cell.hl-offer').length];"
+        )
+    )
+    if shown_step != str(step) or board_step != str(step) or offered not in ("true", "false"):
+        return None
+    assert offered == "true" or not highlighted, "a gesture before the help's moment"
+    return offered
+
+
+def test_a_timed_offer_comes_at_its_moment_only_if_the_patient_has_not_moved(timed_app):
+    from selenium.webdriver.common.by import By
+
+    app, pages = timed_app, timed_app["pages"]
+    driver = pages.therapist()
+    pages.click("#start-therapist")
+    pages.until(lambda d: live(app) is not None, "the session did not start")
+    numbers, solution = board_numbers(app), None
+    solution = slow_solution(numbers, RULE)
+    journal = app["run_dir"] / "live" / "log.csv"
+    # Move 1: the therapist offers lev_5 after the fast bin (2 s); the patient waits for it.
+    pages.until(lambda d: d.find_element(By.ID, "choose-wait").is_displayed(), "no wait to choose")
+    options = [e.text for e in driver.find_elements(By.CSS_SELECTOR, "#wait-options label")]
+    assert options == [
+        "Offer now",
+        "Offer after 2 s if the patient has not moved by then",
+        "Offer after 4 s if the patient has not moved by then",
+    ]
+    pages.click('#wait-options input[value="after_fast"]')
+    pages.click('button.level[data-level="5"][data-step="0"]')
+    status = pages.until(
+        lambda d: "Until 2 s" in (t := d.find_element(By.ID, "live-status").text) and t,
+        "the therapist's page does not show the wait",
+    )
+    assert "It is your turn, please move a token" in status and "Pointing a token" in status
+    first = pages.until(lambda d: offer_on_screen(app, 0), "move 1 never came on screen")
+    started = time.monotonic()
+    assert first == "false", "the help came before its moment"
+    assert driver.find_element(By.ID, "utterance").text == "It is your turn, please move a token"
+    pages.until(lambda d: offer_on_screen(app, 0) == "true", "the help never came", timeout=10)
+    assert time.monotonic() - started > 1.0  # the moment (2 s) less the page's poll
+    check_highlight(app, 5, numbers, 0)
+    patient_moves(app, solution[0], 0)
+    row = read_log(journal, timeout=SMALL.timeout).iloc[0]
+    assert row["wait"] == 2.0 and row["reaction_time"] >= 2.0 and row["assistance"] == "lev_5"
+    # Move 2: lev_6 after the medium bin (4 s); the patient moves at once: no help is offered.
+    pages.therapist()
+    pages.click('#wait-options input[value="after_medium"]')
+    pages.click('button.level[data-level="6"][data-step="1"]')
+    assert pages.until(lambda d: offer_on_screen(app, 1), "move 2 never came") == "false"
+    patient_moves(app, solution[1], 1)
+    row = read_log(journal, timeout=SMALL.timeout).iloc[1]
+    assert row["wait"] == 4.0 and row["reaction_time"] < 4.0
+    assert live(app)["last"]["offered"] is False
+    driver = pages.therapist()
+    pages.until(lambda d: len(d.find_elements(By.CSS_SELECTOR, "#moves tbody tr")) == 2, "no moves")
+    cells = [
+        [td.text for td in tr.find_elements(By.TAG_NAME, "td")][-2:]
+        for tr in driver.find_elements(By.CSS_SELECTOR, "#moves tbody tr")
+    ]
+    assert cells == [["2.0", "yes"], ["4.0", "no: moved first"]]
+
+
+def test_a_timed_robot_move_shows_the_planned_wait_and_starts_with_the_therapist_s(timed_app):
+    from selenium.webdriver.common.by import By
+
+    app, pages, server = timed_app, timed_app["pages"], timed_app["server"]
+    # The therapist session finished through the API, then the offline phase.
+    while (now := live(app)) is not None:
+        step = now["step"]
+        status, _ = server.request("/api/level", {"step": step, "level": 3, "wait": "now"})
+        assert status == 200
+        number = slow_solution(board_numbers(app), RULE)[now["board"]["tokens_placed"]]
+        body = {"step": step, "number": number, "reaction_time": 1.0, "elapsed_time": 1.0}
+        assert server.request("/api/move", body)[0] == 200
+    assert server.request("/api/offline", {})[0] == 200
+    assert server.wait_job()["job"]["status"] == "done"
+    policy = Policy.load(app["run_dir"] / "offline_to_policy_01" / "policy.json")
+    driver = pages.therapist()
+    pages.click("#start-robot")
+    pages.until(lambda d: d.find_element(By.ID, "plan").is_displayed(), "no plan shown")
+    now = live(app)
+    action = int(policy.levels[now["state"]])
+    level, moment = action % 7, action // 7
+    wait = ["now", "after 2 s if the patient has not moved by then"]
+    wait += ["after 4 s if the patient has not moved by then"]
+    name = now["planned"]["assistance"]["name"]
+    assert driver.find_element(By.ID, "plan-text").text == (
+        f"Move 1: the robot plans {name} (level {level}), offered {wait[moment]}."
+    )
+    planned = driver.find_element(By.CSS_SELECTOR, '#plan-buttons button[data-planned="true"]')
+    assert planned.text == f"Start: offer {wait[moment]} (planned)"
+    # The patient waits for the therapist; he overrides the wait: after the medium bin.
+    assert pages.patient().find_element(By.ID, "utterance").text == "Please wait for the therapist."
+    pages.therapist()
+    pages.click('#plan-buttons button[data-wait="after_medium"]')
+    assert pages.until(lambda d: offer_on_screen(app, 0), "the move never came") == "false"
+    assert live(app)["wait"]["moment"] == "after_medium"
+    pages.until(lambda d: offer_on_screen(app, 0) == "true", "the help never came", timeout=10)
+    assert wait_for_assistance(app, 0) == level
