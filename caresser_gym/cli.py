@@ -385,6 +385,7 @@ def _progress(total: int, desc: str, quiet: bool):
 def cmd_run(args: argparse.Namespace) -> int:
     from caresser_gym.patients.profile import default_patient_dir
     from caresser_gym.records.folders import check_folder
+    from caresser_gym.records.io import read_json
     from caresser_gym.studies.plots import plot_run
     from caresser_gym.studies.rundir import RUN_DIRECTORY, run_patient_study, run_steps
 
@@ -421,6 +422,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"CARESSER run for {patient} (seed {args.seed}) -> {out}")
     _print_table(summary, SUMMARY_COLUMNS)
     steps = run_steps(out)
+    timing = read_json(steps[-1] / "learned.json", "learned step").get("goal_timing")
+    if timing is not None:  # a timing run: where GOAL's therapist took his waits from
+        print(f"GOAL's therapist waited by {timing}")
     print(
         f"done in {time.perf_counter() - start:.1f} s; steps in {out}/{steps[0].name}/"
         + (f" .. {steps[-1].name}/" if len(steps) > 1 else "")

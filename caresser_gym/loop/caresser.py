@@ -66,6 +66,7 @@ from caresser_gym.sim.goal import (
     Criterion,
     EpisodesWithin,
     GoalConfig,
+    LoggedTiming,
     MeanWithin,
     TimingRule,
     Tracker,
@@ -238,6 +239,7 @@ class SessionResult:
         validation: the validation loop's message.
         outcome_table: (L, 3, K, 7) the patient model GOAL and the MDP used.
         level_table: (3, K, L) the therapist model GOAL used.
+        timing: when GOAL's therapist offered (:meth:`Caresser.goal_timing`; None: at once).
     """
 
     profile: PatientProfile
@@ -248,6 +250,7 @@ class SessionResult:
     validation: str
     outcome_table: np.ndarray | None = None
     level_table: np.ndarray | None = None
+    timing: TimingRule | LoggedTiming | None = None
 
     @property
     def planned_attempts(self) -> float:
@@ -426,6 +429,18 @@ class Caresser:
             return MeanWithin(target, c.threshold)
         return PolicyWithin(mdp, c.learning, target, c.threshold)
 
+    def goal_timing(self) -> TimingRule | LoggedTiming | None:
+        """When GOAL's therapist offers the level: None in a level-only loop; else the waits
+        of the therapist's own sessions where they carry them (his most frequent moment at
+        each (ES, ATT), :class:`LoggedTiming`), and the settings' :class:`TimingRule` at the
+        (ES, ATT) where no wait was logged (all of them when no session logs waits, as the
+        bundled patient's)."""
+        rule = self.config.goal.timing
+        timed = [log for log in self.therapist_logs if log.moment is not None]
+        if rule is None or not timed:
+            return rule
+        return LoggedTiming.from_logs(timed, fallback=rule)
+
     def _learn(
         self,
         profile: PatientProfile,
@@ -436,7 +451,7 @@ class Caresser:
         progress: Progress | None = None,
     ) -> SessionResult:
         config = self.config
-        goal = dataclasses.replace(config.goal, mode=mode)
+        goal = dataclasses.replace(config.goal, mode=mode, timing=self.goal_timing())
         outcome_table, level_table = self._tables(profile, robot_logs, robot_labels)
         # With GOAL's timing rule the robot learns the moment of the offer too (task.timing).
         mdp = ExerciseMDP.from_outcome_table(outcome_table, timing=goal.timing is not None)
@@ -472,7 +487,15 @@ class Caresser:
             learned = learn(mdp, episodes, config.learning)
         self.profile = profile
         self.last = SessionResult(
-            profile, episodes, learned, mode, epsilon, validation, outcome_table, level_table
+            profile,
+            episodes,
+            learned,
+            mode,
+            epsilon,
+            validation,
+            outcome_table,
+            level_table,
+            goal.timing,
         )
         return self.last
 

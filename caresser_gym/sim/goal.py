@@ -145,21 +145,28 @@ class TimingRule:
                 f"medium must be at least fast, got fast={self.fast!r}, medium={self.medium!r}"
             )
 
-    def moments(self, outcome_table: np.ndarray) -> np.ndarray:
-        """(S,) the moment (0 now, 1 after fast, 2 after medium) in every MDP state.
+    def table(self, outcome_table: np.ndarray) -> np.ndarray:
+        """(3, K) the moment (0 now, 1 after fast, 2 after medium) at every (ES, ATT).
 
         Args:
             outcome_table: (L, 3, K, 7) the patient's P(PA | TAB, ES, ATT).
-
-        Returns:
-            Moment indices; "now" in the terminal state (nothing is offered there).
         """
         alone = correct_probability(outcome_table)[0]  # (3, K) P(correct | lev_0, ES, ATT)
-        layout = StateLayout(alone.shape[1])
-        moment = (alone >= self.fast).astype(np.int64) + (alone >= self.medium)
-        moments = layout.at_es_att(moment)
-        moments[layout.terminal] = 0
-        return moments
+        return (alone >= self.fast).astype(np.int64) + (alone >= self.medium)
+
+    def moments(self, outcome_table: np.ndarray) -> np.ndarray:
+        """(S,) the moment in every MDP state ("now" in the terminal state: nothing is
+        offered there), from :meth:`table`."""
+        return _state_moments(self.table(outcome_table))
+
+    @property
+    def name(self) -> str:
+        """``TimingRule(fast=0.25, medium=0.4)``."""
+        return f"TimingRule(fast={self.fast:g}, medium={self.medium:g})"
+
+    def describe(self) -> str:
+        """What the runs record of the rule (``learned.json``'s ``goal_timing``)."""
+        return f"{self.name} at every (ES, ATT)"
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -172,21 +179,39 @@ class LoggedTiming:
 
     Attributes:
         table: (3, K) the moment 0..2 at each (ES, ATT).
+        logged: (3, K) True where the logs carry a wait at that (ES, ATT); None: everywhere.
+        fallback: the rule where no wait is logged; None offers now there.
     """
 
     table: np.ndarray
+    logged: np.ndarray | None = None
+    fallback: TimingRule | None = None
 
     def __post_init__(self) -> None:
         table = np.array(self.table, dtype=np.int64)
         if table.ndim != 2 or table.shape[0] != 3 or table.min() < 0 or table.max() >= N_MOMENTS:
             raise ValueError(f"table must be (3, K) moments in 0..{N_MOMENTS - 1}")
-        table.flags.writeable = False
+        logged = np.ones(table.shape, dtype=bool) if self.logged is None else self.logged
+        logged = np.array(logged)
+        if logged.shape != table.shape or logged.dtype != bool:
+            raise ValueError(f"logged must be a {table.shape} boolean array like table")
+        if self.fallback is not None and not isinstance(self.fallback, TimingRule):
+            raise TypeError(
+                f"fallback must be a TimingRule or None, got {type(self.fallback).__name__}"
+            )
+        for array in (table, logged):
+            array.flags.writeable = False
         object.__setattr__(self, "table", table)
+        object.__setattr__(self, "logged", logged)
 
     @classmethod
-    def from_logs(cls, logs: Sequence[SessionLog]) -> LoggedTiming:
-        """The most frequent moment at each (ES, ATT) over validated logs (ties go to the
-        earlier moment; an (ES, ATT) never logged, or a log without waits, offers now).
+    def from_logs(
+        cls, logs: Sequence[SessionLog], fallback: TimingRule | None = None
+    ) -> LoggedTiming:
+        """The most frequent moment at each (ES, ATT) over the validated logs that carry
+        waits (ties go to the earlier moment). A log without a ``wait`` column says nothing
+        about the therapist's timing (he had no choice of moment then), so it is left out;
+        an (ES, ATT) that no wait was logged at follows ``fallback`` (None: offers now).
 
         Raises:
             ValueError: no logs, or logs of different K.
@@ -198,17 +223,38 @@ class LoggedTiming:
         for log in logs:
             if log.max_attempts != k:
                 raise ValueError(f"logs of K={k} and K={log.max_attempts} attempts mixed")
-            moment = np.zeros(log.n_moves, dtype=np.int64) if log.moment is None else log.moment
-            np.add.at(counts, (log.es, log.att, moment), 1.0)
-        return cls(counts.argmax(axis=-1))
+            if log.moment is not None:
+                np.add.at(counts, (log.es, log.att, log.moment), 1.0)
+        return cls(counts.argmax(axis=-1), counts.sum(axis=-1) > 0, fallback)
+
+    def at_es_att(self, outcome_table: np.ndarray) -> np.ndarray:
+        """(3, K) the moment at every (ES, ATT): the logged one, the fallback's elsewhere."""
+        if self.fallback is None:
+            return np.where(self.logged, self.table, 0)
+        return np.where(self.logged, self.table, self.fallback.table(outcome_table))
 
     def moments(self, outcome_table: np.ndarray) -> np.ndarray:
-        """(S,) the logged moment in every MDP state ("now" in the terminal state); the
-        patient's table only fixes K."""
-        layout = StateLayout(np.asarray(outcome_table).shape[2])
-        moments = layout.at_es_att(self.table)
-        moments[layout.terminal] = 0
-        return moments
+        """(S,) the moment in every MDP state ("now" in the terminal state); the patient's
+        table fixes K and the fallback's moments."""
+        return _state_moments(self.at_es_att(outcome_table))
+
+    def describe(self) -> str:
+        """What the runs record of the timing (``learned.json``'s ``goal_timing``)."""
+        logged, cells = int(self.logged.sum()), self.logged.size
+        rest = "offers now" if self.fallback is None else f"follows {self.fallback.name}"
+        return (
+            f"the therapist's logged waits at {logged} of {cells} (ES, ATT); at the other "
+            f"{cells - logged} GOAL's therapist {rest}"
+        )
+
+
+def _state_moments(table: np.ndarray) -> np.ndarray:
+    """(S,) int64 moments of the MDP states from a (3, K) table at (ES, ATT); "now" in the
+    terminal state, where nothing is offered."""
+    layout = StateLayout(table.shape[1])
+    moments = layout.at_es_att(table)
+    moments[layout.terminal] = 0
+    return moments
 
 
 def timed_policy(policy: np.ndarray, moments: np.ndarray) -> np.ndarray:
@@ -349,6 +395,8 @@ class GoalConfig:
         mode: the performance tracker's mode (see :func:`tracker_mode`).
         patient_argmax: Alg. 2's argmax patient instead of sampling.
         timing: the therapist's rule of when to offer (:class:`TimingRule`); None offers now.
+            A run's settings hold a rule; the loop runs GOAL with the therapist's logged waits
+            in its place where his sessions carry them (:class:`LoggedTiming`).
     """
 
     epochs: int = 5
@@ -356,16 +404,17 @@ class GoalConfig:
     epsilon: float = DEFAULT_EPSILON
     mode: Tracker = Tracker.NEUTRAL
     patient_argmax: bool = False
-    timing: TimingRule | None = None
+    timing: TimingRule | LoggedTiming | None = None
 
     def __post_init__(self) -> None:
         check_int("epochs", self.epochs)
         check_int("runs", self.runs)
         check_number("epsilon", self.epsilon, low=0, high=1)
         object.__setattr__(self, "mode", Tracker(self.mode))
-        if self.timing is not None and not isinstance(self.timing, TimingRule):
+        if self.timing is not None and not isinstance(self.timing, TimingRule | LoggedTiming):
             raise TypeError(
-                f"timing must be a TimingRule or None, got {type(self.timing).__name__}"
+                "timing must be a TimingRule, a LoggedTiming or None, got "
+                f"{type(self.timing).__name__}"
             )
 
     @property

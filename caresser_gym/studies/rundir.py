@@ -269,7 +269,7 @@ def learning_metrics(result: SessionResult) -> dict[str, Any]:
         "irl_converged": result.learned.converged,
         "irl_iterations": result.learned.iterations,
         "irl_feature_gap": result.learned.feature_gap,
-    }
+    } | ({} if result.timing is None else {"goal_timing": result.timing.describe()})
 
 
 def _learned_metrics(

@@ -85,7 +85,9 @@ def test_bad_timing_rules_raise_clear_errors(kwargs, error, message):
 
 
 def test_goal_config_refuses_a_timing_that_is_not_a_rule():
-    with pytest.raises(TypeError, match="timing must be a TimingRule or None, got dict"):
+    with pytest.raises(
+        TypeError, match="timing must be a TimingRule, a LoggedTiming or None, got dict"
+    ):
         GoalConfig(timing={"fast": 0.2})
 
 
@@ -264,3 +266,48 @@ def test_logged_timing_replays_the_demonstrated_waits():
         LoggedTiming.from_logs([])
     with pytest.raises(ValueError, match=r"table must be \(3, K\) moments in 0..2"):
         LoggedTiming(np.full((3, 4), 3))
+
+
+def test_logged_timing_falls_back_to_the_rule_where_no_wait_is_logged():
+    from caresser_gym.records.logs import session_log
+    from caresser_gym.sim.goal import LoggedTiming
+
+    profile = default_patient()
+    outcome_table, level_table = compiled_tables(profile.patient, profile.therapist)
+    # Two short sessions with waits (one offering always now, one always after the medium
+    # bin: their votes tie in some cells) and a longer one without waits.
+    timed = [
+        simulate(outcome_table, level_table, 1, np.random.default_rng(seed), timing=rule)
+        .to_log(np.random.default_rng(seed), timing=True)
+        .assign(session=seed)
+        for seed, rule in ((1, TimingRule(1, 1)), (2, TimingRule(0, 0)))
+    ]
+    untimed = simulate(outcome_table, level_table, 40, np.random.default_rng(7)).to_log(
+        np.random.default_rng(8)
+    )
+    logs = [*(session_log(log) for log in timed), session_log(untimed)]
+    rule = TimingRule()
+    logged = LoggedTiming.from_logs(logs, fallback=rule)
+    # The slow way: count the waits cell by cell over the logs that have them.
+    expected = rule.table(outcome_table).copy()
+    stages = {"beginning": 0, "middle": 1, "end": 2}
+    votes: dict = {}
+    for log in timed:
+        for row in log.itertuples(index=False):
+            cell = (stages[row.exercise_state], row.attempt - 1)
+            votes.setdefault(cell, []).append(int(row.wait // 5.0))
+    for cell, moments in votes.items():  # the most frequent; a tie goes to the earlier
+        expected[cell] = max(range(3), key=lambda m: (moments.count(m), -m))
+    np.testing.assert_array_equal(logged.at_es_att(outcome_table), expected)
+    assert logged.logged.sum() == len(votes) < 12  # the untimed log logs no wait
+    assert any(votes[c].count(0) == votes[c].count(2) > 0 for c in votes)  # a tie was broken
+    # Without a fallback the cells with no logged wait offer now.
+    bare = LoggedTiming.from_logs(logs)
+    np.testing.assert_array_equal(
+        bare.at_es_att(outcome_table), np.where(logged.logged, expected, 0)
+    )
+    assert bare.describe().endswith(f"at the other {12 - len(votes)} GOAL's therapist offers now")
+    with pytest.raises(TypeError, match="fallback must be a TimingRule or None, got dict"):
+        LoggedTiming(np.zeros((3, 4)), fallback={})
+    with pytest.raises(ValueError, match=r"logged must be a \(3, 4\) boolean array"):
+        LoggedTiming(np.zeros((3, 4)), logged=np.ones((3, 3), dtype=bool))
