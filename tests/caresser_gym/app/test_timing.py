@@ -77,7 +77,15 @@ def timed(tmp_path_factory, example_answers):
     post(client, "/api/offline", {})
     controller.wait()
     assert state(client)["job"]["status"] == "done", state(client)["job"]
-    return {"run_dir": run_dir, "controller": controller, "client": client, "made": made}
+    yield {"run_dir": run_dir, "controller": controller, "client": client, "made": made}
+    settled(controller)
+
+
+def settled(controller):
+    """Wait for the controller's background warm-up (JAX's compiler), which an interpreter
+    exiting under it aborts noisily."""
+    with controller._learner:
+        pass
 
 
 def test_the_therapist_s_waits_are_logged_and_an_early_move_saw_no_offer(timed):
@@ -96,6 +104,11 @@ def test_the_therapist_s_waits_are_logged_and_an_early_move_saw_no_offer(timed):
         assert early.any() and (~early).any()  # the seed plays both
         np.testing.assert_array_equal(validated.received[early], 0)
         np.testing.assert_array_equal(validated.received[~early], validated.tab[~early])
+    # The printed report shows each move's wait and whether the help was offered.
+    page = timed["client"].get("/report/1").get_data(as_text=True)
+    assert '<th scope="col">wait (s)</th>' in page
+    early = logs[0]["reaction_time"] < logs[0]["wait"]
+    assert page.count("no: moved first") == early.sum()
 
 
 def test_a_robot_move_shows_the_planned_level_and_wait_and_the_therapist_overrides_the_wait(
@@ -187,3 +200,4 @@ def test_a_run_without_timing_refuses_a_wait(tmp_path, example_answers):
     row = move(client, 0, 1.0)
     assert "wait" not in row and live(client)["last"]["offered"] is True
     assert client.post("/api/offer", json={"step": 1}).status_code == 409
+    settled(controller)
