@@ -201,3 +201,19 @@ def test_a_run_without_timing_refuses_a_wait(tmp_path, example_answers):
     assert "wait" not in row and live(client)["last"]["offered"] is True
     assert client.post("/api/offer", json={"step": 1}).status_code == 409
     settled(controller)
+
+
+def test_a_timed_app_refuses_a_level_only_run_and_an_old_journal_reads_untimed(tmp_path):
+    from caresser_gym.app.session import Setup
+
+    Run(tmp_path / "run", 0, SMALL)
+    with pytest.raises(ValueError, match=r"goal\.timing"):
+        Run(tmp_path / "run", 0, TIMED)
+    assert Run(tmp_path / "timed", 0, TIMED).timing
+    old = {"kind": "therapist", "session": 1, "rule": "sort_ascending", "digits": 2}
+    old |= {"tokens": np.arange(10, 25).reshape(3, 5).tolist(), "n_levels": 7}
+    old |= {"max_attempts": 4, "timeout": 15.0, "seed": 0}
+    assert Setup.from_dict(old).timing is False  # a journal of an earlier version
+    assert Setup.from_dict(old | {"timing": True}).n_actions == 21
+    with pytest.raises(ValueError, match="session journal is malformed"):
+        Setup.from_dict(old | {"timing": "yes"})
