@@ -299,11 +299,12 @@ def warm_up(questionnaire: Questionnaire, config: CaresserConfig) -> None:
 
     The first MCE-IRL solve in a process compiles its XLA programs (seconds to tens of
     seconds on a small CPU); they depend only on the sizes (levels, attempts, episodes), so a
-    solve of the same sizes at start-up makes the end-of-session update take its warm time.
+    solve of the same sizes at start-up makes the end-of-session update take its warm time (a
+    timing run's sizes: 3 L actions).
     """
     profile = profile_from_questionnaire(questionnaire)
     episodes = run_goal(profile.patient, profile.therapist, config.goal, np.random.default_rng(0))
-    learn(build_mdp(profile), episodes, config.learning)
+    learn(build_mdp(profile, timing=config.goal.timing is not None), episodes, config.learning)
 
 
 __all__ = [

@@ -236,8 +236,9 @@ class LiveSession:
         return assistance
 
     def move(self, number: int, reaction_time: float, elapsed_time: float) -> dict[str, Any]:
-        """The patient moved token ``number``: picked ``reaction_time`` s after the assistance,
-        placed ``elapsed_time`` s after picking. Returns the logged row."""
+        """The patient moved token ``number``: picked ``reaction_time`` s after the start of
+        the move (the assistance, unless a timed session offers it later), placed
+        ``elapsed_time`` s after picking. Returns the logged row."""
         self._check_move()
         for name, value in (("reaction_time", reaction_time), ("elapsed_time", elapsed_time)):
             # Checked before anything changes, against the log's own bound, so that the journal
@@ -282,7 +283,7 @@ class LiveSession:
             allow_empty=True,  # a session stopped before its first move
         )
         log = journal.table
-        if (journal.moment is not None) != setup.timing:
+        if len(log) and (journal.moment is not None) != setup.timing:
             raise ValueError(
                 "session journal: a timed session logs the wait of every move, another none; "
                 f"the session is {'' if setup.timing else 'not '}timed, the journal "

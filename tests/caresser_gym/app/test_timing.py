@@ -43,9 +43,11 @@ def move(client, step, reaction_time):
     return post(client, "/api/move", body)["row"]
 
 
-def play_therapist(client, rng, made):
+def play_therapist(client, rng, made, controller):
     """A whole therapist session: random levels and waits, moves before or after the wait."""
     post(client, "/api/session/start", {"kind": "therapist"})
+    replayed, _ = controller.run.load_live()  # a server killed before the first move resumes
+    assert replayed.setup.timing and replayed.step == 0
     while (now := live(client)) is not None:
         wait = str(rng.choice(list(SECONDS)))
         level = int(rng.integers(0, 7))
@@ -73,7 +75,7 @@ def timed(tmp_path_factory, example_answers):
     rng = np.random.default_rng(1)
     made: list = []
     for _ in range(2):
-        play_therapist(client, rng, made)
+        play_therapist(client, rng, made, controller)
     post(client, "/api/offline", {})
     controller.wait()
     assert state(client)["job"]["status"] == "done", state(client)["job"]
@@ -217,3 +219,10 @@ def test_a_timed_app_refuses_a_level_only_run_and_an_old_journal_reads_untimed(t
     assert Setup.from_dict(old | {"timing": True}).n_actions == 21
     with pytest.raises(ValueError, match="session journal is malformed"):
         Setup.from_dict(old | {"timing": "yes"})
+
+
+def test_the_warm_up_of_a_timed_run_compiles_the_timed_model():
+    from caresser_gym.app import core
+
+    # It raised (and only printed, in the background) with the level-only MDP before.
+    core.warm_up(core.Questionnaire.load(core.default_patient_dir() / "questionnaire.json"), TIMED)
