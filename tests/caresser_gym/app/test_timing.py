@@ -185,6 +185,10 @@ def test_the_finished_timed_session_updates_the_robot_with_its_waits(timed):
     assert sum(played["wait_counts"]) == played["attempts"] == len(log)
     assert played["offers_unused"] == int((log["reaction_time"] < log["wait"]).sum()) >= 1
     assert Policy.load(step / "policy.json").n_levels == 21
+    # GOAL's therapist waited as the therapist's two timed sessions show, offline and after.
+    for folder in (run_dir / "offline_to_policy_01", step):
+        learned = json.loads((folder / "learned.json").read_text())
+        assert learned["goal_timing"].startswith("the therapist's logged waits at ")
 
 
 def test_a_run_without_timing_refuses_a_wait(tmp_path, example_answers):
