@@ -227,7 +227,7 @@ def _config(args: argparse.Namespace):
     from caresser_gym.loop.caresser import CaresserConfig
     from caresser_gym.sim.goal import GoalConfig, TimingRule
 
-    timing = TimingRule() if getattr(args, "timing", False) else None  # only run has --timing
+    timing = TimingRule() if getattr(args, "timing", False) else None  # run and app have it
     return CaresserConfig(
         goal=GoalConfig(epochs=args.epochs, runs=args.runs, epsilon=args.epsilon, timing=timing),
         learning=_learning_config(args),
@@ -385,6 +385,7 @@ def _progress(total: int, desc: str, quiet: bool):
 def cmd_run(args: argparse.Namespace) -> int:
     from caresser_gym.patients.profile import default_patient_dir
     from caresser_gym.records.folders import check_folder
+    from caresser_gym.records.io import read_json
     from caresser_gym.studies.plots import plot_run
     from caresser_gym.studies.rundir import RUN_DIRECTORY, run_patient_study, run_steps
 
@@ -421,6 +422,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"CARESSER run for {patient} (seed {args.seed}) -> {out}")
     _print_table(summary, SUMMARY_COLUMNS)
     steps = run_steps(out)
+    timing = read_json(steps[-1] / "learned.json", "learned step").get("goal_timing")
+    if timing is not None:  # a timing run: where GOAL's therapist took his waits from
+        print(f"GOAL's therapist waited by {timing}")
     print(
         f"done in {time.perf_counter() - start:.1f} s; steps in {out}/{steps[0].name}/"
         + (f" .. {steps[-1].name}/" if len(steps) > 1 else "")
@@ -1206,6 +1210,14 @@ def _add_app_parser(commands) -> None:
         type=_number,
         default=DEFAULT_TIMEOUT,
         help="seconds without a move before it counts as a failed attempt",
+    )
+    app.add_argument(
+        "--timing",
+        action="store_true",
+        help="a run that learns when to assist (as caresser run --timing): before each move the "
+        "therapist chooses the level and the wait (now, after T/3, after 2T/3), or starts the "
+        "robot's planned ones or overrides the wait; the patient's page offers the help at that "
+        "moment if no token was picked (docs/design/timing.md)",
     )
     app.add_argument(
         "--language",
