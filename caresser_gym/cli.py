@@ -737,7 +737,13 @@ def cmd_study(args: argparse.Namespace) -> int:
 def _print_study_tables(args: argparse.Namespace) -> int:
     """``caresser study --table``: OUT/study.json's measures and tests as markdown tables."""
     from caresser_gym.records.io import markdown_table, read_json
-    from caresser_gym.studies.replication import REPORT_MEASURES, hypothesis_table, measure_table
+    from caresser_gym.studies.replication import (
+        REPORT_MEASURES,
+        TIMING_MEASURES,
+        baseline_table,
+        hypothesis_table,
+        measure_table,
+    )
 
     path = Path(args.out) / "study.json"
     if not path.is_file():
@@ -772,6 +778,18 @@ def _print_study_tables(args: argparse.Namespace) -> int:
     )
     print()
     print(markdown_table(hypothesis_table([study], variants)), end="")
+    if any("wait_agreement" in study["variants"][v]["measures"] for v in variants):
+        print()
+        print(
+            "When to assist (the therapist waits by TimingRule; a level-only robot offers "
+            "now): mean [95% CI] over replications, then each variant paired with its baseline"
+        )
+        print()
+        print(markdown_table(measure_table([study], TIMING_MEASURES, variants)), end="")
+        paired = baseline_table([study], TIMING_MEASURES)
+        if len(paired):
+            print()
+            print(markdown_table(paired), end="")
     return 0
 
 

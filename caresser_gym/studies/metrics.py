@@ -26,6 +26,7 @@ import pandas as pd
 
 from caresser_gym.learning.evaluation import action_match
 from caresser_gym.task.mdp import ExerciseMDP, StateLayout
+from caresser_gym.task.timing import N_MOMENTS
 
 
 def action_match_matrix(
@@ -148,16 +149,20 @@ def expected_visits(outcome_table: np.ndarray, policy: np.ndarray) -> np.ndarray
 
     Args:
         outcome_table: (L, 3, K, 7) the true patient's P(PA | TAB, ES, ATT).
-        policy: (S, L) action probabilities.
+        policy: (S, L) action probabilities, or (S, 3 L) timed ones (a level and a moment,
+            :mod:`caresser_gym.task.timing`: the visits on the patient's timed dynamics).
     """
     import irl
     from caresser_gym.learning.policy import irl_mdp
 
-    mdp = ExerciseMDP.from_outcome_table(np.asarray(outcome_table, dtype=np.float64))
+    table = np.asarray(outcome_table, dtype=np.float64)
     policy = np.asarray(policy, dtype=np.float64)
+    timed = policy.ndim == 2 and policy.shape[1] == N_MOMENTS * table.shape[0]
+    mdp = ExerciseMDP.from_outcome_table(table, timing=timed)
     if policy.shape != (mdp.n_states, mdp.n_actions):
         raise ValueError(
-            f"policy must have shape (S, L) = {(mdp.n_states, mdp.n_actions)}, got {policy.shape}"
+            f"policy must have shape (S, L) = {(mdp.n_states, table.shape[0])} or (S, 3 L), "
+            f"got {policy.shape}"
         )
     visits = np.array(irl.occupancy_measures(irl_mdp(mdp), policy).state, dtype=np.float64)
     visits[mdp.layout.terminal] = 0.0

@@ -19,7 +19,14 @@ every session on the questionnaire prior instead of blending; ``acting`` plays t
 policy and validates the learnt policy's expected attempts (a tracker that acts);
 ``corrections`` counts the therapist's report-sheet labels (Sect. 6.8) into the therapist
 network; ``hybrid`` is :class:`~caresser_gym.loop.personalise.HybridCaresser` (beyond the
-paper). After every robot session the loop gets the session's log and the therapist's report
+paper); ``timing`` learns when to offer as well as which level (``docs/design/timing.md``:
+GOAL's therapist waits by :class:`~caresser_gym.sim.goal.TimingRule`, MCE-IRL and the policy
+have a level and a moment, the patient answers on their timed dynamics). In a study with
+``timing`` the virtual therapist of the therapist phase waits by the same rule on the person's
+true unassisted chances, for every variant (so that ``timing`` and ``caresser`` learn from the
+same therapist sessions), and every variant's robot sessions get the wait measures of
+:mod:`caresser_gym.studies.waits` (a level-only robot offers now); ``timing``'s measures are
+also paired with ``caresser``'s (its ``baseline``). After every robot session the loop gets the session's log and the therapist's report
 sheet (his ratings and corrections); only the variants that use them are changed by them.
 
 Random streams (:mod:`caresser_gym.patients.world`): person i's questionnaire and therapist
@@ -61,7 +68,8 @@ from caresser_gym.patients.world import (
     world_config,
 )
 from caresser_gym.records.episodes import Episodes
-from caresser_gym.sim.goal import Tracker
+from caresser_gym.sim.goal import TimingRule, Tracker, timed_policy
+from caresser_gym.studies import waits
 from caresser_gym.studies.cohort import therapist_policies
 from caresser_gym.studies.metrics import (
     PAPER_MEASURES,
@@ -89,12 +97,15 @@ class Variant:
             (``"learning.<field>"`` and ``"goal.<field>"`` for the nested configs).
         loop: ``"caresser"`` (:class:`~caresser_gym.loop.caresser.Caresser`) or ``"hybrid"``
             (:class:`~caresser_gym.loop.personalise.HybridCaresser`).
+        baseline: the variant this one is paired against in ``study.json``
+            (``difference_from_baseline``, with the paired t-test's p-value), if any.
     """
 
     name: str
     description: str
     settings: tuple[tuple[str, Any], ...] = ()
     loop: str = "caresser"
+    baseline: str | None = None
 
     def make(
         self, questionnaire: Questionnaire, logs: Sequence[Any], base: CaresserConfig
@@ -160,6 +171,13 @@ VARIANTS: dict[str, Variant] = {
             "on an additive-logit patient model elsewhere, no tracker",
             (("tracker", False),),
             loop="hybrid",
+        ),
+        Variant(
+            "timing",
+            "beyond the paper: learns when to offer as well as which level (the therapist's "
+            "waits by TimingRule; docs/design/timing.md)",
+            (("goal.timing", TimingRule()),),
+            baseline="caresser",
         ),
     )
 }
@@ -237,7 +255,7 @@ def _validated(result: SessionResult, caresser: Caresser) -> bool:
     c = caresser.config
     if c.validation == "policy":  # the learnt policy's expected attempts, as the loop judged
         return bool(abs(result.planned_attempts - caresser.expected_score) <= c.threshold)
-    mdp = ExerciseMDP.from_outcome_table(result.outcome_table)
+    mdp = ExerciseMDP.from_outcome_table(result.outcome_table, timing=c.goal.timing is not None)
     return bool(caresser.criterion(mdp)(result.episodes).met)
 
 
@@ -245,10 +263,25 @@ def _episode(person: VirtualPerson, log: pd.DataFrame) -> Episodes:
     return Episodes.from_log(log, n_levels=person.n_levels, max_attempts=person.layout.max_attempts)
 
 
-def _therapist_phase(person: VirtualPerson, seed: int, sessions: int):
+def _therapist_session(
+    person: VirtualPerson, session: int, rng: np.random.Generator, timing: TimingRule | None
+) -> pd.DataFrame:
+    """The therapist's session ``session``; with ``timing`` he waits by that rule on the
+    person's true unassisted chances that session (``docs/design/timing.md``, A8), and the
+    log carries his waits."""
+    if timing is None:
+        return person.therapist_session(session, rng)
+    moments = timing.moments(person.outcome_table("therapist", session))
+    policy = timed_policy(person.demonstration_policy(session), moments)
+    return person.play("therapist", session, policy, rng)
+
+
+def _therapist_phase(
+    person: VirtualPerson, seed: int, sessions: int, timing: TimingRule | None = None
+):
     rng = therapist_phase_rng(seed, person.index)
     questionnaire = person.questionnaire(rng)
-    logs = [person.therapist_session(k, rng) for k in range(1, sessions + 1)]
+    logs = [_therapist_session(person, k, rng, timing) for k in range(1, sessions + 1)]
     rows = []
     for k, log in enumerate(logs, start=1):
         played = _episode(person, log)
@@ -267,8 +300,16 @@ def _therapist_phase(person: VirtualPerson, seed: int, sessions: int):
 
 
 def _robot_phase(
-    person: VirtualPerson, variant: Variant, caresser: Caresser, seed: int, sessions: int
+    person: VirtualPerson,
+    variant: Variant,
+    caresser: Caresser,
+    seed: int,
+    sessions: int,
+    timing: TimingRule | None = None,
 ):
+    """Every robot session of one variant for one person: the session rows, (N, S) greedy
+    levels and (N, S) expected visits; with the study therapist's ``timing`` rule the rows
+    have :data:`caresser_gym.studies.waits.SESSION_COLUMNS` too."""
     layout, n_levels = person.layout, person.n_levels
     live, paper = np.flatnonzero(layout.reachable), paper_states(layout)
 
@@ -279,13 +320,16 @@ def _robot_phase(
     result = caresser.offline(rng(0, "learning"))
     for k in range(1, sessions + 1):
         policy = result.learned.policy
+        # A timed policy (3 L actions) is judged by its levels whatever their moment.
+        level_probs = waits.level_probabilities(policy.probabilities, n_levels)
+        greedy = level_probs.argmax(axis=1)
         truth = person.outcome_table("robot", k)
         preferred = person.preference("robot", k)
         log = person.play("robot", k, policy, rng(k, "play"))
         played = _episode(person, log)
         sheet = person.rate("robot", k, log, rng(k, "ratings"))
-        seen = expected_visits(truth, policy.probabilities)
-        on_paper = paper_policy(policy.levels, seen, layout, n_levels)
+        seen = expected_visits(truth, policy.probabilities)  # on the timed dynamics if timed
+        on_paper = paper_policy(greedy, seen, layout, n_levels)
         preferred_paper = paper_policy(preferred, seen, layout, n_levels)
         reshaping = result.mode is not Tracker.NEUTRAL
         rows.append(
@@ -293,9 +337,9 @@ def _robot_phase(
             | _session_columns(person, k, played)
             | {
                 "rating": float(np.mean(sheet.ratings)),
-                "agreement": action_match(policy.levels, preferred, live),
+                "agreement": action_match(greedy, preferred, live),
                 "agreement_paper": float(np.mean(on_paper[paper] == preferred_paper[paper])),
-                "agreement_visit": visit_agreement(policy.probabilities, preferred, seen),
+                "agreement_visit": visit_agreement(level_probs, preferred, seen),
                 "distance": model_distance(result.outcome_table, truth),
                 "goal_mean": float(result.episodes.attempts.mean()),
                 "planned_attempts": result.planned_attempts,
@@ -306,13 +350,35 @@ def _robot_phase(
                 "irl_converged": bool(result.learned.converged),
             }
         )
-        levels.append(policy.levels)
+        if timing is not None:
+            timed = Episodes.from_log(
+                log, n_levels=n_levels, max_attempts=layout.max_attempts, timing=True
+            )
+            rows[-1] |= waits.session_waits(
+                timed, policy.probabilities, timing.moments(truth), layout, n_levels
+            )
+        levels.append(greedy)
         visits.append(seen)
         if k < sessions:  # the therapist's report sheet goes with the log (Sect. 6.8)
             result = caresser.update(
                 log, rng(k, "learning"), ratings=sheet.ratings, corrections=sheet.corrections
             )
     return rows, np.stack(levels), np.stack(visits)
+
+
+def therapist_timing(variants: Sequence[Variant], config: CaresserConfig) -> TimingRule | None:
+    """When the study's virtual therapist offers his level: the timing rule of the timed
+    variants among ``variants`` (those whose GOAL therapist waits), None (at once) if none is.
+
+    Raises:
+        ValueError: timed variants with different rules (one therapist cannot follow both).
+    """
+    rules = {v.config(config).goal.timing for v in variants} - {None}
+    if len(rules) > 1:
+        raise ValueError(
+            f"the variants' therapists wait by different rules: {sorted(map(repr, rules))}"
+        )
+    return next(iter(rules), None)
 
 
 def run_replication(
@@ -325,7 +391,8 @@ def run_replication(
     n_mild_dementia: int = STUDY_SIZE["mild_dementia"],
 ) -> ReplicationTables:
     """One replication of the study: the cohort, its therapist phase, every variant's robot
-    sessions on the same people.
+    sessions on the same people. With a timed variant the therapist waits in the therapist
+    phase (:func:`therapist_timing`; the module docstring).
 
     Args:
         seed: the replication's seed; the same arguments give identical tables.
@@ -348,12 +415,18 @@ def run_replication(
         )
     if config.sessions < 3:
         raise ValueError(f"config.sessions must be >= 3 (Friedman's test), got {config.sessions}")
+    timing = therapist_timing(chosen.values(), config)
+    if timing is not None and is_plugin_world(world):
+        raise ValueError(
+            f"the timing variant needs a therapist who waits, which a world defined outside "
+            f"the package ({world!r}) does not provide: use one of {sorted(WORLDS)}"
+        )
     people = cohort_of(world, seed, n_mci, n_mild_dementia)
     therapist_rows, session_rows = [], []
     policies: dict[str, list[np.ndarray]] = {"therapist_levels": [], "therapist_visits": []}
     seconds = dict.fromkeys(chosen, 0.0)
     for person in people:
-        questionnaire, logs, rows = _therapist_phase(person, seed, STUDY_SESSIONS)
+        questionnaire, logs, rows = _therapist_phase(person, seed, STUDY_SESSIONS, timing)
         therapist_rows += rows
         fitted = therapist_policies(Caresser(questionnaire, logs, config))
         policies["therapist_levels"].append(fitted)
@@ -371,7 +444,9 @@ def run_replication(
         for variant in chosen.values():
             began = time.perf_counter()
             caresser = variant.make(questionnaire, logs, config)
-            rows, levels, visits = _robot_phase(person, variant, caresser, seed, config.sessions)
+            rows, levels, visits = _robot_phase(
+                person, variant, caresser, seed, config.sessions, timing
+            )
             session_rows += rows
             policies.setdefault(f"{variant.name}_levels", []).append(levels)
             policies.setdefault(f"{variant.name}_visits", []).append(visits)
@@ -413,6 +488,8 @@ def replication_row(tables: ReplicationTables) -> dict[str, Any]:
             tables.layout,
             tables.n_levels,
         )
+        if "offers_saved" in s:  # the therapist waited: every variant's timing measures
+            measures |= waits.wait_measures(s)
         row |= {f"{name}.{k}": v for k, v in measures.items()}
         for hypothesis, fields in hypothesis_tables(t, s).items():
             for key, value in fields.items():
@@ -455,7 +532,14 @@ def not_simulated(world: str) -> dict[str, str]:
 STUDY_FORMAT = "caresser-study/1"
 
 
-_UNIT_MEASURES = ("share_", "robot_share_", "therapist_share_", "agreement", "demo_agreement")
+_UNIT_MEASURES = (
+    "share_",
+    "robot_share_",
+    "therapist_share_",
+    "agreement",
+    "demo_agreement",
+    "wait_agreement",
+)
 """Prefixes of measures that are shares of moves or states, in [0, 1]."""
 _UNIT_RATES = ("validation_rate", "irl_convergence_rate")
 
@@ -464,14 +548,15 @@ def measure_bounds(name: str) -> tuple[float, float] | None:
     """The range a study measure cannot leave (None: unbounded above, or not a known kind).
 
     Shares, agreements, rates and the TV distance lie in [0, 1] (their ``_change`` in
-    [-1, 1]); ratings in [1, 5] (``rating_change`` in [-4, 4]); attempts and SDs are >= 0.
+    [-1, 1]); ratings in [1, 5] (``rating_change`` in [-4, 4]); attempts, offers and SDs are
+    >= 0.
     """
     change = name.endswith("_change")
     if name.startswith(_UNIT_MEASURES) or name in _UNIT_RATES or name.startswith("distance"):
         return (-1.0, 1.0) if change else (0.0, 1.0)
     if name.startswith("rating"):
         return (-4.0, 4.0) if change else (1.0, 5.0)
-    if name.endswith(("_attempts", "_sd")) or name.startswith("attempts_"):
+    if name.endswith(("_attempts", "_sd")) or name.startswith(("attempts_", "offers_")):
         return (0.0, math.inf)
     return None
 
@@ -499,6 +584,20 @@ def _interval(
         "n": i.n,
         "paper": paper,
     }
+
+
+def _paired(
+    values: Any, baseline: Any, bounds: tuple[float, float] | None
+) -> dict[str, float | None]:
+    """The paired difference ``values - baseline`` over replications (the same people and
+    streams in both): its mean and 95% interval, and the paired t-test's p-value (null where a
+    replication lacks the measure)."""
+    a, b = np.asarray(values, dtype=np.float64), np.asarray(baseline, dtype=np.float64)
+    out = _interval(a - b, bounds=_difference_bounds(bounds))
+    del out["paper"]
+    finite = np.isfinite(a) & np.isfinite(b)
+    p = stats.paired_difference(a, b).p_value if finite.all() and a.size >= 2 else math.nan
+    return out | {"p_value": None if not math.isfinite(p) else float(p)}
 
 
 HYPOTHESES = ("H1", "H3", "H4", "H5")
@@ -635,6 +734,14 @@ def study_result(
             },
             "hypotheses": _hypotheses(rows, name),
         }
+        baseline = VARIANTS[name].baseline
+        if baseline is not None and baseline in variants:
+            entry["baseline"] = baseline
+            entry["difference_from_baseline"] = {
+                m: _paired(rows[prefix + m], rows[f"{baseline}.{m}"], measure_bounds(m))
+                for m in names
+                if f"{baseline}.{m}" in rows
+            }
         if name != "frozen" and "frozen" in variants:
             entry["difference_from_frozen"] = {
                 m: {
@@ -694,6 +801,20 @@ REPORT_MEASURES = (
 """The measures of the README's study table and the closing note (``caresser study --table``)."""
 
 
+TIMING_MEASURES = (
+    "wait_agreement",
+    "wait_agreement_moves",
+    "offers_seen",
+    "offers_saved",
+    "share_offers_saved",
+    "robot_mean_attempts",
+    "robot_sd",
+    "rating_mean",
+)
+"""The measures of ``caresser study --table``'s timing table (a study with the ``timing``
+variant; :mod:`caresser_gym.studies.waits`)."""
+
+
 def _cell(entry: Mapping[str, Any] | None, digits: int) -> str:
     if entry is None or entry.get("mean") is None:
         return "-"
@@ -741,6 +862,37 @@ def measure_table(
             cells[variant] = _cell(entry, digits)
         rows.append({"measure": name, "paper": "-" if paper is None else f"{paper:g}", **cells})
     return pd.DataFrame(rows)
+
+
+def baseline_table(
+    studies: Sequence[Mapping[str, Any]], measures: Sequence[str], digits: int = 3
+) -> pd.DataFrame:
+    """A report table of every variant paired with its baseline (``difference_from_baseline``,
+    e.g. ``timing`` - ``caresser``): per measure and variant, the mean difference over
+    replications [95% CI] and the paired t-test's p-value; empty if no variant has one."""
+    rows = []
+    for study in studies:
+        for name, entry in study["variants"].items():
+            paired = entry.get("difference_from_baseline")
+            if paired is None:
+                continue
+            for measure in measures:
+                d = paired.get(measure)
+                if d is None or d.get("mean") is None:
+                    continue
+                cell = f"{d['mean']:+.{digits}f}"
+                if d.get("ci_low") is not None:
+                    cell += f" [{d['ci_low']:+.{digits}f}, {d['ci_high']:+.{digits}f}]"
+                p = d.get("p_value")
+                rows.append(
+                    {
+                        "measure": measure,
+                        "difference": f"{name} - {entry['baseline']}",
+                        "mean [95% CI]": cell,
+                        "p": "-" if p is None else f"{p:.3g}",
+                    }
+                )
+    return pd.DataFrame(rows, columns=["measure", "difference", "mean [95% CI]", "p"])
 
 
 _EXTRA_TESTS = (
@@ -838,11 +990,13 @@ __all__ = [
     "REPORT_MEASURES",
     "STUDY_FORMAT",
     "STUDY_SESSIONS",
+    "TIMING_MEASURES",
     "VARIANTS",
     "WORLDS",
     "WORLD_MEASURES",
     "ReplicationTables",
     "Variant",
+    "baseline_table",
     "hypothesis_table",
     "measure_bounds",
     "measure_table",
@@ -851,6 +1005,7 @@ __all__ = [
     "retest",
     "run_replication",
     "study_result",
+    "therapist_timing",
     "variants_named",
     "world_table",
 ]
