@@ -704,7 +704,10 @@ def study_result(
     null where the paper gives none); every hypothesis :func:`caresser_gym.stats.
     summarise_hypothesis`'s summary with the paper's reported test; every variant other than
     ``frozen`` also has ``difference_from_frozen``, the paired difference of each measure
-    (same people, same streams) with its interval.
+    (same people, same streams) with its interval; a variant with a ``baseline`` (``timing``:
+    ``caresser``) has ``difference_from_baseline``, the same with the paired t-test's p-value.
+    A study whose therapist waited (:func:`therapist_timing`) records his rule as
+    ``therapist_timing``.
 
     Args:
         rows: one row per replication.
@@ -771,6 +774,9 @@ def study_result(
         else world_config(world).to_dict(),
         "not_simulated": not_simulated(world),
     }
+    waits_by = therapist_timing([VARIANTS[v] for v in variants], config)
+    if waits_by is not None:  # the therapist phase's therapist waited (the timing variant)
+        result["therapist_timing"] = dataclasses.asdict(waits_by)
     return _json_safe(result | dict(extra or {}))
 
 

@@ -5,7 +5,11 @@ phase as ``caresser``, whose therapist waits by the rule."""
 
 from __future__ import annotations
 
+import json
+from importlib import resources
+
 import jax
+import jsonschema
 import numpy as np
 import pandas as pd
 import pytest
@@ -18,9 +22,12 @@ from caresser_gym.records.episodes import Episodes
 from caresser_gym.sim.goal import TimingRule, rollout, timed_policy
 from caresser_gym.studies.metrics import expected_visits
 from caresser_gym.studies.replication import (
+    _paired,
     _therapist_phase,
+    baseline_table,
     replication_row,
     run_replication,
+    study_result,
     therapist_timing,
     variants_named,
 )
@@ -99,6 +106,18 @@ def test_wait_measures_pool_the_planned_offers():
     assert m["offers_saved"] == pytest.approx(0.5) and m["rating_mean"] == pytest.approx(4.5)
     none = wait_measures(sessions.assign(offers_seen=0, offers_saved=0))
     assert np.isnan(none["share_offers_saved"])
+
+
+def test_the_paired_difference_is_scipys_paired_t_test():
+    from scipy import stats
+
+    a, b = np.array([1.0, 2.5, 2.0, 4.0]), np.array([0.5, 2.0, 2.5, 3.0])
+    got = _paired(a, b, (0.0, np.inf))
+    assert got["mean"] == pytest.approx(np.mean(a - b))
+    assert got["p_value"] == pytest.approx(stats.ttest_rel(a, b).pvalue)
+    half = stats.t.ppf(0.975, 3) * np.std(a - b, ddof=1) / 2
+    assert got["ci_low"] == pytest.approx(np.mean(a - b) - half)
+    assert _paired(a, np.full(4, np.nan), None)["p_value"] is None
 
 
 @pytest.mark.slow  # JAX compiles the occupancy measures for both action counts (about 10 s)
@@ -180,3 +199,21 @@ def test_timing_meets_the_same_people_and_therapist_phase_as_caresser(paired_rep
     for variant in ("caresser", "timing"):
         for measure in ("wait_agreement", "offers_saved", "share_offers_saved", "rating_mean"):
             assert f"{variant}.{measure}" in row
+    other = dict(row, **{"timing.offers_saved": row["timing.offers_saved"] + 1.0})
+    study = study_result(
+        pd.DataFrame([row, other]),
+        variants=["caresser", "timing"],
+        world="paper",
+        config=TINY,
+        n_mci=1,
+        n_mild_dementia=1,
+    )
+    text = resources.files("caresser_gym").joinpath("data/study.schema.json").read_text()
+    jsonschema.validate(study, json.loads(text))
+    assert study["therapist_timing"] == {"fast": 0.25, "medium": 0.4}
+    paired = study["variants"]["timing"]["difference_from_baseline"]["offers_saved"]
+    want = row["timing.offers_saved"] - row["caresser.offers_saved"] + 0.5
+    assert paired["mean"] == pytest.approx(want) and 0 <= paired["p_value"] <= 1
+    assert "difference_from_baseline" not in study["variants"]["caresser"]
+    table = baseline_table([study], ["offers_saved"])
+    assert table["difference"].tolist() == ["timing - caresser"]
