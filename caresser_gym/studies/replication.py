@@ -355,7 +355,12 @@ def _robot_phase(
                 log, n_levels=n_levels, max_attempts=layout.max_attempts, timing=True
             )
             rows[-1] |= waits.session_waits(
-                timed, policy.probabilities, timing.moments(truth), layout, n_levels
+                timed,
+                policy.probabilities,
+                timing.moments(truth),
+                timing.moments(result.outcome_table),  # what GOAL's therapist demonstrated
+                layout,
+                n_levels,
             )
         levels.append(greedy)
         visits.append(seen)
@@ -810,6 +815,7 @@ REPORT_MEASURES = (
 TIMING_MEASURES = (
     "wait_agreement",
     "wait_agreement_moves",
+    "wait_agreement_model",
     "offers_seen",
     "offers_saved",
     "share_offers_saved",

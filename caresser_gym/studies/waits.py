@@ -12,6 +12,10 @@ Per robot session (columns of ``sessions.csv``, :func:`session_waits`):
   likely moment is the therapist's moment that session;
 * ``wait_agreement_moves``: the share of the session's moves whose moment is the therapist's
   moment at that move's state;
+* ``wait_agreement_model``: the share of the reachable live states where the played policy's
+  moment is the rule's moment on the loop's own patient model of that session (the moments
+  GOAL's therapist demonstrated to it): what MCE-IRL learnt, apart from how far the model's
+  unassisted chances are from the true ones;
 * ``offers_seen``: moves with an assistance offer (a level above lev_0) that the patient saw:
   they had not moved by the moment;
 * ``offers_saved``: moves with an assistance offer planned that the patient did not need: they
@@ -31,7 +35,13 @@ from caresser_gym.sim.goal import timed_policy
 from caresser_gym.task.mdp import StateLayout
 from caresser_gym.task.timing import N_MOMENTS, offer_made, split_action
 
-SESSION_COLUMNS = ("wait_agreement", "wait_agreement_moves", "offers_seen", "offers_saved")
+SESSION_COLUMNS = (
+    "wait_agreement",
+    "wait_agreement_moves",
+    "wait_agreement_model",
+    "offers_seen",
+    "offers_saved",
+)
 """The columns :func:`session_waits` adds to a robot session's row."""
 
 
@@ -62,6 +72,7 @@ def session_waits(
     played: Episodes,
     probabilities: np.ndarray,
     therapist_moments: np.ndarray,
+    model_moments: np.ndarray,
     layout: StateLayout,
     n_levels: int,
 ) -> dict[str, float]:
@@ -73,11 +84,13 @@ def session_waits(
         probabilities: (S, L) or (S, 3 L) the policy the session was played with.
         therapist_moments: (S,) the therapist's moment in every state that session
             (:meth:`~caresser_gym.sim.goal.TimingRule.moments` on the true patient).
+        model_moments: (S,) the same rule's moments on the loop's patient model that session.
         layout: the state layout; n_levels: L.
     """
     live = np.flatnonzero(layout.reachable)
     therapist_moments = np.asarray(therapist_moments)
-    agreement = np.mean(policy_moments(probabilities, n_levels)[live] == therapist_moments[live])
+    moments = policy_moments(probabilities, n_levels)[live]
+    agreement = np.mean(moments == therapist_moments[live])
     real = played.mask[0]
     level, moment = split_action(played.actions[0, real], n_levels)
     states, pa = played.states[0, real], played.patient_actions[0, real]
@@ -86,6 +99,7 @@ def session_waits(
     return {
         "wait_agreement": float(agreement),
         "wait_agreement_moves": float(np.mean(moment == therapist_moments[states])),
+        "wait_agreement_model": float(np.mean(moments == np.asarray(model_moments)[live])),
         "offers_seen": int(np.sum(offered & seen)),
         "offers_saved": int(np.sum(offered & ~seen)),
     }

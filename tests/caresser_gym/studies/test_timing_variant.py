@@ -39,7 +39,9 @@ PAIR = {"n_mci": 1, "n_mild_dementia": 1}
 TIMEOUT = 15.0
 
 
-def _reference_waits(log: pd.DataFrame, probabilities, therapist_moments, layout, n_levels):
+def _reference_waits(
+    log: pd.DataFrame, probabilities, therapist_moments, model_moments, layout, n_levels
+):
     """The wait measures the slow, obvious way: the log's seconds row by row (an offer is
     seen when the patient had not moved by its wait) and the states one by one."""
     seen = saved = agreed = 0
@@ -59,8 +61,10 @@ def _reference_waits(log: pd.DataFrame, probabilities, therapist_moments, layout
         int(np.argmax(probabilities[s])) // n_levels if width > n_levels else 0 for s in states
     ]
     same = [m == therapist_moments[s] for m, s in zip(greedy_moment, states, strict=True)]
+    as_model = [m == model_moments[s] for m, s in zip(greedy_moment, states, strict=True)]
     return {
         "wait_agreement": sum(same) / len(states),
+        "wait_agreement_model": sum(as_model) / len(states),
         "wait_agreement_moves": agreed / len(log),
         "offers_seen": seen,
         "offers_saved": saved,
@@ -72,7 +76,7 @@ def test_the_wait_measures_agree_with_a_loop_over_the_logs_seconds(timed):
     profile = default_patient()
     layout, n_levels = StateLayout(profile.max_attempts), profile.n_levels
     rng = np.random.default_rng(3)
-    therapist_moments = rng.integers(0, 3, layout.n_states)
+    therapist_moments, model_moments = rng.integers(0, 3, (2, layout.n_states))
     levels = np.eye(n_levels)[rng.integers(0, n_levels, layout.n_states)]  # (S, L) greedy
     policy = timed_policy(levels, rng.integers(0, 3, layout.n_states)) if timed else levels
     mdp = build_mdp(profile, timing=timed)
@@ -84,8 +88,8 @@ def test_the_wait_measures_agree_with_a_loop_over_the_logs_seconds(timed):
         again = Episodes.from_log(
             log, n_levels=n_levels, max_attempts=layout.max_attempts, timing=True
         )
-        got = session_waits(again, policy, therapist_moments, layout, n_levels)
-        want = _reference_waits(log, policy, therapist_moments, layout, n_levels)
+        got = session_waits(again, policy, therapist_moments, model_moments, layout, n_levels)
+        want = _reference_waits(log, policy, therapist_moments, model_moments, layout, n_levels)
         assert got == pytest.approx(want)
         if not timed:
             assert got["offers_saved"] == 0
@@ -96,6 +100,7 @@ def test_wait_measures_pool_the_planned_offers():
         {
             "wait_agreement": [1.0, 0.5],
             "wait_agreement_moves": [0.8, 0.4],
+            "wait_agreement_model": [0.9, 0.7],
             "offers_seen": [3, 1],
             "offers_saved": [1, 0],
             "rating": [5.0, 4.0],
