@@ -121,10 +121,13 @@ VARIANT_CPU_SECONDS = {
     "acting": 4.91,
     "corrections": 3.30,
     "hybrid": 3.71,
+    "timing": 5.95,
 }
 """Seconds of one replication of each variant for the study's 22 patients, as measured by the
 20-replication study of the calibrated world (``docs/study/worlds/calibrated/study.json``,
-``timing``: a 2-core AMD EPYC, 2 workers, nothing else running). For
+``timing``: a 2-core AMD EPYC, 2 workers, nothing else running). ``timing`` was measured on
+the same machine under load (``docs/study/timing/paper/study.json``: 25.5 s against
+caresser's 16.7 s in the same cells) and scaled by caresser's seconds here. For
 :func:`expected_seconds` only: another machine, world or load takes other times."""
 THERAPIST_PHASE_SECONDS = 1.06
 """The same study's seconds per replication outside the variants (cohort, therapist phase)."""
