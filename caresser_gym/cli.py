@@ -786,7 +786,7 @@ def _print_study_tables(args: argparse.Namespace) -> int:
         )
         print()
         print(markdown_table(measure_table([study], TIMING_MEASURES, variants)), end="")
-        paired = baseline_table([study], TIMING_MEASURES)
+        paired = baseline_table([study], TIMING_MEASURES, variants)
         if len(paired):
             print()
             print(markdown_table(paired), end="")

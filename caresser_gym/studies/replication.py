@@ -877,16 +877,22 @@ def measure_table(
 
 
 def baseline_table(
-    studies: Sequence[Mapping[str, Any]], measures: Sequence[str], digits: int = 3
+    studies: Sequence[Mapping[str, Any]],
+    measures: Sequence[str],
+    variants: Sequence[str] | None = None,
+    digits: int = 3,
 ) -> pd.DataFrame:
     """A report table of every variant paired with its baseline (``difference_from_baseline``,
     e.g. ``timing`` - ``caresser``): per measure and variant, the mean difference over
-    replications [95% CI] and the paired t-test's p-value; empty if no variant has one."""
+    replications [95% CI] and the paired t-test's p-value; empty if no variant has one.
+    ``variants``: only the pairs whose variant and baseline are both among them (default:
+    every pair)."""
     rows = []
     for study in studies:
         for name, entry in study["variants"].items():
             paired = entry.get("difference_from_baseline")
-            if paired is None:
+            shown = variants is None or {name, entry.get("baseline")} <= set(variants)
+            if paired is None or not shown:
                 continue
             for measure in measures:
                 d = paired.get(measure)

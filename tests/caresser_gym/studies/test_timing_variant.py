@@ -222,3 +222,19 @@ def test_timing_meets_the_same_people_and_therapist_phase_as_caresser(paired_rep
     assert "difference_from_baseline" not in study["variants"]["caresser"]
     table = baseline_table([study], ["offers_saved"])
     assert table["difference"].tolist() == ["timing - caresser"]
+
+
+def test_the_table_option_prints_the_committed_timing_study_paired(capsys):
+    from pathlib import Path
+
+    from caresser_gym.cli import main
+
+    folder = Path(__file__).resolve().parents[3] / "docs" / "study" / "timing" / "paper"
+    study = json.loads((folder / "study.json").read_text())
+    assert main(["study", "--out", str(folder), "--table"]) == 0
+    text = capsys.readouterr().out
+    assert "When to assist" in text and "| wait_agreement | - | " in text
+    saved = study["variants"]["timing"]["difference_from_baseline"]["offers_saved"]
+    assert f"| offers_saved | timing - caresser | {saved['mean']:+.3f} [" in text
+    assert main(["study", "--out", str(folder), "--table", "--variants", "caresser"]) == 0
+    assert "timing - caresser" not in capsys.readouterr().out  # only the variants asked for
