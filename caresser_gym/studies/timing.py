@@ -11,7 +11,8 @@ session 1 and their therapist's hidden preference; the therapist's waits follow
 Both policies are then evaluated exactly on the patient's true timing model, the level-only
 policy as the timed policy that always offers now, so the two arms meet the same people with
 the same dynamics. This is the offline phase on the true networks (no questionnaire noise, no
-session updates), a first measurement of what timing changes, not the full virtual study.
+session updates), a first measurement of what timing changes; the full virtual study has it
+as the ``timing`` variant (:mod:`caresser_gym.studies.replication`).
 
 Measures per patient and arm (per exercise, exact expectations unless said otherwise):
 
