@@ -31,6 +31,9 @@ Every choice of the loop is a switch of :class:`CaresserConfig` (issue 16):
 * ``tracker``: False keeps GOAL neutral (no reshaping) after every session.
 * ``learning.policy``: the played policy's form (greedy, Boltzmann or the MCE soft policy,
   :mod:`caresser_gym.learning.policy`).
+* ``adaptation``: None (the paper's fixed exercise) or the settings of exercise adaptation
+  (:mod:`caresser_gym.loop.adaptation`): after every robot session the result carries the
+  tracker's saturation and the proposed exercise of the next session.
 """
 
 from __future__ import annotations
@@ -55,6 +58,14 @@ from caresser_gym.bn.models import TherapistModel
 from caresser_gym.bn.questionnaire import MAX_SCORE, Questionnaire, questionnaire_cpds
 from caresser_gym.learning.evaluation import expected_attempts
 from caresser_gym.learning.policy import LearnedPolicy, LearningConfig, learn
+from caresser_gym.loop.adaptation import (
+    AdaptationConfig,
+    ExerciseProposal,
+    blend_on_exercise,
+    log_exercise,
+    propose_after,
+)
+from caresser_gym.patients.difficulty import ExerciseChoice, exercise_choice, outcome_table_on
 from caresser_gym.patients.profile import (
     PatientProfile,
     profile_from_questionnaire,
@@ -133,6 +144,8 @@ class CaresserConfig:
             whose sessions are folded in one log at a time).
         floor: uniform mixing applied to the questionnaire's CPDs.
         timeout: seconds (reaction-time bins and simulated logs).
+        adaptation: exercise adaptation's settings (None: the exercise is fixed, the paper's
+            loop); it needs ``update="blend"`` (the networks are moved between exercises).
     """
 
     goal: GoalConfig = dataclasses.field(default_factory=GoalConfig)
@@ -152,6 +165,7 @@ class CaresserConfig:
     sessions: int = 6
     floor: float = 0.0
     timeout: float = DEFAULT_TIMEOUT
+    adaptation: AdaptationConfig | None = None
 
     def __post_init__(self) -> None:
         for name, allowed in CHOICES.items():
@@ -173,6 +187,16 @@ class CaresserConfig:
         check_int("sessions", self.sessions, minimum=0)
         check_number("floor", self.floor, low=0, high=1, high_open=True)
         check_number("timeout", self.timeout, low=0, low_open=True, unit="seconds")
+        if self.adaptation is not None:
+            if not isinstance(self.adaptation, AdaptationConfig):
+                raise TypeError(
+                    "adaptation must be an AdaptationConfig or None, got "
+                    f"{type(self.adaptation).__name__}"
+                )
+            if self.update != "blend":
+                raise ValueError(
+                    f"adaptation needs update='blend' (Alg. 1), got update={self.update!r}"
+                )
 
     @property
     def min_episodes(self) -> int:
@@ -183,6 +207,8 @@ class CaresserConfig:
         data["goal"]["mode"] = self.goal.mode.value
         if self.goal.timing is None:  # the level-only loop: the files of earlier versions
             del data["goal"]["timing"]
+        if self.adaptation is None:  # a fixed exercise: the files of earlier versions
+            del data["adaptation"]
         return data
 
     @classmethod
@@ -194,6 +220,8 @@ class CaresserConfig:
         goal["mode"] = Tracker(goal["mode"])
         if goal.get("timing") is not None:
             goal["timing"] = TimingRule(**goal["timing"])
+        if data.get("adaptation") is not None:
+            data["adaptation"] = AdaptationConfig.from_dict(data["adaptation"])
         if "update_therapist" in data:
             data["therapist_update"] = "robot-log" if data.pop("update_therapist") else "none"
         if "deterministic" in learning:
@@ -236,8 +264,11 @@ class SessionResult:
         mode: the tracker's mode GOAL ran in.
         epsilon: the reshaping probability of the returned episodes.
         validation: the validation loop's message.
-        outcome_table: (L, 3, K, 7) the patient model GOAL and the MDP used.
+        outcome_table: (L, 3, K, 7) the patient model GOAL and the MDP used (on the exercise
+            of the session just played).
         level_table: (3, K, L) the therapist model GOAL used.
+        proposal: exercise adaptation's decision for the next session, with the tracker's
+            saturation (None without ``config.adaptation``, and after the offline phase).
     """
 
     profile: PatientProfile
@@ -248,6 +279,7 @@ class SessionResult:
     validation: str
     outcome_table: np.ndarray | None = None
     level_table: np.ndarray | None = None
+    proposal: ExerciseProposal | None = None
 
     @property
     def planned_attempts(self) -> float:
@@ -332,6 +364,11 @@ class Caresser:
             raise ValueError(f"patient folder {str(folder)!r} has no therapist_session_*.csv logs")
         return cls(questionnaire, paths, config)
 
+    @property
+    def own_exercise(self) -> ExerciseChoice:
+        """The patient's own exercise: the questionnaire's, which the networks describe."""
+        return exercise_choice(self.questionnaire.rule, self.questionnaire.digits)
+
     def _validated(self, log: LogSource, source: str) -> SessionLog:
         """The one validation of a log (a file is named by its path in messages)."""
         q = self.questionnaire
@@ -413,9 +450,15 @@ class Caresser:
         robot_labels: Sequence[np.ndarray],
     ) -> tuple[np.ndarray, np.ndarray]:
         """The (L, 3, K, 7) patient and (3, K, L) therapist tables GOAL and the MDP use, given
-        the networks and the robot sessions so far: here the networks compiled; a subclass
+        the networks and the robot sessions so far: here the networks compiled (with exercise
+        adaptation, the patient's moved to the exercise of the latest session); a subclass
         (:class:`caresser_gym.loop.personalise.HybridCaresser`) models them otherwise."""
-        return profile.outcome_table, therapist_level_table(profile.therapist)
+        table = profile.outcome_table
+        adaptation, own = self.config.adaptation, self.own_exercise
+        if adaptation is not None and robot_logs:
+            played = log_exercise(robot_logs[-1], own)
+            table = outcome_table_on(profile.patient, played, own, adaptation.response)
+        return table, therapist_level_table(profile.therapist)
 
     def criterion(self, mdp: ExerciseMDP) -> Criterion:
         """The validation loop's criterion of ``config.validation`` for a patient model."""
@@ -539,7 +582,19 @@ class Caresser:
                 self.last, validation="frozen: the offline policy plays every session"
             )
             return self.last
-        if c.update == "blend":
+        if c.adaptation is not None:  # the log in its exercise's terms (loop.adaptation)
+            own = self.own_exercise
+            played = log_exercise(log, own)
+            patient = blend_on_exercise(
+                self.profile.patient,
+                log,
+                played,
+                own,
+                c.adaptation.response,
+                c.alpha,
+                c.log_prior_weight,
+            )
+        elif c.update == "blend":
             patient = update_bn_model(self.profile.patient, log, c.alpha, c.log_prior_weight)
         else:
             prior = self._prior()
@@ -558,6 +613,17 @@ class Caresser:
             robot_labels,
             progress,
         )
+        if c.adaptation is not None:
+            proposal = propose_after(
+                result.profile.patient,
+                result.learned.policy,
+                robot_logs,
+                self.own_exercise,
+                target=self.expected_score,
+                threshold=c.threshold,
+                config=c.adaptation,
+            )
+            result = self.last = dataclasses.replace(result, proposal=proposal)
         self.robot_logs, self.robot_labels = robot_logs, robot_labels
         self.robot_ratings = [*self.robot_ratings, rated]
         return result

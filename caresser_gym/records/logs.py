@@ -20,6 +20,11 @@ wait            optional (the timing model, ``docs/design/timing.md``): seconds 
                 or therapist waited before offering the assistance, in [0, T); the offer
                 was made only if the patient had not moved by then (``reaction_time >=
                 wait``). A log without it offered every level at the start of the move.
+exercise        optional (exercise adaptation, ``docs/design/exercise-adaptation.md``): the
+                sorting rule the session played (one of the eight of Sect. 3), the same on
+                every row of a session; with ``digits``, never alone
+digits          optional, with ``exercise``: the numbers' digits, 2, 3 or 4. A log without
+                the two columns played the patient's own exercise (the questionnaire's)
 ==============  =====================================================================
 
 With a ``wait`` column the reaction time is counted from the start of the move (the same as
@@ -63,9 +68,11 @@ from caresser_gym.task.exercise import (
     DEFAULT_MAX_ATTEMPTS,
     DEFAULT_N_LEVELS,
     DEFAULT_TIMEOUT,
+    DIGIT_POOLS,
     ES_NAMES,
     PA_NAMES,
     PA_TO_OUTCOME,
+    SORTING_RULES,
     TASK_LENGTH,
     Outcome,
     advance,
@@ -86,8 +93,10 @@ LOG_COLUMNS: tuple[str, ...] = (
     "reaction_time",
     "elapsed_time",
 )
-OPTIONAL_COLUMNS: tuple[str, ...] = ("wait",)
+OPTIONAL_COLUMNS: tuple[str, ...] = ("wait", "exercise", "digits")
 """Columns a log may have beside ``LOG_COLUMNS`` (kept, after them, when present)."""
+EXERCISE_COLUMNS: tuple[str, ...] = ("exercise", "digits")
+"""The optional columns of the exercise played, present together or not at all."""
 _INT_COLUMNS = ("session", "step", "token", "attempt")
 _FLOAT_COLUMNS = ("reaction_time", "elapsed_time")
 MAX_ELAPSED_TIME = 3600.0
@@ -136,6 +145,22 @@ class SessionLog:
         return len(self.pa)
 
     @property
+    def exercise(self) -> tuple[str, int] | None:
+        """``(rule, digits)`` the log's sessions played (the optional columns), or None for a
+        log without them (the patient's own exercise).
+
+        Raises:
+            ValueError: the log's sessions played different exercises.
+        """
+        if "exercise" not in self.table:
+            return None
+        played = set(zip(self.table["exercise"], self.table["digits"].tolist(), strict=True))
+        if len(played) != 1:
+            raise ValueError(f"the log's sessions played several exercises: {sorted(played)}")
+        rule, digits = played.pop()
+        return str(rule), int(digits)
+
+    @property
     def received(self) -> np.ndarray:
         """(M,) the level the patient received: ``tab``, but lev_0 where they moved before a
         timed offer (``docs/design/timing.md``, A3: they moved unassisted)."""
@@ -157,8 +182,15 @@ def make_log(rows: Iterable[Mapping[str, Any]]) -> pd.DataFrame:
     rows = list(rows)
     extra = [c for c in OPTIONAL_COLUMNS if any(c in row for row in rows)]
     frame = pd.DataFrame(rows, columns=[*LOG_COLUMNS, *extra])
-    floats = [*_FLOAT_COLUMNS, *extra]
-    return frame.astype({c: "int64" for c in _INT_COLUMNS} | {c: "float64" for c in floats})
+    floats = [*_FLOAT_COLUMNS, *(c for c in extra if c == "wait")]
+    ints = [*_INT_COLUMNS, *(c for c in extra if c == "digits")]
+    return frame.astype({c: "int64" for c in ints} | {c: "float64" for c in floats})
+
+
+def with_exercise(log: pd.DataFrame, rule: str, digits: int) -> pd.DataFrame:
+    """A copy of a log DataFrame that records the exercise it played on every row (the
+    optional ``exercise`` and ``digits`` columns; checked when the log is validated)."""
+    return log.assign(exercise=str(rule), digits=int(digits))
 
 
 def validate_log(
@@ -208,9 +240,9 @@ def validate_log(
     for column in kept:
         values = log[column]
         try:
-            if column in _INT_COLUMNS:
+            if column in _INT_COLUMNS or column == "digits":
                 out[column] = _as_int(values)
-            elif column in _FLOAT_COLUMNS or column in OPTIONAL_COLUMNS:
+            elif column in _FLOAT_COLUMNS or column == "wait":
                 out[column] = _as_float(values)
             else:
                 out[column] = _as_names(values, _allowed(column, levels))
@@ -221,6 +253,7 @@ def validate_log(
             ) from None
     typed = pd.DataFrame(out)
     _check_ranges(typed, max_attempts, source)
+    _check_exercise(typed, source)
     _check_times(typed, float(timeout), source)
     _check_sequences(typed, max_attempts, source)
     return typed
@@ -338,7 +371,12 @@ def write_log(
 
 
 def _allowed(column: str, levels: tuple[str, ...]) -> tuple[str, ...]:
-    return {"exercise_state": ES_NAMES, "assistance": levels, "outcome": PA_NAMES}[column]
+    return {
+        "exercise_state": ES_NAMES,
+        "assistance": levels,
+        "outcome": PA_NAMES,
+        "exercise": tuple(SORTING_RULES),
+    }[column]
 
 
 def _as_numbers(values: pd.Series, dtype, parse, expected: str) -> np.ndarray:
@@ -423,6 +461,31 @@ def _check_ranges(log: pd.DataFrame, max_attempts: int, source: str) -> None:
             f"{log['token'].iloc[row]} is in the {str(expected_es[row])!r} state, got "
             f"{log['exercise_state'].iloc[row]!r}"
         )
+
+
+def _check_exercise(log: pd.DataFrame, source: str) -> None:
+    """The exercise columns: both or neither, digits of a token pool, one exercise a session."""
+    present = [c for c in EXERCISE_COLUMNS if c in log]
+    if not present:
+        return
+    if len(present) == 1:
+        missing = next(c for c in EXERCISE_COLUMNS if c not in log)
+        raise ValueError(f"{source} has the column {present[0]!r} without {missing!r}")
+    digits = log["digits"].to_numpy()
+    for row in np.flatnonzero(~np.isin(digits, list(DIGIT_POOLS)))[:1]:
+        raise ValueError(
+            f"{source} row {row} (CSV line {row + 2}), digits: must be one of "
+            f"{sorted(DIGIT_POOLS)}, got {int(digits[row])}"
+        )
+    session = log["session"].to_numpy()
+    played = list(zip(log["exercise"], digits, strict=True))
+    for row in range(1, len(log)):
+        if session[row] == session[row - 1] and played[row] != played[row - 1]:
+            raise ValueError(
+                f"{source} row {row} (CSV line {row + 2}), exercise: a session plays one "
+                f"exercise, got {played[row - 1][0]}/{played[row - 1][1]} then "
+                f"{played[row][0]}/{played[row][1]}"
+            )
 
 
 def _check_times(log: pd.DataFrame, timeout: float, source: str) -> None:
