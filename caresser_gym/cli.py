@@ -224,11 +224,14 @@ def figure_output(args: argparse.Namespace):
 
 
 def _config(args: argparse.Namespace):
+    from caresser_gym.loop.adaptation import AdaptationConfig
     from caresser_gym.loop.caresser import CaresserConfig
     from caresser_gym.sim.goal import GoalConfig, TimingRule
 
     timing = TimingRule() if getattr(args, "timing", False) else None  # only run has --timing
+    adapt = getattr(args, "adapt_exercise", False)  # only run has --adapt-exercise
     return CaresserConfig(
+        adaptation=AdaptationConfig() if adapt else None,
         goal=GoalConfig(epochs=args.epochs, runs=args.runs, epsilon=args.epsilon, timing=timing),
         learning=_learning_config(args),
         update=args.update,
@@ -386,7 +389,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     from caresser_gym.patients.profile import default_patient_dir
     from caresser_gym.records.folders import check_folder
     from caresser_gym.studies.plots import plot_run
-    from caresser_gym.studies.rundir import RUN_DIRECTORY, run_patient_study, run_steps
+    from caresser_gym.studies.rundir import (
+        RUN_DIRECTORY,
+        exercise_proposals,
+        run_patient_study,
+        run_steps,
+    )
 
     check_folder(args.out, RUN_DIRECTORY, fresh=args.fresh, name="--out")
     patient = Path(args.patient) if args.patient else default_patient_dir()
@@ -419,7 +427,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         )
     )
     print(f"CARESSER run for {patient} (seed {args.seed}) -> {out}")
-    _print_table(summary, SUMMARY_COLUMNS)
+    _print_table(summary, [*SUMMARY_COLUMNS, "exercise"])
+    for session, proposal in exercise_proposals(out):
+        print(f"exercise after session {session}: {proposal['reason']}")
     steps = run_steps(out)
     print(
         f"done in {time.perf_counter() - start:.1f} s; steps in {out}/{steps[0].name}/"
@@ -1429,6 +1439,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="learn when to assist as well as which level: GOAL's therapist waits by "
         "sim.goal.TimingRule's defaults and the robot's policy chooses a level and a moment "
         "(docs/design/timing.md)",
+    )
+    run.add_argument(
+        "--adapt-exercise",
+        action="store_true",
+        help="adapt the exercise between sessions: when the tracker saturates (lev_0 and still "
+        "better than expected, or the most help and still worse) the next session plays the "
+        "neighbouring exercise whose predicted attempts are nearest m_s; the virtual patient "
+        "responds to difficulty by assumption D1 (docs/design/exercise-adaptation.md)",
     )
     run.add_argument(
         "--seed",

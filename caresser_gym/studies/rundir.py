@@ -83,6 +83,7 @@ from caresser_gym.bn.questionnaire import Questionnaire
 from caresser_gym.learning.evaluation import action_match
 from caresser_gym.learning.policy import LearnedPolicy, Policy, load_reward, plan, save_reward
 from caresser_gym.loop.caresser import STAGES, Caresser, CaresserConfig, Progress, SessionResult
+from caresser_gym.patients.difficulty import ExerciseChoice, exercise_choice, patient_playing
 from caresser_gym.patients.profile import (
     PatientProfile,
     load_profile_folder,
@@ -100,7 +101,13 @@ from caresser_gym.records.io import (
     write_atomic,
     write_json_atomic,
 )
-from caresser_gym.records.logs import LogSource, SessionLog, session_log, write_log
+from caresser_gym.records.logs import (
+    LogSource,
+    SessionLog,
+    session_log,
+    with_exercise,
+    write_log,
+)
 from caresser_gym.sim.goal import Tracker
 from caresser_gym.studies import migrate
 from caresser_gym.studies.metrics import model_distance
@@ -292,6 +299,8 @@ def _learned_metrics(
         "policy_match_therapist": None,
         "model_distance_to_truth": None,
     }
+    if result.proposal is not None:  # exercise adaptation: the next session's, and why
+        metrics["adaptation"] = result.proposal.to_dict()
     if truth is not None:  # a simulated patient: compare with the hidden truth
         patient, therapist = truth
         layout = result.learned.policy.layout
@@ -591,6 +600,8 @@ def _summary(run_dir: Path, caresser: Caresser, steps: list[Path]) -> pd.DataFra
                 "source": played["source"],
             }
         )
+        if "exercise" in played:  # exercise adaptation: the exercise the session played
+            rows[-1]["exercise"] = "{rule}/{digits}".format(**played["exercise"])
     frame = pd.DataFrame(rows)
     frame["policy"] = frame["policy"].astype("Int64")
     for column in ("rating", "goal_mean_attempts", "policy_match_therapist"):
@@ -694,18 +705,25 @@ def run_patient_study(
         caresser, steps, policy = restore_loop(run_dir, config)
         n = len(caresser.therapist_logs)
         last = config.sessions if stop_after is None else min(stop_after, config.sessions)
+        exercise = next_exercise(steps, caresser)
         for k in range(len(steps), last + 1):
             if k == 0:
                 step, result = learn_offline_step(run_dir, caresser, seed, truth=truth)
                 played = None
             else:
                 virtual_patient, virtual_therapist = truth
+                if config.adaptation is not None:  # the proposal is accepted (no therapist here)
+                    virtual_patient = patient_playing(
+                        virtual_patient, exercise, config.adaptation.response
+                    )
                 episodes, frame = virtual_patient.play(
                     policy.probabilities,
                     session_rng(seed, k, 1),
                     session=n + k,
                     timeout=config.timeout,
                 )
+                if config.adaptation is not None:
+                    frame = with_exercise(frame, exercise.rule, exercise.digits)
                 real = episodes.mask[0]
                 states, levels = episodes.states[0, real], episodes.actions[0, real]
                 levels = levels % caresser.profile.n_levels  # the level of a timed action
@@ -722,12 +740,36 @@ def run_patient_study(
                 played = _step_json(step / "played.json", "played session")
             steps.append(step)
             policy = result.learned.policy
+            if result.proposal is not None:
+                exercise = result.proposal.proposed
             if progress is not None:
                 learned = _step_json(step / "learned.json", "learned step")
                 progress({"played": played, "learned": learned})
         summary = _summary(run_dir, caresser, steps)
         _write_summary(run_dir, summary)
     return summary
+
+
+def next_exercise(steps: list[Path], caresser: Caresser) -> ExerciseChoice:
+    """The exercise of a run's next session: the latest step's proposal (exercise
+    adaptation, ``learned.json``'s ``adaptation``) or, without one, the patient's own."""
+    if steps:
+        proposal = _step_json(steps[-1] / "learned.json", "learned step").get("adaptation")
+        if proposal is not None:
+            return exercise_choice(**proposal["proposed"])
+    return caresser.own_exercise
+
+
+def exercise_proposals(run_dir: str | os.PathLike) -> list[tuple[int, dict[str, Any]]]:
+    """``(session, proposal)`` of every robot step of a run with exercise adaptation: the
+    decision made after that session (``learned.json``'s ``adaptation``), in order."""
+    found = []
+    for step in run_steps(run_dir)[1:]:
+        proposal = _step_json(step / "learned.json", "learned step").get("adaptation")
+        if proposal is not None:
+            played = _step_json(step / "played.json", "played session")
+            found.append((int(played["session"]), proposal))
+    return found
 
 
 class UpdateResult(NamedTuple):
@@ -825,6 +867,9 @@ def fold_session(
     )
     rated, labels = caresser.robot_ratings[-1], caresser.robot_labels[-1]
     played = _played_metrics(n + k, k, episodes, source, rated, labels, caresser.profile.n_levels)
+    if played_log.exercise is not None:  # the log records the exercise it played
+        rule, digits = played_log.exercise
+        played["exercise"] = {"rule": rule, "digits": digits}
     learned = _learned_metrics(k + 1, n + k + 1, result, truth, before)
     folder = Path(run_dir) / step_name(n + k, k + 1)
     timer = start if timed else None
