@@ -315,6 +315,18 @@ def _add_loop_options(parser: argparse.ArgumentParser) -> None:
     _add_learning_options(group)
 
 
+def _add_adapt_option(parser: argparse.ArgumentParser, then: str) -> None:
+    """``--adapt-exercise`` (read by :func:`_config`): exercise adaptation, issue 28."""
+    parser.add_argument(
+        "--adapt-exercise",
+        action="store_true",
+        help="adapt the exercise between robot sessions: when the tracker saturates (lev_0 "
+        "and still better than expected, or the most help and still worse) the neighbouring "
+        "exercise whose predicted attempts are nearest m_s is proposed; "
+        f"{then} (docs/design/exercise-adaptation.md)",
+    )
+
+
 def _add_learning_options(group) -> None:
     """The options of :func:`_learning_config`, their defaults those of
     :class:`LearningConfig`."""
@@ -1224,6 +1236,7 @@ def _add_app_parser(commands) -> None:
         "(default en; a translated copy of caresser_app.pot adds one)",
     )
     _add_loop_options(app)
+    _add_adapt_option(app, "the therapist's page shows it and why, to accept or override")
     app.set_defaults(func=cmd_app)
 
 
@@ -1440,13 +1453,9 @@ def build_parser() -> argparse.ArgumentParser:
         "sim.goal.TimingRule's defaults and the robot's policy chooses a level and a moment "
         "(docs/design/timing.md)",
     )
-    run.add_argument(
-        "--adapt-exercise",
-        action="store_true",
-        help="adapt the exercise between sessions: when the tracker saturates (lev_0 and still "
-        "better than expected, or the most help and still worse) the next session plays the "
-        "neighbouring exercise whose predicted attempts are nearest m_s; the virtual patient "
-        "responds to difficulty by assumption D1 (docs/design/exercise-adaptation.md)",
+    _add_adapt_option(
+        run,
+        "the next session plays it (the virtual patient responds to difficulty by assumption D1)",
     )
     run.add_argument(
         "--seed",

@@ -26,6 +26,7 @@ import pandas as pd
 from caresser_gym.bn.questionnaire import MAX_SCORE, Questionnaire, questionnaire_cpds
 from caresser_gym.learning.policy import Policy, learn
 from caresser_gym.loop.caresser import Caresser, CaresserConfig, Progress, SessionResult
+from caresser_gym.patients.difficulty import EXERCISES, ExerciseChoice, exercise_choice
 from caresser_gym.patients.profile import (
     build_mdp,
     default_patient_dir,
@@ -45,6 +46,7 @@ from caresser_gym.records.logs import (
     read_log,
     session_log,
     validate_log,
+    with_exercise,
     write_log,
 )
 from caresser_gym.sim.goal import run_goal
@@ -73,6 +75,7 @@ from caresser_gym.task.exercise import (
     DEFAULT_MAX_ATTEMPTS,
     DEFAULT_N_LEVELS,
     DEFAULT_TIMEOUT,
+    DIGIT_POOLS,
     ES_NAMES,
     PA_NAMES,
     SORTING_RULES,
@@ -309,7 +312,9 @@ __all__ = [
     "DEFAULT_MAX_ATTEMPTS",
     "DEFAULT_N_LEVELS",
     "DEFAULT_TIMEOUT",
+    "DIGIT_POOLS",
     "ES_NAMES",
+    "EXERCISES",
     "LIVE",
     "LOG_COLUMNS",
     "MAX_ELAPSED_TIME",
@@ -326,6 +331,7 @@ __all__ = [
     "CaresserConfig",
     "DirectoryLock",
     "Exercise",
+    "ExerciseChoice",
     "LockHeld",
     "Move",
     "Outcome",
@@ -339,6 +345,7 @@ __all__ = [
     "check_real_sessions",
     "completed_sessions",
     "example_questionnaire",
+    "exercise_choice",
     "generate_board",
     "get_rule",
     "learn_after_session",
@@ -364,6 +371,7 @@ __all__ = [
     "therapist_rows",
     "validate_log",
     "warm_up",
+    "with_exercise",
     "write_atomic",
     "write_json_atomic",
     "write_log",

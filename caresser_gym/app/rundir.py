@@ -152,8 +152,14 @@ class Run:
         """The step folder of robot session k (0: the offline phase), written or not."""
         return core.step_folder(self.path, len(self.therapist_logs()), k)
 
-    def next_setup(self, kind: str, board_rng: np.random.Generator | None = None) -> Setup:
-        """The settings and board of the next session of ``kind``."""
+    def next_setup(
+        self,
+        kind: str,
+        board_rng: np.random.Generator | None = None,
+        exercise: core.ExerciseChoice | None = None,
+    ) -> Setup:
+        """The settings and board of the next session of ``kind``; ``exercise``: the one a
+        robot session of exercise adaptation plays (None: the questionnaire's)."""
         q = self.questionnaire()
         if q is None:
             raise ValueError("fill in the questionnaire first: the run has no patient yet")
@@ -179,7 +185,7 @@ class Run:
         return Setup(
             kind=kind,
             session=number,
-            board=core.generate_board(q.rule, q.digits, rng),
+            board=core.generate_board(*(exercise or (q.rule, q.digits)), rng),
             n_levels=q.n_levels,
             max_attempts=q.max_attempts,
             timeout=self.config.timeout,
@@ -299,9 +305,10 @@ class Run:
         if not self.closed():
             raise ValueError("close the session's report sheet before the robot learns from it")
         if not self.step_dir(self.robot_number(session.setup)).is_dir():
-            core.learn_after_session(
-                self.path, caresser, session.log(), self.seed, progress, self.ratings()
-            )
+            log = session.log()
+            if self.config.adaptation is not None:  # the log records the exercise played
+                log = core.with_exercise(log, session.setup.board.rule, session.setup.board.digits)
+            core.learn_after_session(self.path, caresser, log, self.seed, progress, self.ratings())
 
     def close_robot(self, session: LiveSession) -> None:
         """Clear the journal of a learnt robot session (its folder holds its report sheet)."""

@@ -38,6 +38,7 @@ import numpy as np
 from flask import Flask, Response, jsonify, redirect, render_template, request, send_file, url_for
 
 from caresser_gym.app import core
+from caresser_gym.app.adaptation import chosen_exercise, exercise_view
 from caresser_gym.app.assistance import LEVEL_NAMES, RULE_TEXT, rule_text
 from caresser_gym.app.clinic import Clinic
 from caresser_gym.app.core import Conflict
@@ -142,6 +143,7 @@ class Controller:
                     "start_robot": done >= 0 and not busy,
                 },
                 "live": live,
+                "exercise": exercise_view(self.run),
                 "job": self._job_view(),
                 "history": self._history_rows(),
             }
@@ -153,6 +155,8 @@ class Controller:
             a["utterance"] = self.catalogue.text(a["message"], a["args"])
         if last is not None:
             last["feedback"] = self.catalogue.gettext(last["feedback"])
+        # the board's own rule: an adapted robot session plays another exercise
+        live["board"]["rule_said"] = self.catalogue.gettext(rule_text(live["board"]["rule"]))
         return live
 
     def _history_rows(self) -> list[dict[str, Any]]:
@@ -199,7 +203,9 @@ class Controller:
 
     # --- sessions ------------------------------------------------------------------------------
 
-    def start(self, kind: str) -> None:
+    def start(self, kind: str, exercise: Any = None) -> None:
+        """Start a session of ``kind``; ``exercise``: the therapist's choice for a robot
+        session of exercise adaptation (None: the proposal; :mod:`caresser_gym.app.adaptation`)."""
         with self.mutex:
             if self.live is not None:
                 raise Conflict("a session is live; finish, resume or abandon it first")
@@ -207,7 +213,7 @@ class Controller:
                 raise Conflict("the robot is still learning; wait until the update is done")
             if kind not in (THERAPIST, ROBOT):
                 raise ValueError(f"kind must be 'therapist' or 'robot', got {kind!r}")
-            setup = self.run.next_setup(kind)
+            setup = self.run.next_setup(kind, exercise=chosen_exercise(self.run, kind, exercise))
             policy_path, policy = (None, None) if kind == THERAPIST else self.run.policy_for_next()
             session = LiveSession(setup, policy)
             self.run.start_live(session, policy_path)
@@ -656,7 +662,8 @@ def create_app(target: Controller | Clinic, *, token: str | None = None) -> Flas
 
     @app.post("/api/session/start")
     def start():
-        ctl().start(body().get("kind"))
+        data = body()
+        ctl().start(data.get("kind"), data.get("exercise"))
         return jsonify(ok=True)
 
     @app.post("/api/session/resume")

@@ -252,3 +252,29 @@ def helpful_patient():
         offer_level=[[0, 1, 3, 5, 3, 1, 0]] * 4,
     )
     return questionnaire_cpds(questionnaire)
+
+
+def outgrowing_patient(folder):
+    """A patient folder (questionnaire, six therapist sessions, truth/) of a patient who
+    outgrows their exercise: a therapist who gives lev_0 almost everywhere (he deems the
+    patient able) and a patient of middling ability who improves by 0.4 logits a session, so
+    that the robot sessions beat m_s with no help (exercise adaptation's tests; seed 1 is
+    one where they do)."""
+    from caresser_gym.patients.virtual import (
+        VirtualPatient,
+        VirtualTherapist,
+        true_patient,
+        true_therapist,
+        write_study_folder,
+    )
+
+    rng = np.random.default_rng(1)
+    patient = VirtualPatient(
+        model=true_patient(rng, ability=0.5),
+        drift=0.4,
+        name="outgrowing",
+        rule="sort_descending_odd",
+        digits=3,
+    )
+    therapist = VirtualTherapist(true_therapist(rng, 0.97))
+    return write_study_folder(folder, patient, therapist, rng)

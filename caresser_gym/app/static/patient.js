@@ -182,7 +182,7 @@
     if (!state.patient) {
       rule.textContent = t("Waiting for the session to start");
     } else {
-      rule.textContent = t("Place the first five tokens in the top row, from the left: {rule}.", { rule: state.patient.rule_said });
+      rule.textContent = t("Place the first five tokens in the top row, from the left: {rule}.", { rule: live ? live.board.rule_said : state.patient.rule_said });
     }
     if (!live) {
       clearTimer();

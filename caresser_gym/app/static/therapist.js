@@ -10,6 +10,7 @@
   let poller = { refresh: () => {} };
   let currentRating = null;  // the rating of the robot's current action, if given
   let startedFrom = null;    // the persona the questionnaire started from, if any
+  let shownProposal = null;  // the proposal the exercise choice was last set to
 
   function showError(message) {
     const box = $("error");
@@ -251,6 +252,51 @@
     if (state.offline_done || !can.learn_offline) $("offline-confirm").hidden = true;
   }
 
+  function exerciseLabel(view, e) {
+    const rule = view.rules.find((r) => r.rule === e.rule);
+    return `${sentence(rule ? rule.text : e.rule)}, ${e.digits}-digit tokens`;
+  }
+
+  function renderExercise(state) {
+    // Exercise adaptation: the proposal for the next robot session, why, and the choice.
+    const view = state.exercise;
+    const box = $("exercise-choice");
+    box.hidden = !view || !state.offline_done || !!state.live;
+    if (!view) return;
+    const rule = $("exercise-rule"), digits = $("exercise-digits");
+    if (!rule.options.length) {
+      for (const r of view.rules) rule.append(el("option", { value: r.rule, text: sentence(r.text) }));
+      for (const d of view.digits) digits.append(el("option", { value: String(d), text: String(d) }));
+    }
+    const p = view.proposal;
+    // Set the choice to the proposal when it changes, never under the therapist's hand.
+    const key = JSON.stringify(view.proposed) + (p ? p.reason : "");
+    if (key !== shownProposal) {
+      shownProposal = key;
+      rule.value = view.proposed.rule;
+      digits.value = String(view.proposed.digits);
+    }
+    box.dataset.proposedRule = view.proposed.rule;
+    box.dataset.proposedDigits = String(view.proposed.digits);
+    if (!p) {
+      $("exercise-proposal").textContent = `Proposed: ${exerciseLabel(view, view.proposed)} (the patient's own exercise; the robot proposes a change when the help it can give no longer keeps the patient near their usual performance).`;
+      $("exercise-why").textContent = "";
+      $("exercise-candidates").replaceChildren();
+      return;
+    }
+    const change = p.changed ? "a change" : "no change";
+    $("exercise-proposal").textContent = `Proposed: ${exerciseLabel(view, p.proposed)} (${change}; the last session played ${exerciseLabel(view, p.current)}).`;
+    $("exercise-why").textContent = `Why: ${p.reason}.`;
+    $("exercise-candidates").replaceChildren(
+      el("caption", { text: `Predicted attempts per exercise (target ${p.target.toFixed(2)})` }),
+      el("thead", {}, el("tr", {}, ["exercise", "predicted attempts", "distance to the target"]
+        .map((h) => el("th", { scope: "col", text: h })))),
+      el("tbody", {}, p.candidates.map((c) => el("tr", { "data-rule": c.rule, "data-digits": String(c.digits) },
+        el("td", { text: exerciseLabel(view, c) }),
+        el("td", { text: c.predicted_attempts.toFixed(2) }),
+        el("td", { text: c.gap.toFixed(2) })))));
+  }
+
   function renderJob(state) {
     const job = state.job;
     const box = $("job");
@@ -483,6 +529,7 @@
     renderSteps(state);
     renderPatient(state);
     renderControls(state);
+    renderExercise(state);
     renderJob(state);
     renderLive(state);
     renderHistory(state);
@@ -521,7 +568,13 @@
       if (currentRating) rate(currentRating.step, currentRating.rating, preferred.value);
     });
     $("start-therapist").addEventListener("click", () => act("/api/session/start", { kind: "therapist" }));
-    $("start-robot").addEventListener("click", () => act("/api/session/start", { kind: "robot" }));
+    $("start-robot").addEventListener("click", () => {
+      const body = { kind: "robot" };
+      if (current && current.exercise) {  // exercise adaptation: the therapist's choice
+        body.exercise = { rule: $("exercise-rule").value, digits: Number($("exercise-digits").value) };
+      }
+      act("/api/session/start", body);
+    });
     $("learn-offline").addEventListener("click", () => {
       // Irreversible: say what it does, and how many sessions the paper recorded first.
       const n = current.therapist_sessions, recommended = current.run.recommended_therapist_sessions;

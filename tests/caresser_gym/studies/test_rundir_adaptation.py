@@ -3,19 +3,12 @@ records, and its resume."""
 
 import json
 
-import numpy as np
 import pandas as pd
 import pytest
+import references
 from budgets import RUN_FLAGS
 
 from caresser_gym.cli import main
-from caresser_gym.patients.virtual import (
-    VirtualPatient,
-    VirtualTherapist,
-    true_patient,
-    true_therapist,
-    write_study_folder,
-)
 from caresser_gym.records.logs import session_log
 from caresser_gym.studies.rundir import exercise_proposals, read_run_config, run_patient_study
 
@@ -24,19 +17,7 @@ FLAGS = [*RUN_FLAGS, "--sessions", "4", "--no-plots", "--quiet", "--adapt-exerci
 
 @pytest.fixture(scope="module")
 def outgrowing_patient(tmp_path_factory):
-    """A patient who outgrows their exercise: a therapist who gives lev_0 almost everywhere
-    (he deems the patient able), a patient of middling ability who improves by 0.4 logits a
-    session, so that the robot sessions beat m_s with no help (seed chosen so that they do)."""
-    rng = np.random.default_rng(1)
-    patient = VirtualPatient(
-        model=true_patient(rng, ability=0.5),
-        drift=0.4,
-        name="outgrowing",
-        rule="sort_descending_odd",
-        digits=3,
-    )
-    therapist = VirtualTherapist(true_therapist(rng, 0.97))
-    return write_study_folder(tmp_path_factory.mktemp("patient") / "p", patient, therapist, rng)
+    return references.outgrowing_patient(tmp_path_factory.mktemp("patient") / "p")
 
 
 @pytest.fixture(scope="module")
