@@ -88,10 +88,12 @@ def post(client, path, body):
     return response.get_json()
 
 
-def play(client, kind, rng, levels=None):
+def play(client, kind, rng, levels=None, exercise=None):
     """Play a whole session through the API: random levels (therapist) and moves; returns the
-    moves made as (number or None, reaction time, level) and the board's 15 numbers."""
-    post(client, "/api/session/start", {"kind": kind})
+    moves made as (number or None, reaction time, level) and the board's 15 numbers.
+    ``exercise``: the therapist's choice of exercise (exercise adaptation; None: none sent)."""
+    start = {"kind": kind} | ({} if exercise is None else {"exercise": exercise})
+    post(client, "/api/session/start", start)
     made, numbers = [], None
     while True:
         live = client.get("/api/state").get_json()["live"]
