@@ -19,7 +19,10 @@ every session on the questionnaire prior instead of blending; ``acting`` plays t
 policy and validates the learnt policy's expected attempts (a tracker that acts);
 ``corrections`` counts the therapist's report-sheet labels (Sect. 6.8) into the therapist
 network; ``hybrid`` is :class:`~caresser_gym.loop.personalise.HybridCaresser` (beyond the
-paper). After every robot session the loop gets the session's log and the therapist's report
+paper); ``adapt`` is the paper's loop with exercise adaptation (:mod:`caresser_gym.loop.
+adaptation`): each robot session plays the exercise proposed after the one before, and the
+person plays it by the difficulty response D1 (:mod:`caresser_gym.patients.difficulty`), so
+the rows record the exercise played (``exercise``, ``exercise_step``, ``digits``). After every robot session the loop gets the session's log and the therapist's report
 sheet (his ratings and corrections); only the variants that use them are changed by them.
 
 Random streams (:mod:`caresser_gym.patients.world`): person i's questionnaire and therapist
@@ -47,8 +50,10 @@ import pandas as pd
 from caresser_gym import stats
 from caresser_gym.bn.questionnaire import Questionnaire
 from caresser_gym.learning.evaluation import action_match
+from caresser_gym.loop.adaptation import AdaptationConfig
 from caresser_gym.loop.caresser import UPDATE_RULES, Caresser, CaresserConfig, SessionResult
 from caresser_gym.loop.personalise import HybridCaresser
+from caresser_gym.patients.difficulty import person_playing
 from caresser_gym.patients.virtual import SESSIONS, STUDY_SIZE
 from caresser_gym.patients.world import (
     STREAMS,
@@ -61,6 +66,7 @@ from caresser_gym.patients.world import (
     world_config,
 )
 from caresser_gym.records.episodes import Episodes
+from caresser_gym.records.logs import with_exercise
 from caresser_gym.sim.goal import Tracker
 from caresser_gym.studies.cohort import therapist_policies
 from caresser_gym.studies.metrics import (
@@ -160,6 +166,13 @@ VARIANTS: dict[str, Variant] = {
             "on an additive-logit patient model elsewhere, no tracker",
             (("tracker", False),),
             loop="hybrid",
+        ),
+        Variant(
+            "adapt",
+            "the paper's loop with exercise adaptation: when the tracker saturates, the next "
+            "session plays the neighbouring exercise predicted nearest m_s (the person responds "
+            "to difficulty by assumption D1)",
+            (("adaptation", AdaptationConfig()),),
         ),
     )
 }
@@ -277,13 +290,20 @@ def _robot_phase(
 
     rows, levels, visits = [], [], []
     result = caresser.offline(rng(0, "learning"))
+    adaptation, exercise = caresser.config.adaptation, caresser.own_exercise
     for k in range(1, sessions + 1):
         policy = result.learned.policy
-        truth = person.outcome_table("robot", k)
-        preferred = person.preference("robot", k)
-        log = person.play("robot", k, policy, rng(k, "play"))
+        # exercise adaptation: the person on the exercise proposed after the session before
+        player = (
+            person if adaptation is None else person_playing(person, exercise, adaptation.response)
+        )
+        truth = player.outcome_table("robot", k)
+        preferred = player.preference("robot", k)
+        log = player.play("robot", k, policy, rng(k, "play"))
+        if adaptation is not None:
+            log = with_exercise(log, exercise.rule, exercise.digits)
         played = _episode(person, log)
-        sheet = person.rate("robot", k, log, rng(k, "ratings"))
+        sheet = player.rate("robot", k, log, rng(k, "ratings"))
         seen = expected_visits(truth, policy.probabilities)
         on_paper = paper_policy(policy.levels, seen, layout, n_levels)
         preferred_paper = paper_policy(preferred, seen, layout, n_levels)
@@ -306,12 +326,20 @@ def _robot_phase(
                 "irl_converged": bool(result.learned.converged),
             }
         )
+        if adaptation is not None:
+            rows[-1] |= {
+                "exercise": exercise.label,
+                "exercise_step": exercise.step,
+                "digits": exercise.digits,
+            }
         levels.append(policy.levels)
         visits.append(seen)
         if k < sessions:  # the therapist's report sheet goes with the log (Sect. 6.8)
             result = caresser.update(
                 log, rng(k, "learning"), ratings=sheet.ratings, corrections=sheet.corrections
             )
+            if result.proposal is not None:
+                exercise = result.proposal.proposed
     return rows, np.stack(levels), np.stack(visits)
 
 
