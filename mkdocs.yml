@@ -66,8 +66,10 @@ nav:
       - "IRL versus RL: every table": irl-vs-rl-benchmark.md
       - Speed: results/speed.md
       - "Learning when to assist": results/timing.md
+      - "Adapting the exercise": results/exercise-adaptation.md
   - Design:
       - Departures from the paper: design/departures.md
       - Package layout: design/layout.md
       - "Learning when to assist": design/timing.md
+      - "Adapting the exercise": design/exercise-adaptation.md
 # The API reference section is added by docs/_hooks/reference.py (its one list of packages).

@@ -17,6 +17,7 @@ from caresser_gym.patients.difficulty import (
     person_playing,
 )
 from caresser_gym.patients.world import WorldConfig, make_cohort
+from caresser_gym.task.exercise import SORTING_RULES
 
 CORRECT_ROWS = slice(0, 3)  # correct_fast, correct_medium, correct_slow (Table 2's order)
 
@@ -26,16 +27,9 @@ def logit(p):
 
 
 def test_the_eight_exercises_are_the_papers_in_its_order_of_difficulty():
-    assert EXERCISES == (
-        "sort_ascending",
-        "sort_descending",
-        "sort_ascending_odd",
-        "sort_ascending_even",
-        "sort_descending_odd",
-        "sort_descending_even",
-        "sort_sum_ascending",
-        "sort_sum_descending",
-    )
+    # the order test_exercise.py checks against the paper's text (Sect. 3)
+    assert EXERCISES == tuple(SORTING_RULES)
+    assert (EXERCISES[0], EXERCISES[-1]) == ("sort_ascending", "sort_sum_descending")
     assert len(all_exercises()) == 24
     assert all_exercises()[0] == ("sort_ascending", 2)
     assert all_exercises()[-1] == ("sort_sum_descending", 4)
