@@ -18,7 +18,9 @@ variants replication by replication (same people, same streams): the mean differ
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -139,4 +141,47 @@ def exercises_played(sessions: pd.DataFrame, variant: str = "adapt") -> pd.DataF
     return counts.reset_index()
 
 
-__all__ = ["MEASURES", "adaptation_measures", "exercises_played", "paired_differences"]
+def _markdown(frame: pd.DataFrame, digits: int = 2) -> str:
+    """A plain markdown table (no extra dependency)."""
+
+    def cell(value: object) -> str:
+        if isinstance(value, float):
+            return "-" if np.isnan(value) else f"{value:.{digits}f}"
+        return str(value)
+
+    lines = ["| " + " | ".join(frame.columns) + " |", "|" + "---|" * len(frame.columns)]
+    lines += ["| " + " | ".join(cell(v) for v in row) + " |" for row in frame.itertuples(False)]
+    return "\n".join(lines)
+
+
+def report(folder: str | os.PathLike, *, threshold: float = 1.0) -> str:
+    """The results page's tables from a study folder of ``caresser study --variants
+    caresser,adapt`` (its ``therapist.csv`` and ``sessions.csv``): the paired differences
+    overall and per group (p to 3 decimals), then the exercises ``adapt`` played."""
+    folder = Path(folder)
+    therapist = pd.read_csv(folder / "therapist.csv")
+    sessions = pd.read_csv(folder / "sessions.csv")
+    measures = adaptation_measures(therapist, sessions, threshold=threshold)
+    table = paired_differences(measures)
+    table["95% CI"] = [
+        f"[{lo:+.2f}, {hi:+.2f}]" for lo, hi in zip(table.ci_low, table.ci_high, strict=True)
+    ]
+    table["p"] = [f"{p:.3f}" for p in table["p"]]
+    shown = table[["measure", "baseline", "variant", "difference", "95% CI", "p", "n"]]
+    shown = shown.rename(
+        columns={"baseline": "caresser", "variant": "adapt", "difference": "adapt - caresser"}
+    )
+    played = exercises_played(sessions)
+    return (
+        f"{_markdown(shown)}\n\nExercises played by adapt (sessions, over replications and "
+        f"patients):\n\n{_markdown(played)}\n"
+    )
+
+
+if __name__ == "__main__":  # python -m caresser_gym.studies.adaptation STUDY_FOLDER
+    import sys
+
+    print(report(sys.argv[1]))
+
+
+__all__ = ["MEASURES", "adaptation_measures", "exercises_played", "paired_differences", "report"]

@@ -106,3 +106,15 @@ def test_exercises_played_counts_sessions_per_group():
     assert counts.loc[counts.exercise == "a/3", "S1"].sum() == 4 * 3
     with pytest.raises(ValueError, match="records no exercise"):
         exercises_played(sessions, "caresser")
+
+
+def test_the_report_prints_the_paired_table_and_the_exercises_played(tmp_path):
+    from caresser_gym.studies.adaptation import report
+
+    therapist, sessions = tables(2)
+    therapist.to_csv(tmp_path / "therapist.csv", index=False)
+    sessions.to_csv(tmp_path / "sessions.csv", index=False)
+    text = report(tmp_path)
+    assert "| measure | caresser | adapt | adapt - caresser | 95% CI | p | n |" in text
+    assert "| robot_sd |" in text and "| near_target_mci |" in text
+    assert "| mci | a/3 |" in text
