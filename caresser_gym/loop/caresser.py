@@ -85,6 +85,7 @@ from caresser_gym.sim.goal import (
     tracker_mode,
     validated_simulate,
 )
+from caresser_gym.sim.saturation import SaturationReport
 from caresser_gym.task.exercise import DEFAULT_TIMEOUT
 from caresser_gym.task.mdp import ExerciseMDP
 
@@ -280,6 +281,12 @@ class SessionResult:
     outcome_table: np.ndarray | None = None
     level_table: np.ndarray | None = None
     proposal: ExerciseProposal | None = None
+
+    @property
+    def saturation(self) -> SaturationReport | None:
+        """The tracker's saturation after the session this pass learnt from (exercise
+        adaptation only; :mod:`caresser_gym.sim.saturation`)."""
+        return None if self.proposal is None else self.proposal.saturation
 
     @property
     def planned_attempts(self) -> float:

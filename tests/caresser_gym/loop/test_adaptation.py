@@ -238,6 +238,7 @@ def test_the_loop_proposes_an_exercise_after_every_robot_session_and_learns_on_t
     )
     assert result.proposal is not None and result.proposal.current == harder
     assert result.proposal.target == caresser.expected_score
+    assert result.saturation is result.proposal.saturation and first.saturation is None
     # GOAL and the MDP used the network moved to the exercise just played
     moved = outcome_table_on(result.profile.patient, harder, own, config.adaptation.response)
     np.testing.assert_allclose(result.outcome_table, moved)
