@@ -53,7 +53,7 @@ from caresser_gym.learning.evaluation import action_match
 from caresser_gym.loop.adaptation import AdaptationConfig
 from caresser_gym.loop.caresser import UPDATE_RULES, Caresser, CaresserConfig, SessionResult
 from caresser_gym.loop.personalise import HybridCaresser
-from caresser_gym.patients.difficulty import person_playing
+from caresser_gym.patients.difficulty import DifficultyResponse, person_playing
 from caresser_gym.patients.virtual import SESSIONS, STUDY_SIZE
 from caresser_gym.patients.world import (
     STREAMS,
@@ -173,6 +173,12 @@ VARIANTS: dict[str, Variant] = {
             "session plays the neighbouring exercise predicted nearest m_s (the person responds "
             "to difficulty by assumption D1)",
             (("adaptation", AdaptationConfig()),),
+        ),
+        Variant(
+            "adapt-steep",
+            "adapt with a difficulty response D1 twice as steep (0.5 logits per exercise step, "
+            "1 per digit): how much the results depend on the assumption",
+            (("adaptation", AdaptationConfig(DifficultyResponse(per_step=0.5, per_digit=1.0))),),
         ),
     )
 }

@@ -21,6 +21,8 @@ def tables():
 def test_the_adapt_variant_is_the_papers_loop_with_exercise_adaptation():
     config = VARIANTS["adapt"].config(TINY)
     assert config.adaptation is not None and VARIANTS["caresser"].config(TINY).adaptation is None
+    steep = VARIANTS["adapt-steep"].config(TINY).adaptation.response
+    assert (steep.per_step, steep.per_digit) == (0.5, 1.0)
 
 
 def test_both_variants_meet_the_same_people_and_play_their_first_session_alike(tables):
