@@ -154,34 +154,41 @@ def _markdown(frame: pd.DataFrame, digits: int = 2) -> str:
     return "\n".join(lines)
 
 
-def report(folder: str | os.PathLike, *, threshold: float = 1.0) -> str:
+def report(
+    folder: str | os.PathLike,
+    variant: str = "adapt",
+    baseline: str = "caresser",
+    *,
+    threshold: float = 1.0,
+) -> str:
     """The results page's tables from a study folder of ``caresser study --variants
     caresser,adapt`` (its ``therapist.csv`` and ``sessions.csv``): the paired differences
-    overall and per group (p to 3 decimals), then the exercises ``adapt`` played."""
+    ``variant - baseline`` overall and per group (p to 3 decimals), then the exercises
+    ``variant`` played."""
     folder = Path(folder)
     therapist = pd.read_csv(folder / "therapist.csv")
     sessions = pd.read_csv(folder / "sessions.csv")
     measures = adaptation_measures(therapist, sessions, threshold=threshold)
-    table = paired_differences(measures)
+    table = paired_differences(measures, variant, baseline)
     table["95% CI"] = [
         f"[{lo:+.2f}, {hi:+.2f}]" for lo, hi in zip(table.ci_low, table.ci_high, strict=True)
     ]
     table["p"] = [f"{p:.3f}" for p in table["p"]]
     shown = table[["measure", "baseline", "variant", "difference", "95% CI", "p", "n"]]
     shown = shown.rename(
-        columns={"baseline": "caresser", "variant": "adapt", "difference": "adapt - caresser"}
+        columns={"baseline": baseline, "variant": variant, "difference": f"{variant} - {baseline}"}
     )
-    played = exercises_played(sessions)
+    played = exercises_played(sessions, variant)
     return (
-        f"{_markdown(shown)}\n\nExercises played by adapt (sessions, over replications and "
+        f"{_markdown(shown)}\n\nExercises played by {variant} (sessions, over replications and "
         f"patients):\n\n{_markdown(played)}\n"
     )
 
 
-if __name__ == "__main__":  # python -m caresser_gym.studies.adaptation STUDY_FOLDER
+if __name__ == "__main__":  # python -m caresser_gym.studies.adaptation STUDY [VARIANT [BASE]]
     import sys
 
-    print(report(sys.argv[1]))
+    print(report(*sys.argv[1:4]))
 
 
 __all__ = ["MEASURES", "adaptation_measures", "exercises_played", "paired_differences", "report"]
