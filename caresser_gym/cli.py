@@ -224,11 +224,14 @@ def figure_output(args: argparse.Namespace):
 
 
 def _config(args: argparse.Namespace):
+    from caresser_gym.loop.adaptation import AdaptationConfig
     from caresser_gym.loop.caresser import CaresserConfig
     from caresser_gym.sim.goal import GoalConfig, TimingRule
 
     timing = TimingRule() if getattr(args, "timing", False) else None  # run and app have it
+    adapt = getattr(args, "adapt_exercise", False)  # only run has --adapt-exercise
     return CaresserConfig(
+        adaptation=AdaptationConfig() if adapt else None,
         goal=GoalConfig(epochs=args.epochs, runs=args.runs, epsilon=args.epsilon, timing=timing),
         learning=_learning_config(args),
         update=args.update,
@@ -312,6 +315,18 @@ def _add_loop_options(parser: argparse.ArgumentParser) -> None:
     _add_learning_options(group)
 
 
+def _add_adapt_option(parser: argparse.ArgumentParser, then: str) -> None:
+    """``--adapt-exercise`` (read by :func:`_config`): exercise adaptation, issue 28."""
+    parser.add_argument(
+        "--adapt-exercise",
+        action="store_true",
+        help="adapt the exercise between robot sessions: when the tracker saturates (lev_0 "
+        "and still better than expected, or the most help and still worse) the neighbouring "
+        "exercise whose predicted attempts are nearest m_s is proposed; "
+        f"{then} (docs/design/exercise-adaptation.md)",
+    )
+
+
 def _add_learning_options(group) -> None:
     """The options of :func:`_learning_config`, their defaults those of
     :class:`LearningConfig`."""
@@ -387,7 +402,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     from caresser_gym.records.folders import check_folder
     from caresser_gym.records.io import read_json
     from caresser_gym.studies.plots import plot_run
-    from caresser_gym.studies.rundir import RUN_DIRECTORY, run_patient_study, run_steps
+    from caresser_gym.studies.rundir import (
+        RUN_DIRECTORY,
+        exercise_proposals,
+        run_patient_study,
+        run_steps,
+    )
 
     check_folder(args.out, RUN_DIRECTORY, fresh=args.fresh, name="--out")
     patient = Path(args.patient) if args.patient else default_patient_dir()
@@ -420,7 +440,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         )
     )
     print(f"CARESSER run for {patient} (seed {args.seed}) -> {out}")
-    _print_table(summary, SUMMARY_COLUMNS)
+    _print_table(summary, [*SUMMARY_COLUMNS, "exercise"])
+    for session, proposal in exercise_proposals(out):
+        print(f"exercise after session {session}: {proposal['reason']}")
     steps = run_steps(out)
     timing = read_json(steps[-1] / "learned.json", "learned step").get("goal_timing")
     if timing is not None:  # a timing run: where GOAL's therapist took his waits from
@@ -1244,6 +1266,7 @@ def _add_app_parser(commands) -> None:
         "(default en; a translated copy of caresser_app.pot adds one)",
     )
     _add_loop_options(app)
+    _add_adapt_option(app, "the therapist's page shows it and why, to accept or override")
     app.set_defaults(func=cmd_app)
 
 
@@ -1463,6 +1486,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="learn when to assist as well as which level: GOAL's therapist waits by "
         "sim.goal.TimingRule's defaults and the robot's policy chooses a level and a moment "
         "(docs/design/timing.md)",
+    )
+    _add_adapt_option(
+        run,
+        "the next session plays it (the virtual patient responds to difficulty by assumption D1)",
     )
     run.add_argument(
         "--seed",

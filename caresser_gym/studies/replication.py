@@ -26,8 +26,13 @@ have a level and a moment, the patient answers on their timed dynamics). In a st
 true unassisted chances, for every variant (so that ``timing`` and ``caresser`` learn from the
 same therapist sessions), and every variant's robot sessions get the wait measures of
 :mod:`caresser_gym.studies.waits` (a level-only robot offers now); ``timing``'s measures are
-also paired with ``caresser``'s (its ``baseline``). After every robot session the loop gets the session's log and the therapist's report
-sheet (his ratings and corrections); only the variants that use them are changed by them.
+also paired with ``caresser``'s (its ``baseline``). ``adapt`` is the paper's loop with
+exercise adaptation (:mod:`caresser_gym.loop.adaptation`): each robot session plays the
+exercise proposed after the one before, and the person plays it by the difficulty response D1
+(:mod:`caresser_gym.patients.difficulty`), so the rows record the exercise played
+(``exercise``, ``exercise_step``, ``digits``). After every robot session the loop gets the
+session's log and the therapist's report sheet (his ratings and corrections); only the
+variants that use them are changed by them.
 
 Random streams (:mod:`caresser_gym.patients.world`): person i's questionnaire and therapist
 sessions from ``therapist_phase_rng(seed, i)``, their robot sessions from ``person_rng(seed, i,
@@ -54,8 +59,10 @@ import pandas as pd
 from caresser_gym import stats
 from caresser_gym.bn.questionnaire import Questionnaire
 from caresser_gym.learning.evaluation import action_match
+from caresser_gym.loop.adaptation import AdaptationConfig
 from caresser_gym.loop.caresser import UPDATE_RULES, Caresser, CaresserConfig, SessionResult
 from caresser_gym.loop.personalise import HybridCaresser
+from caresser_gym.patients.difficulty import DifficultyResponse, person_playing
 from caresser_gym.patients.virtual import SESSIONS, STUDY_SIZE
 from caresser_gym.patients.world import (
     STREAMS,
@@ -68,6 +75,7 @@ from caresser_gym.patients.world import (
     world_config,
 )
 from caresser_gym.records.episodes import Episodes
+from caresser_gym.records.logs import with_exercise
 from caresser_gym.sim.goal import TimingRule, Tracker, timed_policy
 from caresser_gym.studies import waits
 from caresser_gym.studies.cohort import therapist_policies
@@ -178,6 +186,19 @@ VARIANTS: dict[str, Variant] = {
             "waits by TimingRule; docs/design/timing.md)",
             (("goal.timing", TimingRule()),),
             baseline="caresser",
+        ),
+        Variant(
+            "adapt",
+            "the paper's loop with exercise adaptation: when the tracker saturates, the next "
+            "session plays the neighbouring exercise predicted nearest m_s (the person responds "
+            "to difficulty by assumption D1)",
+            (("adaptation", AdaptationConfig()),),
+        ),
+        Variant(
+            "adapt-steep",
+            "adapt with a difficulty response D1 twice as steep (0.5 logits per exercise step, "
+            "1 per digit): how much the results depend on the assumption",
+            (("adaptation", AdaptationConfig(DifficultyResponse(per_step=0.5, per_digit=1.0))),),
         ),
     )
 }
@@ -318,16 +339,23 @@ def _robot_phase(
 
     rows, levels, visits = [], [], []
     result = caresser.offline(rng(0, "learning"))
+    adaptation, exercise = caresser.config.adaptation, caresser.own_exercise
     for k in range(1, sessions + 1):
         policy = result.learned.policy
+        # exercise adaptation: the person on the exercise proposed after the session before
+        player = (
+            person if adaptation is None else person_playing(person, exercise, adaptation.response)
+        )
         # A timed policy (3 L actions) is judged by its levels whatever their moment.
         level_probs = waits.level_probabilities(policy.probabilities, n_levels)
         greedy = level_probs.argmax(axis=1)
-        truth = person.outcome_table("robot", k)
-        preferred = person.preference("robot", k)
-        log = person.play("robot", k, policy, rng(k, "play"))
+        truth = player.outcome_table("robot", k)
+        preferred = player.preference("robot", k)
+        log = player.play("robot", k, policy, rng(k, "play"))
+        if adaptation is not None:
+            log = with_exercise(log, exercise.rule, exercise.digits)
         played = _episode(person, log)
-        sheet = person.rate("robot", k, log, rng(k, "ratings"))
+        sheet = player.rate("robot", k, log, rng(k, "ratings"))
         seen = expected_visits(truth, policy.probabilities)  # on the timed dynamics if timed
         on_paper = paper_policy(greedy, seen, layout, n_levels)
         preferred_paper = paper_policy(preferred, seen, layout, n_levels)
@@ -354,20 +382,32 @@ def _robot_phase(
             timed = Episodes.from_log(
                 log, n_levels=n_levels, max_attempts=layout.max_attempts, timing=True
             )
+            # What GOAL's therapist demonstrated: the timed loop's waits (the therapist's
+            # logged ones, the rule elsewhere: Caresser.goal_timing); the rule for a level-only
+            # loop, whose GOAL offers at once.
+            demonstrated = result.timing or timing
             rows[-1] |= waits.session_waits(
                 timed,
                 policy.probabilities,
                 timing.moments(truth),
-                timing.moments(result.outcome_table),  # what GOAL's therapist demonstrated
+                demonstrated.moments(result.outcome_table),
                 layout,
                 n_levels,
             )
+        if adaptation is not None:
+            rows[-1] |= {
+                "exercise": exercise.label,
+                "exercise_step": exercise.step,
+                "digits": exercise.digits,
+            }
         levels.append(greedy)
         visits.append(seen)
         if k < sessions:  # the therapist's report sheet goes with the log (Sect. 6.8)
             result = caresser.update(
                 log, rng(k, "learning"), ratings=sheet.ratings, corrections=sheet.corrections
             )
+            if result.proposal is not None:
+                exercise = result.proposal.proposed
     return rows, np.stack(levels), np.stack(visits)
 
 

@@ -13,9 +13,11 @@ Per robot session (columns of ``sessions.csv``, :func:`session_waits`):
 * ``wait_agreement_moves``: the share of the session's moves whose moment is the therapist's
   moment at that move's state;
 * ``wait_agreement_model``: the share of the reachable live states where the played policy's
-  moment is the rule's moment on the loop's own patient model of that session (the moments
-  GOAL's therapist demonstrated to it): what MCE-IRL learnt, apart from how far the model's
-  unassisted chances are from the true ones;
+  moment is the one GOAL's therapist demonstrated to it (the timed loop's waits,
+  :meth:`~caresser_gym.loop.caresser.Caresser.goal_timing`: the therapist's logged moments,
+  the rule on the loop's own patient model where none was logged; for a level-only loop the
+  rule on its model): what MCE-IRL learnt, apart from how far those moments are from the true
+  ones;
 * ``offers_seen``: moves with an assistance offer (a level above lev_0) that the patient saw:
   they had not moved by the moment;
 * ``offers_saved``: moves with an assistance offer planned that the patient did not need: they
