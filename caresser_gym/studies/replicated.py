@@ -121,14 +121,15 @@ VARIANT_CPU_SECONDS = {
     "acting": 4.91,
     "corrections": 3.30,
     "hybrid": 3.71,
-    "timing": 5.95,
+    "timing": 6.44,
 }
 """Seconds of one replication of each variant for the study's 22 patients, as measured by the
 20-replication study of the calibrated world (``docs/study/worlds/calibrated/study.json``,
 ``timing``: a 2-core AMD EPYC, 2 workers, nothing else running). ``timing`` was measured on
-the same machine under load (``docs/study/timing/paper/study.json``: 25.5 s against
-caresser's 16.7 s in the same cells) and scaled by caresser's seconds here. For
-:func:`expected_seconds` only: another machine, world or load takes other times."""
+the same machine in the calibrated world's timing study (``docs/study/timing/calibrated/
+study.json``: 7.02 s against caresser's 4.25 s in the same cells, with another study ending
+beside it) and scaled by caresser's seconds here. For :func:`expected_seconds` only: another
+machine, world or load takes other times."""
 THERAPIST_PHASE_SECONDS = 1.06
 """The same study's seconds per replication outside the variants (cohort, therapist phase)."""
 STARTUP_SECONDS = 15.0
