@@ -96,9 +96,10 @@ def test_a_misnamed_built_in_kind_says_which_module_failed_to_register_it(monkey
 def test_every_scalar_setting_of_the_loop_is_a_study_parameter():
     parameters = get_kind("study-replication").parameters
     for config, skip in (
-        (CaresserConfig, {"goal", "learning"}),
-        # GoalConfig.timing is a rule, not a scalar: the timing robot has its own study
-        # (caresser_gym.studies.timing), not a study-replication parameter
+        # CaresserConfig.adaptation is a settings object, not a scalar: the study's adapt
+        # variants set it (caresser_gym.studies.replication.VARIANTS)
+        (CaresserConfig, {"goal", "learning", "adaptation"}),
+        # GoalConfig.timing is a rule, not a scalar: the study's timing variant sets it
         (GoalConfig, {"mode", "timing"}),
         (LearningConfig, set()),
     ):
