@@ -203,6 +203,12 @@ def train_sb3(
             tensorboard_log=tensorboard_log,
             **config.kwargs(),
         )
+        if tensorboard_log is None:
+            # SB3's default logger writes nothing here, yet makes an empty SB3-<time> folder in
+            # the temporary directory at every learn(): one per RL cell of a benchmark.
+            from stable_baselines3.common.logger import Logger
+
+            model.set_logger(Logger(folder=None, output_formats=[]))
         callback = CheckpointCallback()
         # A margin over the budget: the callback, not SB3's rounding to whole rollouts, stops.
         margin = config.n_envs * getattr(config, "n_steps", 1)

@@ -82,6 +82,17 @@ def test_sb3_training_leaves_the_global_random_state_and_threads_untouched():
     assert torch.get_num_threads() == threads
 
 
+@pytest.mark.parametrize("method", ["ppo", "dqn"])
+def test_sb3_training_leaves_nothing_in_the_temporary_directory(method, tmp_path, monkeypatch):
+    pytest.importorskip("stable_baselines3")
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
+    baselines.train_sb3(method, 256, seed=0)
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_missing_sb3_names_the_install_command(monkeypatch):
     monkeypatch.setitem(sys.modules, "stable_baselines3", None)
     with pytest.raises(ImportError, match=r'pip install "caresser-gym\[rl\]"'):
