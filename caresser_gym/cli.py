@@ -229,7 +229,7 @@ def _config(args: argparse.Namespace):
     from caresser_gym.sim.goal import GoalConfig, TimingRule
 
     timing = TimingRule() if getattr(args, "timing", False) else None  # run and app have it
-    adapt = getattr(args, "adapt_exercise", False)  # only run has --adapt-exercise
+    adapt = getattr(args, "adapt_exercise", False)  # run and app have it
     return CaresserConfig(
         adaptation=AdaptationConfig() if adapt else None,
         goal=GoalConfig(epochs=args.epochs, runs=args.runs, epsilon=args.epsilon, timing=timing),

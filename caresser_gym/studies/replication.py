@@ -385,7 +385,7 @@ def _robot_phase(
             # What GOAL's therapist demonstrated: the timed loop's waits (the therapist's
             # logged ones, the rule elsewhere: Caresser.goal_timing); the rule for a level-only
             # loop, whose GOAL offers at once.
-            demonstrated = result.timing or timing
+            demonstrated = timing if result.timing is None else result.timing
             rows[-1] |= waits.session_waits(
                 timed,
                 policy.probabilities,

@@ -165,11 +165,9 @@ def write_summary(folder: str | os.PathLike, spec: SweepSpec) -> pd.DataFrame:
         # Blocks that differ only in a fixed parameter are different settings: separate groups
         # (group_by pools over grid parameters only; a fixed one to pool over goes in the grid).
         split = spec.block_names
-        results, given = load_results(folder), []
-        if split:
-            full = load_results(folder, parameters=True)
-            given = [c for c in full.columns if c not in results.columns]  # never metrics
-            results = full
+        results = load_results(folder, parameters=bool(split))
+        # with parameters, every one a cell received is a column too, never a metric
+        given = {n for b in spec.blocks for n in b.job.defaults() | b.params} if split else set()
         group_by = [*(["job"] if len(spec.kinds) > 1 else []), *spec.group_by, *split]
         summary = summarise_results(
             results, group_by, parameters=[*spec.grid_names, *given], metrics=spec.metrics

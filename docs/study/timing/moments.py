@@ -32,7 +32,7 @@ def person_moments(world: str, seed: int) -> list[dict]:
     for person in cohort_of(world, seed, 10, 12):
         questionnaire, logs, _ = _therapist_phase(person, seed, STUDY_SESSIONS, RULE)
         loop = VARIANTS["timing"].make(questionnaire, logs, CaresserConfig())
-        model = loop._tables(loop.offline_profile(), [], [])[0]
+        model = loop.offline_profile().outcome_table  # what the offline phase plans with
         demonstrated = loop.goal_timing().at_es_att(model)
         on_model = RULE.table(model)
         robot_day = RULE.table(person.outcome_table("robot", 1))
