@@ -15,6 +15,8 @@ ratios are in ``extra_info``.
 
 from __future__ import annotations
 
+import os
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -28,6 +30,11 @@ SINGLE_SYNC_STEPS = 20_000
 NUM_ENVS = 1024
 VECTOR_STEPS = 500
 VECTOR_SYNC_STEPS = 10
+if os.environ.get("CARESSER_BENCHMARK_SMOKE") == "1":  # benchmarks/conftest.py
+    # Nothing is timed: a few episodes of each env and a small vector env run the same code
+    # (making 1,024 wrapped envs for SyncVectorEnv was most of this file's smoke time).
+    SINGLE_STEPS, SINGLE_SYNC_STEPS = 2_000, 500
+    NUM_ENVS, VECTOR_STEPS, VECTOR_SYNC_STEPS = 16, 20, 2
 TARGET_SINGLE = 150_000
 TARGET_VECTOR = 10_000_000
 _RESULTS: dict[str, float] = {}
