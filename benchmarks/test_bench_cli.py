@@ -37,6 +37,9 @@ TARGET_RATIO = 0.40
 EPISODES = 50
 _RESULTS: dict[str, float] = {}
 _CPU: dict[str, list[float]] = {}
+SMOKE = os.environ.get("CARESSER_BENCHMARK_SMOKE") == "1"  # benchmarks/conftest.py
+_SMOKE_FIRST_CACHE: list[Path] = []
+"""In a smoke run, the cache that test_first_learn_process filled (kept for warm_cache)."""
 
 
 def cli_env(cache: Path) -> dict[str, str]:
@@ -81,7 +84,13 @@ def workdir(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def warm_cache(workdir):
-    """A cache directory filled by one `caresser learn` process."""
+    """A cache directory filled by one `caresser learn` process.
+
+    In a smoke run it is the cache that test_first_learn_process's one process filled, when
+    that test ran: the same command with an empty cache, so a second one would only repeat it.
+    """
+    if _SMOKE_FIRST_CACHE:
+        return _SMOKE_FIRST_CACHE[0]
     cache = workdir / "warm-cache"
     caresser(LEARN, workdir, cache)
     assert any(cache.iterdir())
@@ -119,6 +128,9 @@ def test_first_learn_process(benchmark, workdir):
     )
     record(benchmark, "first")
     assert all(any(cache.iterdir()) for cache in caches)  # each one wrote its programs
+    if SMOKE:  # one round: its cache is the warm cache of the next tests
+        _SMOKE_FIRST_CACHE[:] = caches
+        return
     for cache in caches:
         shutil.rmtree(cache)
 
