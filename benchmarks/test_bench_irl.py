@@ -24,6 +24,7 @@ Problems (float64):
 from __future__ import annotations
 
 import importlib.util
+import os
 from pathlib import Path
 
 import jax
@@ -56,7 +57,11 @@ ref = _load_reference()
 LEARNING_RATE = 0.05  # irl's default Adam learning rate, used by both implementations
 GAP_TOL = 1e-3  # stop when max |f_theta - f_D| <= GAP_TOL (both implementations)
 SOLVE_2000_ITERATIONS = 5  # the NumPy reference needs seconds per iteration at 2,000 states
-BATCH_SIZE = 1000
+SMOKE = os.environ.get("CARESSER_BENCHMARK_SMOKE") == "1"  # benchmarks/conftest.py
+# A smoke run (nothing timed) solves batches of 32 MDPs: the same programs (the batch's length
+# aside) and loops; at 1,000, building the problems and looping over mce_irl took a quarter of
+# the whole smoke run.
+BATCH_SIZE = 32 if SMOKE else 1000
 BATCH_ITERATIONS = 100
 
 _REFERENCES = ("numpy", "imitation")
@@ -389,7 +394,8 @@ def test_batch_of_1000(benchmark, batch_problem, impl):
                 irl.mce_irl_batch(stacked, features, targets, **_BATCH_OPTIONS).theta
             )
 
-        run()
+        if not benchmark.disabled:  # compile outside the timing (a smoke run times nothing)
+            run()
         benchmark.pedantic(run, rounds=3, iterations=1)
     else:
         _one(mdps[0], features[0], targets[0])
@@ -606,7 +612,9 @@ def test_batch_of_1000_with_tolerances(benchmark, converging_batch, impl, optimi
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", irl.ConvergenceWarning)
-        if impl.startswith("batch"):  # compile outside the timing
+        if benchmark.disabled:  # a smoke run: nothing is timed, the one call below compiles
+            pass
+        elif impl.startswith("batch"):  # compile outside the timing
             irl.mce_irl_batch(stacked, features, targets, **options)
         else:
             irl.mce_irl(mdps[0], features[0], targets[0], **options)
