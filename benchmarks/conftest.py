@@ -5,7 +5,8 @@ smoke tests that the benchmarks still run (CI runs them so, in the README's test
 that mode ``CARESSER_BENCHMARK_SMOKE=1`` is set before the suites are imported, so that the
 ones that take minutes shrink their sizes (seeds, budgets, cells; see ``SMOKE`` in each), and
 the parametrizations listed in ``SMOKE_DESELECTED`` are left out: each runs the same code as a
-smaller case of its test that stays in, or as the irl tests, at a size that takes minutes.
+case that stays in (of its test, or of another suite), or as the irl tests, at a size or with a
+set-up that takes long.
 The smoke mode also compiles with most of XLA's optimisations off
 (``jax_disable_most_optimizations``, as tests/conftest.py does for the tests): nothing is timed,
 and most of a smoke run is compiling. A real benchmark run (``--benchmark-only``) is unchanged.
@@ -35,6 +36,18 @@ SMOKE_DESELECTED = {
     # The batch in one thread: tests/irl checks it against the threaded default.
     "test_bench_irl.py::test_batch_of_1000_with_tolerances[batch-1-thread-lbfgs]": "batch runs",
     "test_bench_irl.py::test_batch_of_1000_with_tolerances[batch-1-thread-adam]": "batch runs",
+    # test_bench_sweep.py: one cell-cost case runs the benchmark's code (a fresh worker, two
+    # seeds); the same benchmark-cell kind runs with q_learning-1000, smoke.toml's sweep runs
+    # both kinds (mce_irl at budget 10, a study replication) in workers, and
+    # test_bench_irl_vs_rl.py runs PPO, A2C and DQN at 1,000 steps.
+    "test_bench_sweep.py::test_cell_cost[study-replication]": "test_smoke_throughput runs it",
+    "test_bench_sweep.py::test_cell_cost[mce_irl-10]": "test_smoke_throughput runs it",
+    "test_bench_sweep.py::test_cell_cost[ppo-1000]": "q_learning-1000, irl_vs_rl's ppo",
+    "test_bench_sweep.py::test_cell_cost[a2c-1000]": "q_learning-1000, irl_vs_rl's a2c",
+    "test_bench_sweep.py::test_cell_cost[dqn-1000]": "q_learning-1000, irl_vs_rl's dqn",
+    # Ray with two workers: the same engine as ray-1 (only Ray's CPU count differs), and each
+    # case starts and stops a local Ray instance.
+    "test_bench_sweep.py::test_selftest_throughput[ray-2]": "ray-1 runs",
 }
 
 
