@@ -48,6 +48,10 @@ SMOKE_DESELECTED = {
     # Ray with two workers: the same engine as ray-1 (only Ray's CPU count differs), and each
     # case starts and stops a local Ray instance.
     "test_bench_sweep.py::test_selftest_throughput[ray-2]": "ray-1 runs",
+    # A third `caresser learn` process that compiles everything: tests/caresser_gym/test_jax.py
+    # runs `caresser --no-jax-cache learn` against a filled cache and checks that it compiles
+    # every program again and writes nothing, this benchmark's check.
+    "test_bench_cli.py::test_learn_process_without_cache": "test_jax.py runs it",
 }
 
 
