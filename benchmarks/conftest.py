@@ -30,6 +30,12 @@ SMOKE_DESELECTED = {
     "test_bench_irl.py::test_full_solve_cliff2000_to_convergence": "full solves run on cliff90",
     "test_bench_irl.py::test_one_iteration_one_hot_state_features[100x20-imitation]": "7x4 runs",
     "test_bench_irl.py::test_one_iteration_one_hot_state_features[100x20-numpy]": "7x4 runs",
+    "test_bench_irl.py::test_one_iteration_one_hot_state_features[100x20-jax-one-hot]": "7x4 runs",
+    "test_bench_irl.py::test_one_iteration_one_hot_state_features[100x20-jax-tabular]": "7x4 runs",
+    "test_bench_irl.py::test_one_iteration_one_hot_state_features[100x20-jax-in-loop]": "7x4 runs",
+    "test_bench_irl.py::test_one_iteration_one_hot_state_features[100x20-jax-in-loop-tabular]": (
+        "7x4 runs"
+    ),
     # Discounted value iteration to convergence takes minutes at this size; the Newton solve
     # of the same problem runs, and tests/irl covers value iteration.
     "test_bench_irl.py::test_discounted_cliff90_full_solve[value_iteration]": "newton runs",
