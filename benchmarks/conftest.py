@@ -9,13 +9,19 @@ case that stays in (of its test, or of another suite), or as the irl tests, at a
 set-up that takes long.
 The smoke mode also compiles with most of XLA's optimisations off
 (``jax_disable_most_optimizations``, as tests/conftest.py does for the tests): nothing is timed,
-and most of a smoke run is compiling. A real benchmark run (``--benchmark-only``) is unchanged.
+and most of a smoke run is compiling. Its programs go to a temporary compilation cache that the
+run's own processes share and that is removed at its end: a smoke run compiles as it does on a
+fresh machine (CI), and never writes these unoptimised programs into the user's cache. A real
+benchmark run (``--benchmark-only``) is unchanged.
 """
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
 import sys
+import tempfile
 
 import pytest
 
@@ -72,9 +78,14 @@ def pytest_configure(config) -> None:
         os.environ[SMOKE_ENV] = "1"
         # JAX reads the variable when it is imported (the suites import it after this, and
         # the commands they start inherit it); a plugin may have imported JAX already.
-        os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"] = "1"
-        if "jax" in sys.modules:
-            sys.modules["jax"].config.update("jax_disable_most_optimizations", True)
+        cache = tempfile.mkdtemp(prefix="caresser-smoke-jax-cache-")
+        atexit.register(shutil.rmtree, cache, ignore_errors=True)
+        options = {"jax_disable_most_optimizations": True, "jax_compilation_cache_dir": cache}
+        os.environ["CARESSER_JAX_CACHE_DIR"] = cache  # caresser_gym's cache: the same one
+        for option, value in options.items():
+            os.environ[option.upper()] = str(value)
+            if "jax" in sys.modules:
+                sys.modules["jax"].config.update(option, value)
 
 
 def pytest_collection_modifyitems(config, items) -> None:
