@@ -13,7 +13,7 @@ import warnings
 from pathlib import Path
 
 import pytest
-from budgets import RUN_FLAGS, TINY_FLAGS
+from budgets import TINY_FLAGS
 
 from caresser_gym import __version__, cli
 from caresser_gym.cli import build_parser, main
@@ -21,6 +21,8 @@ from caresser_gym.learning.policy import Policy
 from caresser_gym.records.logs import LOG_COLUMNS, read_log
 
 ROOT = Path(__file__).resolve().parents[2]
+TINY_BUDGET = [flag for flag in TINY_FLAGS if flag not in ("--no-plots", "--quiet")]
+"""``TINY_FLAGS``' budgets alone: a quick run that still draws and shows its progress bar."""
 
 
 def one_line_error(capsys, command: str) -> str:
@@ -346,7 +348,7 @@ def test_the_commands_that_draw_are_those_with_figure_options():
 def test_run_prints_the_session_table_and_writes_steps_and_plots(tmp_path, capsys):
     out = tmp_path / "run"
     figures = ["--format", "pdf", "--dpi", "72"]
-    assert main(["run", "--out", str(out), "--sessions", "2", *RUN_FLAGS, *figures]) == 0
+    assert main(["run", "--out", str(out), "--sessions", "2", *TINY_BUDGET, *figures]) == 0
     captured = capsys.readouterr()
     printed = captured.out
     assert "CARESSER sessions" in captured.err and "3/3" in captured.err  # the progress bar
@@ -363,10 +365,9 @@ def test_run_prints_the_session_table_and_writes_steps_and_plots(tmp_path, capsy
 
 @pytest.mark.slow
 def test_update_folds_a_log_into_an_offline_run_and_refuses_the_same_session_twice(
-    tmp_path, capsys
+    tiny_run, tmp_path, capsys
 ):
-    simulated, real = tmp_path / "simulated", tmp_path / "real"
-    assert main(["run", "--out", str(simulated), "--sessions", "1", *TINY_FLAGS]) == 0
+    simulated, real = tiny_run, tmp_path / "real"  # the simulated run is only read
     assert main(["run", "--out", str(real), "--sessions", "0", *TINY_FLAGS]) == 0
     assert "CARESSER sessions" not in capsys.readouterr().err  # --quiet: no progress bar
     log = simulated / "session_07_to_policy_02" / "log.csv"
@@ -507,28 +508,44 @@ def test_ctrl_c_during_run_exits_130_in_one_line_and_the_rerun_resumes(tmp_path)
     ]
     assert lines[-1] == "caresser run: interrupted; rerun the same command to resume"
     assert "Traceback" not in err
-    rerun = caresser("run", "--out", str(out), "--sessions", "30", *TINY_FLAGS)
-    _, err = rerun.communicate(timeout=600)
-    assert rerun.returncode == 0, err
+    # The rerun in this process: resuming is the library's, not the interrupted process's.
+    assert main(["run", "--out", str(out), "--sessions", "30", *TINY_FLAGS]) == 0
     assert (out / "session_36_to_policy_31" / "learned.json").is_file()
     assert not [p for p in out.rglob("*") if p.name.endswith(".tmp") or p.name == ".lock"]
 
 
 @pytest.mark.slow
-def test_two_runs_into_one_directory_the_second_is_refused_naming_the_first(tmp_path):
+def test_two_runs_into_one_directory_the_second_is_refused_naming_the_first(tmp_path, capsys):
     out = tmp_path / "dup"
     first = caresser("run", "--out", str(out), "--sessions", "1", *TINY_FLAGS)
     wait_for(out / ".lock", first)
     first.send_signal(signal.SIGSTOP)  # holding the lock, whatever the machine's speed
-    try:
-        second = caresser("run", "--out", str(out), "--sessions", "1", *TINY_FLAGS)
-        _, err = second.communicate(timeout=300)
+    try:  # the second run is this process: another process than the first, as a shell's is
+        code = main(["run", "--out", str(out), "--sessions", "1", *TINY_FLAGS])
     finally:
         first.send_signal(signal.SIGCONT)
-    assert second.returncode == 1
-    assert f"caresser run: error: directory '{out}' is locked by process {first.pid}" in err
+    assert code == 1
+    line = one_line_error(capsys, "run")
+    assert f"caresser run: error: directory '{out}' is locked by process {first.pid}" in line
     _, err = first.communicate(timeout=600)
     assert first.returncode == 0, err
+
+
+def wait_until_it_holds_the_lock(folder: Path, process: subprocess.Popen) -> None:
+    """Wait until ``folder``'s lock file names ``process`` (a killed run leaves its file) or
+    ``process`` has ended."""
+    from caresser_gym.records.lock import LOCK_NAME, Owner
+
+    deadline = time.monotonic() + 300
+    while True:
+        try:
+            owner = Owner.from_text((folder / LOCK_NAME).read_text())
+        except OSError:
+            owner = None
+        if (owner is not None and owner.pid == process.pid) or process.poll() is not None:
+            return
+        assert time.monotonic() < deadline, f"{process.pid} did not lock {folder}"
+        time.sleep(0.02)
 
 
 def files(folder: Path) -> dict[str, bytes]:
@@ -548,19 +565,20 @@ def test_runs_killed_at_random_points_resume_to_the_uninterrupted_bytes(tmp_path
     import random
 
     argv = ["run", "--sessions", "2", "--seed", "3", *TINY_FLAGS]
+    # The uninterrupted run, and below the rerun that finishes the killed one, run in this
+    # process: only the kills need processes of their own (each pays Python's start-up).
     reference = tmp_path / "reference"
     start = time.monotonic()
-    process = caresser(*argv, "--out", str(reference))
-    _, err = process.communicate(timeout=600)
-    assert process.returncode == 0, err
+    assert main([*argv, "--out", str(reference)]) == 0
     duration = time.monotonic() - start
     rng = random.Random(0)
     out = tmp_path / "killed"
     left_behind = 0
-    for trial in range(6):
+    for trial in range(4):
         process = caresser(*argv, "--out", str(out))
-        if trial % 2:  # at a random moment
-            deadline = time.monotonic() + rng.uniform(0.5, duration)
+        if trial % 2:  # at a random moment of its work (it locks the folder once imported)
+            wait_until_it_holds_the_lock(out, process)
+            deadline = time.monotonic() + rng.uniform(0, 2 * duration)
             while time.monotonic() < deadline and process.poll() is None:
                 time.sleep(0.02)
         else:  # in the middle of a write: as soon as a temporary entry appears
@@ -572,9 +590,7 @@ def test_runs_killed_at_random_points_resume_to_the_uninterrupted_bytes(tmp_path
         if out.is_dir():  # every step folder there is complete: written whole or not at all
             for step in [*out.glob("offline_*"), *out.glob("session_*")]:
                 assert (step / "learned.json").is_file(), step
-    rerun = caresser(*argv, "--out", str(out))
-    _, err = rerun.communicate(timeout=600)
-    assert rerun.returncode == 0, err
+    assert main([*argv, "--out", str(out)]) == 0
     assert files(out) == files(reference)
     assert temporaries(out) == [] and not (out / ".lock").exists()
     assert left_behind > 0  # some kill did land in a write, so removal was exercised
@@ -677,7 +693,7 @@ def test_infinite_settings_are_refused_naming_the_flag(tmp_path, capsys):
 
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
-    """A run directory of one robot session at tiny budgets, to be copied and tampered with."""
+    """A run directory of one robot session at tiny budgets: read, or copied and tampered with."""
     out = tmp_path_factory.mktemp("tiny") / "run"
     assert main(["run", "--out", str(out), "--sessions", "1", *TINY_FLAGS]) == 0
     return out

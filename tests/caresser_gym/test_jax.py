@@ -158,14 +158,12 @@ print(compiled - events.count("/jax/compilation_cache/cache_hits"))
 
 @pytest.mark.slow
 def test_a_second_learn_process_compiles_nothing_and_no_jax_cache_compiles_again(tmp_path):
+    from caresser_gym.cli import main
+
     cache = tmp_path / "cache"
     env = clean_env(CARESSER_JAX_CACHE_DIR=str(cache))
-    python(
-        "from caresser_gym.cli import main\n"
-        "main(['simulate', '--episodes', '20', '--out', 'e.csv'])",
-        env,
-        cwd=tmp_path,
-    )
+    # The episodes come from this process: only the learning processes' compilations count.
+    assert main(["simulate", "--episodes", "20", "--out", str(tmp_path / "e.csv")]) == 0
 
     def learn(*flags: str) -> int:
         return int(run_python(["-c", LEARN, *flags], env, cwd=tmp_path).splitlines()[-1])
