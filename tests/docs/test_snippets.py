@@ -30,7 +30,10 @@ FILES = [
 ]
 SMALL_BUDGETS: dict[str, list[tuple[str, str]]] = {
     "README.md": [("seed=0).learn(2_048)", "seed=0, n_steps=64, batch_size=64).learn(64)")],
-    "docs/guide/ecosystem.md": [(".learn(5_000)", ".learn(256)")],
+    # PPO's smallest update: one rollout of 16 steps in each of the 4 environments, one minibatch
+    "docs/guide/ecosystem.md": [
+        ("seed=0).learn(5_000)", "seed=0, n_steps=16, batch_size=64).learn(64)")
+    ],
 }
 SLOW: set[tuple[str, int]] = {
     ("README.md", 0),  # torch and Stable-Baselines3's imports, a PPO update
