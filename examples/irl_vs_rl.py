@@ -13,7 +13,7 @@ then the table of the bundled patient is printed, and everything is in runs/irl_
 Needs the rl extra for the SB3 methods (pip install "caresser-gym[rl]"); without it only
 Q-learning runs. About three minutes on two CPU cores; --small (or
 CARESSER_EXAMPLE_BUDGET=small, how CI runs it) takes one task (the bundled patient), one seed,
-10 demonstrations and 1,000 environment steps.
+10 demonstrations and 1,000 environment steps, in one worker process.
 
 Run: python examples/irl_vs_rl.py [--small]
 """
@@ -49,6 +49,7 @@ def main() -> None:
         "runs/irl_vs_rl_small" if small else "runs/irl_vs_rl",
         grid=grid,
         command=f"python examples/irl_vs_rl.py{' --small' if small else ''}",
+        workers=1 if small else None,  # a dozen quick cells: one worker's start-up, not one per CPU
     )
     print(
         f"{report.cells} cells ({report.ran} run now) in {report.seconds:.0f} s, "
