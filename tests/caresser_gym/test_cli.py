@@ -578,6 +578,7 @@ def test_runs_killed_at_random_points_resume_to_the_uninterrupted_bytes(tmp_path
         process = caresser(*argv, "--out", str(out))
         if trial % 2:  # at a random moment of its work (it locks the folder once imported)
             wait_until_it_holds_the_lock(out, process)
+            # up to twice this warm process's run: a new one loads its programs from the cache
             deadline = time.monotonic() + rng.uniform(0, 2 * duration)
             while time.monotonic() < deadline and process.poll() is None:
                 time.sleep(0.02)
