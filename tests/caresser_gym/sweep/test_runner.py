@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -17,6 +18,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from caresser_gym.cli import main
 from caresser_gym.records.lock import LockHeld, acquire, read_owner
 from caresser_gym.sweep import load_results, parse_spec, run_sweep
 from caresser_gym.sweep.engines import WorkerDied, make_engine
@@ -62,10 +64,26 @@ def _rows(path):
         return list(csv.reader(f))
 
 
-def test_results_are_the_hand_computed_values_in_cell_order(tmp_path, write_spec):
-    report = run_sweep(write_spec(UNEVEN_SPEC), tmp_path / "out", workers=2, progress=False)
+@pytest.fixture(scope="module")
+def uneven(tmp_path_factory):
+    """UNEVEN_SPEC run once on two workers: (spec file, sweep directory, report). Tests that
+    write in the directory copy it first (``copy_of``)."""
+    folder = tmp_path_factory.mktemp("uneven")
+    spec = folder / "spec.toml"
+    spec.write_text(UNEVEN_SPEC, encoding="utf-8")
+    report = run_sweep(spec, folder / "out", workers=2, progress=False)
+    return spec, folder / "out", report
+
+
+def copy_of(folder, to):
+    shutil.copytree(folder, to)
+    return to
+
+
+def test_results_are_the_hand_computed_values_in_cell_order(uneven):
+    _, out, report = uneven
     assert (report.cells, report.ran, report.skipped, report.failed) == (18, 18, 0, 0)
-    table = load_results(tmp_path / "out")
+    table = load_results(out)
     assert table["cell_id"].tolist() == list(range(18))
     expected = [x * 1 + seed for x in (1.5, -2.0) for _ in range(3) for seed in (0, 1, 2)]
     assert table["value"].tolist() == expected
@@ -73,13 +91,10 @@ def test_results_are_the_hand_computed_values_in_cell_order(tmp_path, write_spec
     assert table["draw"].tolist() == draws
 
 
-def test_one_and_two_workers_give_the_same_results_file(tmp_path, write_spec):
-    spec = write_spec(UNEVEN_SPEC)
+def test_one_and_two_workers_give_the_same_results_file(uneven, tmp_path):
+    spec, two, _ = uneven
     run_sweep(spec, tmp_path / "one", workers=1, progress=False)
-    run_sweep(spec, tmp_path / "two", workers=2, progress=False)
-    assert (tmp_path / "one" / "results.csv").read_bytes() == (
-        tmp_path / "two" / "results.csv"
-    ).read_bytes()
+    assert (tmp_path / "one" / "results.csv").read_bytes() == (two / "results.csv").read_bytes()
 
 
 def test_a_failing_cell_records_its_error_and_the_others_go_on(tmp_path, write_spec):
@@ -101,19 +116,22 @@ def test_a_failing_cell_records_its_error_and_the_others_go_on(tmp_path, write_s
     assert (again.ran, again.skipped, again.failed) == (6, 6, 6)
 
 
-def test_a_rerun_of_a_finished_sweep_runs_nothing_and_summarises_again(tmp_path, write_spec):
-    spec = write_spec(UNEVEN_SPEC)
-    run_sweep(spec, tmp_path / "out", workers=2, progress=False)
-    before = (tmp_path / "out" / "results.csv").read_bytes()
-    report = run_sweep(spec, tmp_path / "out", workers=2, progress=False)
+def test_a_rerun_of_a_finished_sweep_runs_nothing_and_summarises_again(uneven, tmp_path):
+    spec, finished, _ = uneven
+    out = copy_of(finished, tmp_path / "out")
+    before = (out / "results.csv").read_bytes()
+    (out / "summary.csv").unlink()  # written again by the rerun
+    report = run_sweep(spec, out, workers=2, progress=False)
     assert (report.ran, report.skipped) == (0, 18)
-    assert (tmp_path / "out" / "results.csv").read_bytes() == before
-    assert (tmp_path / "out" / "summary.csv").is_file()
+    assert (out / "results.csv").read_bytes() == before
+    assert (out / "summary.csv").is_file()
     assert report.summary["n"].tolist() == [3] * 12  # 6 settings x (value, draw)
 
 
 @pytest.mark.slow
-def test_a_killed_sweep_resumes_to_the_results_of_an_uninterrupted_one(tmp_path, write_spec, cli):
+def test_a_killed_sweep_resumes_to_the_results_of_an_uninterrupted_one(
+    tmp_path, write_spec, cli, capsys
+):
     spec = write_spec(
         UNEVEN_SPEC.replace("work = 2000", "work = 2000\nsleep = 0.4").replace(
             "sleep = [0.2, 0.0, 0.1]", "y = [1, 2, 3]"
@@ -129,9 +147,9 @@ def test_a_killed_sweep_resumes_to_the_results_of_an_uninterrupted_one(tmp_path,
     # A write that a kill interrupted leaves a temporary file; the next run removes it.
     (out / ".results.csv.killed.tmp").write_text("cell_id,job,se")
     workers = set(pd.read_csv(out / "timings.csv")["pid"])
-    resumed = cli.run("sweep", spec, "--out", out, "--workers", "2", "--quiet")
-    assert resumed.returncode == 0, resumed.stderr
-    assert f"{len(rows) - 1} done before" in resumed.stdout
+    # The resume is the library's (the kill above is what needs a process of its own).
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "2", "--quiet"]) == 0
+    assert f"{len(rows) - 1} done before" in capsys.readouterr().out
     run_sweep(spec, tmp_path / "whole", workers=2, progress=False)
     assert (out / "results.csv").read_bytes() == (tmp_path / "whole" / "results.csv").read_bytes()
     assert list(out.rglob("*.tmp")) == []
@@ -165,13 +183,13 @@ def test_ctrl_c_exits_130_saying_how_to_resume_and_stops_the_workers(tmp_path, w
         pass
 
 
-def test_a_changed_spec_is_refused_in_one_line_and_fresh_starts_again(tmp_path, write_spec, cli):
-    out = tmp_path / "out"
-    run_sweep(write_spec(UNEVEN_SPEC), out, workers=2, progress=False)
+def test_a_changed_spec_is_refused_in_one_line_and_fresh_starts_again(
+    uneven, tmp_path, write_spec, capsys
+):
+    out = copy_of(uneven[1], tmp_path / "out")
     changed = write_spec(UNEVEN_SPEC.replace("x = [1.5, -2]", "x = [1.5, -3]"), "changed.toml")
-    result = cli.run("sweep", changed, "--out", out, "--quiet")
-    assert result.returncode == 2
-    assert result.stderr.splitlines() == [
+    assert main(["sweep", str(changed), "--out", str(out), "--quiet"]) == 2
+    assert capsys.readouterr().err.splitlines() == [
         f"caresser sweep: error: '{out}' holds a sweep of another spec (it differs in block 0: "
         "grid.x); use another --out, or --fresh to discard its 18 recorded cells"
     ]
@@ -180,17 +198,18 @@ def test_a_changed_spec_is_refused_in_one_line_and_fresh_starts_again(tmp_path, 
     assert load_results(out)["value"].min() == -3 + 0
 
 
-def test_fresh_is_refused_on_a_directory_the_project_did_not_create(tmp_path, write_spec, cli):
+def test_fresh_is_refused_on_a_directory_the_project_did_not_create(tmp_path, write_spec, capsys):
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "thesis.tex").write_text("precious")
-    result = cli.run("sweep", write_spec(UNEVEN_SPEC), "--out", tmp_path / "mine", "--fresh")
-    assert result.returncode == 2
-    assert "--fresh clears only a directory that caresser sweep created" in result.stderr
-    assert len(result.stderr.splitlines()) == 1
+    spec = write_spec(UNEVEN_SPEC)
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "mine"), "--fresh"]) == 2
+    err = capsys.readouterr().err
+    assert "--fresh clears only a directory that caresser sweep created" in err
+    assert len(err.splitlines()) == 1
     assert sorted(p.name for p in (tmp_path / "mine").iterdir()) == ["thesis.tex"]
 
 
-def test_a_locked_sweep_directory_is_refused_naming_its_holder(tmp_path, write_spec, cli):
+def test_a_locked_sweep_directory_is_refused_naming_its_holder(tmp_path, write_spec, capsys):
     out = tmp_path / "out"
     spec = write_spec(UNEVEN_SPEC)
     with acquire(out, command="caresser sweep other.toml"):
@@ -198,9 +217,9 @@ def test_a_locked_sweep_directory_is_refused_naming_its_holder(tmp_path, write_s
             LockHeld, match=rf"is locked by process {os.getpid()} \(caresser sweep other.toml\)"
         ):
             run_sweep(spec, out, workers=1, progress=False)
-        result = cli.run("sweep", spec, "--out", out, "--quiet")
-        assert result.returncode == 1  # as every command exits on a held directory
-        assert result.stderr.splitlines() == [
+        # flock locks are per open file: the command in this same process is refused too
+        assert main(["sweep", str(spec), "--out", str(out), "--quiet"]) == 1
+        assert capsys.readouterr().err.splitlines() == [
             f"caresser sweep: error: directory '{out}' is locked by process {os.getpid()} "
             f"(caresser sweep other.toml) since {read_owner(out).since}; wait for it to finish "
             "or stop it, or use another directory"
