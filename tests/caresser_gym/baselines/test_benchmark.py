@@ -352,20 +352,17 @@ def test_an_interrupted_benchmark_says_so_in_its_summary(tiny_run, tmp_path):
 
 
 @pytest.mark.slow
-def test_a_folder_of_a_version_without_starc_resumes_and_says_which_rows_lack_it(tmp_path):
+def test_a_folder_of_a_version_without_starc_resumes_and_says_which_rows_lack_it(
+    tiny_run, tmp_path
+):
     """Rows of an earlier version (no ``starc`` column) stay as they were; the cells that run
-    now get the column; the STARC summary of a group mixing both stays empty, and says so."""
-    grid = benchmark.Grid(
-        settings=(("frozenlake", "env", "soft-optimal"),),
-        demonstrations=(3,),
-        env_steps=(300,),
-        rl_methods=("q_learning",),
-        seeds=2,
-        name="no-sb3",
-    )
+    now get the column; the STARC summary of a group mixing both stays empty, and says so.
+
+    The earlier version's folder is a copy of ``tiny_run``'s with the column taken out."""
+    finished, logs, _ = tiny_run
     out = tmp_path / "bench"
-    first = benchmark.run_benchmark(out, grid=grid, workers=1, progress=False)
-    assert first.ran == first.cells == 16 and first.failed == 0
+    shutil.copytree(finished, out)
+    grid = TINY.with_options(tensorboard=str(logs))  # tiny_run's grid: the same spec
     # Make it an earlier version's folder: no starc column, and one MCE-IRL cell not yet run.
     sweep = pd.read_csv(out / "sweep" / "results.csv").drop(columns="starc")
     irl_cells = sweep[(sweep["method"] == "mce_irl") & (sweep["regime"] == "exact-model")]
@@ -374,8 +371,9 @@ def test_a_folder_of_a_version_without_starc_resumes_and_says_which_rows_lack_it
     # An earlier version wrote no row digests either (timings.csv without row_sha256).
     timings = pd.read_csv(out / "sweep" / "timings.csv").drop(columns="row_sha256")
     timings[timings["cell_id"] != rerun].to_csv(out / "sweep" / "timings.csv", index=False)
+    (out / "plots" / "performance_profile.png").unlink()  # drawn again from the new rows
     again = benchmark.run_benchmark(out, grid=grid, workers=1, progress=False)
-    assert again.ran == 1 and again.skipped == 15 and again.failed == 0
+    assert again.ran == 1 and again.skipped == 17 and again.failed == 0
     results = pd.read_csv(out / "results.csv")
     has_starc = results["starc"].notna()
     assert has_starc.sum() == 1 and results.loc[has_starc, "method"].item() == "mce_irl"
