@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import shutil
+import sys
 from importlib import resources
 from pathlib import Path
 
@@ -16,7 +16,6 @@ import numpy as np
 import pandas as pd
 import pytest
 from budgets import TINY
-from processes import checkout_env, run_python
 from scipy import stats as st
 
 from caresser_gym.cli import main
@@ -161,14 +160,13 @@ def test_help_shows_every_option_with_its_default(capsys):
 
 
 @pytest.mark.slow
-def test_the_quick_study_runs_end_to_end_from_the_command_line(tmp_path):
+def test_the_quick_study_runs_end_to_end_from_the_command_line(tmp_path, capsys):
+    # The command in this process (its replications run in the sweep's worker, a process of
+    # its own): a second Python process here would only import the package and JAX again.
     out = tmp_path / "quick"
     args = ["study", "--quick", "--replications", "2", "--out", str(out), "--quiet"]
-    stdout = run_python(
-        ["-m", "caresser_gym.cli", *args],
-        checkout_env(),
-        timeout=1800,
-    )
+    assert main([*args, "--workers", "1"]) == 0
+    stdout = capsys.readouterr().out
     assert "caresser study: 2 replications" in stdout
     assert "H5: significant in the paper's direction in" in stdout
     study = json.loads((out / "study.json").read_text())
@@ -437,16 +435,20 @@ def people(seed, n_mci, n_mild_dementia):
 
 
 @pytest.mark.slow
-def test_a_study_runs_in_a_world_defined_in_a_file_outside_the_package(tmp_path):
+def test_a_study_runs_in_a_world_defined_in_a_file_outside_the_package(
+    tmp_path, monkeypatch, request
+):
     (tmp_path / "rules_world.py").write_text(RULES_WORLD)
-    env = checkout_env()
-    env["PYTHONPATH"] = os.pathsep.join([str(tmp_path), env["PYTHONPATH"]])
+    # On the path of this process and so of the sweep's worker (a spawned process starts
+    # with its parent's sys.path), as PYTHONPATH puts it on a user's.
+    monkeypatch.syspath_prepend(str(tmp_path))
+    request.addfinalizer(lambda: sys.modules.pop("rules_world", None))  # forgotten afterwards
     out = tmp_path / "study"
     args = [
         "study", "--world", "rules_world:people", "--quick", "--replications", "2",
-        "--variants", "frozen", "--out", str(out), "--quiet", "--no-plots", "--workers", "2",
+        "--variants", "frozen", "--out", str(out), "--quiet", "--no-plots", "--workers", "1",
     ]  # fmt: skip
-    run_python(["-m", "caresser_gym.cli", *args], env, timeout=1800)
+    assert main(args) == 0
     study = json.loads((out / "study.json").read_text())
     jsonschema.validate(study, schema())
     assert study["world"] == "rules_world:people"
