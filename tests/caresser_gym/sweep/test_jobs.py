@@ -1,6 +1,6 @@
 """Tests of the job kinds: the registry, one tiny real cell of each kind checked against the
 library run by itself (``run_replication`` as ``caresser study`` runs it, ``baselines.run_benchmark_cell``),
-and the Ray engine against the local one on those cells."""
+and the Ray engine against the local one on selftest cells and a real JAX cell."""
 
 from __future__ import annotations
 
@@ -60,6 +60,24 @@ budget = [1000]
 kind = "benchmark-cell"
 method = ["optimal"]
 budget = [0]
+"""
+
+# The Ray test's spec: the selftest cells (one of which fails) and one real JAX cell, enough to
+# show that Ray's workers write the local engine's results file, at a fraction of TINY_SPEC's
+# cost (its study replication and other kinds are checked against the library above).
+RAY_SPEC = """
+seeds = [0]
+
+[[grid]]
+kind = "selftest"
+fail = [false, true]
+seeds = [0, 1]
+
+[[grid]]
+kind = "benchmark-cell"
+method = ["mce_irl"]
+regime = ["demo-model"]
+budget = [5]
 """
 
 
@@ -141,11 +159,15 @@ def test_a_cell_that_returns_arrays_fails_saying_how_to_flatten_them(monkeypatch
 
 @pytest.fixture(scope="module")
 def tiny_real_sweep(tmp_path_factory):
-    """The tiny real spec through the local engine: (results table, sweep directory)."""
+    """The tiny real spec through the local engine: (results table, sweep directory).
+
+    One worker process: another would import the package and load the JAX programs again (that
+    the worker count leaves the results as they are is test_runner.py's and test_replicated.py's).
+    """
     folder = tmp_path_factory.mktemp("tiny")
     (folder / "tiny.toml").write_text(TINY_SPEC)
     out = folder / "sweep"
-    report = run_sweep(folder / "tiny.toml", out, workers=2, progress=False)
+    report = run_sweep(folder / "tiny.toml", out, workers=1, progress=False)
     table = load_results(out, files=True)  # irl_history is stored beside results.csv
     assert HISTORY_COLUMN not in (out / "results.csv").read_text()
     assert report.failed == 2, table[["job", "error_message"]]  # the selftest cells that fail
@@ -212,16 +234,17 @@ def test_benchmark_cells_are_the_rows_of_the_benchmark_protocol(tiny_real_sweep)
 
 @pytest.mark.slow
 @pytest.mark.ray
-def test_the_ray_engine_gives_the_same_results_file_as_the_local_one(
-    tiny_real_sweep, tmp_path, cli, write_spec
-):
-    _, local = tiny_real_sweep
-    spec = write_spec(TINY_SPEC)
+def test_the_ray_engine_gives_the_same_results_file_as_the_local_one(tmp_path, cli, write_spec):
+    spec = write_spec(RAY_SPEC)
+    local = run_sweep(spec, tmp_path / "local", workers=1, progress=False)
+    assert local.failed == 2  # the selftest cells that fail on purpose
     result = cli.run(
         "sweep", spec, "--out", tmp_path / "ray", "--engine", "ray", "--workers", "2", "--quiet"
     )
     assert result.returncode == 1, result.stderr  # two selftest cells fail on purpose
     assert "on ray (2 workers)" in result.stdout
-    assert (tmp_path / "ray" / "results.csv").read_bytes() == (local / "results.csv").read_bytes()
+    assert (tmp_path / "ray" / "results.csv").read_bytes() == (
+        tmp_path / "local" / "results.csv"
+    ).read_bytes()
     engines = load_results(tmp_path / "ray", timings=True)["engine"]
     assert set(engines) == {"ray"}
