@@ -10,11 +10,12 @@ import sys
 import numpy as np
 import pandas as pd
 import pytest
-from processes import ROOT, checkout_env, run_python
+from processes import ROOT
 from scipy import stats
 
 from caresser_gym import baselines
 from caresser_gym.baselines import benchmark, evaluation, learners, protocol, regimes
+from caresser_gym.cli import main
 
 pytestmark = pytest.mark.usefixtures("float64")
 EXAMPLE = "examples.custom_learner:make_learner"
@@ -182,14 +183,16 @@ def test_the_example_plans_by_soft_value_iteration(example):
 
 
 @pytest.mark.slow
-def test_caresser_benchmark_runs_a_learner_defined_outside_the_package(tmp_path, example):
+def test_caresser_benchmark_runs_a_learner_defined_outside_the_package(tmp_path, example, capsys):
     """The issue's Done-when: examples/ holds a learner run through ``caresser benchmark
     --learner``; its rows are evaluate()'s, and merge with the built-in learners' for one
-    table."""
+    table.
+
+    The command runs in this process (``example`` put the checkout root on its path, as
+    PYTHONPATH puts it on a user's); the cells run in the sweep's worker, a process of its own
+    that imports the learner by its name."""
     out = tmp_path / "custom"
     cli = [
-        "-m",
-        "caresser_gym.cli",
         "benchmark",
         "--learner",
         EXAMPLE,
@@ -207,7 +210,8 @@ def test_caresser_benchmark_runs_a_learner_defined_outside_the_package(tmp_path,
         "--out",
         str(out),
     ]
-    printed = run_python(cli, checkout_env(), cwd=tmp_path, timeout=600)
+    assert main(cli) == 0
+    printed = capsys.readouterr().out
     assert f"benchmark -> {out}: 10 cells (10 run now, 0 done before, 0 failed)" in printed
     results = evaluation.read_results(out / "results.csv")
     assert list(results.columns) == protocol.RESULT_COLUMNS
@@ -250,12 +254,8 @@ def test_caresser_benchmark_runs_a_learner_defined_outside_the_package(tmp_path,
         "| count_soft_q | env-steps | 300 |" in markdown
         and "| BC | demonstrations | 10 |" in markdown
     )
-    printed = run_python(
-        ["-m", "caresser_gym.cli", "benchmark", "--compare", str(out / "results.csv")],
-        checkout_env(),
-        cwd=tmp_path,
-    )
-    assert "| count_soft_q | env-steps | 300 |" in printed
+    assert main(["benchmark", "--compare", str(out / "results.csv")]) == 0
+    assert "| count_soft_q | env-steps | 300 |" in capsys.readouterr().out
 
 
 def test_the_comparison_table_is_the_iqm_over_seeds_per_setting_and_pooled():
@@ -340,8 +340,6 @@ def test_a_grid_of_learners_of_your_own_records_them_in_its_cells(example):
     ],
 )
 def test_bad_learner_options_are_one_line_errors(argv, message, example, tmp_path, capsys):
-    from caresser_gym.cli import main
-
     try:
         code = main(["benchmark", "--out", str(tmp_path / "out"), *argv])
     except SystemExit as exit_info:  # argparse's own errors
