@@ -240,11 +240,13 @@ def test_every_format_writes_its_file_type_and_the_same_data_give_the_same_bytes
 
 
 def test_dpi_sets_a_pngs_pixels(tmp_path):
-    # The run figure is 14 x 7.5 inches: 1400 x 750 pixels at 100 dpi, 4200 x 2250 at 300.
-    low = plot_run(run_summary(), tmp_path / "low.png")
-    high = plot_run(run_summary(), tmp_path / "high.png", output=FigureOutput(dpi=300))
-    assert png_size(low) == (1400, 750)
-    assert png_size(high) == (4200, 2250)
+    # The run figure is 14 x 7.5 inches: 1400 x 750 pixels at the default 100 dpi, 700 x 375
+    # at 50 (a lower dpi than the default shows the option as well as a higher one, and a
+    # quarter of the pixels is quicker to draw than nine times as many).
+    default = plot_run(run_summary(), tmp_path / "default.png")
+    low = plot_run(run_summary(), tmp_path / "low.png", output=FigureOutput(dpi=50))
+    assert png_size(default) == (1400, 750)
+    assert png_size(low) == (700, 375)
 
 
 @pytest.mark.parametrize(

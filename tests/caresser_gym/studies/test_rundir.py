@@ -162,13 +162,31 @@ RULES = {
 }
 
 
+def rule_config(rule: str, sessions: int = 3):
+    return dataclasses.replace(SMALL, sessions=sessions, **RULES[rule])
+
+
+@pytest.fixture(scope="module")
+def whole_run(tmp_path_factory):
+    """Factory: ``whole_run(rule)``, the uninterrupted run of seed 5 under ``RULES[rule]``
+    (three sessions), played once per module; tests only read it."""
+    runs = {}
+
+    def get(rule: str) -> Path:
+        if rule not in runs:
+            runs[rule] = tmp_path_factory.mktemp(rule) / "whole"
+            run_patient_study(default_patient_dir(), runs[rule], seed=5, config=rule_config(rule))
+        return runs[rule]
+
+    return get
+
+
 @pytest.mark.parametrize("rule", RULES)
-def test_a_resumed_run_of_any_update_rule_equals_the_uninterrupted_one(rule, tmp_path):
+def test_a_resumed_run_of_any_update_rule_equals_the_uninterrupted_one(rule, whole_run, tmp_path):
     # A frozen loop plays its last result again, and a corrections loop counts every earlier
     # session's labels: both come back from the run directory alone.
-    config = dataclasses.replace(SMALL, sessions=3, **RULES[rule])
-    whole, resumed = tmp_path / "whole", tmp_path / "resumed"
-    run_patient_study(default_patient_dir(), whole, seed=5, config=config)
+    config = rule_config(rule)
+    whole, resumed = whole_run(rule), tmp_path / "resumed"
     for stop in (0, 2):
         run_patient_study(default_patient_dir(), resumed, seed=5, config=config, stop_after=stop)
     run_patient_study(default_patient_dir(), resumed, seed=5, config=config)
@@ -252,14 +270,10 @@ def test_corrections_that_do_not_fit_the_log_are_refused(full_run, tmp_path):
     assert not (bad / step_name(9, 4)).exists()
 
 
-def test_real_logs_fold_into_a_corrections_run_as_sessions_without_labels(tmp_path):
-    config = dataclasses.replace(SMALL, sessions=1, therapist_update="corrections")
+def test_real_logs_fold_into_a_corrections_run_as_sessions_without_labels(whole_run, tmp_path):
     run = tmp_path / "run"
-    run_patient_study(default_patient_dir(), run, seed=3, config=config)
-    simulated = tmp_path / "simulated"
-    run_patient_study(
-        default_patient_dir(), simulated, seed=3, config=dataclasses.replace(config, sessions=3)
-    )
+    run_patient_study(default_patient_dir(), run, seed=5, config=rule_config("corrections", 1))
+    simulated = whole_run("corrections")  # the same settings played for three sessions
     for k in (2, 3):
         update_run(run, simulated / step_name(6 + k, k + 1) / "log.csv")
         played = json.loads((run / step_name(6 + k, k + 1) / "played.json").read_text())
