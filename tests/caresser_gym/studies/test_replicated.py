@@ -71,17 +71,39 @@ def two_workers(tmp_path_factory):
     return out, tiny_study(out, workers=2, plots=True)
 
 
+@pytest.fixture(scope="module")
+def one_worker(two_workers, tmp_path_factory):
+    """The same study run again from scratch on one worker, with ``--fresh`` over a copy of
+    ``two_workers``' folder that a user has added a file to: (folder, report)."""
+    copy = tmp_path_factory.mktemp("study") / "one"
+    shutil.copytree(two_workers[0], copy)
+    (copy / "notes.txt").write_text("mine")
+    return copy, run_replicated_study(
+        copy,
+        replications=2,
+        world="paper",
+        variants=["caresser", "frozen"],
+        size=SIZE,
+        config=TINY,
+        workers=1,
+        progress=False,
+        plots=False,
+        fresh=True,
+    )
+
+
 @pytest.mark.slow
-def test_one_or_two_workers_give_the_same_tables(two_workers, tmp_path):
+def test_one_or_two_workers_give_the_same_tables(two_workers, one_worker):
     out, report = two_workers
-    tiny_study(tmp_path / "one", workers=1)
+    one_out, one_report = one_worker
+    assert (one_report.ran, one_report.skipped) == (2, 0)  # run again, not resumed
     for name in ("sweep/results.csv", "sessions.csv", "therapist.csv"):
-        assert (tmp_path / "one" / name).read_bytes() == (out / name).read_bytes(), name
-    with np.load(out / "policies.npz") as a, np.load(tmp_path / "one" / "policies.npz") as b:
+        assert (one_out / name).read_bytes() == (out / name).read_bytes(), name
+    with np.load(out / "policies.npz") as a, np.load(one_out / "policies.npz") as b:
         assert a.files == b.files
         for name in a.files:
             np.testing.assert_array_equal(a[name], b[name])
-    one = json.loads((tmp_path / "one" / "study.json").read_text())
+    one = json.loads((one_out / "study.json").read_text())
     assert one["measures"] == report.study["measures"]
     assert one["hypotheses"] == report.study["hypotheses"]
 
@@ -235,23 +257,8 @@ def test_a_moved_study_resumes_where_it_is(two_workers, tmp_path):
 
 
 @pytest.mark.slow
-def test_fresh_deletes_only_what_the_study_wrote(two_workers, tmp_path):
-    out, _ = two_workers
-    copy = tmp_path / "copy"
-    shutil.copytree(out, copy)
-    (copy / "notes.txt").write_text("mine")
-    again = run_replicated_study(
-        copy,
-        replications=2,
-        world="paper",
-        variants=["frozen"],
-        size=SIZE,
-        config=TINY,
-        workers=1,
-        progress=False,
-        plots=False,
-        fresh=True,
-    )
+def test_fresh_deletes_only_what_the_study_wrote(one_worker):
+    copy, again = one_worker  # --fresh over a copy of a finished study, plus a user's file
     assert (again.ran, again.skipped) == (2, 0)
     assert (copy / "notes.txt").read_text() == "mine"
     assert not (copy / "figures").exists()  # the earlier study's figures went with it
