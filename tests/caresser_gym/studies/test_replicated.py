@@ -51,7 +51,7 @@ def schema() -> dict:
     return json.loads(text)
 
 
-def tiny_study(out, workers: int, plots: bool = False):
+def tiny_study(out, workers: int, plots: bool = False, fresh: bool = False):
     return run_replicated_study(
         out,
         replications=2,
@@ -62,6 +62,7 @@ def tiny_study(out, workers: int, plots: bool = False):
         workers=workers,
         progress=False,
         plots=plots,
+        fresh=fresh,
     )
 
 
@@ -78,18 +79,7 @@ def one_worker(two_workers, tmp_path_factory):
     copy = tmp_path_factory.mktemp("study") / "one"
     shutil.copytree(two_workers[0], copy)
     (copy / "notes.txt").write_text("mine")
-    return copy, run_replicated_study(
-        copy,
-        replications=2,
-        world="paper",
-        variants=["caresser", "frozen"],
-        size=SIZE,
-        config=TINY,
-        workers=1,
-        progress=False,
-        plots=False,
-        fresh=True,
-    )
+    return copy, tiny_study(copy, workers=1, fresh=True)
 
 
 @pytest.mark.slow

@@ -22,49 +22,9 @@ from caresser_gym.studies.replication import replication_row, run_replication
 from caresser_gym.sweep import get_kind, job_kinds, load_results, run_sweep
 from caresser_gym.sweep.kinds import Parameter, execute_cell
 
-# One tiny cell of each real kind (and two more benchmark methods), and selftest cells of which
-# one fails: run on the local pool by a fixture, and on Ray by the Ray test.
-TINY_SPEC = """
-seeds = [0]
-
-[[grid]]
-kind = "selftest"
-fail = [false, true]
-seeds = [0, 1]
-
-[[grid]]
-kind = "study-replication"
-[grid.params]
-world = "legacy"
-variants = "caresser,frozen"
-mci = 2
-mild_dementia = 0
-sessions = 3
-epochs = 1
-runs = 10
-max_iterations = 100
-
-[[grid]]
-kind = "benchmark-cell"
-method = ["mce_irl"]
-regime = ["demo-model"]
-budget = [5]
-
-[[grid]]
-kind = "benchmark-cell"
-task = ["frozenlake"]
-method = ["q_learning"]
-budget = [1000]
-
-[[grid]]
-kind = "benchmark-cell"
-method = ["optimal"]
-budget = [0]
-"""
-
 # The Ray test's spec: the selftest cells (one of which fails) and one real JAX cell, enough to
 # show that Ray's workers write the local engine's results file, at a fraction of TINY_SPEC's
-# cost (its study replication and other kinds are checked against the library above).
+# cost (its study replication and other kinds are checked against the library below).
 RAY_SPEC = """
 seeds = [0]
 
@@ -80,6 +40,35 @@ regime = ["demo-model"]
 budget = [5]
 """
 
+# One tiny cell of each real kind (and two more benchmark methods), and selftest cells of which
+# one fails: run on the local pool by a fixture.
+TINY_SPEC = (
+    RAY_SPEC
+    + """
+[[grid]]
+kind = "study-replication"
+[grid.params]
+world = "legacy"
+variants = "caresser,frozen"
+mci = 2
+mild_dementia = 0
+sessions = 3
+epochs = 1
+runs = 10
+max_iterations = 100
+
+[[grid]]
+kind = "benchmark-cell"
+task = ["frozenlake"]
+method = ["q_learning"]
+budget = [1000]
+
+[[grid]]
+kind = "benchmark-cell"
+method = ["optimal"]
+budget = [0]
+"""
+)
 
 BUILT_IN = {"selftest", "study-replication", "benchmark-cell", "therapist-arm"}
 
