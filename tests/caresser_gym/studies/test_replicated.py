@@ -173,11 +173,11 @@ def test_help_shows_every_option_with_its_default(capsys):
 
 @pytest.mark.slow
 def test_the_quick_study_runs_end_to_end_from_the_command_line(tmp_path, capsys):
-    # The command in this process (its replications run in the sweep's worker, a process of
-    # its own): a second Python process here would only import the package and JAX again.
+    # The command in this process (its replications run in the sweep's workers, processes of
+    # their own): a second Python process here would only import the package and JAX again.
     out = tmp_path / "quick"
     args = ["study", "--quick", "--replications", "2", "--out", str(out), "--quiet"]
-    assert main([*args, "--workers", "1"]) == 0
+    assert main(args) == 0
     stdout = capsys.readouterr().out
     assert "caresser study: 2 replications" in stdout
     assert "H5: significant in the paper's direction in" in stdout
