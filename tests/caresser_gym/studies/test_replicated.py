@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import shutil
+import sys
 from importlib import resources
 from pathlib import Path
 
@@ -16,7 +16,6 @@ import numpy as np
 import pandas as pd
 import pytest
 from budgets import TINY
-from processes import checkout_env, run_python
 from scipy import stats as st
 
 from caresser_gym.cli import main
@@ -52,7 +51,7 @@ def schema() -> dict:
     return json.loads(text)
 
 
-def tiny_study(out, workers: int, plots: bool = False):
+def tiny_study(out, workers: int, plots: bool = False, fresh: bool = False):
     return run_replicated_study(
         out,
         replications=2,
@@ -63,6 +62,7 @@ def tiny_study(out, workers: int, plots: bool = False):
         workers=workers,
         progress=False,
         plots=plots,
+        fresh=fresh,
     )
 
 
@@ -72,17 +72,28 @@ def two_workers(tmp_path_factory):
     return out, tiny_study(out, workers=2, plots=True)
 
 
+@pytest.fixture(scope="module")
+def one_worker(two_workers, tmp_path_factory):
+    """The same study run again from scratch on one worker, with ``--fresh`` over a copy of
+    ``two_workers``' folder that a user has added a file to: (folder, report)."""
+    copy = tmp_path_factory.mktemp("study") / "one"
+    shutil.copytree(two_workers[0], copy)
+    (copy / "notes.txt").write_text("mine")
+    return copy, tiny_study(copy, workers=1, fresh=True)
+
+
 @pytest.mark.slow
-def test_one_or_two_workers_give_the_same_tables(two_workers, tmp_path):
+def test_one_or_two_workers_give_the_same_tables(two_workers, one_worker):
     out, report = two_workers
-    tiny_study(tmp_path / "one", workers=1)
+    one_out, one_report = one_worker
+    assert (one_report.ran, one_report.skipped) == (2, 0)  # run again, not resumed
     for name in ("sweep/results.csv", "sessions.csv", "therapist.csv"):
-        assert (tmp_path / "one" / name).read_bytes() == (out / name).read_bytes(), name
-    with np.load(out / "policies.npz") as a, np.load(tmp_path / "one" / "policies.npz") as b:
+        assert (one_out / name).read_bytes() == (out / name).read_bytes(), name
+    with np.load(out / "policies.npz") as a, np.load(one_out / "policies.npz") as b:
         assert a.files == b.files
         for name in a.files:
             np.testing.assert_array_equal(a[name], b[name])
-    one = json.loads((tmp_path / "one" / "study.json").read_text())
+    one = json.loads((one_out / "study.json").read_text())
     assert one["measures"] == report.study["measures"]
     assert one["hypotheses"] == report.study["hypotheses"]
 
@@ -161,14 +172,13 @@ def test_help_shows_every_option_with_its_default(capsys):
 
 
 @pytest.mark.slow
-def test_the_quick_study_runs_end_to_end_from_the_command_line(tmp_path):
+def test_the_quick_study_runs_end_to_end_from_the_command_line(tmp_path, capsys):
+    # The command in this process (its replications run in the sweep's workers, processes of
+    # their own): a second Python process here would only import the package and JAX again.
     out = tmp_path / "quick"
     args = ["study", "--quick", "--replications", "2", "--out", str(out), "--quiet"]
-    stdout = run_python(
-        ["-m", "caresser_gym.cli", *args],
-        checkout_env(),
-        timeout=1800,
-    )
+    assert main(args) == 0
+    stdout = capsys.readouterr().out
     assert "caresser study: 2 replications" in stdout
     assert "H5: significant in the paper's direction in" in stdout
     study = json.loads((out / "study.json").read_text())
@@ -237,23 +247,8 @@ def test_a_moved_study_resumes_where_it_is(two_workers, tmp_path):
 
 
 @pytest.mark.slow
-def test_fresh_deletes_only_what_the_study_wrote(two_workers, tmp_path):
-    out, _ = two_workers
-    copy = tmp_path / "copy"
-    shutil.copytree(out, copy)
-    (copy / "notes.txt").write_text("mine")
-    again = run_replicated_study(
-        copy,
-        replications=2,
-        world="paper",
-        variants=["frozen"],
-        size=SIZE,
-        config=TINY,
-        workers=1,
-        progress=False,
-        plots=False,
-        fresh=True,
-    )
+def test_fresh_deletes_only_what_the_study_wrote(one_worker):
+    copy, again = one_worker  # --fresh over a copy of a finished study, plus a user's file
     assert (again.ran, again.skipped) == (2, 0)
     assert (copy / "notes.txt").read_text() == "mine"
     assert not (copy / "figures").exists()  # the earlier study's figures went with it
@@ -437,16 +432,20 @@ def people(seed, n_mci, n_mild_dementia):
 
 
 @pytest.mark.slow
-def test_a_study_runs_in_a_world_defined_in_a_file_outside_the_package(tmp_path):
+def test_a_study_runs_in_a_world_defined_in_a_file_outside_the_package(
+    tmp_path, monkeypatch, request
+):
     (tmp_path / "rules_world.py").write_text(RULES_WORLD)
-    env = checkout_env()
-    env["PYTHONPATH"] = os.pathsep.join([str(tmp_path), env["PYTHONPATH"]])
+    # On the path of this process and so of the sweep's worker (a spawned process starts
+    # with its parent's sys.path), as PYTHONPATH puts it on a user's.
+    monkeypatch.syspath_prepend(str(tmp_path))
+    request.addfinalizer(lambda: sys.modules.pop("rules_world", None))  # forgotten afterwards
     out = tmp_path / "study"
     args = [
         "study", "--world", "rules_world:people", "--quick", "--replications", "2",
-        "--variants", "frozen", "--out", str(out), "--quiet", "--no-plots", "--workers", "2",
+        "--variants", "frozen", "--out", str(out), "--quiet", "--no-plots", "--workers", "1",
     ]  # fmt: skip
-    run_python(["-m", "caresser_gym.cli", *args], env, timeout=1800)
+    assert main(args) == 0
     study = json.loads((out / "study.json").read_text())
     jsonschema.validate(study, schema())
     assert study["world"] == "rules_world:people"
