@@ -1,5 +1,13 @@
 """Shared fixtures for the irl tests: float64, compile counting, random and hand-built MDPs.
 
+The canonical small problem: ``random_mdp``'s defaults (6 states, 3 actions, horizon 5, or
+``horizon=None`` for a discounted one; ``n_successors=3`` for a sparse one) with 2 or 4 features.
+JAX compiles every solver program anew for each array shape (S, A, horizon, batch size, feature
+count), static option and dtype, and a compilation costs far more than these tiny solves, so a
+test that is not about a shape uses the canonical one: the programs that one test compiled then
+serve the others (in the process, and through the suite's shared compilation cache in the
+others). A test that keeps another shape says why.
+
 float64 is enabled per test by the ``float64`` fixture (test modules that compare against
 float64 NumPy references to 1e-10 request it with ``pytestmark``), and restored afterwards, so
 nothing here changes the precision of other test modules in the same session.
@@ -75,7 +83,7 @@ def random_mdp(
     n_successors: int | None = None,
     absorbing=None,
 ) -> irl.TabularMDP:
-    """A seeded random MDP (dense layout)."""
+    """A seeded random MDP (dense layout); the defaults are the canonical shape (see above)."""
     rng = np.random.default_rng(seed)
     transition = random_transition(rng, n_states, n_actions, n_successors)
     initial = rng.dirichlet(np.ones(n_states))

@@ -38,10 +38,10 @@ def _random_policy(seed, shape):
 @pytest.mark.slow
 @pytest.mark.parametrize("discount", [1.0, 0.8])
 def test_finite_horizon_occupancy_matches_a_forward_loop(make_random_mdp, discount):
-    mdp = make_random_mdp(30, horizon=6, discount=discount, n_successors=2, absorbing=[3])
-    policy = _random_policy(30, (6, 6, 3))
+    mdp = make_random_mdp(30, discount=discount, n_successors=3, absorbing=[3])
+    policy = _random_policy(30, (5, 6, 3))
     want, want_per_step = reference_occupancy(
-        np.asarray(mdp.transition), np.asarray(mdp.initial), policy, discount, 6
+        np.asarray(mdp.transition), np.asarray(mdp.initial), policy, discount, 5
     )
     for layout in (mdp, mdp.to_sparse()):
         occupancy = irl.occupancy_measures(layout, policy)
@@ -49,7 +49,7 @@ def test_finite_horizon_occupancy_matches_a_forward_loop(make_random_mdp, discou
         np.testing.assert_allclose(occupancy.state_action, want, rtol=0, atol=1e-10)
         np.testing.assert_allclose(occupancy.state, want.sum(-1), rtol=0, atol=1e-10)
         per_step = irl.occupancy_measures(layout, policy, per_step=True)
-        assert per_step.state.shape == (6, 6) and per_step.state_action.shape == (6, 6, 3)
+        assert per_step.state.shape == (5, 6) and per_step.state_action.shape == (5, 6, 3)
         np.testing.assert_allclose(per_step.state_action, want_per_step, rtol=0, atol=1e-10)
         np.testing.assert_allclose(per_step.state.sum(-1), 1.0, atol=1e-12)
 
@@ -70,8 +70,8 @@ def test_discounted_occupancy_matches_a_long_forward_loop(make_random_mdp, metho
 
 def test_occupancy_sums_to_the_discounted_horizon(make_random_mdp):
     for horizon, discount, total in (
-        (9, 1.0, 9.0),
-        (9, 0.5, (1 - 0.5**9) / 0.5),
+        (5, 1.0, 5.0),
+        (5, 0.5, (1 - 0.5**5) / 0.5),
         (None, 0.9, 10.0),
     ):
         mdp = make_random_mdp(32, horizon=horizon, discount=discount, absorbing=[2])
@@ -91,8 +91,8 @@ def test_hand_built_two_state_occupancy(two_state_mdp):
 
 
 def test_a_float32_policy_on_a_float64_mdp_is_promoted(make_random_mdp):
-    mdp = make_random_mdp(40, horizon=3)
-    policy = _random_policy(40, (3, 6, 3))
+    mdp = make_random_mdp(40)
+    policy = _random_policy(40, (5, 6, 3))
     low = irl.occupancy_measures(mdp, policy.astype(np.float32))
     assert low.state_action.dtype == jnp.float64
     np.testing.assert_allclose(
@@ -101,10 +101,10 @@ def test_a_float32_policy_on_a_float64_mdp_is_promoted(make_random_mdp):
 
 
 def test_stationary_policy_is_repeated_over_a_finite_horizon(make_random_mdp):
-    mdp = make_random_mdp(33, horizon=4)
+    mdp = make_random_mdp(33)
     policy = _random_policy(33, (6, 3))
     stationary = irl.occupancy_measures(mdp, policy)
-    repeated = irl.occupancy_measures(mdp, np.broadcast_to(policy, (4, 6, 3)))
+    repeated = irl.occupancy_measures(mdp, np.broadcast_to(policy, (5, 6, 3)))
     np.testing.assert_allclose(stationary.state_action, repeated.state_action, atol=1e-15)
 
 
@@ -134,7 +134,7 @@ def test_iterated_occupancy_reports_non_convergence(make_random_mdp):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("horizon", "discount"), [(6, 1.0), (6, 0.9), (None, 0.9), (None, 0.6)])
+@pytest.mark.parametrize(("horizon", "discount"), [(5, 1.0), (5, 0.9), (None, 0.9), (None, 0.6)])
 def test_gradient_of_log_partition_is_the_soft_policy_occupancy(make_random_mdp, horizon, discount):
     mdp = make_random_mdp(36, horizon=horizon, discount=discount, n_successors=3, absorbing=[5])
     reward = jnp.asarray(np.random.default_rng(36).normal(size=(6, 3)))
@@ -166,7 +166,7 @@ def test_gradient_identity_holds_for_state_and_transition_rewards(make_random_md
 
 def test_jit_and_no_jit_give_the_same_occupancy(make_random_mdp):
     for mdp, shape in (
-        (make_random_mdp(38, horizon=3), (3, 6, 3)),
+        (make_random_mdp(38), (5, 6, 3)),
         (make_random_mdp(38, horizon=None, discount=0.5), (6, 3)),
     ):
         policy = _random_policy(38, shape)
@@ -177,12 +177,12 @@ def test_jit_and_no_jit_give_the_same_occupancy(make_random_mdp):
 
 
 def test_expected_return_is_occupancy_weighted_reward(make_random_mdp):
-    mdp = make_random_mdp(39, horizon=4, absorbing=[1])
+    mdp = make_random_mdp(39, absorbing=[1])
     rng = np.random.default_rng(39)
-    policy = _random_policy(39, (4, 6, 3))
+    policy = _random_policy(39, (5, 6, 3))
     reward = rng.normal(size=(6, 3))
     want, _ = reference_occupancy(
-        np.asarray(mdp.transition), np.asarray(mdp.initial), policy, 1.0, 4
+        np.asarray(mdp.transition), np.asarray(mdp.initial), policy, 1.0, 5
     )
     masked = reward * (1 - np.asarray(mdp.absorbing))[:, None]
     assert float(irl.expected_return(mdp, policy, reward)) == pytest.approx(
@@ -199,11 +199,11 @@ def test_expected_return_is_occupancy_weighted_reward(make_random_mdp):
     ],
 )
 def test_policies_that_are_not_distributions_raise(make_random_mdp, change, match):
-    mdp = make_random_mdp(41, horizon=3)
-    policy = change(np.full((3, 6, 3), 1 / 3))
+    mdp = make_random_mdp(41)
+    policy = change(np.full((5, 6, 3), 1 / 3))
     with pytest.raises(ValueError, match=match):
         irl.occupancy_measures(mdp, policy)
     with pytest.raises(ValueError, match=match):
         irl.expected_return(mdp, policy, np.zeros((6, 3)))
     # validate=False (or a caller's jit) skips the check.
-    irl.occupancy_measures(mdp, np.full((3, 6, 3), 1 / 3) * 5, validate=False)
+    irl.occupancy_measures(mdp, np.full((5, 6, 3), 1 / 3) * 5, validate=False)

@@ -108,6 +108,8 @@ def test_discounted_soft_value_iteration_matches_a_loop(make_random_mdp, sparse,
 
 @pytest.mark.slow
 def test_newton_needs_a_handful_of_steps_where_value_iteration_needs_thousands(make_random_mdp):
+    # 12 states, not the canonical 6: value iteration's sweep count is the point, and on six
+    # states it converges in about 220 sweeps.
     mdp = make_random_mdp(21, 12, 3, horizon=None, discount=0.99, absorbing=[0])
     reward = np.random.default_rng(21).normal(size=(12, 3))
     newton, newton_info = irl.soft_value_iteration(mdp, reward, method="newton", with_info=True)
@@ -122,17 +124,15 @@ def test_newton_needs_a_handful_of_steps_where_value_iteration_needs_thousands(m
         irl.soft_value_iteration(mdp, reward, method="magic")
 
 
-@pytest.mark.parametrize("horizon", [8, None])
+@pytest.mark.parametrize("horizon", [5, None])
 def test_random_absorbing_mdps_follow_the_episode_ends_recursion(make_random_mdp, horizon):
     discount = 1.0 if horizon else 0.9
     worst_loop = 0.0
     for seed in range(5):
         rng = np.random.default_rng(100 + seed)
-        absorbing = sorted(rng.choice(7, size=2, replace=False).tolist())
-        mdp = make_random_mdp(
-            100 + seed, 7, 3, horizon=horizon, discount=discount, absorbing=absorbing
-        )
-        reward = rng.normal(size=(7, 3))
+        absorbing = sorted(rng.choice(6, size=2, replace=False).tolist())
+        mdp = make_random_mdp(100 + seed, horizon=horizon, discount=discount, absorbing=absorbing)
+        reward = rng.normal(size=(6, 3))
         transition = np.asarray(mdp.transition)
         if horizon:
             q, v = reference_finite(transition, reward, horizon, discount, absorbing=absorbing)
@@ -163,7 +163,7 @@ def test_loop_terminal_keeps_the_old_self_loop_semantics(two_state_mdp):
 
 
 def test_policy_rows_sum_to_one_and_the_last_value_is_zero(make_random_mdp):
-    mdp = make_random_mdp(12, horizon=7)
+    mdp = make_random_mdp(12)
     plan = irl.soft_value_iteration(mdp, np.random.default_rng(12).normal(size=(6, 3)))
     np.testing.assert_allclose(plan.policy.sum(-1), 1.0, atol=1e-12)
     np.testing.assert_array_equal(plan.v[-1], 0.0)
@@ -192,7 +192,7 @@ def test_hand_built_two_state_mdp_has_the_hand_computed_soft_values(two_state_md
 def test_state_and_transition_rewards_reduce_to_their_state_action_form(
     make_random_mdp, reward, n_rewards
 ):
-    mdp = make_random_mdp(13, horizon=4)
+    mdp = make_random_mdp(13)
     rng = np.random.default_rng(13)
     transition = np.asarray(mdp.transition)
     if reward == "state":
@@ -211,7 +211,7 @@ def test_state_and_transition_rewards_reduce_to_their_state_action_form(
 
 
 def test_a_reward_of_the_wrong_shape_raises(make_random_mdp):
-    mdp = make_random_mdp(14, horizon=3)
+    mdp = make_random_mdp(14)
     with pytest.raises(
         ValueError,
         match=r"reward must have shape \(S,\), \(S, A\) or \(S, A, S\) "
@@ -241,7 +241,7 @@ def test_warm_start_needs_fewer_sweeps(make_random_mdp):
 
 def test_jit_and_no_jit_give_the_same_plans(make_random_mdp):
     reward = np.random.default_rng(17).normal(size=(6, 3))
-    for mdp in (make_random_mdp(17, horizon=4), make_random_mdp(17, horizon=None, discount=0.8)):
+    for mdp in (make_random_mdp(17), make_random_mdp(17, horizon=None, discount=0.8)):
         jitted = irl.soft_value_iteration(mdp, reward)
         with jax.disable_jit():
             eager = irl.soft_value_iteration(mdp, reward)
@@ -250,9 +250,9 @@ def test_jit_and_no_jit_give_the_same_plans(make_random_mdp):
 
 
 def test_float32_planning_stays_float32_and_close_to_float64(make_random_mdp):
-    mdp64 = make_random_mdp(18, horizon=6)
+    mdp64 = make_random_mdp(18)
     mdp32 = irl.TabularMDP(
-        np.asarray(mdp64.transition, np.float32), np.asarray(mdp64.initial, np.float32), horizon=6
+        np.asarray(mdp64.transition, np.float32), np.asarray(mdp64.initial, np.float32), horizon=5
     )
     reward = np.random.default_rng(18).normal(size=(6, 3))
     plan64 = irl.soft_value_iteration(mdp64, reward)
@@ -267,9 +267,9 @@ def test_float32_planning_stays_float32_and_close_to_float64(make_random_mdp):
 @pytest.mark.slow
 def test_large_rewards_and_long_horizons_stay_finite_and_accurate(make_random_mdp):
     horizon = 10_000
-    mdp64 = make_random_mdp(19, 5, 3, horizon=horizon)
+    mdp64 = make_random_mdp(19, horizon=horizon)
     # Rewards of magnitude 1e3 whose differences are O(1), so the policy is far from greedy.
-    reward = 1e3 + np.random.default_rng(19).normal(size=(5, 3))
+    reward = 1e3 + np.random.default_rng(19).normal(size=(6, 3))
     plan64 = irl.soft_value_iteration(mdp64, reward)
     assert bool(jnp.all(jnp.isfinite(plan64.v))) and bool(jnp.all(jnp.isfinite(plan64.policy)))
     np.testing.assert_allclose(plan64.policy.sum(-1), 1.0, atol=1e-12)
@@ -336,11 +336,11 @@ def test_hand_built_two_state_mdp_has_the_hand_computed_hard_values(two_state_md
     [
         (np.nan, r"reward must be finite; got nan at index \(1, 2\)"),
         (np.inf, r"reward must be finite; got inf at index \(1, 2\)"),
-        (5e307, r"reward is too large: max \|reward\| = 5e\+307 accumulated over 4 steps"),
+        (5e307, r"reward is too large: max \|reward\| = 5e\+307 accumulated over 5 steps"),
     ],
 )
 def test_non_finite_or_overflowing_rewards_raise(make_random_mdp, planner, bad, match):
-    mdp = make_random_mdp(22, horizon=4)
+    mdp = make_random_mdp(22)
     reward = np.zeros((6, 3))
     reward[1, 2] = bad
     function = {
@@ -353,7 +353,7 @@ def test_non_finite_or_overflowing_rewards_raise(make_random_mdp, planner, bad, 
 
 
 def test_validation_is_skipped_inside_a_callers_jit_and_with_validate_false(make_random_mdp):
-    mdp = make_random_mdp(23, horizon=3)
+    mdp = make_random_mdp(23)
     reward = np.zeros((6, 3))
     reward[0, 0] = np.nan
     traced = jax.jit(lambda r: irl.soft_value_iteration(mdp, r).v)(reward)
@@ -363,7 +363,7 @@ def test_validation_is_skipped_inside_a_callers_jit_and_with_validate_false(make
 
 @pytest.mark.parametrize("temperature", [0.0, -1.0, np.inf, np.nan])
 def test_bad_temperatures_raise(make_random_mdp, temperature):
-    mdp = make_random_mdp(24, horizon=3)
+    mdp = make_random_mdp(24)
     with pytest.raises(ValueError, match=r"temperature must be a finite number > 0 or None"):
         irl.value_iteration(mdp, np.zeros((6, 3)), temperature=temperature)
 
