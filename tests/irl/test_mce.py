@@ -81,14 +81,14 @@ def test_lbfgs_reaches_the_same_optimum_in_fewer_iterations(make_random_mdp):
 @pytest.mark.slow
 def test_batched_solves_equal_one_by_one_solves(make_random_mdp):
     problems = [
-        _recovery_problem(make_random_mdp, horizon=6, discount=0.95, seed=seed)
+        _recovery_problem(make_random_mdp, horizon=10, discount=0.95, seed=seed)
         for seed in (62, 63, 64)
     ]
     small = [
         (
             mdp,
             features,
-            irl.Demonstrations(d.states[:300, :6], d.actions[:300, :6], d.mask[:300, :6]),
+            irl.Demonstrations(d.states[:300], d.actions[:300], d.mask[:300]),
         )
         for mdp, features, _, _, d in problems
     ]
@@ -98,7 +98,7 @@ def test_batched_solves_equal_one_by_one_solves(make_random_mdp):
         irl.Demonstrations(*(np.stack([demo[i] for _, _, demo in small]) for i in range(3))),
         max_iterations=400,
     )
-    assert batch.theta.shape == (3, 4) and batch.policy.shape == (3, 6, 8, 3)
+    assert batch.theta.shape == (3, 4) and batch.policy.shape == (3, 10, 8, 3)
     assert batch.gap_history.shape == (3, 401)
     for index, (mdp, features, demos) in enumerate(small):
         single = irl.mce_irl(mdp, features, demos, max_iterations=400)
@@ -261,10 +261,10 @@ def test_batched_discounted_sparse_solves_equal_one_by_one_solves(make_random_md
 
 
 def test_precomputed_occupancy_and_feature_expectations_give_the_same_result(make_random_mdp):
-    mdp = make_random_mdp(65, horizon=5, absorbing=[7], n_states=8)
+    mdp = make_random_mdp(65, absorbing=[5])
     rng = np.random.default_rng(65)
-    features = rng.normal(size=(8, 3, 4))
-    expert = irl.soft_value_iteration(mdp, features @ np.array([0.5, 0.5, -1.0, 0.2])).policy
+    features = rng.normal(size=(6, 3, 2))
+    expert = irl.soft_value_iteration(mdp, features @ np.array([0.5, -1.0])).policy
     demos = irl.sample_demonstrations(mdp, expert, 500, rng)
     # Padding after the absorbing state holds garbage indices: they must be ignored.
     garbage = irl.Demonstrations(
@@ -301,7 +301,7 @@ def test_the_iteration_cap_and_l2_are_respected(make_random_mdp):
 
 
 def test_mce_gradient_is_the_occupancy_gap_of_eq_12(make_random_mdp):
-    mdp = make_random_mdp(67, horizon=4)
+    mdp = make_random_mdp(67)
     rng = np.random.default_rng(67)
     features = rng.normal(size=(6, 3, 2))
     theta = rng.normal(size=2)
@@ -322,9 +322,9 @@ def test_mce_gradient_is_the_occupancy_gap_of_eq_12(make_random_mdp):
 
 @pytest.mark.slow
 def test_jit_and_no_jit_training_agree(make_random_mdp):
-    mdp = make_random_mdp(68, 3, 2, horizon=3)
-    features = irl.one_hot_features(3, 2)
-    demos = irl.Demonstrations(np.array([[0, 1, 2]]), np.array([[1, 0, 1]]))
+    mdp = make_random_mdp(68)
+    features = np.random.default_rng(68).normal(size=(6, 3, 2))
+    demos = irl.Demonstrations(np.array([[0, 1, 2, 3, 4]]), np.array([[1, 0, 1, 2, 0]]))
     options = {"max_iterations": 3, "optimizer": "adam"}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", irl.ConvergenceWarning)
@@ -339,7 +339,7 @@ def test_jit_and_no_jit_training_agree(make_random_mdp):
 
 @pytest.fixture
 def small_problem(make_random_mdp):
-    mdp = make_random_mdp(69, horizon=4)
+    mdp = make_random_mdp(69)
     features = np.random.default_rng(69).normal(size=(6, 3, 2))
     demos = irl.Demonstrations(np.zeros((2, 4), int), np.zeros((2, 4), int))
     return mdp, features, demos
@@ -394,7 +394,7 @@ def test_wrong_kinds_of_arguments_raise_type_errors(small_problem, make_random_m
         irl.mce_irl(mdp, features, demos, optimizer=42)
     with pytest.raises(TypeError, match=r"mdp must be a TabularMDP"):
         irl.mce_irl(np.zeros((6, 3, 6)), features, demos)
-    stacked = irl.stack_mdps([mdp, make_random_mdp(70, horizon=4)])
+    stacked = irl.stack_mdps([mdp, make_random_mdp(70)])
     with pytest.raises(ValueError, match=r"use mce_irl_batch"):
         irl.mce_irl(stacked, features, demos)
     with pytest.raises(ValueError, match=r"features must have a leading batch axis of size N = 2"):
@@ -424,15 +424,15 @@ def _episode_ends_expert(transition, reward, horizon, absorbing):
 
 @pytest.mark.slow
 def test_an_episode_ends_expert_is_recovered_without_a_live_state_constant(make_random_mdp):
-    mdp = make_random_mdp(73, 7, 3, horizon=6, absorbing=[5, 6])
+    mdp = make_random_mdp(73, absorbing=[4, 5])
     rng = np.random.default_rng(73)
-    features = rng.normal(size=(7, 3, 3))  # no constant feature on live states
-    reward = features @ np.array([0.7, -0.5, 0.4])
-    expert = _episode_ends_expert(np.asarray(mdp.transition), reward, 6, (5, 6))
+    features = rng.normal(size=(6, 3, 2))  # no constant feature on live states
+    reward = features @ np.array([0.7, -0.5])
+    expert = _episode_ends_expert(np.asarray(mdp.transition), reward, 5, (4, 5))
     occupancy = irl.occupancy_measures(mdp, expert).state_action
     result = irl.mce_irl(mdp, features, occupancy, l2=0, grad_tol=1e-10, gap_tol=None)
     assert bool(result.converged)
-    live = np.arange(5)
+    live = np.arange(4)
     np.testing.assert_allclose(result.policy[:, live], expert[:, live], atol=1e-6)
     # Under the old semantics (absorbing states earn entropy) the same fit misses the expert.
     old = irl.mce_irl(
@@ -521,7 +521,7 @@ def test_a_list_of_ragged_trajectories_is_accepted(small_problem):
 
 
 def test_a_diverging_dual_warns_and_keeps_finite_weights(make_random_mdp):
-    mdp = make_random_mdp(75, horizon=4)
+    mdp = make_random_mdp(75)
     features = np.random.default_rng(75).normal(size=(6, 3, 2)) * 1e150
     demos = irl.Demonstrations(np.zeros((2, 4), int), np.zeros((2, 4), int))
     with pytest.warns(irl.ConvergenceWarning):
