@@ -13,11 +13,12 @@ import irl
 from irl.mce import CHUNK_ITERATIONS
 
 
-def _problem(make_random_mdp, seed, *, horizon=6, discount=1.0, n_states=6):
+def _problem(make_random_mdp, seed, *, horizon=5, discount=1.0, n_states=6):
+    """The canonical MDP (tests/irl/conftest.py) with 2 features and its expert's features."""
     mdp = make_random_mdp(seed, n_states, 3, horizon=horizon, discount=discount, absorbing=[0])
     rng = np.random.default_rng(seed)
-    features = rng.normal(size=(n_states, 3, 3))
-    expert = irl.soft_value_iteration(mdp, features @ np.array([0.8, -0.4, 0.3])).policy
+    features = rng.normal(size=(n_states, 3, 2))
+    expert = irl.soft_value_iteration(mdp, features @ np.array([0.8, -0.4])).policy
     occupancy = irl.occupancy_measures(mdp, expert).state_action
     demo_features = np.einsum(
         "sa,saf->f", np.asarray(occupancy), features * (np.arange(n_states) != 0)[:, None, None]
@@ -29,7 +30,7 @@ def _problem(make_random_mdp, seed, *, horizon=6, discount=1.0, n_states=6):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("horizon", "discount"), [(6, 1.0), (None, 0.9)])
+@pytest.mark.parametrize(("horizon", "discount"), [(5, 1.0), (None, 0.9)])
 def test_mce_solve_under_jit_equals_mce_irl(float64, make_random_mdp, horizon, discount):
     mdp, features, demo_features = _problem(make_random_mdp, 80, horizon=horizon, discount=discount)
     options = {"l2": 0.01, "grad_tol": 1e-10, "gap_tol": None, "max_iterations": 200}
@@ -54,13 +55,13 @@ def test_mce_solve_vmaps_over_demonstrations(float64, make_random_mdp):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("horizon", "discount"), [(6, 1.0), (None, 0.9)])
+@pytest.mark.parametrize(("horizon", "discount"), [(5, 1.0), (None, 0.9)])
 def test_grad_of_the_solution_matches_finite_differences(
     float64, make_random_mdp, horizon, discount
 ):
     mdp, features, demo_features = _problem(make_random_mdp, 82, horizon=horizon, discount=discount)
     options = {"l2": 0.05, "grad_tol": 1e-11, "gap_tol": None, "max_iterations": 500}
-    weights = jnp.asarray([0.3, -1.0, 0.7])
+    weights = jnp.asarray([0.3, -1.0])
 
     @jax.jit
     def objective(target, l2):
@@ -70,8 +71,8 @@ def test_grad_of_the_solution_matches_finite_differences(
     target = jnp.asarray(demo_features)
     gradient, l2_gradient = jax.jit(jax.grad(objective, argnums=(0, 1)))(target, 0.05)
     step = 1e-5
-    for k in range(3):
-        e = jnp.zeros(3).at[k].set(step)
+    for k in range(2):
+        e = jnp.zeros(2).at[k].set(step)
         numeric = (objective(target + e, 0.05) - objective(target - e, 0.05)) / (2 * step)
         assert float(gradient[k]) == pytest.approx(float(numeric), rel=1e-4, abs=1e-6)
     numeric = (objective(target, 0.05 + step) - objective(target, 0.05 - step)) / (2 * step)
@@ -89,7 +90,7 @@ def test_grad_with_respect_to_the_transition_matches_finite_differences(float64,
 
     @jax.jit
     def objective(transition):
-        moved = irl.TabularMDP(transition, mdp.initial, horizon=6, absorbing=[0])
+        moved = irl.TabularMDP(transition, mdp.initial, horizon=5, absorbing=[0])
         return irl.mce_solve(moved, features, demo_features, l2=0.05, grad_tol=1e-11).theta.sum()
 
     _, forward = jax.jit(lambda t, d: jax.jvp(objective, (t,), (d,)))(
