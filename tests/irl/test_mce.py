@@ -47,7 +47,7 @@ def test_learned_reward_recovers_99_percent_of_the_expert_return(
     assert result.gap_history.shape == (int(result.iterations) + 1,)
     assert float(result.gap_history[-1]) <= 1e-3
     learned = irl.soft_value_iteration(mdp, result.reward).policy
-    uniform = jnp.full(expert.shape, 1 / 3)
+    uniform = jnp.full(expert.shape, 1 / 3, expert.dtype)  # not weakly typed: no new program
     expert_return = float(irl.expected_return(mdp, expert, reward))
     learned_return = float(irl.expected_return(mdp, learned, reward))
     uniform_return = float(irl.expected_return(mdp, uniform, reward))
