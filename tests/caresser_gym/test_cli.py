@@ -20,7 +20,6 @@ from caresser_gym.cli import build_parser, main
 from caresser_gym.learning.policy import Policy
 from caresser_gym.records.logs import LOG_COLUMNS, read_log
 
-ROOT = Path(__file__).resolve().parents[2]
 TINY_BUDGET = [flag for flag in TINY_FLAGS if flag not in ("--no-plots", "--quiet")]
 """``TINY_FLAGS``' budgets alone: a quick run that still draws and shows its progress bar."""
 
@@ -473,10 +472,14 @@ def test_simulate_writes_the_same_episodes_as_a_minari_dataset(tmp_path, monkeyp
 
 
 def caresser(*argv: str, **kwargs) -> subprocess.Popen:
-    env = os.environ | {"PYTHONPATH": str(ROOT)}
+    """``caresser ARGV`` in a new process that runs the caresser_gym this process imported: the
+    checkout, or the installed package (CI), whose runs record another patient path. The tests
+    compare such a process's runs with runs of ``main`` in this process."""
+    home = Path(cli.__file__).resolve().parents[1]
+    env = os.environ | {"PYTHONPATH": str(home)}
     return subprocess.Popen(
         [sys.executable, "-m", "caresser_gym.cli", *argv],
-        cwd=kwargs.pop("cwd", ROOT),
+        cwd=kwargs.pop("cwd", home),  # `python -m` puts its directory first on the path
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
