@@ -498,22 +498,23 @@ def wait_for(path: Path, process: subprocess.Popen, timeout: float = 300) -> Non
 
 @pytest.mark.slow
 def test_ctrl_c_during_run_exits_130_in_one_line_and_the_rerun_resumes(tmp_path):
-    # Thirty sessions after the first step: with a warm compilation cache a tiny session takes
-    # a few tens of ms, and six once finished before the interrupt reached them.
+    # A hundred sessions after the first step: with a warm compilation cache a tiny session
+    # takes a few tens of ms: six once finished before the interrupt reached them, and thirty
+    # once did in a fresh-clone CI run.
     out = tmp_path / "run"
-    process = caresser("run", "--out", str(out), "--sessions", "30", *TINY_FLAGS)
+    process = caresser("run", "--out", str(out), "--sessions", "100", *TINY_FLAGS)
     wait_for(out / "offline_to_policy_01", process)
     process.send_signal(signal.SIGINT)
     _, err = process.communicate(timeout=120)
-    assert process.returncode == 130, err
+    assert process.returncode == 130, (process.returncode, err[-2000:])
     lines = [
         line for line in err.splitlines() if "Warning" not in line and "irl.mce_irl" not in line
     ]
     assert lines[-1] == "caresser run: interrupted; rerun the same command to resume"
     assert "Traceback" not in err
     # The rerun in this process: resuming is the library's, not the interrupted process's.
-    assert main(["run", "--out", str(out), "--sessions", "30", *TINY_FLAGS]) == 0
-    assert (out / "session_36_to_policy_31" / "learned.json").is_file()
+    assert main(["run", "--out", str(out), "--sessions", "100", *TINY_FLAGS]) == 0
+    assert (out / "session_106_to_policy_101" / "learned.json").is_file()
     assert not [p for p in out.rglob("*") if p.name.endswith(".tmp") or p.name == ".lock"]
 
 
