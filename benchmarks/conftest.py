@@ -7,23 +7,20 @@ ones that take minutes shrink their sizes (seeds, budgets, cells; see ``SMOKE`` 
 the parametrizations listed in ``SMOKE_DESELECTED`` are left out: each runs the same code as a
 case that stays in (of its test, or of another suite), or as the irl tests, at a size or with a
 set-up that takes long.
-The smoke mode also compiles with most of XLA's optimisations off
-(``jax_disable_most_optimizations``, as tests/conftest.py does for the tests): nothing is timed,
-and most of a smoke run is compiling. Its programs go to a temporary compilation cache that the
-run's own processes share and that is removed at its end: a smoke run compiles as it does on a
-fresh machine (CI), and never writes these unoptimised programs into the user's cache. A real
-benchmark run (``--benchmark-only``) is unchanged.
+The smoke mode runs on every core, as the tests do (pyproject's ``-n auto --dist loadfile``),
+and compiles as they do: one temporary compilation cache shared by its processes and removed
+at its end, most of XLA's optimisations off (``tests/caresser_gym/jax_cache.py``): nothing is
+timed, and most of a smoke run is starting processes and compiling. A smoke run so compiles as
+on a fresh machine (CI) and never writes these unoptimised programs into the user's cache. A
+real benchmark run (``--benchmark-only``) is unchanged: one process, optimised programs.
 """
 
 from __future__ import annotations
 
-import atexit
 import os
-import shutil
-import sys
-import tempfile
 
 import pytest
+from jax_cache import share_compilation_cache
 
 SMOKE_ENV = "CARESSER_BENCHMARK_SMOKE"
 SMOKE_DESELECTED = {
@@ -69,23 +66,16 @@ SMOKE_DESELECTED = {
 
 @pytest.hookimpl(tryfirst=True)  # before pytest-xdist and pytest-benchmark read the options
 def pytest_configure(config) -> None:
-    # pyproject's pytest options spread the tests over every core (-n auto); the benchmarks
-    # stay in one process: a timing is only meaningful alone on the machine (pytest-benchmark
-    # refuses to time under xdist), and in the smoke mode two workers took longer than one
-    # (197 s against 124 s on two cores: the suites use every core themselves).
-    config.option.dist = "no"
-    if config.getoption("benchmark_disable", default=False):
-        os.environ[SMOKE_ENV] = "1"
-        # JAX reads the variable when it is imported (the suites import it after this, and
-        # the commands they start inherit it); a plugin may have imported JAX already.
-        cache = tempfile.mkdtemp(prefix="caresser-smoke-jax-cache-")
-        atexit.register(shutil.rmtree, cache, ignore_errors=True)
-        options = {"jax_disable_most_optimizations": True, "jax_compilation_cache_dir": cache}
-        os.environ["CARESSER_JAX_CACHE_DIR"] = cache  # caresser_gym's cache: the same one
-        for option, value in options.items():
-            os.environ[option.upper()] = str(value)
-            if "jax" in sys.modules:
-                sys.modules["jax"].config.update(option, value)
+    if not config.getoption("benchmark_disable", default=False):
+        # A timing is only meaningful alone on the machine (pytest-benchmark refuses to time
+        # under xdist): a real run stays in one process, whatever pyproject's -n says.
+        config.option.dist = "no"
+        return
+    # The smoke mode keeps pyproject's workers: on two cores it took 49-63 s with two workers
+    # against 70 s in one process (December 2026). Every worker runs this hook; the variables
+    # set by the first process (the controller) reach its workers.
+    os.environ[SMOKE_ENV] = "1"  # read by the suites when they are imported, after this
+    share_compilation_cache()
 
 
 def pytest_collection_modifyitems(config, items) -> None:

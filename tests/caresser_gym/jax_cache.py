@@ -1,0 +1,74 @@
+"""One JAX compilation cache for a whole pytest run: every worker and every process they start.
+
+Shared by the two pytest runs of the README's test command: the tests (``tests/conftest.py``)
+and the benchmarks' smoke mode (``benchmarks/conftest.py``). Both run many processes (the
+pytest-xdist workers, and the commands, examples, app servers and sweep workers that the tests
+start) that compile the same small programs; with one cache, each program is compiled once.
+
+:func:`share_compilation_cache` points JAX at the directory through its upper-case environment
+variables, which JAX reads when it is imported and which every process started from this one
+inherits, so it must run before anything imports JAX (if a plugin did, it updates
+``jax.config`` as well). It keeps every program: ours compile in well under JAX's default
+minimum of a second. A cache that JAX was given takes precedence over caresser_gym's own
+(``caresser_gym/_jax.py``), and ``CARESSER_JAX_CACHE_DIR`` is set too, so the package's code
+uses the same directory.
+
+The directory is ``$CARESSER_TEST_JAX_CACHE_DIR`` when that is set: pytest's first process (the
+xdist controller) creates a temporary one, sets the variable for its workers and removes the
+directory when it exits; a developer may set it to a directory of their own to keep the
+compiled programs from one run to the next (it is then never removed).
+
+XLA compiles with most of its optimisations off (``jax_disable_most_optimizations``;
+``CARESSER_TEST_JAX_OPTIMIZE=1`` turns them back on): these runs spend most of their JAX time
+compiling small programs that then run for milliseconds, and XLA's optimisation passes (LLVM's
+above all) are most of each compilation. The optimisations change how fast a program runs, not
+what it computes (XLA does not reassociate floating point unless fast-math is on, and it is off
+on CPU by default). Timed benchmark runs (``pytest benchmarks --benchmark-only``) do not call
+this: they run the optimised programs.
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import shutil
+import sys
+import tempfile
+
+CACHE_DIR_ENV = "CARESSER_TEST_JAX_CACHE_DIR"
+OPTIMIZE_ENV = "CARESSER_TEST_JAX_OPTIMIZE"
+_KEEP_EVERY_PROGRAM = {
+    "jax_persistent_cache_min_compile_time_secs": 0.0,
+    "jax_persistent_cache_min_entry_size_bytes": -1,
+}
+
+
+def shared_cache_dir() -> str:
+    """The run's cache directory: inherited (or the developer's), else a new temporary one
+    that this process removes when it exits."""
+    inherited = os.environ.get(CACHE_DIR_ENV, "").strip()
+    if inherited:
+        os.makedirs(inherited, exist_ok=True)
+        return inherited
+    directory = tempfile.mkdtemp(prefix="caresser-test-jax-cache-")
+    os.environ[CACHE_DIR_ENV] = directory
+    atexit.register(shutil.rmtree, directory, ignore_errors=True)
+    return directory
+
+
+def share_compilation_cache() -> str:
+    """Point JAX, in this process and every process it starts, at :func:`shared_cache_dir`,
+    keeping every program and compiling quickly (see the module's docstring); the directory."""
+    directory = shared_cache_dir()
+    options = {
+        "jax_compilation_cache_dir": directory,
+        **_KEEP_EVERY_PROGRAM,
+        "jax_disable_most_optimizations": os.environ.get(OPTIMIZE_ENV, "").strip() != "1",
+    }
+    os.environ["CARESSER_JAX_CACHE_DIR"] = directory
+    for option, value in options.items():
+        os.environ[option.upper()] = str(value)
+    if "jax" in sys.modules:  # a plugin imported JAX first: it has read its variables already
+        for option, value in options.items():
+            sys.modules["jax"].config.update(option, value)
+    return directory
