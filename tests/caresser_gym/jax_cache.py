@@ -21,9 +21,10 @@ compiled programs from one run to the next (it is then never removed).
 XLA compiles with most of its optimisations off (``jax_disable_most_optimizations``;
 ``CARESSER_TEST_JAX_OPTIMIZE=1`` turns them back on): these runs spend most of their JAX time
 compiling small programs that then run for milliseconds, and XLA's optimisation passes (LLVM's
-above all) are most of each compilation. The optimisations change how fast a program runs, not
-what it computes (XLA does not reassociate floating point unless fast-math is on, and it is off
-on CPU by default). Timed benchmark runs (``pytest benchmarks --benchmark-only``) do not call
+above all) are most of each compilation. The optimisations change how fast a program runs and,
+in the last bits, what it computes: a float32 result may differ by an ulp between the two
+(seen in one test, 1.9e-7 relative), so tests compare floats to tolerances, not bit for bit,
+unless both sides run the same program. Timed benchmark runs (``pytest benchmarks --benchmark-only``) do not call
 this: they run the optimised programs.
 """
 

@@ -132,8 +132,12 @@ def test_timed_visits_offered_now_are_the_level_policys_and_sum_to_the_attempts(
     layout = StateLayout(profile.max_attempts)
     levels = np.full((layout.n_states, profile.n_levels), 1.0 / profile.n_levels)
     now = np.zeros(layout.n_states, dtype=np.int64)
+    # Two float32 computations of the same visits (the timed MDP has twice the actions): equal
+    # to a few float32 ulps, not bit for bit (XLA's optimised programs differ by 1.9e-7).
     np.testing.assert_allclose(
-        expected_visits(table, timed_policy(levels, now)), expected_visits(table, levels)
+        expected_visits(table, timed_policy(levels, now)),
+        expected_visits(table, levels),
+        rtol=1e-6,
     )
     waiting = timed_policy(levels, TimingRule().moments(table))
     visits = expected_visits(table, waiting)
