@@ -86,7 +86,14 @@ def test_every_python_block_runs_alone_without_a_warning(name, index, tmp_path):
     code = with_small_budgets(name, python_blocks(name)[index])
     script = tmp_path / "block.py"
     script.write_text(code)
-    env = checkout_env(MINARI_DATASETS_PATH=str(tmp_path / "minari"), MPLBACKEND="Agg")
+    # The block's temporary files go to the test's folder: Stable-Baselines3's default logger
+    # makes an empty SB3-<time> folder in the temporary directory on every training.
+    (tmp_path / "tmp").mkdir()
+    env = checkout_env(
+        MINARI_DATASETS_PATH=str(tmp_path / "minari"),
+        MPLBACKEND="Agg",
+        TMPDIR=str(tmp_path / "tmp"),
+    )
     done = subprocess.run(
         [sys.executable, str(script)],
         env=env,
