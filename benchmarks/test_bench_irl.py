@@ -612,12 +612,11 @@ def test_batch_of_1000_with_tolerances(benchmark, converging_batch, impl, optimi
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", irl.ConvergenceWarning)
-        if benchmark.disabled:  # a smoke run: nothing is timed, the one call below compiles
-            pass
-        elif impl.startswith("batch"):  # compile outside the timing
-            irl.mce_irl_batch(stacked, features, targets, **options)
-        else:
-            irl.mce_irl(mdps[0], features[0], targets[0], **options)
+        if not benchmark.disabled:  # compile outside the timing (a smoke run times nothing)
+            if impl.startswith("batch"):
+                irl.mce_irl_batch(stacked, features, targets, **options)
+            else:
+                irl.mce_irl(mdps[0], features[0], targets[0], **options)
         _, iterations = benchmark.pedantic(run, rounds=1, iterations=1, warmup_rounds=0)
     _record(
         benchmark,

@@ -538,15 +538,12 @@ def test_two_runs_into_one_directory_the_second_is_refused_naming_the_first(tmp_
 def wait_until_it_holds_the_lock(folder: Path, process: subprocess.Popen) -> None:
     """Wait until ``folder``'s lock file names ``process`` (a killed run leaves its file) or
     ``process`` has ended."""
-    from caresser_gym.records.lock import LOCK_NAME, Owner
+    from caresser_gym.records.lock import read_owner
 
     deadline = time.monotonic() + 300
-    while True:
-        try:
-            owner = Owner.from_text((folder / LOCK_NAME).read_text())
-        except OSError:
-            owner = None
-        if (owner is not None and owner.pid == process.pid) or process.poll() is not None:
+    while process.poll() is None:
+        owner = read_owner(folder)
+        if owner is not None and owner.pid == process.pid:
             return
         assert time.monotonic() < deadline, f"{process.pid} did not lock {folder}"
         time.sleep(0.02)
