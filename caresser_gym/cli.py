@@ -27,6 +27,7 @@ through :mod:`caresser_gym._checks`); a range error names the flag.
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import re
 import shlex
@@ -35,6 +36,7 @@ import time
 import warnings
 from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
@@ -1679,5 +1681,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     return code
 
 
+def program() -> NoReturn:
+    """The ``caresser`` program (its console script, and ``python -m caresser_gym.cli``):
+    :func:`main` on the process's arguments, then exit with its code.
+
+    It freezes the heap first (``gc.freeze()``): the libraries that the commands import (JAX,
+    pandas, matplotlib, pgmpy and the torch it imports) leave millions of objects, which the
+    interpreter's last garbage collections would walk once more at exit for nothing, the
+    process's memory going back to the system whole. That walk was 0.6 of the 6 CPU seconds
+    of a small ``caresser run`` and about 2 s of a stopped ``caresser app`` (December 2026).
+    What exiting does still happens: ``atexit`` handlers, objects freed by reference counting,
+    the standard streams flushed; only garbage in reference cycles is left to the system, and
+    the package closes every file it writes before renaming it into place.
+    """
+    code = main()
+    gc.freeze()
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    program()

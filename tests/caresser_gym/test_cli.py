@@ -48,6 +48,20 @@ def test_version_prints_the_package_version(capsys):
     assert capsys.readouterr().out.strip() == f"caresser {__version__}"
 
 
+def test_the_program_exits_with_mains_code_once_the_heap_is_frozen(monkeypatch, tmp_path, capsys):
+    # `caresser` and `python -m caresser_gym.cli` run program(): main, then gc.freeze() so
+    # that the interpreter's last collections skip the libraries' objects (not in this
+    # process: a frozen pytest worker would keep its garbage)
+    frozen = []
+    monkeypatch.setattr(cli.gc, "freeze", lambda: frozen.append(True))
+    out = tmp_path / "x.csv"
+    monkeypatch.setattr(sys, "argv", ["caresser", "simulate", "--episodes", "0", "--out", str(out)])
+    with pytest.raises(SystemExit) as exit_info:
+        cli.program()
+    assert exit_info.value.code == 2 and frozen == [True]
+    assert "--episodes must be a positive int, got 0" in one_line_error(capsys, "simulate")
+
+
 @pytest.mark.parametrize("command", sorted(subcommands()))
 def test_every_option_of_every_command_shows_its_default(command, capsys):
     with pytest.raises(SystemExit) as exit_info:
