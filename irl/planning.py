@@ -135,16 +135,25 @@ def resolve_method(method: str, n_states: int) -> str:
 
 # ------------------------------------------------------------------------------ scan unrolling
 # XLA:CPU pays a fixed cost per loop trip (about 1 us: the loop's condition, its carried
-# buffers); on small MDPs that is most of a backup. Short scans over small arrays are unrolled.
+# buffers); on small MDPs that is most of a backup. Short scans over small arrays are unrolled,
+# as far as the unrolled steps stay small together: compiling grows faster than the unrolled
+# code, and unrolling a scan whole over bigger steps cost seconds of compiling for microseconds
+# of running. Measured (December 2026, soft value iteration, 61 states x 7 actions, H = 20, XLA's
+# optimisations off as in the tests): unrolled whole 2.0-2.4 s to compile, 9 steps at a time
+# 0.5-0.8 s, 4 at a time 0.3 s; timed benchmarks of the 37 x 7 (H = 20, 15 steps unrolled) and
+# 90 x 4 (H = 18, 11) problems ran as fast as unrolled whole; 4 steps at a time made a 28 x 4
+# MDP (H = 10, which stays unrolled whole) run twice as slow.
 _UNROLL_MAX_STEP_SIZE = 4096  # elements of one step's (A, S) array
 _UNROLL_MAX_STEPS = 32
+_UNROLL_MAX_ELEMENTS = 4096  # elements of the (A, S) arrays of the steps unrolled together
 
 
 def scan_unroll(step_size: int, length: int) -> int:
     """How many steps of a finite-horizon scan to unroll: all of a short scan over small arrays
-    (the loop overhead dominates there), else 1 (compile time and code size stay bounded)."""
+    (the loop overhead dominates there), as many as keep ``_UNROLL_MAX_ELEMENTS`` of a short
+    scan over bigger ones, else 1 (compile time and code size stay bounded)."""
     if step_size <= _UNROLL_MAX_STEP_SIZE and length <= _UNROLL_MAX_STEPS:
-        return max(int(length), 1)
+        return max(1, min(int(length), _UNROLL_MAX_ELEMENTS // max(int(step_size), 1)))
     return 1
 
 

@@ -382,3 +382,42 @@ def test_discounted_values_are_differentiable_in_both_modes(make_random_mdp):
     backward = jnp.sum(jax.grad(value)(reward) * direction)
     assert float(forward) == pytest.approx(float(numeric), rel=1e-6)
     assert float(backward) == pytest.approx(float(numeric), rel=1e-6)
+
+
+# ------------------------------------------------------------------------------ scan unrolling
+
+
+def test_scans_are_unrolled_whole_over_small_steps_and_in_bounded_blocks_over_bigger_ones():
+    from irl.planning import _UNROLL_MAX_ELEMENTS, scan_unroll
+
+    assert scan_unroll(6 * 3, 5) == 5  # the canonical MDP: the whole scan
+    assert scan_unroll(28 * 4, 10) == 10  # 1,120 elements in all: still whole
+    assert scan_unroll(61 * 7, 20) == _UNROLL_MAX_ELEMENTS // (61 * 7) == 9  # the patient's
+    assert scan_unroll(1000, 6) == 4  # blocks that do not divide the horizon
+    assert scan_unroll(5000, 6) == 1 and scan_unroll(10, 40) == 1  # big steps, long scans
+    assert scan_unroll(0, 0) == 1
+
+
+def test_a_scan_unrolled_in_blocks_that_do_not_divide_the_horizon_matches_a_loop(
+    make_random_mdp,
+):
+    # 250 states x 4 actions: 4 of the 6 steps at a time, then a remainder of 2
+    mdp = make_random_mdp(12, 250, 4, horizon=6, n_successors=3, absorbing=[7])
+    reward = np.random.default_rng(12).normal(size=(250, 4))
+    plan = irl.soft_value_iteration(mdp, reward)
+    q, v = reference_finite(np.asarray(mdp.transition), reward, 6, 1.0, absorbing=(7,))
+    live = _live(mdp)
+    np.testing.assert_allclose(plan.q[:, live], q[:, live], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(plan.v, v, rtol=0, atol=1e-10)
+    # the forward pass (occupancy's scan, unrolled the same way) against a plain loop
+    d = np.asarray(mdp.initial)
+    transition = np.asarray(mdp.transition)
+    want = np.zeros((250, 4))
+    for t in range(6):
+        visits = d[:, None] * np.asarray(plan.policy[t])
+        want += visits
+        d = np.einsum("sa,sat->t", visits, transition)
+        d[7] = 0.0  # the episode ends in the absorbing state
+    np.testing.assert_allclose(
+        irl.occupancy_measures(mdp, plan.policy).state_action[live], want[live], atol=1e-10
+    )
