@@ -497,12 +497,29 @@ def wait_for(path: Path, process: subprocess.Popen, timeout: float = 300) -> Non
 
 
 @pytest.mark.slow
-def test_ctrl_c_during_run_exits_130_in_one_line_and_the_rerun_resumes(tmp_path):
+def test_a_second_run_is_refused_naming_the_first_and_ctrl_c_exits_130_and_the_rerun_resumes(
+    tmp_path, capsys
+):
+    """Two runs into one directory: the second is refused in one line naming the first, which
+    goes on; Ctrl-C then stops the first with exit code 130 and one line, and rerunning the
+    same command resumes it. One process plays the first run for both checks: each of its own
+    would pay Python's start-up and loading the compiled programs again."""
     # A hundred sessions after the first step: with a warm compilation cache a tiny session
     # takes a few tens of ms: six once finished before the interrupt reached them, and thirty
     # once did in a fresh-clone CI run.
     out = tmp_path / "run"
-    process = caresser("run", "--out", str(out), "--sessions", "100", *TINY_FLAGS)
+    argv = ["run", "--out", str(out), "--sessions", "100", *TINY_FLAGS]
+    process = caresser(*argv)
+    wait_for(out / ".lock", process)
+    process.send_signal(signal.SIGSTOP)  # holding the lock, whatever the machine's speed
+    try:  # the second run is this process: another process than the first, as a shell's is
+        code = main(argv)
+    finally:
+        process.send_signal(signal.SIGCONT)
+    assert code == 1
+    line = one_line_error(capsys, "run")
+    assert f"caresser run: error: directory '{out}' is locked by process {process.pid}" in line
+    # The first run goes on after the refusal: it writes its first step, and is interrupted.
     wait_for(out / "offline_to_policy_01", process)
     process.send_signal(signal.SIGINT)
     _, err = process.communicate(timeout=120)
@@ -513,26 +530,9 @@ def test_ctrl_c_during_run_exits_130_in_one_line_and_the_rerun_resumes(tmp_path)
     assert lines[-1] == "caresser run: interrupted; rerun the same command to resume"
     assert "Traceback" not in err
     # The rerun in this process: resuming is the library's, not the interrupted process's.
-    assert main(["run", "--out", str(out), "--sessions", "100", *TINY_FLAGS]) == 0
+    assert main(argv) == 0
     assert (out / "session_106_to_policy_101" / "learned.json").is_file()
     assert not [p for p in out.rglob("*") if p.name.endswith(".tmp") or p.name == ".lock"]
-
-
-@pytest.mark.slow
-def test_two_runs_into_one_directory_the_second_is_refused_naming_the_first(tmp_path, capsys):
-    out = tmp_path / "dup"
-    first = caresser("run", "--out", str(out), "--sessions", "1", *TINY_FLAGS)
-    wait_for(out / ".lock", first)
-    first.send_signal(signal.SIGSTOP)  # holding the lock, whatever the machine's speed
-    try:  # the second run is this process: another process than the first, as a shell's is
-        code = main(["run", "--out", str(out), "--sessions", "1", *TINY_FLAGS])
-    finally:
-        first.send_signal(signal.SIGCONT)
-    assert code == 1
-    line = one_line_error(capsys, "run")
-    assert f"caresser run: error: directory '{out}' is locked by process {first.pid}" in line
-    _, err = first.communicate(timeout=600)
-    assert first.returncode == 0, err
 
 
 def wait_until_it_holds_the_lock(folder: Path, process: subprocess.Popen) -> None:
@@ -575,7 +575,10 @@ def test_runs_killed_at_random_points_resume_to_the_uninterrupted_bytes(tmp_path
     rng = random.Random(0)
     out = tmp_path / "killed"
     left_behind = 0
-    for trial in range(4):
+    # Two kills, one of each kind, then the rerun. A kill at the first temporary entry left it
+    # behind in 6 of 6 tries (the process is still writing it: mkstemp, the JSON, fsync), so
+    # one such kill lands in a write; two more kills would only pay two more start-ups.
+    for trial in range(2):
         process = caresser(*argv, "--out", str(out))
         if trial % 2:  # at a random moment of its work (it locks the folder once imported)
             wait_until_it_holds_the_lock(out, process)
