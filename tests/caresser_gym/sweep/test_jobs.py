@@ -4,6 +4,7 @@ and the Ray engine against the local one on selftest cells and a real JAX cell."
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import json
 import warnings
@@ -221,19 +222,38 @@ def test_benchmark_cells_are_the_rows_of_the_benchmark_protocol(tiny_real_sweep)
     assert timings.loc[cells["cell_id"], "train_seconds"].notna().all()
 
 
+def result_rows(folder) -> dict[str, dict[str, str]]:
+    """``folder/results.csv``'s rows by cell id, each the fields its cell filled."""
+    with open(folder / "results.csv", newline="", encoding="utf-8") as f:
+        rows = csv.DictReader(f)
+        return {row["cell_id"]: {k: v for k, v in row.items() if v != ""} for row in rows}
+
+
 @pytest.mark.slow
 @pytest.mark.ray
-def test_the_ray_engine_gives_the_same_results_file_as_the_local_one(tmp_path, cli, write_spec):
+def test_the_ray_engine_gives_the_same_results_file_as_the_local_one(
+    tiny_real_sweep, tmp_path, cli, write_spec
+):
+    # The local engine's rows are the tiny real sweep's: RAY_SPEC is its first blocks, so its
+    # cells have the same ids and parameters there (a local sweep of RAY_SPEC alone would
+    # start a worker to compute them again). A results file is its rows, each the fields its
+    # cell filled, in cell order: the Ray sweep's rows are those rows, field for field.
+    _, local = tiny_real_sweep
     spec = write_spec(RAY_SPEC)
-    local = run_sweep(spec, tmp_path / "local", workers=1, progress=False)
-    assert local.failed == 2  # the selftest cells that fail on purpose
     result = cli.run(
         "sweep", spec, "--out", tmp_path / "ray", "--engine", "ray", "--workers", "2", "--quiet"
     )
     assert result.returncode == 1, result.stderr  # two selftest cells fail on purpose
     assert "on ray (2 workers)" in result.stdout
-    assert (tmp_path / "ray" / "results.csv").read_bytes() == (
-        tmp_path / "local" / "results.csv"
-    ).read_bytes()
+    rows = result_rows(tmp_path / "ray")
+    assert list(rows) == [str(i) for i in range(len(rows))] and len(rows) == 5
+    local_rows = result_rows(local)
+    assert rows == {cell_id: local_rows[cell_id] for cell_id in rows}
+    assert sorted(row["status"] for row in rows.values()) == ["error"] * 2 + ["ok"] * 3
+    stored = sorted(p.relative_to(tmp_path / "ray") for p in (tmp_path / "ray").rglob("cell-*.txt"))
+    assert stored  # the mce_irl cell's irl_history, beside results.csv
+    for path in stored:
+        if path.parts[0] != "errors":  # tracebacks differ by the worker that ran the cell
+            assert (tmp_path / "ray" / path).read_bytes() == (local / path).read_bytes(), path
     engines = load_results(tmp_path / "ray", timings=True)["engine"]
     assert set(engines) == {"ray"}
