@@ -4,6 +4,7 @@ validates against its schema, and runs end to end from the command line."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import shutil
@@ -63,6 +64,24 @@ def tiny_study(out, workers: int, plots: bool = False, fresh: bool = False):
         progress=False,
         plots=plots,
         fresh=fresh,
+    )
+
+
+TINY_BUDGETS = dataclasses.replace(CaresserConfig(), goal=TINY.goal, learning=TINY.learning)
+"""The default loop (its six sessions, which the command's summary prints) at ``TINY``'s GOAL
+and MCE-IRL budgets: the programs ``two_workers`` compiled."""
+
+
+def shrink_the_command(monkeypatch, **settings) -> None:
+    """``caresser study`` in this process runs :func:`run_replicated_study` with ``settings``
+    (a cohort ``size``, a loop ``config``) over the command's own: the command line gives
+    neither, and its defaults cost more than what a test of the command looks at."""
+    from functools import partial
+
+    from caresser_gym.studies import replicated
+
+    monkeypatch.setattr(
+        replicated, "run_replicated_study", partial(replicated.run_replicated_study, **settings)
     )
 
 
@@ -172,12 +191,17 @@ def test_help_shows_every_option_with_its_default(capsys):
 
 
 @pytest.mark.slow
-def test_the_quick_study_runs_end_to_end_from_the_command_line(tmp_path, capsys):
+def test_the_quick_study_runs_end_to_end_from_the_command_line(tmp_path, monkeypatch, capsys):
     # The command in this process (its replications run in the sweep's workers, processes of
     # their own): a second Python process here would only import the package and JAX again.
+    # One worker: a second would import the package and compile the programs again (that
+    # the worker count leaves the tables as they are is test_one_or_two_workers_...'s). The
+    # default sessions at TINY's GOAL and MCE-IRL budgets: the programs the study fixture
+    # above compiled, where the default budgets' shapes would compile afresh.
+    shrink_the_command(monkeypatch, config=TINY_BUDGETS)
     out = tmp_path / "quick"
     args = ["study", "--quick", "--replications", "2", "--out", str(out), "--quiet"]
-    assert main(args) == 0
+    assert main([*args, "--workers", "1"]) == 0
     stdout = capsys.readouterr().out
     assert "caresser study: 2 replications" in stdout
     assert "H5: significant in the paper's direction in" in stdout
@@ -440,6 +464,9 @@ def test_a_study_runs_in_a_world_defined_in_a_file_outside_the_package(
     # with its parent's sys.path), as PYTHONPATH puts it on a user's.
     monkeypatch.syspath_prepend(str(tmp_path))
     request.addfinalizer(lambda: sys.modules.pop("rules_world", None))  # forgotten afterwards
+    # The smallest cohort at TINY's budgets (--quick's own: 4 + 4 patients at the default
+    # budgets): the world's sheet and preference show in every session of every patient.
+    shrink_the_command(monkeypatch, size=SIZE, config=TINY_BUDGETS)
     out = tmp_path / "study"
     args = [
         "study", "--world", "rules_world:people", "--quick", "--replications", "2",
