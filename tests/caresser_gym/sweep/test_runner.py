@@ -98,9 +98,7 @@ def test_one_and_two_workers_give_the_same_results_file(uneven, tmp_path):
 
 
 def test_a_failing_cell_records_its_error_and_the_others_go_on(tmp_path, write_spec):
-    # One worker, which goes on after each failure (another would only pay a start-up: that
-    # the worker count leaves results as they are is test_one_and_two_workers_...'s).
-    report = run_sweep(write_spec(SELFTEST_SPEC), tmp_path / "out", workers=1, progress=False)
+    report = run_sweep(write_spec(SELFTEST_SPEC), tmp_path / "out", workers=2, progress=False)
     assert (report.cells, report.failed) == (12, 6)
     table = load_results(tmp_path / "out")
     failed = table[table["fail"]]
@@ -114,7 +112,7 @@ def test_a_failing_cell_records_its_error_and_the_others_go_on(tmp_path, write_s
     )
     assert "Traceback" in (tmp_path / "out" / "errors" / "cell-3.txt").read_text()
     # A rerun skips the finished cells and tries the failed ones again.
-    again = run_sweep(write_spec(SELFTEST_SPEC), tmp_path / "out", workers=1, progress=False)
+    again = run_sweep(write_spec(SELFTEST_SPEC), tmp_path / "out", workers=2, progress=False)
     assert (again.ran, again.skipped, again.failed) == (6, 6, 6)
 
 
@@ -152,7 +150,7 @@ def test_a_killed_sweep_resumes_to_the_results_of_an_uninterrupted_one(
     # The resume is the library's (the kill above is what needs a process of its own).
     assert main(["sweep", str(spec), "--out", str(out), "--workers", "2", "--quiet"]) == 0
     assert f"{len(rows) - 1} done before" in capsys.readouterr().out
-    run_sweep(spec, tmp_path / "whole", workers=1, progress=False)  # the file any count writes
+    run_sweep(spec, tmp_path / "whole", workers=2, progress=False)
     assert (out / "results.csv").read_bytes() == (tmp_path / "whole" / "results.csv").read_bytes()
     assert list(out.rglob("*.tmp")) == []
     # The killed sweep's workers noticed their driver died and stopped.
