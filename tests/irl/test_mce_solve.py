@@ -48,7 +48,9 @@ def test_mce_solve_under_jit_equals_mce_irl(float64, make_random_mdp, horizon, d
 def test_mce_solve_vmaps_over_demonstrations(float64, make_random_mdp):
     mdp, features, demo_features = _problem(make_random_mdp, 81)
     targets = np.stack([demo_features, 0.9 * demo_features, 1.1 * demo_features])
-    batched = jax.vmap(lambda f: irl.mce_solve(mdp, features, f, l2=0.01).theta)(targets)
+    # Under jit, as a caller batches solves: one program instead of the op-by-op dispatch of
+    # an eager vmap (a program per primitive); the batching rules are the same.
+    batched = jax.jit(jax.vmap(lambda f: irl.mce_solve(mdp, features, f, l2=0.01).theta))(targets)
     for row, target in zip(batched, targets, strict=True):
         one = irl.mce_irl(mdp, features, target, l2=0.01)
         np.testing.assert_allclose(row, one.theta, atol=1e-6)
@@ -63,22 +65,29 @@ def test_grad_of_the_solution_matches_finite_differences(
     options = {"l2": 0.05, "grad_tol": 1e-11, "gap_tol": None, "max_iterations": 500}
     weights = jnp.asarray([0.3, -1.0])
 
-    @jax.jit
     def objective(target, l2):
         result = irl.mce_solve(mdp, features, target, **{**options, "l2": l2})
-        return result.theta @ weights + result.loss
+        return result.theta @ weights + result.loss, result
 
-    target = jnp.asarray(demo_features)
-    gradient, l2_gradient = jax.jit(jax.grad(objective, argnums=(0, 1)))(target, 0.05)
+    # One compiled program gives the gradient, the solution and (at the shifted points) the
+    # objective's values for the finite differences: the solve under jax.grad costs the most
+    # to compile, and separate programs for the value and the solution would compile it again.
+    value_and_grad = jax.jit(jax.value_and_grad(objective, argnums=(0, 1), has_aux=True))
+
+    def value(target, l2):
+        return value_and_grad(target, l2)[0][0]
+
+    target = np.asarray(demo_features)  # NumPy shifts: no eager jnp programs to compile
+    (_, result), (gradient, l2_gradient) = value_and_grad(target, 0.05)
     step = 1e-5
     for k in range(2):
-        e = jnp.zeros(2).at[k].set(step)
-        numeric = (objective(target + e, 0.05) - objective(target - e, 0.05)) / (2 * step)
+        e = np.zeros(2)
+        e[k] = step
+        numeric = (value(target + e, 0.05) - value(target - e, 0.05)) / (2 * step)
         assert float(gradient[k]) == pytest.approx(float(numeric), rel=1e-4, abs=1e-6)
-    numeric = (objective(target, 0.05 + step) - objective(target, 0.05 - step)) / (2 * step)
+    numeric = (value(target, 0.05 + step) - value(target, 0.05 - step)) / (2 * step)
     assert float(l2_gradient) == pytest.approx(float(numeric), rel=1e-4, abs=1e-6)
     # At the optimum the feature gap balances the penalty, so theta* = -(f_theta - f_D) / l2.
-    result = jax.jit(lambda t: irl.mce_solve(mdp, features, t, **options))(target)
     np.testing.assert_allclose(result.feature_gap, -0.05 * result.theta, atol=1e-9)
 
 
@@ -88,17 +97,19 @@ def test_grad_with_respect_to_the_transition_matches_finite_differences(float64,
     direction = np.random.default_rng(83).normal(size=mdp.transition.shape)
     direction -= direction.mean(-1, keepdims=True)  # rows keep summing to 1
 
-    @jax.jit
     def objective(transition):
         moved = irl.TabularMDP(transition, mdp.initial, horizon=5, absorbing=[0])
         return irl.mce_solve(moved, features, demo_features, l2=0.05, grad_tol=1e-11).theta.sum()
 
-    _, forward = jax.jit(lambda t, d: jax.jvp(objective, (t,), (d,)))(
-        mdp.transition, jnp.asarray(direction)
-    )
+    # One program: the forward-mode derivative, and at the shifted points (in any direction)
+    # the objective's value for the finite difference.
+    jvp = jax.jit(lambda t, d: jax.jvp(objective, (t,), (d,)))
+    transition = np.asarray(mdp.transition)
+    _, forward = jvp(transition, direction)
     step = 1e-6
     numeric = (
-        objective(mdp.transition + step * direction) - objective(mdp.transition - step * direction)
+        jvp(transition + step * direction, direction)[0]
+        - jvp(transition - step * direction, direction)[0]
     ) / (2 * step)
     assert float(forward) == pytest.approx(float(numeric), rel=1e-4, abs=1e-6)
 
@@ -135,10 +146,12 @@ def test_warm_calls_that_differ_in_data_caps_tolerances_or_rates_do_not_recompil
 @pytest.mark.slow
 @pytest.mark.parametrize("optimizer", ["lbfgs", "adam"])
 def test_a_solve_longer_than_one_chunk_compiles_nothing_after_a_short_one(
-    make_random_mdp, compile_counter, optimizer
+    float64, make_random_mdp, compile_counter, optimizer
 ):
     # Each chunk's output state must have its input's signature (no weak-typed scalars from
-    # the optimiser's init), or the second chunk of the first long solve compiles again.
+    # the optimiser's init), or the second chunk of the first long solve compiles again. In
+    # float64, as the tests above: their compiled chunks serve here (weak typing is the same
+    # in either precision), and a chunk whose output signature differed would still compile.
     mdp, features, target = _problem(make_random_mdp, 87)
     options = {"optimizer": optimizer, "grad_tol": None, "gap_tol": None}
     if optimizer == "adam":
