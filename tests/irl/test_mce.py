@@ -80,40 +80,50 @@ def test_lbfgs_reaches_the_same_optimum_in_fewer_iterations(make_random_mdp):
 
 @pytest.mark.slow
 def test_batched_solves_equal_one_by_one_solves(make_random_mdp):
-    problems = [
-        _recovery_problem(make_random_mdp, horizon=10, discount=0.95, seed=seed)
-        for seed in (62, 63, 64)
-    ]
-    small = [
-        (
-            mdp,
-            features,
-            irl.Demonstrations(d.states[:300], d.actions[:300], d.mask[:300]),
-        )
-        for mdp, features, _, _, d in problems
-    ]
+    # Three canonical MDPs (a finite horizon, discount 0.95) in groups of 2 on one thread (a
+    # group padded by repetition), a list of MDPs and (N, M, T) demonstrations. The one shard
+    # of 3 members has the shape of a 3-thread shard in the test below: one compiled round.
+    small = []
+    for seed in (62, 63, 64):
+        mdp = make_random_mdp(seed, discount=0.95)
+        rng = np.random.default_rng(seed)
+        features = rng.normal(size=(6, 3, 2))
+        expert = irl.soft_value_iteration(mdp, features @ np.array([1.0, -0.5])).policy
+        small.append((mdp, features, irl.sample_demonstrations(mdp, expert, 300, rng)))
+    options = {"max_iterations": 400}
     batch = irl.mce_irl_batch(
         [mdp for mdp, _, _ in small],
         np.stack([features for _, features, _ in small]),
         irl.Demonstrations(*(np.stack([demo[i] for _, _, demo in small]) for i in range(3))),
-        max_iterations=400,
+        group_size=2,
+        round_iterations=3,
+        workers=1,
+        **options,
     )
-    assert batch.theta.shape == (3, 4) and batch.policy.shape == (3, 10, 8, 3)
+    assert batch.theta.shape == (3, 2) and batch.policy.shape == (3, 5, 6, 3)
     assert batch.gap_history.shape == (3, 401)
     for index, (mdp, features, demos) in enumerate(small):
-        single = irl.mce_irl(mdp, features, demos, max_iterations=400)
+        single = irl.mce_irl(mdp, features, demos, **options)
         assert int(batch.iterations[index]) == int(single.iterations)
         assert bool(batch.converged[index]) == bool(single.converged)
         np.testing.assert_allclose(batch.theta[index], single.theta, rtol=0, atol=1e-9)
         np.testing.assert_allclose(batch.policy[index], single.policy, rtol=0, atol=1e-9)
         count = int(single.iterations) + 1
         np.testing.assert_allclose(batch.gap_history[index, :count], single.gap_history, atol=1e-9)
-        assert bool(jnp.all(jnp.isnan(batch.gap_history[index, count:])))
+        assert bool(np.all(np.isnan(batch.gap_history[index, count:])))
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("optimizer", ["lbfgs", "adam"])
-def test_batches_split_over_threads_and_groups_equal_one_by_one_solves(make_random_mdp, optimizer):
+@pytest.mark.parametrize(
+    ("optimizer", "workers"),
+    # Each number of threads compiles a round for its shard size; Adam's state goes through the
+    # same sharding, padding and regrouping as L-BFGS's, so it is checked on 2 threads only.
+    [("lbfgs", (1, 2, 3, None)), ("adam", (2,))],
+    ids=["lbfgs", "adam"],
+)
+def test_batches_split_over_threads_and_groups_equal_one_by_one_solves(
+    make_random_mdp, optimizer, workers
+):
     # 7 members in groups of 2 over 1-3 host threads: shards of unequal size (padding), groups
     # padded by repetition, members leaving mid-shard after rounds of 3 iterations. Runs under
     # the module's float64 fixture (jax.enable_x64, a thread-local setting): the worker threads
@@ -141,10 +151,10 @@ def test_batches_split_over_threads_and_groups_equal_one_by_one_solves(make_rand
             targets,
             group_size=2,
             round_iterations=3,
-            workers=workers,
+            workers=count,
             **options,
         )
-        for workers in (1, 2, 3, None)  # None: the default, a thread per core
+        for count in workers  # None: the default, a thread per core
     ]
     iterations = np.asarray(batches[0].iterations)
     assert len(set(iterations.tolist())) > 1  # members leave at different rounds
@@ -155,10 +165,10 @@ def test_batches_split_over_threads_and_groups_equal_one_by_one_solves(make_rand
     for index, mdp in enumerate(mdps):
         single = irl.mce_irl(mdp, features[index], targets[index], **options)
         assert int(iterations[index]) == int(single.iterations)
-        np.testing.assert_allclose(batches[1].theta[index], single.theta, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(batches[-1].theta[index], single.theta, rtol=0, atol=1e-9)
         count = int(single.iterations) + 1
         np.testing.assert_allclose(
-            batches[1].grad_norm_history[index, :count], single.grad_norm_history, atol=1e-9
+            batches[-1].grad_norm_history[index, :count], single.grad_norm_history, atol=1e-9
         )
 
 
