@@ -321,12 +321,13 @@ def test_mce_gradient_is_the_occupancy_gap_of_eq_12(make_random_mdp):
     model = np.einsum("sa,saf->f", irl.occupancy_measures(mdp, policy).state_action, features)
     np.testing.assert_allclose(evaluation.feature_gap, model - demo_features, atol=1e-12)
     np.testing.assert_allclose(evaluation.grad, model - demo_features + 0.1 * theta, atol=1e-12)
-    log_z = irl.log_partition(mdp, features @ theta)
-    want = log_z - theta @ demo_features + 0.05 * theta @ theta
+    # The dual by its definition and its gradient by autodiff, in one compiled program.
+    want, autodiff = jax.jit(
+        jax.value_and_grad(
+            lambda th: irl.log_partition(mdp, features @ th) - th @ demo_features + 0.05 * th @ th
+        )
+    )(theta)
     assert float(evaluation.loss) == pytest.approx(float(want), abs=1e-12)
-    autodiff = jax.grad(
-        lambda th: irl.log_partition(mdp, features @ th) - th @ demo_features + 0.05 * th @ th
-    )(jnp.asarray(theta))
     np.testing.assert_allclose(evaluation.grad, autodiff, atol=1e-10)
 
 
@@ -451,6 +452,18 @@ def test_an_episode_ends_expert_is_recovered_without_a_live_state_constant(make_
     assert float(np.max(np.abs(np.asarray(old.policy)[:, live] - expert[:, live]))) > 0.01
 
 
+def _first_greedy_actions(mdp, reward):
+    """The first step's greedy actions of an episode-ends MDP by NumPy backward induction (the
+    plan value iteration makes; its own 20-step program would be compiled for this test alone).
+    """
+    transition, absorbing = np.asarray(mdp.transition), np.asarray(mdp.absorbing)
+    values = np.zeros(mdp.n_states)
+    for _ in range(mdp.horizon):
+        q = reward + transition @ np.where(absorbing, 0.0, values)
+        values = np.where(absorbing, 0.0, q.max(-1))
+    return q.argmax(-1)
+
+
 @pytest.mark.slow
 def test_defaults_converge_on_goal_demonstrations_of_the_bundled_patient():
     data = np.load(Path(__file__).with_name("data") / "caresser_default.npz")
@@ -465,7 +478,7 @@ def test_defaults_converge_on_goal_demonstrations_of_the_bundled_patient():
         warnings.simplefilter("error", irl.ConvergenceWarning)
         result = irl.mce_irl(mdp, data["features"], demos)
     assert bool(result.converged) and int(result.iterations) < 1000
-    greedy = np.asarray(irl.value_iteration(mdp, result.reward).policy[0]).argmax(-1)
+    greedy = _first_greedy_actions(mdp, np.asarray(result.reward))
     visited = np.unique(data["states"][data["mask"]])
     assert np.mean(greedy[visited] == data["therapist"][visited]) >= 0.95
     # Without the penalty, the deterministic therapist's dual has no finite optimum: it warns.
