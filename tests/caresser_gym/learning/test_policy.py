@@ -84,7 +84,10 @@ def test_plan_boltzmann_policy_is_a_softmax_of_q(mdp):
     rng = np.random.default_rng(2)
     reward = rng.normal(size=(61, 7))
     reward[mdp.layout.terminal] = 0
-    policy, q = plan(mdp, reward, LearningConfig(policy="boltzmann", temperature=0.5))
+    # Two steps, not the default 20: the softmax of the first step's Q is the same relation at
+    # any horizon, and the unrolled 20-step Boltzmann plan is a program no other test here runs.
+    config = LearningConfig(policy="boltzmann", temperature=0.5, horizon=2)
+    policy, q = plan(mdp, reward, config)
     expected = np.exp((q - q.max(axis=1, keepdims=True)) / 0.5)
     expected /= expected.sum(axis=1, keepdims=True)
     live = np.arange(mdp.layout.n_live)
