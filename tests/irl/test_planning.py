@@ -370,15 +370,17 @@ def test_bad_temperatures_raise(make_random_mdp, temperature):
 
 def test_discounted_values_are_differentiable_in_both_modes(make_random_mdp):
     mdp = make_random_mdp(25, horizon=None, discount=0.95, absorbing=[3])
-    reward = jnp.asarray(np.random.default_rng(25).normal(size=(6, 3)))
-    direction = jnp.asarray(np.random.default_rng(26).normal(size=(6, 3)))
+    # NumPy arrays: the shifted rewards cost no eager jnp programs.
+    reward = np.random.default_rng(25).normal(size=(6, 3))
+    direction = np.random.default_rng(26).normal(size=(6, 3))
 
     def value(r):
         return irl.soft_value_iteration(mdp, r).v.sum()
 
     step = 1e-6
-    numeric = (value(reward + step * direction) - value(reward - step * direction)) / (2 * step)
+    up, down = float(value(reward + step * direction)), float(value(reward - step * direction))
+    numeric = (up - down) / (2 * step)
     _, forward = jax.jvp(value, (reward,), (direction,))
-    backward = jnp.sum(jax.grad(value)(reward) * direction)
+    backward = np.sum(np.asarray(jax.grad(value)(reward)) * direction)
     assert float(forward) == pytest.approx(float(numeric), rel=1e-6)
     assert float(backward) == pytest.approx(float(numeric), rel=1e-6)
