@@ -22,11 +22,15 @@ N_DEMOS = 20_000
 
 
 def _recovery_problem(make_random_mdp, *, horizon, discount, seed):
-    """A random MDP with a known linear state-action reward and sampled expert trajectories."""
-    mdp = make_random_mdp(seed, 8, 3, horizon=horizon, discount=discount)
+    """A random MDP with a known linear state-action reward and sampled expert trajectories.
+
+    The canonical shape (tests/irl/conftest.py) with 2 features: the solver programs these
+    tests compile serve the batch tests below (it was 8 states, 4 features and horizon 10, a
+    shape of its own)."""
+    mdp = make_random_mdp(seed, horizon=horizon, discount=discount)
     rng = np.random.default_rng(seed)
-    features = rng.normal(size=(8, 3, 4))
-    theta_true = np.array([1.0, -0.5, 0.8, 0.3])
+    features = rng.normal(size=(6, 3, 2))
+    theta_true = np.array([1.0, -0.5])
     reward = features @ theta_true
     expert = irl.soft_value_iteration(mdp, reward).policy
     length = horizon if horizon is not None else 150  # 0.9 ** 150 < 1e-6
@@ -34,7 +38,7 @@ def _recovery_problem(make_random_mdp, *, horizon, discount, seed):
     return mdp, features, reward, expert, demos
 
 
-@pytest.mark.parametrize(("horizon", "discount"), [(10, 1.0), (None, 0.9)])
+@pytest.mark.parametrize(("horizon", "discount"), [(5, 1.0), (None, 0.9)])
 def test_learned_reward_recovers_99_percent_of_the_expert_return(
     make_random_mdp, horizon, discount
 ):
@@ -43,7 +47,7 @@ def test_learned_reward_recovers_99_percent_of_the_expert_return(
     )
     result = irl.mce_irl(mdp, features, demos)
     assert bool(result.converged) and bool(result.planner_converged)
-    assert result.theta.shape == (4,) and result.reward.shape == (8, 3)
+    assert result.theta.shape == (2,) and result.reward.shape == (6, 3)
     assert result.gap_history.shape == (int(result.iterations) + 1,)
     assert float(result.gap_history[-1]) <= 1e-3
     learned = irl.soft_value_iteration(mdp, result.reward).policy
@@ -58,7 +62,7 @@ def test_learned_reward_recovers_99_percent_of_the_expert_return(
 
 def test_lbfgs_reaches_the_same_optimum_in_fewer_iterations(make_random_mdp):
     mdp, features, _, _, demos = _recovery_problem(
-        make_random_mdp, horizon=10, discount=1.0, seed=61
+        make_random_mdp, horizon=5, discount=1.0, seed=61
     )
     adam = irl.mce_irl(
         mdp,
@@ -295,7 +299,7 @@ def test_precomputed_occupancy_and_feature_expectations_give_the_same_result(mak
 
 def test_the_iteration_cap_and_l2_are_respected(make_random_mdp):
     mdp, features, _, _, demos = _recovery_problem(
-        make_random_mdp, horizon=10, discount=1.0, seed=66
+        make_random_mdp, horizon=5, discount=1.0, seed=66
     )
     capped = irl.mce_irl(mdp, features, demos, max_iterations=3)
     assert int(capped.iterations) == 3 and not bool(capped.converged)
