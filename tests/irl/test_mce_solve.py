@@ -28,17 +28,57 @@ def _problem(make_random_mdp, seed, *, horizon=5, discount=1.0, n_states=6):
 
 # --------------------------------------------------------------------------- the pure solve
 
+# The solves that the pure-solve tests differentiate and compare: l2 is an argument, the rest
+# is fixed. mce_solve keeps an 8-entry history (a static length, NaN-padded).
+SOLVE_OPTIONS = {"l2": 0.05, "grad_tol": 1e-11, "gap_tol": None, "max_iterations": 500}
+WEIGHTS = np.array([0.3, -1.0])
+
+
+@pytest.fixture(scope="module")
+def differentiated_solves():
+    """(horizon, discount) -> (mdp, features, demo_features, value_and_grad), built once.
+
+    ``value_and_grad(target, l2)`` is one jitted program: ``((objective, result), (d/dtarget,
+    d/dl2))`` of ``objective = result.theta . WEIGHTS + result.loss`` for ``result =
+    mce_solve(...)``. The solve under jax.grad costs the most of these tests' programs to
+    compile, and the same program gives the solution (compared with mce_irl) and, at shifted
+    points, the values of the finite differences.
+    """
+    built = {}
+
+    def get(make_random_mdp, horizon, discount):
+        if (horizon, discount) not in built:
+            mdp, features, demo_features = _problem(
+                make_random_mdp, 82, horizon=horizon, discount=discount
+            )
+
+            def objective(target, l2):
+                options = {**SOLVE_OPTIONS, "l2": l2}
+                result = irl.mce_solve(mdp, features, target, history_size=8, **options)
+                return result.theta @ WEIGHTS + result.loss, result
+
+            value_and_grad = jax.jit(jax.value_and_grad(objective, argnums=(0, 1), has_aux=True))
+            built[horizon, discount] = (mdp, features, demo_features, value_and_grad)
+        return built[horizon, discount]
+
+    return get
+
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("horizon", "discount"), [(5, 1.0), (None, 0.9)])
-def test_mce_solve_under_jit_equals_mce_irl(float64, make_random_mdp, horizon, discount):
-    mdp, features, demo_features = _problem(make_random_mdp, 80, horizon=horizon, discount=discount)
-    options = {"l2": 0.01, "grad_tol": 1e-10, "gap_tol": None, "max_iterations": 200}
-    host = irl.mce_irl(mdp, features, demo_features, **options)
-    solve = jax.jit(lambda f: irl.mce_solve(mdp, features, f, history_size=8, **options))
-    pure = solve(jnp.asarray(demo_features))
+def test_mce_solve_under_jit_equals_mce_irl(
+    float64, make_random_mdp, differentiated_solves, horizon, discount
+):
+    # mce_solve under jit (inside jax.value_and_grad: its forward pass is the plain solve; a
+    # jitted solve alone is in test_mce_solve_vmaps_over_demonstrations and the docstring).
+    mdp, features, demo_features, value_and_grad = differentiated_solves(
+        make_random_mdp, horizon, discount
+    )
+    host = irl.mce_irl(mdp, features, demo_features, **SOLVE_OPTIONS)
+    (_, pure), _ = value_and_grad(np.asarray(demo_features), SOLVE_OPTIONS["l2"])
     assert bool(pure.converged) and bool(host.converged)
     assert int(pure.iterations) == int(host.iterations)
+    assert pure.gap_history.shape == (8,)
     np.testing.assert_allclose(pure.theta, host.theta, atol=1e-9)
     np.testing.assert_allclose(pure.policy, host.policy, atol=1e-9)
     np.testing.assert_allclose(pure.gap_history[:1], host.gap_history[:1], atol=1e-12)
@@ -59,20 +99,9 @@ def test_mce_solve_vmaps_over_demonstrations(float64, make_random_mdp):
 @pytest.mark.slow
 @pytest.mark.parametrize(("horizon", "discount"), [(5, 1.0), (None, 0.9)])
 def test_grad_of_the_solution_matches_finite_differences(
-    float64, make_random_mdp, horizon, discount
+    float64, make_random_mdp, differentiated_solves, horizon, discount
 ):
-    mdp, features, demo_features = _problem(make_random_mdp, 82, horizon=horizon, discount=discount)
-    options = {"l2": 0.05, "grad_tol": 1e-11, "gap_tol": None, "max_iterations": 500}
-    weights = jnp.asarray([0.3, -1.0])
-
-    def objective(target, l2):
-        result = irl.mce_solve(mdp, features, target, **{**options, "l2": l2})
-        return result.theta @ weights + result.loss, result
-
-    # One compiled program gives the gradient, the solution and (at the shifted points) the
-    # objective's values for the finite differences: the solve under jax.grad costs the most
-    # to compile, and separate programs for the value and the solution would compile it again.
-    value_and_grad = jax.jit(jax.value_and_grad(objective, argnums=(0, 1), has_aux=True))
+    _, _, demo_features, value_and_grad = differentiated_solves(make_random_mdp, horizon, discount)
 
     def value(target, l2):
         return value_and_grad(target, l2)[0][0]
