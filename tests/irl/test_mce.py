@@ -22,11 +22,15 @@ N_DEMOS = 20_000
 
 
 def _recovery_problem(make_random_mdp, *, horizon, discount, seed):
-    """A random MDP with a known linear state-action reward and sampled expert trajectories."""
-    mdp = make_random_mdp(seed, 8, 3, horizon=horizon, discount=discount)
+    """A random MDP with a known linear state-action reward and sampled expert trajectories.
+
+    The canonical shape (tests/irl/conftest.py) with 2 features: the solver programs these
+    tests compile serve the batch tests below (it was 8 states, 4 features and horizon 10, a
+    shape of its own)."""
+    mdp = make_random_mdp(seed, horizon=horizon, discount=discount)
     rng = np.random.default_rng(seed)
-    features = rng.normal(size=(8, 3, 4))
-    theta_true = np.array([1.0, -0.5, 0.8, 0.3])
+    features = rng.normal(size=(6, 3, 2))
+    theta_true = np.array([1.0, -0.5])
     reward = features @ theta_true
     expert = irl.soft_value_iteration(mdp, reward).policy
     length = horizon if horizon is not None else 150  # 0.9 ** 150 < 1e-6
@@ -34,7 +38,7 @@ def _recovery_problem(make_random_mdp, *, horizon, discount, seed):
     return mdp, features, reward, expert, demos
 
 
-@pytest.mark.parametrize(("horizon", "discount"), [(10, 1.0), (None, 0.9)])
+@pytest.mark.parametrize(("horizon", "discount"), [(5, 1.0), (None, 0.9)])
 def test_learned_reward_recovers_99_percent_of_the_expert_return(
     make_random_mdp, horizon, discount
 ):
@@ -43,7 +47,7 @@ def test_learned_reward_recovers_99_percent_of_the_expert_return(
     )
     result = irl.mce_irl(mdp, features, demos)
     assert bool(result.converged) and bool(result.planner_converged)
-    assert result.theta.shape == (4,) and result.reward.shape == (8, 3)
+    assert result.theta.shape == (2,) and result.reward.shape == (6, 3)
     assert result.gap_history.shape == (int(result.iterations) + 1,)
     assert float(result.gap_history[-1]) <= 1e-3
     learned = irl.soft_value_iteration(mdp, result.reward).policy
@@ -58,7 +62,7 @@ def test_learned_reward_recovers_99_percent_of_the_expert_return(
 
 def test_lbfgs_reaches_the_same_optimum_in_fewer_iterations(make_random_mdp):
     mdp, features, _, _, demos = _recovery_problem(
-        make_random_mdp, horizon=10, discount=1.0, seed=61
+        make_random_mdp, horizon=5, discount=1.0, seed=61
     )
     adam = irl.mce_irl(
         mdp,
@@ -80,40 +84,50 @@ def test_lbfgs_reaches_the_same_optimum_in_fewer_iterations(make_random_mdp):
 
 @pytest.mark.slow
 def test_batched_solves_equal_one_by_one_solves(make_random_mdp):
-    problems = [
-        _recovery_problem(make_random_mdp, horizon=10, discount=0.95, seed=seed)
-        for seed in (62, 63, 64)
-    ]
-    small = [
-        (
-            mdp,
-            features,
-            irl.Demonstrations(d.states[:300], d.actions[:300], d.mask[:300]),
-        )
-        for mdp, features, _, _, d in problems
-    ]
+    # Three canonical MDPs (a finite horizon, discount 0.95) in groups of 2 on one thread (a
+    # group padded by repetition), a list of MDPs and (N, M, T) demonstrations. The one shard
+    # of 3 members has the shape of a 3-thread shard in the test below: one compiled round.
+    small = []
+    for seed in (62, 63, 64):
+        mdp = make_random_mdp(seed, discount=0.95)
+        rng = np.random.default_rng(seed)
+        features = rng.normal(size=(6, 3, 2))
+        expert = irl.soft_value_iteration(mdp, features @ np.array([1.0, -0.5])).policy
+        small.append((mdp, features, irl.sample_demonstrations(mdp, expert, 300, rng)))
+    options = {"max_iterations": 400}
     batch = irl.mce_irl_batch(
         [mdp for mdp, _, _ in small],
         np.stack([features for _, features, _ in small]),
         irl.Demonstrations(*(np.stack([demo[i] for _, _, demo in small]) for i in range(3))),
-        max_iterations=400,
+        group_size=2,
+        round_iterations=3,
+        workers=1,
+        **options,
     )
-    assert batch.theta.shape == (3, 4) and batch.policy.shape == (3, 10, 8, 3)
+    assert batch.theta.shape == (3, 2) and batch.policy.shape == (3, 5, 6, 3)
     assert batch.gap_history.shape == (3, 401)
     for index, (mdp, features, demos) in enumerate(small):
-        single = irl.mce_irl(mdp, features, demos, max_iterations=400)
+        single = irl.mce_irl(mdp, features, demos, **options)
         assert int(batch.iterations[index]) == int(single.iterations)
         assert bool(batch.converged[index]) == bool(single.converged)
         np.testing.assert_allclose(batch.theta[index], single.theta, rtol=0, atol=1e-9)
         np.testing.assert_allclose(batch.policy[index], single.policy, rtol=0, atol=1e-9)
         count = int(single.iterations) + 1
         np.testing.assert_allclose(batch.gap_history[index, :count], single.gap_history, atol=1e-9)
-        assert bool(jnp.all(jnp.isnan(batch.gap_history[index, count:])))
+        assert bool(np.all(np.isnan(batch.gap_history[index, count:])))
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("optimizer", ["lbfgs", "adam"])
-def test_batches_split_over_threads_and_groups_equal_one_by_one_solves(make_random_mdp, optimizer):
+@pytest.mark.parametrize(
+    ("optimizer", "workers"),
+    # Each number of threads compiles a round for its shard size; Adam's state goes through the
+    # same sharding, padding and regrouping as L-BFGS's, so it is checked on 2 threads only.
+    [("lbfgs", (1, 2, 3, None)), ("adam", (2,))],
+    ids=["lbfgs", "adam"],
+)
+def test_batches_split_over_threads_and_groups_equal_one_by_one_solves(
+    make_random_mdp, optimizer, workers
+):
     # 7 members in groups of 2 over 1-3 host threads: shards of unequal size (padding), groups
     # padded by repetition, members leaving mid-shard after rounds of 3 iterations. Runs under
     # the module's float64 fixture (jax.enable_x64, a thread-local setting): the worker threads
@@ -141,10 +155,10 @@ def test_batches_split_over_threads_and_groups_equal_one_by_one_solves(make_rand
             targets,
             group_size=2,
             round_iterations=3,
-            workers=workers,
+            workers=count,
             **options,
         )
-        for workers in (1, 2, 3, None)  # None: the default, a thread per core
+        for count in workers  # None: the default, a thread per core
     ]
     iterations = np.asarray(batches[0].iterations)
     assert len(set(iterations.tolist())) > 1  # members leave at different rounds
@@ -155,10 +169,10 @@ def test_batches_split_over_threads_and_groups_equal_one_by_one_solves(make_rand
     for index, mdp in enumerate(mdps):
         single = irl.mce_irl(mdp, features[index], targets[index], **options)
         assert int(iterations[index]) == int(single.iterations)
-        np.testing.assert_allclose(batches[1].theta[index], single.theta, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(batches[-1].theta[index], single.theta, rtol=0, atol=1e-9)
         count = int(single.iterations) + 1
         np.testing.assert_allclose(
-            batches[1].grad_norm_history[index, :count], single.grad_norm_history, atol=1e-9
+            batches[-1].grad_norm_history[index, :count], single.grad_norm_history, atol=1e-9
         )
 
 
@@ -285,7 +299,7 @@ def test_precomputed_occupancy_and_feature_expectations_give_the_same_result(mak
 
 def test_the_iteration_cap_and_l2_are_respected(make_random_mdp):
     mdp, features, _, _, demos = _recovery_problem(
-        make_random_mdp, horizon=10, discount=1.0, seed=66
+        make_random_mdp, horizon=5, discount=1.0, seed=66
     )
     capped = irl.mce_irl(mdp, features, demos, max_iterations=3)
     assert int(capped.iterations) == 3 and not bool(capped.converged)
@@ -311,12 +325,13 @@ def test_mce_gradient_is_the_occupancy_gap_of_eq_12(make_random_mdp):
     model = np.einsum("sa,saf->f", irl.occupancy_measures(mdp, policy).state_action, features)
     np.testing.assert_allclose(evaluation.feature_gap, model - demo_features, atol=1e-12)
     np.testing.assert_allclose(evaluation.grad, model - demo_features + 0.1 * theta, atol=1e-12)
-    log_z = irl.log_partition(mdp, features @ theta)
-    want = log_z - theta @ demo_features + 0.05 * theta @ theta
+    # The dual by its definition and its gradient by autodiff, in one compiled program.
+    want, autodiff = jax.jit(
+        jax.value_and_grad(
+            lambda th: irl.log_partition(mdp, features @ th) - th @ demo_features + 0.05 * th @ th
+        )
+    )(theta)
     assert float(evaluation.loss) == pytest.approx(float(want), abs=1e-12)
-    autodiff = jax.grad(
-        lambda th: irl.log_partition(mdp, features @ th) - th @ demo_features + 0.05 * th @ th
-    )(jnp.asarray(theta))
     np.testing.assert_allclose(evaluation.grad, autodiff, atol=1e-10)
 
 
@@ -441,6 +456,18 @@ def test_an_episode_ends_expert_is_recovered_without_a_live_state_constant(make_
     assert float(np.max(np.abs(np.asarray(old.policy)[:, live] - expert[:, live]))) > 0.01
 
 
+def _first_greedy_actions(mdp, reward):
+    """The first step's greedy actions of an episode-ends MDP by NumPy backward induction (the
+    plan value iteration makes; its own 20-step program would be compiled for this test alone).
+    """
+    transition, absorbing = np.asarray(mdp.transition), np.asarray(mdp.absorbing)
+    values = np.zeros(mdp.n_states)
+    for _ in range(mdp.horizon):
+        q = reward + transition @ np.where(absorbing, 0.0, values)
+        values = np.where(absorbing, 0.0, q.max(-1))
+    return q.argmax(-1)
+
+
 @pytest.mark.slow
 def test_defaults_converge_on_goal_demonstrations_of_the_bundled_patient():
     data = np.load(Path(__file__).with_name("data") / "caresser_default.npz")
@@ -455,7 +482,7 @@ def test_defaults_converge_on_goal_demonstrations_of_the_bundled_patient():
         warnings.simplefilter("error", irl.ConvergenceWarning)
         result = irl.mce_irl(mdp, data["features"], demos)
     assert bool(result.converged) and int(result.iterations) < 1000
-    greedy = np.asarray(irl.value_iteration(mdp, result.reward).policy[0]).argmax(-1)
+    greedy = _first_greedy_actions(mdp, np.asarray(result.reward))
     visited = np.unique(data["states"][data["mask"]])
     assert np.mean(greedy[visited] == data["therapist"][visited]) >= 0.95
     # Without the penalty, the deterministic therapist's dual has no finite optimum: it warns.
