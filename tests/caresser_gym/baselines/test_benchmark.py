@@ -335,7 +335,10 @@ def test_fresh_keeps_a_users_files_in_a_benchmark_folder(tiny_run, tmp_path):
     patch = pytest.MonkeyPatch()
     patch.setattr(benchmark, "QUICK", TINY.with_options(rl_methods=["q_learning"], seeds=1))
     try:
-        code = main(["benchmark", "--quick", "--out", str(copy), "--quiet", "--fresh"])
+        # One worker: the eight cells are quick, and each worker pays its imports.
+        code = main(
+            ["benchmark", "--quick", "--out", str(copy), "--quiet", "--fresh", "--workers", "1"]
+        )
     finally:
         patch.undo()
     assert code == 0
