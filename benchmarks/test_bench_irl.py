@@ -58,10 +58,11 @@ LEARNING_RATE = 0.05  # irl's default Adam learning rate, used by both implement
 GAP_TOL = 1e-3  # stop when max |f_theta - f_D| <= GAP_TOL (both implementations)
 SOLVE_2000_ITERATIONS = 5  # the NumPy reference needs seconds per iteration at 2,000 states
 SMOKE = os.environ.get("CARESSER_BENCHMARK_SMOKE") == "1"  # benchmarks/conftest.py
-# A smoke run (nothing timed) solves batches of 32 MDPs: the same programs (the batch's length
-# aside) and loops; at 1,000, building the problems and looping over mce_irl took a quarter of
-# the whole smoke run.
-BATCH_SIZE = 32 if SMOKE else 1000
+# A smoke run (nothing timed) solves batches of 8 MDPs: the same programs (the batch's length
+# aside) and loops, with a shard per host thread on up to 8 cores; at 1,000, building the
+# problems and looping over mce_irl took a quarter of the whole smoke run (32: 3.5 s more CPU
+# than 8 for these tests).
+BATCH_SIZE = 8 if SMOKE else 1000
 BATCH_ITERATIONS = 100
 
 _REFERENCES = ("numpy", "imitation")

@@ -43,6 +43,8 @@ SMOKE_RUN = os.environ.get("CARESSER_BENCHMARK_SMOKE") == "1"  # benchmarks/conf
 SMOKE = Path(__file__).resolve().parents[1] / "examples" / "sweeps" / "smoke.toml"
 SELFTEST_CELLS = 4 if SMOKE_RUN else 40
 WORK = 200_000  # SHA-256 rounds: about 0.1 s of one core per cell here
+if SMOKE_RUN:  # nothing is timed: the same cells, a tenth of the cost (serially and in the sweep)
+    WORK = 20_000
 ENGINES = [
     pytest.param("local", 1, id="local-1"),
     pytest.param("local", 2, id="local-2"),
@@ -139,17 +141,24 @@ CELLS = {
     },
 }
 """One full-size cell of each kind: the paper's study, the benchmark grid's largest budgets."""
-if SMOKE_RUN:  # the same kinds at smoke.toml's budgets
+if SMOKE_RUN:
+    # The same kinds at smoke.toml's budgets. The benchmark cells play FrozenLake: on the
+    # bundled patient a fresh worker's first cell spends seconds loading it (pgmpy's imports,
+    # its BIF files), which test_smoke_throughput's cells on that patient already do; the
+    # worker, its two seeds and the timings read from them are the same whatever the task.
     CELLS = {
         "study-replication": {
             "kind": "study-replication",
             "params": {"mci": 2, "mild_dementia": 0, "sessions": 3, "epochs": 1, "runs": 20},
         },
-        "mce_irl-10": {"kind": "benchmark-cell", "params": {"method": "mce_irl", "budget": 10}},
+        "mce_irl-10": {
+            "kind": "benchmark-cell",
+            "params": {"task": "frozenlake", "method": "mce_irl", "budget": 10},
+        },
         **{
             f"{method}-1000": {
                 "kind": "benchmark-cell",
-                "params": {"method": method, "budget": 1_000},
+                "params": {"task": "frozenlake", "method": method, "budget": 1_000},
             }
             for method in ("q_learning", "ppo", "a2c", "dqn")
         },
