@@ -48,10 +48,14 @@ def run_summary() -> pd.DataFrame:
 
 
 def test_plot_run_writes_a_png_and_the_same_summary_gives_the_same_bytes(tmp_path):
+    """The default output is a PNG, and asking for one by name writes the same file (the PNG
+    case of the file-format test below)."""
     first = plot_run(run_summary(), tmp_path / "a" / "run.png")
-    again = plot_run(run_summary(), tmp_path / "b" / "run.png")
+    again = plot_run(run_summary(), tmp_path / "b" / "run.png", output=FigureOutput(format="png"))
+    assert first.name == again.name == "run.png"
+    assert sorted(p.name for p in (tmp_path / "a").iterdir()) == ["run.png"]
     assert first.read_bytes()[:8] == PNG
-    assert first.read_bytes() == again.read_bytes()
+    assert first.read_bytes() == again.read_bytes()  # no date, no random ids
 
 
 def panels(figure) -> dict[str, object]:
@@ -157,7 +161,8 @@ def test_plot_cohort_writes_figures_8_9_11_and_12(tmp_path):
     ]
     for path in paths:
         assert path.read_bytes()[:8] == PNG and path.stat().st_size > 5_000
-    again = plot_cohort(hand_results(), tmp_path / "again")
+    # Asked for by name, PNG writes the same files (the PNG case of the file-format test).
+    again = plot_cohort(hand_results(), tmp_path / "again", output=FigureOutput(format="png"))
     assert [p.read_bytes() for p in paths] == [p.read_bytes() for p in again]
 
 
@@ -225,7 +230,7 @@ def png_size(path: Path) -> tuple[int, int]:
     return struct.unpack(">II", path.read_bytes()[16:24])
 
 
-@pytest.mark.parametrize("fmt", ["png", "pdf", "svg"])
+@pytest.mark.parametrize("fmt", ["pdf", "svg"])  # png: the two PNG tests above
 def test_every_format_writes_its_file_type_and_the_same_data_give_the_same_bytes(fmt, tmp_path):
     output = FigureOutput(format=fmt)
     first = plot_run(run_summary(), tmp_path / "a" / "run.png", output=output)
