@@ -280,15 +280,25 @@ def test_bad_settings_are_refused_naming_them(call, message):
 
 
 @pytest.mark.slow
-def test_every_variant_plays_a_replication_and_the_tracker_off_ones_never_reshape():
+def test_every_variant_plays_a_replication_and_the_tracker_off_ones_never_reshape(
+    tiny_replication,
+):
+    """Every variant of VARIANTS plays seed 5's people: those of ``tiny_replication`` are taken
+    from it, the others play now. Playing them apart gives the rows that one replication of
+    every variant would (a variant's rows do not depend on which others ran beside it: see
+    test_the_variants_play_the_same_people_with_the_same_streams)."""
+    done = list(tiny_replication.sessions["variant"].unique())
     with jax.enable_x64(True):
-        tables = run_replication(2, world="paper", variants=list(VARIANTS), config=TINY, **PAIR)
-    s = tables.sessions
+        tables = run_replication(
+            5, world="paper", variants=[v for v in VARIANTS if v not in done], config=TINY, **PAIR
+        )
+    pd.testing.assert_frame_equal(tables.therapist, tiny_replication.therapist)  # same people
+    s = pd.concat([tiny_replication.sessions, tables.sessions], ignore_index=True)
     assert s.groupby("variant").size().to_dict() == dict.fromkeys(VARIANTS, 2 * 3)
     for name in ("corrections", "hybrid"):
         assert set(s.loc[s["variant"] == name, "mode"]) == {"neutral"}, name
     assert set(s.loc[s["variant"] == "frozen", "mode"]) == {"neutral"}
-    row = replication_row(tables)
+    row = replication_row(tiny_replication) | replication_row(tables)
     for name in VARIANTS:
         assert 0 <= row[f"{name}.agreement_S3"] <= 1, name
         assert row[f"{name}.irl_convergence_rate"] > 0, name
