@@ -342,14 +342,32 @@ def play_moves(server, count, rng):
     return made
 
 
+def second_app_is_refused(run_dir: Path, holder: Server) -> None:
+    """``caresser app`` on ``run_dir``, which ``holder`` serves, exits at once, saying who
+    holds it."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    command = [sys.executable, "-m", "caresser_gym.cli", "app", "--run", str(run_dir)]
+    result = subprocess.run(
+        [*command, "--port", "0"], capture_output=True, text=True, env=env, timeout=60
+    )
+    assert result.returncode == 1  # as every command exits on a held directory
+    assert result.stderr.splitlines()[-1].startswith(
+        f"caresser app: error: directory '{run_dir}' is locked by process "
+        f"{holder.process.pid} (caresser app) since "
+    )
+
+
 @pytest.mark.slow  # two servers in subprocesses
 def test_a_server_killed_with_sigkill_resumes_the_session_where_the_log_stops(
     tmp_path, example_answers
 ):
+    """Also: while the first server runs, a second app on its run directory is refused (the
+    lock it holds is the one the killed server leaves stale)."""
     run_dir = tmp_path / "run"
     rng = np.random.default_rng(4)
     server = Server(run_dir)
     try:
+        second_app_is_refused(run_dir, server)
         assert server.request("/api/patient", {"questionnaire": example_answers})[0] == 200
         assert server.request("/api/session/start", {"kind": "therapist"})[0] == 200
         numbers = sorted(np.array(server.state()["live"]["board"]["grid"])[1:].ravel().tolist())
@@ -384,35 +402,6 @@ def test_a_server_killed_with_sigkill_resumes_the_session_where_the_log_stops(
         server.stop()
     assert "stopping; the run directory is saved" in server.lines
     assert not (run_dir / ".lock").exists()
-
-
-def test_a_second_app_on_the_same_run_directory_is_refused(tmp_path):
-    server = Server(tmp_path / "run")
-    try:
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
-        result = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "caresser_gym.cli",
-                "app",
-                "--run",
-                str(tmp_path / "run"),
-                "--port",
-                "0",
-            ],
-            capture_output=True,
-            text=True,
-            env=env,
-            timeout=60,
-        )
-        assert result.returncode == 1  # as every command exits on a held directory
-        assert result.stderr.splitlines()[-1].startswith(
-            f"caresser app: error: directory '{tmp_path / 'run'}' is locked by process "
-            f"{server.process.pid} (caresser app) since "
-        )
-    finally:
-        server.stop()
 
 
 def test_bound_to_another_address_the_app_prints_a_token_and_requires_it(tmp_path):
