@@ -199,9 +199,13 @@ class Server:
         raise AssertionError("the update did not finish")
 
     def kill(self) -> None:
-        """SIGKILL: no clean-up of any kind."""
+        """SIGKILL: no clean-up of any kind (the end of the browser tests' servers too: a clean
+        stop, test_server's to check, ends in seconds of the interpreter's garbage collection
+        of jax, torch and the rest); what it printed goes to ``lines``."""
         self.process.kill()
         self.process.wait()
+        self.lines += self.process.stdout.read().splitlines()
+        self.process.stdout.close()
 
     def stop(self) -> None:
         """SIGTERM, as a service manager stops it; what it printed since start goes to

@@ -43,9 +43,12 @@ WAIT = 60
 
 
 class Pages:
-    """One browser, two windows: the therapist's page and the patient's (tablet) page."""
+    """One browser, two windows: the therapist's page and the patient's (tablet) page.
 
-    def __init__(self, server: Server) -> None:
+    ``server``: the app whose pages to open now; :meth:`open` opens another's in the same
+    windows (a browser costs seconds of CPU to start and stop: one serves a module's apps)."""
+
+    def __init__(self, server: Server | None = None) -> None:
         from selenium import webdriver
         from selenium.webdriver.chrome.service import Service
 
@@ -56,12 +59,19 @@ class Pages:
             options.add_argument(flag)
         self.driver = webdriver.Chrome(options=options, service=Service(CHROMEDRIVER))
         self.driver.set_window_size(1280, 1800)
-        self.driver.get(server.url)
         self.therapist_window = self.driver.current_window_handle
         self.driver.switch_to.new_window("window")
         self.driver.set_window_size(1180, 940)  # a 10" tablet in landscape
-        self.driver.get(server.url + "patient?feedback_ms=0")
         self.patient_window = self.driver.current_window_handle
+        if server is not None:
+            self.open(server)
+
+    def open(self, server: Server) -> Pages:
+        """The therapist's and the patient's pages of ``server``, in their windows; each app
+        has its own port, so its pages share no storage with another app's."""
+        self.therapist().get(server.url)
+        self.patient().get(server.url + "patient?feedback_ms=0")
+        return self
 
     def viewport(self, width: int | None = None, height: int | None = None) -> None:
         """The current window's page at exactly width x height CSS pixels (None: as it was)."""

@@ -3,7 +3,9 @@
 One run, played through the two pages as a therapist and a patient would: the questionnaire,
 a therapist session, the offline phase, a robot session with ratings, then a robot session
 interrupted by kill -9 and resumed. The tests run in file order on that one run. Each log is
-compared with the moves made, replayed by the slow, obvious rules of the tests.
+compared with the moves made, replayed by the slow, obvious rules of the tests. Then a clinic
+(two patients through a therapist session, then a questionnaire from each persona) and a timed
+run, each its own server; one browser opens each app's pages in turn.
 
 They skip, saying why, where Chromium or its driver is not on PATH, unless
 $CARESSER_REQUIRE_BROWSER is set (as ``.ci/run`` does): then a missing browser fails the run.
@@ -44,18 +46,26 @@ LEARNS_CORRECTIONS = ("--therapist-update", "corrections")  # the report sheet t
 
 
 @pytest.fixture(scope="module")
-def app(tmp_path_factory):
+def browser():
+    """The module's one browser: each app's fixture opens its pages in it (the tests run in
+    file order, one app at a time)."""
+    pages = Pages()
+    yield pages
+    pages.quit()
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory, browser):
     """The run's server (replaceable: the kill -9 test restarts it) and the two pages."""
     run_dir = tmp_path_factory.mktemp("browser") / "run"
     holder = {"run_dir": run_dir, "server": Server(run_dir, *LEARNS_CORRECTIONS)}
-    holder["pages"] = Pages(holder["server"])
+    holder["pages"] = browser.open(holder["server"])
     shots = os.environ.get("CARESSER_APP_SCREENSHOTS")
     holder["shots"] = Path(shots) if shots else tmp_path_factory.mktemp("screenshots")
     holder["shots"].mkdir(parents=True, exist_ok=True)
     holder["shots_due"] = True  # the therapist's page, once
     yield holder
-    holder["pages"].quit()
-    holder["server"].stop()
+    holder["server"].kill()  # its clean stop is test_server's; here, seconds of exit
 
 
 def choose_token(app, rng, placed: int, numbers: list[int]) -> int:
@@ -518,14 +528,22 @@ def test_a_killed_server_resumes_the_robot_session_in_the_browser(app):
 # --- a clinic: two patients through the patient list -------------------------------------------
 
 
-def clinic(tmp_path_factory, name: str):
-    """A clinic's server in a new folder and the two pages; stopped when done."""
-    folder = tmp_path_factory.mktemp(name) / "clinic"
+@pytest.fixture(scope="module")
+def clinic_app(tmp_path_factory, browser):
+    """A clinic's server in a new folder and the two pages: the two patients of the clinic's
+    test, then the personas' patients (their own pseudonyms) of the questionnaire's test."""
+    folder = tmp_path_factory.mktemp("browser-clinic") / "clinic"
     holder = {"run_dir": folder, "server": Server(folder, clinic=True)}
-    holder["pages"] = Pages(holder["server"])
+    holder["pages"] = browser.open(holder["server"])
     yield holder
-    holder["pages"].quit()
-    holder["server"].stop()
+    holder["server"].kill()  # its clean stop is test_server's; here, seconds of exit
+
+
+def to_patient_list(pages: Pages) -> None:
+    """Back to the clinic's patient list, from a patient's page if the last test left one."""
+    if not pages.therapist().current_url.endswith("/clinic"):
+        pages.click("#all-patients")
+    pages.until(lambda d: d.current_url.endswith("/clinic"), "no way back to the list")
 
 
 def new_patient(pages: Pages, patient: str) -> None:
@@ -536,11 +554,6 @@ def new_patient(pages: Pages, patient: str) -> None:
     pages.driver.find_element(By.ID, "new-id").send_keys(patient)
     pages.driver.find_element(By.ID, "create").click()
     pages.until(lambda d: d.find_element(By.ID, "questionnaire-form").is_displayed(), "no form")
-
-
-@pytest.fixture(scope="module")
-def clinic_app(tmp_path_factory):
-    yield from clinic(tmp_path_factory, "browser-clinic")
 
 
 def test_a_clinic_with_two_patients_each_through_a_therapist_session(clinic_app):
@@ -588,23 +601,18 @@ def test_a_clinic_with_two_patients_each_through_a_therapist_session(clinic_app)
 # --- a questionnaire started from a persona ------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def persona_app(tmp_path_factory):
-    yield from clinic(tmp_path_factory, "browser-personas")
-
-
-def test_a_questionnaire_started_from_each_persona_is_edited_and_saved(persona_app):
+def test_a_questionnaire_started_from_each_persona_is_edited_and_saved(clinic_app):
     from selenium.webdriver.common.by import By
     from selenium.webdriver.support.ui import Select
 
     from caresser_gym.personas import list_personas, load_persona
 
-    app, pages = persona_app, persona_app["pages"]
+    app, pages = clinic_app, clinic_app["pages"]  # the clinic's test's patients are P-1, P-2
     driver = pages.therapist()
-    pages.until(lambda d: d.current_url.endswith("/clinic"), "no patient list at first")
+    to_patient_list(pages)
     for i, name in enumerate(list_personas()):
         persona = load_persona(name).to_dict()
-        patient = f"P-{i + 1}"
+        patient = f"persona-{i + 1}"
         new_patient(pages, patient)
         driver.find_element(By.ID, "q-patient").send_keys(f"Pseudonym {i}")
         Select(driver.find_element(By.ID, "q-persona")).select_by_value(name)
@@ -662,16 +670,15 @@ def test_a_questionnaire_started_from_each_persona_is_edited_and_saved(persona_a
 
 
 @pytest.fixture(scope="module")
-def timed_app(tmp_path_factory, example_answers):
+def timed_app(tmp_path_factory, example_answers, browser):
     """A timed run (the test's timeout, 6 s: the moments are at 0, 2 and 4 s) with its patient."""
     run_dir = tmp_path_factory.mktemp("browser-timed") / "run"
     server = Server(run_dir, "--timing")
     status, _ = server.request("/api/patient", {"questionnaire": example_answers})
     assert status == 200
-    holder = {"run_dir": run_dir, "server": server, "pages": Pages(server)}
+    holder = {"run_dir": run_dir, "server": server, "pages": browser.open(server)}
     yield holder
-    holder["pages"].quit()
-    server.stop()
+    server.kill()  # its clean stop is test_server's; here, seconds of exit
 
 
 def offer_on_screen(app, step: int) -> str | None:
