@@ -37,7 +37,10 @@ FLAGS = (
     "--disable-background-networking --disable-component-update --disable-sync "
     # both pages run at once in two windows: keep the background one's timers at full speed
     "--disable-background-timer-throttling --disable-renderer-backgrounding "
-    "--disable-backgrounding-occluded-windows --lang=en-GB"
+    "--disable-backgrounding-occluded-windows --lang=en-GB "
+    # the pages' prefers-reduced-motion style: no CSS animation (a job's progress bar slides
+    # forever, a layout each frame) costs CPU while the tests wait; nothing waits for one
+    "--force-prefers-reduced-motion"
 ).split()
 WAIT = 60
 
