@@ -200,8 +200,8 @@ class Server:
 
     def kill(self) -> None:
         """SIGKILL: no clean-up of any kind (the end of the browser tests' servers too: a clean
-        stop, test_server's to check, ends in seconds of the interpreter's garbage collection
-        of jax, torch and the rest); what it printed goes to ``lines``."""
+        stop is test_server's to check, and costs a second or more of the server's exit);
+        what it printed goes to ``lines``."""
         self.process.kill()
         self.process.wait()
         self.lines += self.process.stdout.read().splitlines()

@@ -589,10 +589,11 @@ def test_runs_killed_at_random_points_resume_to_the_uninterrupted_bytes(tmp_path
     rng = random.Random(0)
     out = tmp_path / "killed"
     left_behind = 0
-    # Two kills, one of each kind, then the rerun. A kill at the first temporary entry left it
-    # behind in 6 of 6 tries (the process is still writing it: mkstemp, the JSON, fsync), so
-    # one such kill lands in a write; two more kills would only pay two more start-ups.
-    for trial in range(2):
+    # Three kills, then the rerun: in a write, at a random moment, in a write again. A kill at
+    # the first temporary entry left it behind in 6 of 6 tries (the process is still writing
+    # it: mkstemp, the JSON, fsync); the second such kill keeps `left_behind > 0` from hanging
+    # on one race, and a fourth kill would only pay one more start-up.
+    for trial in range(3):
         process = caresser(*argv, "--out", str(out))
         if trial % 2:  # at a random moment of its work (it locks the folder once imported)
             wait_until_it_holds_the_lock(out, process)

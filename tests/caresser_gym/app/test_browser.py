@@ -65,7 +65,7 @@ def app(tmp_path_factory, browser):
     holder["shots"].mkdir(parents=True, exist_ok=True)
     holder["shots_due"] = True  # the therapist's page, once
     yield holder
-    holder["server"].kill()  # its clean stop is test_server's; here, seconds of exit
+    holder["server"].kill()  # its clean stop is test_server's to check
 
 
 def choose_token(app, rng, placed: int, numbers: list[int]) -> int:
@@ -536,7 +536,7 @@ def clinic_app(tmp_path_factory, browser):
     holder = {"run_dir": folder, "server": Server(folder, clinic=True)}
     holder["pages"] = browser.open(holder["server"])
     yield holder
-    holder["server"].kill()  # its clean stop is test_server's; here, seconds of exit
+    holder["server"].kill()  # its clean stop is test_server's to check
 
 
 def to_patient_list(pages: Pages) -> None:
@@ -678,7 +678,7 @@ def timed_app(tmp_path_factory, example_answers, browser):
     assert status == 200
     holder = {"run_dir": run_dir, "server": server, "pages": browser.open(server)}
     yield holder
-    server.kill()  # its clean stop is test_server's; here, seconds of exit
+    server.kill()  # its clean stop is test_server's to check
 
 
 def offer_on_screen(app, step: int) -> str | None:

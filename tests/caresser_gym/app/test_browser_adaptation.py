@@ -42,7 +42,7 @@ def app(tmp_path_factory):
     holder = {"run_dir": run_dir, "server": server, "pages": Pages(server)}
     yield holder
     holder["pages"].quit()
-    server.kill()  # its clean stop is test_server's; here, seconds of exit
+    server.kill()  # its clean stop is test_server's to check
 
 
 def test_the_therapist_accepts_the_proposed_exercise_and_the_session_plays_it(app):
