@@ -9,12 +9,11 @@ case that stays in (of its test, or of another suite), or as the irl tests, at a
 set-up that takes long.
 The smoke mode runs on every core, as the tests do (pyproject's ``-n auto --dist loadfile``),
 and compiles as they do: one temporary compilation cache shared by its processes and removed
-at its end, most of XLA's optimisations off (``tests/caresser_gym/jax_cache.py``), and the
-sweep workers' thread settings in every process, so that the suites and the workers compile
-under the same cache keys and share their programs: nothing is timed, and most of a smoke run
-is starting processes and compiling. A smoke run so compiles as
-on a fresh machine (CI) and never writes these unoptimised programs into the user's cache. A
-real benchmark run (``--benchmark-only``) is unchanged: one process, optimised programs.
+at its end, most of XLA's optimisations off, the sweep workers' thread settings in every
+process (``tests/caresser_gym/jax_cache.py``): nothing is timed, and most of a smoke run is
+starting processes and compiling. A smoke run so compiles as on a fresh machine (CI) and
+never writes these unoptimised programs into the user's cache. A real benchmark run
+(``--benchmark-only``) is unchanged: one process, optimised programs.
 """
 
 from __future__ import annotations
@@ -78,17 +77,6 @@ def pytest_configure(config) -> None:
     # set by the first process (the controller) reach its workers.
     os.environ[SMOKE_ENV] = "1"  # read by the suites when they are imported, after this
     share_compilation_cache()
-    # The sweep's workers run with one thread for BLAS and XLA (their XLA_FLAGS are part of
-    # each compiled program's cache key). With the same settings here, every process of the
-    # run (the suites', the sweep workers', the commands') compiles the same programs under
-    # the same keys, so a program compiled by one is read from the cache by the others: the
-    # workers of test_bench_sweep.py read what test_bench_irl_vs_rl.py compiled for the
-    # benchmark cells (12.8 s of CPU less in these two files). A variable the user has set
-    # is kept; nothing is timed.
-    from caresser_gym.sweep.engines import worker_environment
-
-    for name, value in worker_environment().items():
-        os.environ.setdefault(name, value)
 
 
 def pytest_collection_modifyitems(config, items) -> None:

@@ -18,6 +18,15 @@ xdist controller) creates a temporary one, sets the variable for its workers and
 directory when it exits; a developer may set it to a directory of their own to keep the
 compiled programs from one run to the next (it is then never removed).
 
+Every process runs with the sweep workers' thread settings (one thread for BLAS and for XLA,
+``caresser_gym.sweep.engines.WORKER_ENVIRONMENT``; a variable already set is kept). XLA_FLAGS
+are part of a compiled program's cache key: with one setting for all, a program compiled by
+a test is read from the cache by the sweep and study workers, the commands and the examples
+that the tests start, and the other way round (in the benchmarks' smoke mode,
+test_bench_sweep.py's workers read what test_bench_irl_vs_rl.py compiled: 52.8 s of CPU to
+32.9 s for the two files). With as many test processes as cores, one thread each is also what
+the cores can run.
+
 XLA compiles with most of its optimisations off (``jax_disable_most_optimizations``;
 ``CARESSER_TEST_JAX_OPTIMIZE=1`` turns them back on): these runs spend most of their JAX time
 compiling small programs that then run for milliseconds, and XLA's optimisation passes (LLVM's
@@ -59,7 +68,8 @@ def shared_cache_dir() -> str:
 
 def share_compilation_cache() -> str:
     """Point JAX, in this process and every process it starts, at :func:`shared_cache_dir`,
-    keeping every program and compiling quickly (see the module's docstring); the directory."""
+    keeping every program, compiling quickly, with the sweep workers' threads (see the module's
+    docstring); the directory."""
     directory = shared_cache_dir()
     options = {
         "jax_compilation_cache_dir": directory,
@@ -69,6 +79,10 @@ def share_compilation_cache() -> str:
     os.environ["CARESSER_JAX_CACHE_DIR"] = directory
     for option, value in options.items():
         os.environ[option.upper()] = str(value)
+    from caresser_gym.sweep.engines import worker_environment  # imports no JAX
+
+    for name, value in worker_environment().items():
+        os.environ.setdefault(name, value)
     if "jax" in sys.modules:  # a plugin imported JAX first: it has read its variables already
         for option, value in options.items():
             sys.modules["jax"].config.update(option, value)
