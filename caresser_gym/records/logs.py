@@ -300,12 +300,8 @@ def session_log(
         source=source,
         allow_empty=allow_empty,
     )
-    index = {
-        "exercise_state": {name: k for k, name in enumerate(ES_NAMES)},
-        "assistance": {name: k for k, name in enumerate(level_names(n_levels))},
-        "outcome": {name: k for k, name in enumerate(PA_NAMES)},
-    }
-    codes = {c: table[c].map(index[c]).to_numpy(dtype=np.int64) for c in index}
+    names = {"exercise_state": ES_NAMES, "assistance": level_names(n_levels), "outcome": PA_NAMES}
+    codes = {c: _codes(table[c], names[c]) for c in names}
     moment = None
     if "wait" in table:  # the bin of the wait, with the reaction-time bins' own thresholds
         wait = table["wait"].to_numpy()
@@ -368,6 +364,15 @@ def write_log(
 
 
 # --- checks ---------------------------------------------------------------------------------
+
+
+def _codes(values: pd.Series, names: tuple[str, ...]) -> np.ndarray:
+    """The index in ``names`` of each value of a validated column (every value is one of them).
+
+    A dict lookup per cell: ``Series.map`` costs about a millisecond a call whatever the
+    length, and a study validates thousands of logs of a few dozen moves."""
+    index = {name: k for k, name in enumerate(names)}
+    return np.fromiter((index[v] for v in values.to_numpy()), np.int64, len(values))
 
 
 def _allowed(column: str, levels: tuple[str, ...]) -> tuple[str, ...]:
@@ -438,21 +443,24 @@ def _as_names(values: pd.Series, allowed: tuple[str, ...]) -> np.ndarray:
 
 
 def _check_ranges(log: pd.DataFrame, max_attempts: int, source: str) -> None:
+    session, step, token, attempt = (
+        log[c].to_numpy() for c in ("session", "step", "token", "attempt")
+    )
     checks = (
-        ("session", log["session"] >= 0, "must be >= 0"),
-        ("step", log["step"] >= 0, "must be >= 0"),
-        ("token", log["token"].between(0, TASK_LENGTH - 1), f"must be in 0..{TASK_LENGTH - 1}"),
-        ("attempt", log["attempt"].between(1, max_attempts), f"must be in 1..{max_attempts}"),
+        ("session", session >= 0, "must be >= 0"),
+        ("step", step >= 0, "must be >= 0"),
+        ("token", (token >= 0) & (token <= TASK_LENGTH - 1), f"must be in 0..{TASK_LENGTH - 1}"),
+        ("attempt", (attempt >= 1) & (attempt <= max_attempts), f"must be in 1..{max_attempts}"),
     )
     for column, ok, message in checks:
-        bad = np.flatnonzero(~ok.to_numpy())
+        bad = np.flatnonzero(~ok)
         if len(bad):
             row = int(bad[0])
             raise ValueError(
                 f"{source} row {row} (CSV line {row + 2}), {column}: {message}, "
                 f"got {log[column].iloc[row]}"
             )
-    expected_es = np.asarray(ES_NAMES)[exercise_state(log["token"].to_numpy())]
+    expected_es = np.asarray(ES_NAMES)[exercise_state(token)]
     bad = np.flatnonzero(log["exercise_state"].to_numpy() != expected_es)
     if len(bad):
         row = int(bad[0])
@@ -490,7 +498,7 @@ def _check_exercise(log: pd.DataFrame, source: str) -> None:
 
 def _check_times(log: pd.DataFrame, timeout: float, source: str) -> None:
     """Reaction times in the outcome's bin of the timeout, elapsed times in range."""
-    pa = log["outcome"].map({name: k for k, name in enumerate(PA_NAMES)}).to_numpy(np.int64)
+    pa = _codes(log["outcome"], PA_NAMES)
     is_timeout = PA_TO_OUTCOME[pa] == Outcome.TIMEOUT
     rt_bin = pa % 3  # fast, medium, slow (PatientAction's order)
     reaction, elapsed = log["reaction_time"].to_numpy(), log["elapsed_time"].to_numpy()
@@ -527,8 +535,7 @@ def _check_times(log: pd.DataFrame, timeout: float, source: str) -> None:
 
 
 def _check_sequences(log: pd.DataFrame, max_attempts: int, source: str) -> None:
-    pa_index = {name: k for k, name in enumerate(PA_NAMES)}
-    outcome = PA_TO_OUTCOME[log["outcome"].map(pa_index).to_numpy(dtype=np.int64)]
+    outcome = PA_TO_OUTCOME[_codes(log["outcome"], PA_NAMES)]
     session = log["session"].to_numpy()
     step, token, attempt = (log[c].to_numpy() for c in ("step", "token", "attempt"))
     seen: set[int] = set()
