@@ -172,7 +172,8 @@ class TabularMDP:
                     f"{_checks.shape_str(transition.shape)}"
                 )
         else:
-            successors = jnp.asarray(successors)
+            if not isinstance(successors, jax.Array):  # on the host, as the rows below
+                successors = np.asarray(successors)
             if not jnp.issubdtype(successors.dtype, jnp.integer):
                 raise TypeError(f"successors must be integer indices, got dtype {successors.dtype}")
             if successors.shape != transition.shape:
@@ -181,7 +182,11 @@ class TabularMDP:
                     f"{_checks.shape_str(transition.shape)}, got "
                     f"{_checks.shape_str(successors.shape)}"
                 )
-            successors = successors.astype(jnp.int32)
+            successors = (
+                jax.device_put(successors.astype(np.int32))
+                if isinstance(successors, np.ndarray)
+                else successors.astype(jnp.int32)
+            )
         if initial.shape != (n_states,):
             raise ValueError(
                 f"initial must have shape (S,) = {_checks.shape_str((n_states,))}, got "
@@ -323,8 +328,8 @@ class TabularMDP:
         probabilities = np.take_along_axis(dense, order, axis=-1)
         return _unchecked(
             self,
-            transition=jnp.asarray(probabilities, self.dtype),
-            successors=jnp.asarray(order, jnp.int32),
+            transition=jax.device_put(probabilities.astype(self.dtype)),
+            successors=jax.device_put(order.astype(np.int32)),
         )
 
     def with_layout(self, layout: str) -> TabularMDP:
@@ -965,9 +970,14 @@ def _check_discount(discount: float, horizon: int | None) -> None:
         )
 
 
+# Building an MDP from concrete arrays (the usual case) works on the host and copies the result
+# with device_put: each eager jnp operation (jnp.asarray of a host array included) is a program
+# compiled for its shapes, about 0.3 s for the dozen of a new MDP size.
+
+
 def _absorbing_mask(absorbing: Any, n_states: int) -> jax.Array:
     if absorbing is None:
-        return jnp.zeros((n_states,), bool)
+        return jax.device_put(np.zeros((n_states,), bool))
     array = absorbing if isinstance(absorbing, jax.Array) else np.asarray(absorbing)
     if array.dtype == np.bool_:
         if array.shape != (n_states,):
@@ -988,6 +998,9 @@ def _absorbing_mask(absorbing: Any, n_states: int) -> jax.Array:
             raise ValueError(
                 f"absorbing state indices must be in [0, {n_states}), got {int(host[bad][0])}"
             )
+        mask = np.zeros((n_states,), bool)
+        mask[host] = True
+        return jax.device_put(mask)
     return jnp.zeros((n_states,), bool).at[indices].set(True)
 
 
@@ -998,6 +1011,20 @@ def _make_absorbing(
     if _checks.is_concrete(absorbing) and not bool(np.asarray(absorbing).any()):
         return transition, successors
     n_states = transition.shape[0]
+    if _checks.is_concrete(transition, successors, absorbing):
+        mask = np.asarray(absorbing)[:, None, None]
+        host = np.asarray(transition)
+        if successors is None:
+            loop = np.eye(n_states, dtype=host.dtype)[:, None, :]
+            return jax.device_put(np.where(mask, loop, host)), None
+        first_slot = (np.arange(host.shape[2]) == 0).astype(host.dtype)
+        indices = np.asarray(successors)
+        loop = np.broadcast_to(
+            np.arange(n_states, dtype=indices.dtype)[:, None, None], indices.shape
+        )
+        return jax.device_put(np.where(mask, first_slot, host)), jax.device_put(
+            np.where(mask, loop, indices)
+        )
     states = jnp.arange(n_states)
     if successors is None:
         loop = jnp.eye(n_states, dtype=transition.dtype)[:, None, :]
