@@ -985,7 +985,7 @@ def _absorbing_mask(absorbing: Any, n_states: int) -> jax.Array:
                 f"absorbing mask must have shape (S,) = {_checks.shape_str((n_states,))}, got "
                 f"{_checks.shape_str(array.shape)}"
             )
-        return jnp.asarray(array)
+        return array if isinstance(array, jax.Array) else jax.device_put(array)
     if not np.issubdtype(array.dtype, np.integer) and array.size > 0:
         raise TypeError(
             f"absorbing must be a bool mask or integer state indices, got dtype {array.dtype}"

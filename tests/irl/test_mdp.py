@@ -501,3 +501,44 @@ def test_an_env_horizon_attribute_wins_over_its_time_limit():
     assert irl.TabularMDP.from_toy_text(WithHorizon()).horizon == 4
     assert irl.TabularMDP.from_toy_text(wrapped).horizon == 3
     assert irl.TabularMDP.from_env(wrapped).horizon == 3
+
+
+def test_an_mdp_from_host_arrays_compiles_nothing_and_is_the_one_built_under_jit(caplog):
+    # Host arrays are turned into the MDP on the host (each eager jnp operation would compile
+    # a program for the new shapes); traced ones by jnp, whose MDP must be the same.
+    rng = np.random.default_rng(21)
+    transition = rng.dirichlet(np.ones(9), size=(9, 2))
+    transition[transition < 0.08] = 0.0
+    transition /= transition.sum(-1, keepdims=True)
+    initial = rng.dirichlet(np.ones(9))
+    with caplog.at_level("WARNING"), jax.log_compiles():
+        dense = irl.TabularMDP(transition, initial, horizon=4, absorbing=[2, 5])
+        sparse = dense.to_sparse()
+        rebuilt = irl.TabularMDP(
+            np.asarray(sparse.transition),
+            initial,
+            horizon=4,
+            absorbing=np.isin(np.arange(9), [2, 5]),
+            successors=np.asarray(sparse.successors),
+        )
+    assert not [r.message for r in caplog.records if "Compiling" in r.message]
+
+    @jax.jit
+    def traced(transition, probabilities, successors):
+        return (
+            irl.TabularMDP(transition, initial, horizon=4, absorbing=[2, 5]),
+            irl.TabularMDP(
+                probabilities, initial, horizon=4, absorbing=[2, 5], successors=successors
+            ),
+        )
+
+    want_dense, want_sparse = traced(
+        jnp.asarray(transition), np.asarray(sparse.transition), np.asarray(sparse.successors)
+    )
+    for got, want in ((dense, want_dense), (rebuilt, want_sparse)):
+        np.testing.assert_array_equal(got.transition, want.transition)
+        np.testing.assert_array_equal(got.absorbing, want.absorbing)
+        assert got.transition.dtype == want.transition.dtype
+    np.testing.assert_array_equal(rebuilt.successors, want_sparse.successors)
+    assert rebuilt.successors.dtype == want_sparse.successors.dtype == jnp.int32
+    np.testing.assert_array_equal(dense.transition[2, :, 2], 1.0)  # the self-loops
