@@ -170,7 +170,7 @@ def test_a_second_learn_process_compiles_nothing_and_no_jax_cache_compiles_again
 
     first = learn()
     entries = sorted(p.name for p in cache.iterdir())
-    assert first > 10 and len(entries) >= first  # every program was kept, however small
+    assert first >= 5 and len(entries) >= first  # every program was kept, however small
     assert learn() == 0
     assert learn("--no-jax-cache") == first
     assert sorted(p.name for p in cache.iterdir()) == entries

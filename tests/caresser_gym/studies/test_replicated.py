@@ -68,8 +68,8 @@ def tiny_study(out, workers: int, plots: bool = False, fresh: bool = False):
 
 
 TINY_BUDGETS = dataclasses.replace(CaresserConfig(), goal=TINY.goal, learning=TINY.learning)
-"""The default loop (its six sessions, which the command's summary prints) at ``TINY``'s GOAL
-and MCE-IRL budgets: the programs ``two_workers`` compiled."""
+"""The default loop (the paper's six sessions, whose hypotheses the quick study's summary
+reports) at ``TINY``'s GOAL and MCE-IRL budgets: the programs ``two_workers`` compiled."""
 
 
 def shrink_the_command(monkeypatch, **settings) -> None:
@@ -457,22 +457,25 @@ def people(seed, n_mci, n_mild_dementia):
 
 @pytest.mark.slow
 def test_a_study_runs_in_a_world_defined_in_a_file_outside_the_package(
-    tmp_path, monkeypatch, request
+    tmp_path, monkeypatch, request, capsys
 ):
     (tmp_path / "rules_world.py").write_text(RULES_WORLD)
     # On the path of this process and so of the sweep's worker (a spawned process starts
     # with its parent's sys.path), as PYTHONPATH puts it on a user's.
     monkeypatch.syspath_prepend(str(tmp_path))
     request.addfinalizer(lambda: sys.modules.pop("rules_world", None))  # forgotten afterwards
-    # The smallest cohort at TINY's budgets (--quick's own: 4 + 4 patients at the default
-    # budgets): the world's sheet and preference show in every session of every patient.
-    shrink_the_command(monkeypatch, size=SIZE, config=TINY_BUDGETS)
+    # The smallest cohort at TINY's budgets and three sessions (--quick's own: 4 + 4 patients
+    # at the default budgets, six sessions): the world's sheet and preference show in every
+    # session of every patient, and the summary shows the last session's measures.
+    shrink_the_command(monkeypatch, size=SIZE, config=TINY)
     out = tmp_path / "study"
     args = [
         "study", "--world", "rules_world:people", "--quick", "--replications", "2",
         "--variants", "frozen", "--out", str(out), "--quiet", "--no-plots", "--workers", "1",
     ]  # fmt: skip
     assert main(args) == 0
+    summary = capsys.readouterr().out
+    assert "rating_S3" in summary and "agreement_S3" in summary and "_S6" not in summary
     study = json.loads((out / "study.json").read_text())
     jsonschema.validate(study, schema())
     assert study["world"] == "rules_world:people"
