@@ -747,12 +747,11 @@ def cmd_study(args: argparse.Namespace) -> int:
         f"caresser study: {study['replications']} replications ({report.ran} run now, "
         f"{report.skipped} done before) in the {study['world']} world -> {args.out}/study.json"
     )
-    measures = study["measures"]
-    last = max(int(k[8:]) for k in measures if k.startswith("rating_S") and k[8:].isdigit())
+    last = study["config"]["sessions"]  # the paper's sixth by default
     rows = []
     shown = ("robot_sd", "therapist_sd", "rating_S1", f"rating_S{last}", f"agreement_S{last}")
-    for name in dict.fromkeys(shown):  # the first and the last session (the paper's sixth)
-        m = measures[name]
+    for name in dict.fromkeys(shown):  # the first and the last session
+        m = study["measures"][name]
         rows.append(f"  {name:16s} {m['mean']:.3f} [{m['ci_low']:.3f}, {m['ci_high']:.3f}]")
     print(f"{study['main_variant']} (mean, 95% CI over replications):")
     print("\n".join(rows))

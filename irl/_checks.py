@@ -94,13 +94,18 @@ def resolve_dtype(requested: Any, *values: Any, name: str = "dtype") -> jnp.dtyp
     return result
 
 
-def as_float_array(value: Any, dtype: jnp.dtype) -> jax.Array:
+def as_array(value: Any, dtype: Any) -> jax.Array:
     """Converts ``value`` to a JAX array of ``dtype``. A host value is converted on the host and
     copied with ``device_put``: ``jnp.asarray`` compiles a program for each new shape (a
     conversion, or JAX 0.10's ``stage`` copy), tens of milliseconds each."""
     if isinstance(value, jax.Array):
         return jnp.asarray(value, dtype=dtype)
     return jax.device_put(np.asarray(value, dtype=dtype))
+
+
+def as_float_array(value: Any, dtype: jnp.dtype) -> jax.Array:
+    """Converts ``value`` to a JAX array of the floating ``dtype`` (see :func:`as_array`)."""
+    return as_array(value, dtype)
 
 
 def shape_str(shape: tuple[int, ...]) -> str:

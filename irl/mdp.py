@@ -182,11 +182,7 @@ class TabularMDP:
                     f"{_checks.shape_str(transition.shape)}, got "
                     f"{_checks.shape_str(successors.shape)}"
                 )
-            successors = (
-                jax.device_put(successors.astype(np.int32))
-                if isinstance(successors, np.ndarray)
-                else successors.astype(jnp.int32)
-            )
+            successors = _checks.as_array(successors, jnp.int32)
         if initial.shape != (n_states,):
             raise ValueError(
                 f"initial must have shape (S,) = {_checks.shape_str((n_states,))}, got "
@@ -985,7 +981,7 @@ def _absorbing_mask(absorbing: Any, n_states: int) -> jax.Array:
                 f"absorbing mask must have shape (S,) = {_checks.shape_str((n_states,))}, got "
                 f"{_checks.shape_str(array.shape)}"
             )
-        return array if isinstance(array, jax.Array) else jax.device_put(array)
+        return _checks.as_array(array, bool)
     if not np.issubdtype(array.dtype, np.integer) and array.size > 0:
         raise TypeError(
             f"absorbing must be a bool mask or integer state indices, got dtype {array.dtype}"
@@ -1011,28 +1007,21 @@ def _make_absorbing(
     if _checks.is_concrete(absorbing) and not bool(np.asarray(absorbing).any()):
         return transition, successors
     n_states = transition.shape[0]
-    if _checks.is_concrete(transition, successors, absorbing):
-        mask = np.asarray(absorbing)[:, None, None]
-        host = np.asarray(transition)
-        if successors is None:
-            loop = np.eye(n_states, dtype=host.dtype)[:, None, :]
-            return jax.device_put(np.where(mask, loop, host)), None
-        first_slot = (np.arange(host.shape[2]) == 0).astype(host.dtype)
-        indices = np.asarray(successors)
-        loop = np.broadcast_to(
-            np.arange(n_states, dtype=indices.dtype)[:, None, None], indices.shape
-        )
-        return jax.device_put(np.where(mask, first_slot, host)), jax.device_put(
-            np.where(mask, loop, indices)
-        )
-    states = jnp.arange(n_states)
+    # the same operations in NumPy for concrete arrays (no programs to compile), in jnp inside
+    # a caller's jit
+    concrete = _checks.is_concrete(transition, successors, absorbing)
+    xp = np if concrete else jnp
+    mask = xp.asarray(absorbing)[:, None, None]
     if successors is None:
-        loop = jnp.eye(n_states, dtype=transition.dtype)[:, None, :]
-        return jnp.where(absorbing[:, None, None], loop, transition), None
-    first_slot = (jnp.arange(transition.shape[2]) == 0).astype(transition.dtype)
-    transition = jnp.where(absorbing[:, None, None], first_slot, transition)
-    loop = jnp.broadcast_to(states[:, None, None], successors.shape).astype(successors.dtype)
-    successors = jnp.where(absorbing[:, None, None], loop, successors)
+        loop = xp.eye(n_states, dtype=transition.dtype)[:, None, :]
+        transition = xp.where(mask, loop, transition)
+    else:
+        first_slot = (xp.arange(transition.shape[2]) == 0).astype(transition.dtype)
+        transition = xp.where(mask, first_slot, transition)
+        states = xp.arange(n_states, dtype=successors.dtype)[:, None, None]
+        successors = xp.where(mask, xp.broadcast_to(states, successors.shape), successors)
+    if concrete:  # back on the device, as the jnp path leaves them
+        transition, successors = jax.device_put((transition, successors))
     return transition, successors
 
 
