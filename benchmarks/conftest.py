@@ -1,4 +1,5 @@
-"""The benchmark suites' smoke mode: ``pytest benchmarks --benchmark-disable``.
+"""The benchmark suites' smoke mode: ``pytest benchmarks --benchmark-disable``, or with the
+tests in one session, ``pytest tests benchmarks --benchmark-disable`` (the README's test command).
 
 With timing off, pytest-benchmark runs each benchmarked function once: the suites become
 smoke tests that the benchmarks still run (CI runs them so, in the README's test command). In
@@ -19,6 +20,7 @@ never writes these unoptimised programs into the user's cache. A real benchmark 
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import pytest
 from jax_cache import share_compilation_cache
@@ -82,10 +84,12 @@ def pytest_configure(config) -> None:
 def pytest_collection_modifyitems(config, items) -> None:
     if os.environ.get(SMOKE_ENV) != "1":
         return
+    here = Path(__file__).parent
     kept, dropped = [], []
-    for item in items:
+    for item in items:  # the tests' items too when both run in one session: only ours are named
         name = f"{item.path.name}::{item.name}"
-        (dropped if name in SMOKE_DESELECTED else kept).append(item)
+        ours = item.path.parent == here
+        (dropped if ours and name in SMOKE_DESELECTED else kept).append(item)
     if dropped:
         config.hook.pytest_deselected(items=dropped)
         items[:] = kept

@@ -1,7 +1,9 @@
 """One JAX compilation cache for a whole pytest run: every worker and every process they start.
 
-Shared by the two pytest runs of the README's test command: the tests (``tests/conftest.py``)
-and the benchmarks' smoke mode (``benchmarks/conftest.py``). Both run many processes (the
+Used by the tests (``tests/conftest.py``) and by the benchmarks' smoke mode
+(``benchmarks/conftest.py``), which the README's test command runs in one session (``pytest
+tests benchmarks --benchmark-disable``), so that the smoke benchmarks read what the tests
+compiled. Both run many processes (the
 pytest-xdist workers, and the commands, examples, app servers and sweep workers that the tests
 start) that compile the same small programs; with one cache, each program is compiled once.
 
