@@ -103,11 +103,6 @@ def as_array(value: Any, dtype: Any) -> jax.Array:
     return jax.device_put(np.asarray(value, dtype=dtype))
 
 
-def as_float_array(value: Any, dtype: jnp.dtype) -> jax.Array:
-    """Converts ``value`` to a JAX array of the floating ``dtype`` (see :func:`as_array`)."""
-    return as_array(value, dtype)
-
-
 def shape_str(shape: tuple[int, ...]) -> str:
     """Formats a shape as ``(37, 7, 37)``."""
     return "(" + ", ".join(str(int(n)) for n in shape) + (",)" if len(shape) == 1 else ")")

@@ -150,9 +150,9 @@ class TabularMDP:
         if terminal not in TERMINAL_SEMANTICS:
             raise ValueError(f"terminal must be one of {TERMINAL_SEMANTICS}, got {terminal!r}")
         dtype = _checks.resolve_dtype(dtype, transition)
-        transition = _checks.as_float_array(transition, dtype)
-        initial = _checks.as_float_array(initial, dtype)
-        discount = _checks.as_float_array(discount, dtype)
+        transition = _checks.as_array(transition, dtype)
+        initial = _checks.as_array(initial, dtype)
+        discount = _checks.as_array(discount, dtype)
         if transition.ndim != 3:
             expected = "(S, A, B)" if successors is not None else "(S, A, S)"
             raise ValueError(
