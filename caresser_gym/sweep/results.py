@@ -480,24 +480,43 @@ def load_results(
             columns=["status", "row_sha256"], errors="ignore"
         )
         frame = frame.merge(extra, on="cell_id", how="left")
+    columns: dict[str, list] = {}  # set at the end in one step (see _with_columns)
     if files and (folder / FILES).is_dir():
         for column in sorted(p.name for p in (folder / FILES).iterdir() if p.is_dir()):
             stored = [folder / FILES / column / f"cell-{int(i)}.txt" for i in frame["cell_id"]]
             texts = [p.read_text(encoding="utf-8") if p.is_file() else None for p in stored]
             if column in frame:  # an earlier version's rows kept the value in the CSV
-                frame[column] = [
+                texts = [
                     t if t is not None else v for t, v in zip(texts, frame[column], strict=True)
                 ]
-            else:
-                frame[column] = texts
+            columns[column] = texts
     if parameters:
         from caresser_gym.sweep.spec import read_spec
 
         cells = {cell.id: cell.params for cell in read_spec(folder / SPEC_COPY)[0].cells()}
         given = [cells[int(i)] for i in frame["cell_id"]]
         for name in dict.fromkeys(n for params in given for n in params):
-            frame[name] = [params.get(name) for params in given]
-    return frame
+            columns[name] = [params.get(name) for params in given]
+    return _with_columns(frame, columns)
+
+
+def _with_columns(frame, columns: dict[str, list]):
+    """``frame`` with ``columns`` (name -> one value per row): a column it has is replaced
+    where it stands, the others are appended in order.
+
+    One ``pd.concat`` for the new columns: pandas 3's ``read_csv`` gives every column a block
+    of its own, so that inserting even one column into a results file of over 100 columns
+    warns that the frame is fragmented (``PerformanceWarning``), and each insert copies.
+    """
+    import pandas as pd
+
+    added = {name: values for name, values in columns.items() if name not in frame}
+    for name, values in columns.items():
+        if name not in added:
+            frame[name] = values
+    if not added:
+        return frame
+    return pd.concat([frame, pd.DataFrame(added, index=frame.index)], axis=1)
 
 
 __all__ = [

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import random
+import warnings
 
 import pytest
 
@@ -17,6 +18,7 @@ from caresser_gym.sweep.results import (
     format_value,
     load_results,
 )
+from caresser_gym.sweep.spec import read_spec
 
 
 def _outcome(cell, *, status="ok", **result):
@@ -293,6 +295,30 @@ def test_large_values_are_stored_beside_the_csv_and_read_back(tmp_path, history_
     assert table["history"].iloc[0] == big and table["history"].isna().tolist() == [False, True]
     SweepStore(tmp_path, spec).open(fresh=True)
     assert not (tmp_path / "values").exists()
+
+
+def test_a_wide_results_file_gets_its_stored_and_parameter_columns_without_a_warning(
+    tmp_path, history_kind
+):
+    # pandas 3 reads each CSV column into a block of its own: inserting a column one at a time
+    # into a frame of over 100 blocks warns (PerformanceWarning), as a study's rows did.
+    path = tmp_path / "wide.toml"
+    path.write_text('kind = "test-large-values"\nseeds = [0, 1]\n[grid]\nx = [0.5]\n')
+    spec, text = read_spec(path)
+    cells = spec.cells()
+    wide = {f"m{i:03d}": float(i) for i in range(120)}
+    store = SweepStore(tmp_path / "out", spec)
+    store.open(fresh=False, spec_text=text)
+    store.record(cells[0], _outcome(cells[0], history="h0", **wide), "local")
+    store.record(cells[1], _outcome(cells[1], **wide), "local")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        table = load_results(tmp_path / "out", files=True, parameters=True)
+    plain = load_results(tmp_path / "out")
+    assert list(table.columns) == [*plain.columns, "history"]  # x is a column already
+    assert table["history"].tolist()[0] == "h0" and table["history"].isna().tolist()[1]
+    assert table["x"].tolist() == [0.5, 0.5] and table["m119"].tolist() == [119.0, 119.0]
+    assert table.drop(columns="history").equals(plain)
 
 
 def test_an_earlier_versions_large_field_in_the_csv_does_not_stop_a_resume(tmp_path, spec):
