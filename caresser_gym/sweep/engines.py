@@ -8,10 +8,10 @@
   the optional extra ``distributed``; it is imported only here, only when asked for.
 
 Both engines give the workers the same environment, :data:`WORKER_ENVIRONMENT` (one thread for
-BLAS and XLA per worker: cells run side by side, so threads inside a cell only oversubscribe the
-cores, and a fixed thread count keeps floating-point results the same on every engine). At most
-``2 x workers`` cells are in flight; the rest wait in the driver, so a large grid costs no
-memory up front and an interrupt cancels it at once.
+BLAS and for XLA's Eigen kernels per worker: cells run side by side, so threads inside a cell
+only oversubscribe the cores, and a fixed thread count keeps floating-point results the same on
+every engine). At most ``2 x workers`` cells are in flight; the rest wait in the driver, so a
+large grid costs no memory up front and an interrupt cancels it at once.
 """
 
 from __future__ import annotations
@@ -36,9 +36,13 @@ WORKER_ENVIRONMENT = {
     "OMP_NUM_THREADS": "1",
     "OPENBLAS_NUM_THREADS": "1",
     "MKL_NUM_THREADS": "1",
-    "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
+    "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false",
 }
-"""Environment variables of every worker (a variable the user has set is kept as set)."""
+"""Environment variables of every worker (a variable the user has set is kept as set).
+
+XLA's Eigen kernels run on one thread with ``--xla_cpu_multi_thread_eigen=false``. XLA aborts
+at an unknown ``--`` flag but ignores a word without the dashes: TensorFlow's
+``intra_op_parallelism_threads=1``, once written here, set nothing."""
 
 Outcome = dict[str, Any]
 

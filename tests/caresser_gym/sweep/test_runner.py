@@ -272,6 +272,16 @@ def test_the_ray_engine_without_ray_says_how_to_install_it_in_one_line(
     assert not (tmp_path / "out").exists()
 
 
+def test_every_worker_xla_flag_is_a_flag_xla_reads():
+    # XLA ignores a word without the leading dashes (it once held TensorFlow's
+    # intra_op_parallelism_threads=1, which set nothing) and aborts at an unknown --flag, which
+    # every JAX process of this suite would hit (tests/caresser_gym/jax_cache.py sets these).
+    from caresser_gym.sweep.engines import WORKER_ENVIRONMENT
+
+    for word in WORKER_ENVIRONMENT["XLA_FLAGS"].split():
+        assert word.startswith("--xla_") and "=" in word, word
+
+
 def test_a_local_sweep_never_imports_ray(tmp_path, write_spec, cli):
     code = (
         "import sys\n"
