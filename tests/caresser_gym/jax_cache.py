@@ -22,9 +22,9 @@ compiled programs from one run to the next (it is then never removed).
 
 Every process runs with the sweep workers' thread settings (one thread for BLAS and for XLA's
 Eigen kernels, ``caresser_gym.sweep.engines.WORKER_ENVIRONMENT``; a variable already set is
-kept). XLA_FLAGS are part of a compiled program's cache key: with one setting for all, a program compiled by
-a test is read from the cache by the sweep and study workers, the commands and the examples
-that the tests start, and the other way round (in the benchmarks' smoke mode,
+kept). XLA_FLAGS are part of a compiled program's cache key: with one setting for all, a
+program compiled by a test is read from the cache by the sweep and study workers, the commands
+and the examples that the tests start, and the other way round (in the benchmarks' smoke mode,
 test_bench_sweep.py's workers read what test_bench_irl_vs_rl.py compiled: 52.8 s of CPU to
 32.9 s for the two files). With as many test processes as cores, one thread each is also what
 the cores can run.
